@@ -77,6 +77,9 @@ def register(sub) -> None:
                         "mode; 0: none; default: %(default)s)")
     parser.add_argument("--loads-lowpass", type=float, default=None, metavar="HZ",
                         help="low-pass cutoff of the external loads [Hz]")
+    parser.add_argument("--reserve-feedback", action=argparse.BooleanOptionalAction,
+                        default=True, help="muscles: reserves also supply the muscles' "
+                        "shortfall within each interval (default: on)")
     parser.add_argument("--trial", default=None,
                         help="output file prefix (default: GOALS stem without _goals)")
     parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
@@ -98,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         gamma=args.gamma,
         kinematics_lowpass_hz=args.lowpass,
         loads_lowpass_hz=args.loads_lowpass,
+        reserve_feedback=args.reserve_feedback,
     )
     plant = Plant(load_model_any(args.model))
     result = run_cmc(

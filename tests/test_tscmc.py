@@ -17,7 +17,9 @@ from tsmc.pipelines.tscmc import (
     CmcConfig,
     _dependent_dofs,
     _merged_terms,
+    _midpoint_muscle_state,
     _null_basis,
+    _ReserveFeedback,
     prepare_cmc,
     simulate_cmc,
 )
@@ -31,7 +33,7 @@ REACH = ROOT / "examples" / "data" / "arm26_reach_goals.sto"
 SUMMARY_KEYS = {
     "mode", "actuation", "wall_s", "sim_t0", "sim_t1", "residual_force_rms_N",
     "residual_force_max_N", "residual_moment_rms_Nm", "residual_moment_max_Nm",
-    "reserve_max_Nm", "task_error_rms", "task_error_max", "so_failures",
+    "reserve_max_Nm", "reserve_feedback_max_Nm", "task_error_rms", "task_error_max", "so_failures",
     "constraint_violation_max", "activation_mean",
 }
 PARTS = ("controls", "states", "actuation_force", "task_errors")
@@ -147,6 +149,51 @@ def test_muscle_force_matches_muscle_state() -> None:
             muscle_generalized_force(plant, ids, a),
             muscle_state(plant.model, plant.data, ids=ids).generalized_force(a),
             rtol=1e-10, atol=1e-10)
+
+
+def test_reserve_feedback_completes_the_plan_within_bounds() -> None:
+    """Reserves + muscles meet the planned reduced force on every reserve row unless a
+    bound clips it; rows without a reserve keep the muscles' shortfall."""
+    rng = np.random.default_rng(3)
+    nv, n = 5, 4
+    Z = np.vstack([np.eye(n), rng.normal(size=(1, n))])  # noqa: N806 - one dependent DoF
+    rows = np.array([0, 1, 3])
+    S = np.zeros((nv, rows.size))  # noqa: N806
+    S[rows, np.arange(rows.size)] = 1.0
+    planned, beta = rng.normal(size=n), rng.normal(size=rows.size)
+    feedback = _ReserveFeedback(Z, planned, beta, np.full(rows.size, 100.0), rows, S)
+    muscles = rng.normal(size=nv)
+    total = Z.T @ (muscles + S @ feedback.reserves(muscles))
+    np.testing.assert_allclose(total[rows], planned[rows] + beta, atol=1e-12)
+    assert abs(total[2] - (Z.T @ muscles)[2]) < 1e-12
+    tight = _ReserveFeedback(Z, planned, beta, np.abs(beta) + 1e-3, rows, S)
+    shortfall = (planned - Z.T @ (muscles * 50.0))[rows]
+    np.testing.assert_allclose(tight.reserves(muscles * 50.0),
+                               np.clip(beta + shortfall, -np.abs(beta) - 1e-3,
+                                       np.abs(beta) + 1e-3))
+
+
+def test_midpoint_muscle_state_is_half_an_interval_ahead() -> None:
+    """Tendon lengths and velocities at the predicted midpoint: L + L̇ Δ/2 + O(Δ²) and
+    L̇ + L̈ Δ/2 + O(Δ²), L̈ by finite differences of the tendon velocity along q̈."""
+    plant = Plant.from_path(ARM)
+    ids = muscle_ids(plant.model)
+    q, v, qdd = np.array([0.4, 1.1]), np.array([1.5, -2.0]), np.array([20.0, -30.0])
+    plant.set_state(q, v)
+    length = plant.data.actuator_length[ids].copy()
+    speed = plant.data.actuator_velocity[ids].copy()
+    for interval in (1e-2, 5e-3):
+        state = _midpoint_muscle_state(plant, ids, q, v, qdd, interval)
+        expected = muscle_state(plant.model, plant.data, ids=ids)  # back at (q, v)
+        np.testing.assert_allclose(plant.data.actuator_length[ids], length)
+        half = interval / 2
+        eps = 1e-6
+        plant.set_state(q + eps * v, v + eps * qdd)
+        accel = (plant.data.actuator_velocity[ids] - speed) / eps
+        plant.set_state(q, v)
+        np.testing.assert_allclose(state.length, length + speed * half, atol=50 * half**2)
+        np.testing.assert_allclose(state.velocity, speed + accel * half, atol=500 * half**2)
+        assert not np.allclose(state.gain, expected.gain)
 
 
 _COUPLED = """
@@ -331,6 +378,35 @@ def test_gait_joint_mode_muscles(data_dir: Path, tmp_path: Path) -> None:
         low, high = dyn.reachable(result.activation[k], h=0.01 / steps, steps=steps)
         assert np.all(result.activation[k + 1] >= low - 1e-12)
         assert np.all(result.activation[k + 1] <= high + 1e-12)
+
+
+def test_gait_joint_mode_muscles_tracks_its_goals(data_dir: Path) -> None:
+    """OpenSim's CMC window, muscle-driven: within 1° and 1 mm RMS with reserve feedback;
+    holding the planned reserves instead leaves errors of several degrees (printed)."""
+    from tsmc.model_loading import load_model_any
+
+    g = _gait(data_dir)
+    plant = Plant(load_model_any(g / "subject01_simbody_adjusted.osim"))
+    figures = {}
+    for feedback in (True, False):
+        config = CmcConfig(t0=0.83, t1=1.19, reserve_feedback=feedback)
+        problem = prepare_cmc(g / "reference/ResultsRRA/subject01_walk1_RRA_Kinematics_q.sto",
+                              plant, config=config, tasks=g / "gait2354_CMC_Tasks.xml",
+                              actuators=g / "gait2354_CMC_Actuators.xml",
+                              external_loads=g / "subject01_walk1_grf.xml")
+        result = simulate_cmc(problem)
+        stats = result.task_stats()
+        figures[feedback] = (max(s[2] for s in stats if s[1] == "rad"),
+                             max(s[2] for s in stats if s[1] == "m"),
+                             result.reserve_feedback()[1])
+        assert not result.so_failures and np.max(result.constraint_violation) <= 1e-5
+    print(f"\ngait2354 joint-space CMC, muscles, 0.83-1.19 s: worst RMS "
+          f"{np.degrees(figures[True][0]):.2f} deg / {figures[True][1] * 1e3:.2f} mm with "
+          f"reserve feedback (largest shortfall {figures[True][2]:.2f} N m), "
+          f"{np.degrees(figures[False][0]):.2f} deg / {figures[False][1] * 1e3:.2f} mm without")
+    assert figures[True][0] <= np.radians(1.0) and figures[True][1] <= 1e-3
+    assert figures[False][0] > 2.0 * figures[True][0]
+    assert figures[False][2] == 0.0 and 0.0 < figures[True][2] < 10.0
 
 
 def test_level_rows_are_scaled_by_root_weight(tmp_path: Path) -> None:

@@ -15,15 +15,38 @@ control interval Δ (default 10 ms) starting at t_k:
    reserve/residual forces β (:mod:`tsmc.solvers.redundancy`, built once, Clarabel),
    with each activation bounded by the range the activation dynamics can reach from
    its current value by t_k + Δ (with [0, 1] instead, about 30 of gait2354's 54 targets
-   are out of reach at every interval and the model drifts by 10–15° from its goals);
+   are out of reach at every interval and the model drifts by 10–15° from its goals),
+   and the muscles' gains, biases and moment arms taken at the state predicted for the
+   interval's midpoint (see Reserve feedback);
    *torque*: τ is applied as ideal generalized forces;
 4. the excitations that take the activations to a* by t_k + Δ are found by inverting
    MuJoCo's activation dynamics (:mod:`tsmc.plant.activation`);
 5. the plant is stepped ``steps_per_interval`` times with the hard-constrained RK4 stepper
    (:mod:`tsmc.plant.stepping`): muscle forces R_m(q) (gain(L, V) ∘ a + bias(L)) are
-   re-evaluated at every stage with the step's activation (MuJoCo's convention); β (or
-   τ) and the generalized force of the external loads at t_k are held over the interval;
-   the activation advances by MuJoCo's Euler step after each step.
+   re-evaluated at every stage with the step's activation (MuJoCo's convention); the
+   reserves add, at every stage, what the muscles fall short of their plan (Reserve
+   feedback; ``reserve_feedback=False`` holds β* instead); τ (torque actuation) and the
+   generalized force of the external loads at t_k are held over the interval; the
+   activation advances by MuJoCo's Euler step after each step.
+
+Reserve feedback. Over an interval the muscles do not deliver the generalized force
+Eq. (43) planned at t_k: their activations move from a(t_k) towards a* with the
+activation dynamics (deactivation takes tens of ms), and with MuJoCo's rigid tendons the
+whole path velocity reaches the fibres, so the force–velocity curve changes the force as
+soon as the joints accelerate. Measured on gait2354 (0.83–1.19 s, OpenSim's RRA
+kinematics, tasks and actuators, 10 ms intervals): holding β* gives tracking errors up to
+13.3° RMS (mtp_angle_r; hips 4–5°) although every solve meets Zᵀ τ exactly, whereas the
+same loop with the planned muscle force held constant over each interval tracks within
+0.83°. Per stage the shortfall Zᵀ (R_m f_planned − R_m f(a(t), x(t))) on each reserve DoF
+is therefore added to β* (clipped to βᵐᵃˣ, or to the widened bound): muscles stay the
+prime movers and the reserves take only the within-interval shortfall, which the report
+gives (``reserve_feedback_max_Nm``: largest interval mean of applied − planned; 2.5 N m
+on that trial, at the left hip). The recorded reserves are the interval means of those
+applied. Evaluating the muscles at the midpoint state (q + q̇ Δ/2 + q̈ Δ²/8, q̇ + q̈ Δ/2,
+q̈ the controller's) instead of at t_k lowers that shortfall (hip_flexion_l 6.4 → 4.4 N m
+at its largest step). Aiming the excitations at the interval's mean activation instead
+of its end removes the activation lag but rings from interval to interval (each end
+overshoots; the right ankle then diverged by 8°), so it is not used.
 
 Why the loads are held. Measured loads are data, sampled once per interval like the goals.
 Re-evaluating them at every stage (data interpolated in time, Jᵀ(q) [M; F] at the stage's
@@ -182,6 +205,9 @@ class CmcConfig:
             ``None`` or ≤ 0: not filtered.
         loads_lowpass_hz: Low-pass cutoff of the external loads [Hz].
         tau0: Null-space forces of Eq. (31): ``'zero'`` or ``'compensate'``.
+        reserve_feedback: *muscles*: the reserves also supply, at every integration
+            stage, what the muscles fall short of their planned generalized force
+            (module docstring, Reserve feedback); ``False``: β held over the interval.
     """
 
     actuation: str = "muscles"
@@ -198,6 +224,7 @@ class CmcConfig:
     kinematics_lowpass_hz: float | None = DEFAULT_KINEMATICS_LOWPASS_HZ
     loads_lowpass_hz: float | None = None
     tau0: Literal["zero", "compensate"] = "zero"
+    reserve_feedback: bool = True
 
     def __post_init__(self) -> None:
         if self.actuation not in ACTUATIONS:
@@ -740,7 +767,10 @@ class CmcResult:
         muscle_names: ``(m,)`` (empty under torque actuation).
         activation: ``(T, m)``; excitation: ``(T, m)``; muscle_force: ``(T, m)`` [N].
         actuators: The reserve/residual actuators.
-        actuator_force: ``(T, k)`` β [N or N m] (torque actuation: τ on their DoFs).
+        actuator_force: ``(T, k)`` β [N or N m] applied over each interval (its mean over
+            the steps with reserve feedback; torque actuation: τ on their DoFs).
+        reserve_plan: ``(T, k)`` β* of Eq. (43) at t_k (``actuator_force`` without reserve
+            feedback).
         tau: ``(T, nv)`` controller's τ [N, N m].
         task_labels: Column labels of the task errors; task_errors: ``(T, e)`` goal −
             actual [m or rad].
@@ -766,6 +796,7 @@ class CmcResult:
     muscle_force: NDArray[np.float64]
     actuators: Actuators
     actuator_force: NDArray[np.float64]
+    reserve_plan: NDArray[np.float64]
     tau: NDArray[np.float64]
     task_labels: tuple[str, ...]
     task_errors: NDArray[np.float64]
@@ -801,6 +832,15 @@ class CmcResult:
                         float(self.time[k])))
         return sorted(out, key=lambda r: -r[3])
 
+    def reserve_feedback(self) -> tuple[str, float, float]:
+        """``(name, max |applied − planned|, time)`` over the reserves (feedback share)."""
+        gap = np.abs(self.actuator_force - self.reserve_plan)
+        gap[:, self.actuators.residual] = 0.0
+        if not gap.size:
+            return ("", 0.0, float(self.time[0]))
+        k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
+        return (self.actuators.names[j], float(gap[k, j]), float(self.time[k]))
+
     def task_stats(self) -> list[tuple[str, str, float, float]]:
         """Per task part: ``(name, unit, rms, max)`` of the error norm [m or rad]."""
         out = []
@@ -829,6 +869,7 @@ class CmcResult:
             "residual_moment_rms_Nm": {r[0]: r[2] for r in moments},
             "residual_moment_max_Nm": {r[0]: r[3] for r in moments},
             "reserve_max_Nm": max((r[3] for r in reserves), default=0.0),
+            "reserve_feedback_max_Nm": self.reserve_feedback()[1],
             "task_error_rms": {f"{t[0]} [{t[1]}]": t[2] for t in tasks},
             "task_error_max": {f"{t[0]} [{t[1]}]": t[3] for t in tasks},
             "so_failures": len(self.so_failures),
@@ -869,6 +910,8 @@ class CmcResult:
                      " at t = " + ", ".join(f"{t:.4g}" for t in self.so_failures) + " s"
                      if self.so_failures else ""),
                  f"- reserve widenings: {int(np.sum(self.widenings))}",
+                 "- reserve feedback (applied − planned, largest): {1:.4g} on {0} at "
+                 "t = {2:.4g} s".format(*self.reserve_feedback()),
                  f"- constraint violation max: {np.max(self.constraint_violation):.3g} "
                  f"(before projection: {self.constraint_drift_max:.3g})", ""]
         residuals = self.residual_stats()
@@ -1025,6 +1068,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     rec_q, rec_u = np.zeros((T, nq)), np.zeros((T, nv))
     rec_act, rec_exc, rec_fm = np.zeros((T, m)), np.zeros((T, m)), np.zeros((T, m))
     rec_beta, rec_tau = np.zeros((T, acts.dofs.size)), np.zeros((T, nv))
+    rec_plan = np.zeros_like(rec_beta)
     rec_err = np.zeros((T, len(labels)))
     violation = np.zeros(T)
     widenings = np.zeros(T, dtype=np.int64)
@@ -1054,7 +1098,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
 
         if muscles_on:
             clock = _time.perf_counter()
-            state = muscle_state(model, plant.data, ids=ids)
+            state = _midpoint_muscle_state(plant, ids, q, v, result.qdd, cfg.control_interval)
             Z = _null_basis(np.array(plant.J_c), dep, ind) if dep.size else None  # noqa: N806
             tau_r = tau[ind] if Z is None else Z.T @ tau
             R_r = state.R_m[ind] if Z is None else Z.T @ state.R_m  # noqa: N806
@@ -1078,17 +1122,27 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                                     reachable=reachable).excitation
             timing["activation"] += _time.perf_counter() - clock
             rec_act[k], rec_exc[k] = act, excitation
-            rec_fm[k] = state.forces(act)
-            rec_beta[k] = beta
+            muscle_generalized_force(plant, ids, act)  # the forces at (q_k, q̇_k)
+            rec_fm[k] = -plant.data.actuator_force[ids]
+            rec_beta[k] = rec_plan[k] = beta
         else:
             beta = tau[acts.dofs]
-            rec_beta[k] = beta
+            rec_beta[k] = rec_plan[k] = beta
         if k == K:
             break
 
         clock = _time.perf_counter()
-        held = (S @ beta if muscles_on else tau) + (0.0 if ext is None else ext)
-        stage = _StageForces(ids, held) if muscles_on else None
+        ext_force = np.zeros(nv) if ext is None else ext
+        stage = None
+        if muscles_on and cfg.reserve_feedback:
+            planned = tau_r.copy()  # the muscles' share of Zᵀ τ (Eq. 43's equality)
+            planned[reserve_rows] -= beta
+            bound = np.maximum(acts.beta_max, np.abs(beta))  # widened bounds stay widened
+            stage = _StageForces(ids, ext_force, feedback=_ReserveFeedback(
+                np.eye(nv)[:, ind] if Z is None else Z, planned, beta, bound, reserve_rows, S))
+        elif muscles_on:
+            stage = _StageForces(ids, S @ beta + ext_force)
+        held = tau + ext_force
         for step in range(n_steps):
             t_step = t + step * h
             if stage is not None:
@@ -1104,6 +1158,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             if muscles_on:
                 act = dyn.step(act, excitation, h)
         timing["integration"] += _time.perf_counter() - clock
+        if stage is not None and stage.applied:
+            rec_beta[k] = np.mean(stage.applied, axis=0)
 
     qpos_labels = _qpos_labels(model)
     muscle_names = tuple(object_names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)[i] for i in ids)
@@ -1114,37 +1170,96 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         "control_interval": repr(cfg.control_interval),
         "steps_per_interval": str(n_steps),
         "gamma": repr(cfg.gamma),
+        "reserve_feedback": str(bool(muscles_on and cfg.reserve_feedback)).lower(),
         "goals": problem.source,
     }
     return CmcResult(
         mode=problem.mode, actuation=cfg.actuation, time=times, qpos_labels=qpos_labels,
         dof_labels=problem.dof_labels, q=rec_q, u=rec_u, muscle_names=muscle_names,
         activation=rec_act, excitation=rec_exc, muscle_force=rec_fm, actuators=acts,
-        actuator_force=rec_beta, tau=rec_tau, task_labels=labels, task_errors=rec_err,
+        actuator_force=rec_beta, reserve_plan=rec_plan, tau=rec_tau, task_labels=labels,
+        task_errors=rec_err,
         task_parts=parts, constraint_violation=violation, constraint_drift_max=drift_max,
         so_failures=tuple(failures), widenings=widenings, timings=timing, metadata=metadata,
     )
 
 
-class _StageForces:
-    """τ(plant) of the muscles plus held generalized forces, at each RK4 stage.
+@dataclass(frozen=True)
+class _ReserveFeedback:
+    """Reserves completing the muscles' planned generalized force at every stage.
 
-    Muscle forces use the activation held over the step (MuJoCo's convention: the force of
-    a step uses the activation at its start) at the stage's state; the reserves and the
-    external loads are held over the control interval.
+    Attributes:
+        Z: ``(nv, n)`` independent-coordinate basis of the interval (Z = I on the
+            independent columns without constraints).
+        planned: ``(n,)`` Zᵀ R_m f(a*) planned by Eq. (43) [N m, N].
+        beta: ``(k,)`` planned reserves β*.
+        bound: ``(k,)`` |β| bounds.
+        rows: ``(k,)`` reserve DoFs as rows of the n independent coordinates.
+        S: ``(nv, k)`` reserve DoFs as columns of the nv DoFs.
     """
 
-    def __init__(self, muscles: NDArray[np.int64], held: NDArray[np.float64]) -> None:
+    Z: NDArray[np.float64]
+    planned: NDArray[np.float64]
+    beta: NDArray[np.float64]
+    bound: NDArray[np.float64]
+    rows: NDArray[np.int64]
+    S: NDArray[np.float64]  # noqa: N815
+
+    def reserves(self, muscle_force: NDArray[np.float64]) -> NDArray[np.float64]:
+        """β* plus the muscles' shortfall Zᵀ (R_m f_planned − R_m f(a, x)) on each reserve."""
+        shortfall = (self.planned - self.Z.T @ muscle_force)[self.rows]
+        return np.clip(self.beta + shortfall, -self.bound, self.bound)
+
+
+class _StageForces:
+    """τ(plant) of the muscles plus held (or fed-back) generalized forces, at each RK4 stage.
+
+    Muscle forces use the activation held over the step (MuJoCo's convention: the force of
+    a step uses the activation at its start) at the stage's state; the external loads are
+    held over the control interval, and the reserves too unless ``feedback`` is given.
+    :attr:`applied` collects the reserves of each step's first stage.
+    """
+
+    def __init__(self, muscles: NDArray[np.int64], held: NDArray[np.float64], *,
+                 feedback: _ReserveFeedback | None = None) -> None:
         self._muscles = muscles
         self._held = held
+        self._feedback = feedback
         self._activation = np.zeros(muscles.size)
+        self._first = False
+        self.applied: list[NDArray[np.float64]] = []
 
     def hold(self, activation: NDArray[np.float64]) -> None:
         """Activation of the next step."""
         self._activation = activation.copy()
+        self._first = True
 
     def __call__(self, plant: Plant) -> NDArray[np.float64]:
-        return self._held + muscle_generalized_force(plant, self._muscles, self._activation)
+        force = self._held + muscle_generalized_force(plant, self._muscles, self._activation)
+        if self._feedback is None:
+            return force
+        beta = self._feedback.reserves(force - self._held)
+        if self._first:
+            self.applied.append(beta)
+            self._first = False
+        return force + self._feedback.S @ beta
+
+
+def _midpoint_muscle_state(plant: Plant, ids: NDArray[np.int64], q: NDArray[np.float64],
+                           v: NDArray[np.float64], qdd: NDArray[np.float64], interval: float):
+    """Muscle state (:func:`muscle_state`) at the interval's midpoint, predicted from q̈.
+
+    (q, q̇) advanced by Δ/2 with the controller's q̈ held: the gains, biases and moment
+    arms of Eq. (43) are those the muscles meet on average over the interval (module
+    docstring, Reserve feedback). The plant is left at (q, v).
+    """
+    half = 0.5 * interval
+    q_mid = np.array(q, dtype=np.float64)
+    mujoco.mj_integratePos(plant.model, q_mid, v + 0.5 * half * qdd, half)
+    plant.set_state(q_mid, v + half * qdd)
+    state = muscle_state(plant.model, plant.data, ids=ids)
+    plant.set_state(q, v)
+    return state
 
 
 def _qpos_labels(model: mujoco.MjModel) -> tuple[str, ...]:
