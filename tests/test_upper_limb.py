@@ -126,3 +126,48 @@ def test_upper_limb_reach_skips_without_reference_data(example, tmp_path, capsys
     assert example.main(["--data", str(tmp_path / "absent")]) == 0
     out = _last_json(capsys)
     assert "skipped" in out and "not found" in out["skipped"]
+
+
+@pytest.fixture(scope="module")
+def cmc_example():
+    return load_example("upper_limb_cmc")
+
+
+def test_upper_limb_muscle_driven_reach(cmc_example, data_dir, tmp_path, capsys):
+    """The Eq. (44) reach driven by the 47 MoBL muscles; the index error written by the run
+    equals the goal minus the index point recomputed from the written states."""
+    from tsmc.io.goals import read_goals
+    from tsmc.model_loading import load_model_any
+
+    argv = ["-o", str(tmp_path), "--duration", "0.5", "--data", str(data_dir), "--plot"]
+    assert cmc_example.main(argv) == 0
+    figures = _last_json(capsys)
+    print(f"\nMoBL muscle-driven reach 0-0.5 s: index RMS {figures['index_error_rms'] * 1e3:.3f}"
+          f" mm, max {figures['index_error_max'] * 1e3:.3f} mm, reserves max "
+          f"{figures['reserve_max_Nm']:.3f} N m, activation mean {figures['activation_mean']:.3f}"
+          f", wall {figures['wall_s']:.2f} s")
+    assert figures["index_error_rms"] <= 5e-3 and figures["index_error_max"] <= 5e-3
+    assert figures["held_error_rms_max"] <= np.radians(1.0)
+    assert figures["so_failures"] == 0 and figures["constraint_violation_max"] <= 1e-6
+    assert 0.0 < figures["activation_mean"] < 0.5 and figures["reserve_max_Nm"] < 100.0
+    assert_figures(tmp_path, ["upper_limb_cmc.png"])
+
+    from tsmc.io.storage import read_storage
+
+    model = load_model_any(data_dir / cmc_example.MODEL_FILE)
+    data = mujoco.MjData(model)
+    states, _ = read_storage(tmp_path / "upper_limb_states.sto", rotational=lambda c: False)
+    errors, _ = read_storage(tmp_path / "upper_limb_task_errors.sto",
+                             rotational=lambda c: False)
+    goals = read_goals(tmp_path / "upper_limb_goals.sto")
+    index = next(t for t in goals.tasks if t.spec.name == "index")
+    hand = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, cmc_example.HAND_BODY)
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
+    columns = [c for c in errors.columns if c.startswith("index")]
+    for k in (0, len(states) // 2, len(states) - 1):
+        data.qpos[:] = [states[f"{n}/value"].iloc[k] for n in names]
+        mujoco.mj_kinematics(model, data)
+        point = data.xpos[hand] + data.xmat[hand].reshape(3, 3) @ cmc_example.INDEX_OFFSET
+        t = states.index[k]
+        goal = np.array([np.interp(t, goals.time, index.x[:, i]) for i in range(3)])
+        np.testing.assert_allclose(goal - point, errors[columns].iloc[k], atol=1e-9)

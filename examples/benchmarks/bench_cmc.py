@@ -9,7 +9,9 @@ the model loaded before, as OpenSim's ``CMCTool.run()``):
   ``gait2354_CMC_Actuators.xml`` and the GRF of ``subject01_walk1_grf.xml``;
 * ``gait_task_{torque,muscles}``: the same with task goals: a spatial task per body (its
   pose, velocity and acceleration by forward kinematics of the low-passed RRA
-  kinematics), all at one priority level, written with ``write_goals``;
+  kinematics), all at one priority level, written with ``write_goals``, with critically
+  damped gains kp 400, kd 40 (with CMC's 100 and 20 the stacked level tracks the left
+  foot within 1.7 mm RMS, with 400 and 40 within 0.8 mm);
 
 over ``--t0``..``--t1`` (default 0.83-1.19 s, OpenSim's CMC window). For the gait runs it
 reports the pelvis residual maxima next to OpenSim's (``reference/ResultsCMC``), the
@@ -96,7 +98,7 @@ def gait_task_goals(plant: Plant, path: Path, *, t0: float, t1: float, rate: flo
             v[b, k] = jac @ qd
             a[b, k] = jac @ qdd + jac_dot_qd
     tasks = tuple(
-        TaskGoals(TaskSpec(name=body, type="spatial", target=body, kp=100.0, kd=20.0),
+        TaskGoals(TaskSpec(name=body, type="spatial", target=body, kp=400.0, kd=40.0),
                   x[b], v[b], a[b])
         for b, body in enumerate(bodies)
     )
