@@ -287,16 +287,30 @@ class _SampledGoal:
                     (1.0 - w) * self.a[k] + w * self.a[k + 1])
 
 
-class _SplineGoal:
-    """Coordinate goal from a spline of sampled coordinates."""
+class _LastSample:
+    """A spline of all coordinates, evaluated once per time for all their goals."""
 
-    def __init__(self, spline: PositionSpline, column: int) -> None:
+    def __init__(self, spline: PositionSpline) -> None:
+        self._spline = spline
+        self._time: float | None = None
+        self._value: tuple[NDArray[np.float64], ...] = ()
+
+    def __call__(self, t: float) -> tuple[NDArray[np.float64], ...]:
+        if t != self._time:
+            self._time, self._value = t, tuple(self._spline(t))
+        return self._value
+
+
+class _SplineGoal:
+    """Coordinate goal: one column of a spline of sampled coordinates."""
+
+    def __init__(self, spline: _LastSample, column: int) -> None:
         self.spline, self.column = spline, column
 
     def __call__(self, t: float) -> Goal:
         x, v, a = self.spline(t)
         c = self.column
-        return Goal(x[c : c + 1], v[c : c + 1], a[c : c + 1])
+        return Goal(x[c : c + 1].copy(), v[c : c + 1].copy(), a[c : c + 1].copy())
 
 
 def _task_from_spec(plant: Plant, spec, where: str) -> Task:
@@ -381,8 +395,8 @@ def _coordinate_goals(
     names = [name for name, _, _, _ in chosen]
     values = data.iloc[:, [columns[n] for n in names]].to_numpy(dtype=np.float64)
     cutoff = config.kinematics_lowpass_hz
-    spline = PositionSpline(times, values,
-                            cutoff_hz=cutoff if cutoff is not None and cutoff > 0 else None)
+    spline = _LastSample(PositionSpline(
+        times, values, cutoff_hz=cutoff if cutoff is not None and cutoff > 0 else None))
     level = tuple(
         _Tracked(CoordinateTask(plant, joint=name, name=name), "coordinate",
                  _SplineGoal(spline, i), kp, kd,

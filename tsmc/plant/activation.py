@@ -227,7 +227,9 @@ class ActivationDynamics:
         Solves F(u) = a* per muscle, F the ``steps``-step Euler map of the dynamics (an
         increasing function of u), by Newton's method with the derivative from the forward
         sensitivity of the recursion, safeguarded by bisection of the bracket
-        [u_min, u_max] and vectorised over the muscles. The first guess is the constant
+        [u_min, u_max] narrowed to the side of a₀ the target lies on (there the map is
+        smooth: the excitation stays above, or below, the activation over the whole
+        interval), vectorised over the muscles. The first guess is the constant
         excitation of the continuous dynamics with the time constant frozen at a₀. A
         target beyond F(u_min) or F(u_max) gives that bound.
 
@@ -254,6 +256,11 @@ class ActivationDynamics:
         lowest, highest = reachable or self.reachable(a0, h=h, steps=steps)
         below = lowest >= goal  # even u_min overshoots
         above = highest <= goal  # even u_max falls short
+        # u = a₀ holds a₀: a rising target needs u > a₀ (and u stays above the activation
+        # all along, one smooth branch of the dynamics), a falling one u < a₀
+        held = np.clip(a0, lo, hi)
+        lo = np.where(goal > a0, held, lo)
+        hi = np.where(goal < a0, held, hi)
         scale = 0.5 + 1.5 * np.clip(a0, 0.0, 1.0)
         tau = np.where(goal > a0, self.t_act * scale, self.t_deact / scale)
         decay = np.exp(-h * steps / tau)
