@@ -409,6 +409,45 @@ def test_gait_joint_mode_muscles_tracks_its_goals(data_dir: Path) -> None:
     assert figures[False][2] == 0.0 and 0.0 < figures[True][2] < 10.0
 
 
+def test_residuals_as_opensim_actuators_against_mj_applyft(data_dir: Path) -> None:
+    """The OpenSim-convention residuals: actuator values whose point forces and ground
+    torques, applied by MuJoCo's mj_applyFT, give back the root generalized forces."""
+    from tsmc.model_loading import load_model_any
+
+    g = _gait(data_dir)
+    model = load_model_any(g / "subject01_simbody_adjusted.osim")
+    plant = Plant(model)
+    problem = prepare_cmc(g / "reference/ResultsRRA/subject01_walk1_RRA_Kinematics_q.sto",
+                          plant, config=CmcConfig(t0=0.83, t1=0.85, actuation="torque"),
+                          actuators=g / "gait2354_CMC_Actuators.xml")
+    acts = problem.actuators
+    rows = np.flatnonzero(acts.residual)
+    assert [acts.names[j] for j in rows] == ["FX", "FY", "FZ", "MX", "MY", "MZ"]
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(11)
+    pelvis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
+    for _ in range(3):
+        data.qpos[:] = problem.q0
+        data.qpos[acts.dofs[rows]] += rng.uniform(-0.3, 0.3, rows.size)  # root pose moved
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        basis = acts.residual_wrench_basis(model, data)
+        values = rng.normal(size=rows.size)
+        qfrc = np.zeros(model.nv)
+        frame = data.xmat[pelvis].reshape(3, 3)
+        for value, j in zip(values, rows, strict=True):
+            spec = acts.specs[j]
+            if spec.kind == "point":
+                point = data.xpos[pelvis] + frame @ np.asarray(spec.point)
+                force, torque = value * np.asarray(spec.direction), np.zeros(3)
+            else:
+                point, force, torque = data.xpos[pelvis], np.zeros(3), value * np.asarray(spec.axis)
+            mujoco.mj_applyFT(model, data, force, torque, point, pelvis, qfrc)
+        np.testing.assert_allclose(basis @ values, qfrc[acts.dofs[rows]], atol=1e-12)
+        others = np.setdiff1d(np.arange(model.nv), acts.dofs[rows])
+        np.testing.assert_allclose(qfrc[others], 0.0, atol=1e-12)  # the root DoFs only
+
+
 def test_level_rows_are_scaled_by_root_weight(tmp_path: Path) -> None:
     data = read_goals(REACH)
     task = data.tasks[0]

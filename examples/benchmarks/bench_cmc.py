@@ -56,7 +56,16 @@ from tsmc.reports.compare import CompareConfig, compare_files  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 DATA = Path(os.environ.get("TSMC_SHARED_DATA", ROOT.parent / "shared" / "data")) / "gait2354"
 OPENSIM_RESIDUALS = {"FX": 2.3, "FY": 9.3, "FZ": 1.7, "MX": 9.3, "MY": 5.3, "MZ": 13.4}
-"""Pelvis residual maxima of OpenSim's CMC on this trial (the issue's figures) [N, N m]."""
+"""Pelvis residual maxima of OpenSim's CMC on this trial as quoted for the targets [N, N m]
+(the maxima of the shipped ``reference/ResultsCMC`` forces are printed beside them)."""
+RESIDUALS = tuple(OPENSIM_RESIDUALS)
+
+
+def residual_maxima(path: Path, t0: float, t1: float) -> dict[str, float]:
+    """max |value| of FX..MZ in an OpenSim ``_Actuation_force.sto`` over [t0, t1]."""
+    forces, _ = read_storage(path, rotational=lambda c: False)
+    window = forces[(forces.index >= t0 - 1e-9) & (forces.index <= t1 + 1e-9)]
+    return {n: round(float(window[n].abs().max()), 3) for n in RESIDUALS}
 
 
 def gait_task_goals(plant: Plant, path: Path, *, t0: float, t1: float, rate: float = 200.0,
@@ -145,7 +154,7 @@ def _run(name: str, goals: Path, plant: Plant, out: Path, config: CmcConfig, **i
     return record
 
 
-def _opensim_cmc(t0: float, t1: float, out: Path) -> float:
+def _opensim_cmc(t0: float, t1: float, out: Path) -> tuple[float, dict[str, float]]:
     import opensim  # noqa: PLC0415 - optional oracle
 
     work = out / "opensim"
@@ -159,7 +168,9 @@ def _opensim_cmc(t0: float, t1: float, out: Path) -> float:
     start = time.perf_counter()
     if not tool.run():
         raise RuntimeError("OpenSim's CMC failed")
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    return wall, residual_maxima(work / "results" / "subject01_walk1_Actuation_force.sto",
+                                 t0, t1)
 
 
 def main() -> None:
@@ -190,8 +201,11 @@ def main() -> None:
             results[f"gait_task_{actuation}"] = _run(
                 f"gait_task_{actuation}", goals, plant, out, config, **inputs)
         results["opensim_residual_max"] = OPENSIM_RESIDUALS
+        results["opensim_reference_residual_max"] = residual_maxima(
+            DATA / "reference" / "ResultsCMC" / "subject01_walk1_Actuation_force.sto",
+            args.t0, args.t1)
         if args.opensim:
-            wall = _opensim_cmc(args.t0, args.t1, out)
+            wall, results["opensim_run_residual_max"] = _opensim_cmc(args.t0, args.t1, out)
             results["opensim_cmc_wall_s"] = round(wall, 3)
             for key, record in results.items():
                 if isinstance(record, dict) and "wall_s" in record and key.startswith("gait"):

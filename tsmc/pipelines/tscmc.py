@@ -69,10 +69,13 @@ independent DoFs. Defaults: βᵐᵃˣ = 100 (N or N m) for both, γ = 1e4
 ``CoordinateActuator`` on a coordinate → its DoF; ``PointActuator`` on the root body →
 the root translation whose axis (at the reference pose) is parallel to the direction;
 ``TorqueActuator`` on the root body (against the ground) → the root rotation with parallel
-axis. These are approximations: a residual here is a generalized force, i.e. a force
-through the root joint's origin (OpenSim's point may be offset from it, e.g. 7 cm behind
-gait2354's pelvis origin) and a moment about the joint's own (Euler) axis rather than
-about a ground axis. βᵐᵃˣ comes from the optimal force by
+axis. In the loop a residual is a generalized force on its root DoF (a force through the
+root joint's origin, a moment about the joint's own Euler axis); the outputs, summary and
+report give instead the values of the set's own actuators that apply the same root
+generalized forces (forces at their points, e.g. 7 cm behind gait2354's pelvis origin,
+along their directions; torques about their ground axes: a 6 × 6 solve per recorded pose,
+:meth:`Actuators.residual_wrench_basis`), so they compare one to one with OpenSim's
+``_Actuation_force.sto``. βᵐᵃˣ comes from the optimal force by
 :func:`~tsmc.solvers.redundancy.beta_max_for_optimal_force` (OpenSim's cost
 Σ a² + Σ (β/F_opt)²). Controls of reserves are β / F_opt (F_opt = βᵐᵃˣ by default). Under
 ``torque`` actuation τ acts on every DoF; the actuators only label its components.
@@ -421,6 +424,7 @@ class Actuators:
         translational: ``(k,)`` True where the DoF is a translation (force [N]).
         optimal_force: ``(k,)`` F_opt: control = β / F_opt [N or N m].
         beta_max: ``(k,)`` βᵐᵃˣ of Eq. (43) [N or N m].
+        specs: ``(k,)`` the actuator set's entries (``None`` for default actuators).
     """
 
     names: tuple[str, ...]
@@ -429,6 +433,41 @@ class Actuators:
     translational: NDArray[np.bool_]
     optimal_force: NDArray[np.float64]
     beta_max: NDArray[np.float64]
+    specs: tuple[ActuatorSpec | None, ...] = ()
+
+    def residual_wrench_basis(self, model: mujoco.MjModel,
+                              data: mujoco.MjData) -> NDArray[np.float64] | None:
+        """``(r, r)`` G: column j the root generalized force of residual j at unit value,
+        as its OpenSim actuator applies it (a point force along its direction at its
+        point, or a torque about its axis against the ground), at ``data``'s pose
+        (``mj_kinematics`` and ``mj_comPos`` done). ``None`` unless every residual comes
+        from a point or torque actuator of the set.
+        """
+        rows = np.flatnonzero(self.residual)
+        specs = [self.specs[j] if self.specs else None for j in rows]
+        if not rows.size or any(sp is None or sp.kind == "coordinate" for sp in specs):
+            return None
+        basis = np.zeros((rows.size, rows.size))
+        jac_p, jac_r = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        for col, spec in enumerate(specs):
+            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, spec.target)
+            frame = data.xmat[body].reshape(3, 3)
+            if spec.kind == "point":
+                point = np.asarray(spec.point, dtype=np.float64)
+                world = point if spec.point_is_global else data.xpos[body] + frame @ point
+                direction = np.asarray(spec.direction, dtype=np.float64)
+                if not spec.force_is_global:
+                    direction = frame @ direction
+                mujoco.mj_jac(model, data, jac_p, None, world, body)
+                force = jac_p.T @ (direction / np.linalg.norm(direction))
+            else:
+                axis = np.asarray(spec.axis, dtype=np.float64)
+                if not spec.torque_is_global:
+                    axis = frame @ axis
+                mujoco.mj_jac(model, data, None, jac_r, data.xpos[body], body)
+                force = jac_r.T @ (axis / np.linalg.norm(axis))
+            basis[:, col] = force[self.dofs[rows]]
+        return basis
 
 
 def _dof_layout(model: mujoco.MjModel) -> tuple[list[str], NDArray[np.bool_], NDArray[np.bool_]]:
@@ -487,7 +526,7 @@ def _set_actuators(plant: Plant, specs: Sequence[ActuatorSpec], path: Path, inde
     bodies = object_names(model, mujoco.mjtObj.mjOBJ_BODY)
     axes = _dof_axes(plant)
     root_body = {int(model.dof_bodyid[d]) for d in np.flatnonzero(root)}
-    names, dofs, forces = [], [], []
+    names, dofs, forces, kept = [], [], [], []
     for spec in specs:
         if not spec.enabled:
             continue
@@ -528,6 +567,7 @@ def _set_actuators(plant: Plant, specs: Sequence[ActuatorSpec], path: Path, inde
         names.append(spec.name)
         dofs.append(dof)
         forces.append(spec.optimal_force)
+        kept.append(spec)
     if not names:
         raise InputError(f"{path}: no enabled coordinate, point or torque actuator")
     dof_arr = np.array(dofs, dtype=np.int64)
@@ -536,7 +576,8 @@ def _set_actuators(plant: Plant, specs: Sequence[ActuatorSpec], path: Path, inde
         beta = beta_max_for_optimal_force(f_opt, n_muscles=n_muscles, gamma=config.gamma)
     else:
         beta = f_opt.copy()
-    return Actuators(tuple(names), dof_arr, root[dof_arr], trans[dof_arr], f_opt, beta)
+    return Actuators(tuple(names), dof_arr, root[dof_arr], trans[dof_arr], f_opt, beta,
+                     tuple(kept))
 
 
 # ------------------------------------------------------------------------------ reduction
@@ -785,6 +826,10 @@ class CmcResult:
             the steps with reserve feedback; torque actuation: τ on their DoFs).
         reserve_plan: ``(T, k)`` β* of Eq. (43) at t_k (``actuator_force`` without reserve
             feedback).
+        residual_actuators: ``(T, r)`` the residuals as the values of the actuator set's
+            point and torque actuators that apply the same root generalized forces
+            (OpenSim's convention: forces at their points along ground axes, torques about
+            ground axes), or ``None`` (no such set).
         tau: ``(T, nv)`` controller's τ [N, N m].
         task_labels: Column labels of the task errors; task_errors: ``(T, e)`` goal −
             actual [m or rad].
@@ -811,6 +856,7 @@ class CmcResult:
     actuators: Actuators
     actuator_force: NDArray[np.float64]
     reserve_plan: NDArray[np.float64]
+    residual_actuators: NDArray[np.float64] | None
     tau: NDArray[np.float64]
     task_labels: tuple[str, ...]
     task_errors: NDArray[np.float64]
@@ -824,11 +870,20 @@ class CmcResult:
 
     # -------------------------------------------------------------- summaries
 
+    def residual_values(self) -> NDArray[np.float64]:
+        """``(T, k)`` :attr:`actuator_force` with the residual columns in the actuator set's
+        convention when there is one (:attr:`residual_actuators`)."""
+        values = self.actuator_force.copy()
+        if self.residual_actuators is not None:
+            values[:, self.actuators.residual] = self.residual_actuators
+        return values
+
     def residual_stats(self) -> list[tuple[str, str, float, float, float]]:
-        """Per residual: ``(name, unit, rms, max |β|, time of max)``."""
+        """Per residual: ``(name, unit, rms, max |β|, time of max)`` (:meth:`residual_values`)."""
         out = []
+        forces = self.residual_values()
         for j in np.flatnonzero(self.actuators.residual):
-            values = self.actuator_force[:, j]
+            values = forces[:, j]
             k = int(np.argmax(np.abs(values)))
             unit = "N" if self.actuators.translational[j] else "N m"
             out.append((self.actuators.names[j], unit, _rms(values), float(abs(values[k])),
@@ -899,14 +954,15 @@ class CmcResult:
         index = pd.Index(self.time, name="time")
         acts = self.actuators
         controls = {n: self.excitation[:, i] for i, n in enumerate(self.muscle_names)}
-        controls.update({n: self.actuator_force[:, j] / acts.optimal_force[j]
+        actuators = self.residual_values()
+        controls.update({n: actuators[:, j] / acts.optimal_force[j]
                          for j, n in enumerate(acts.names)})
         states = {f"{n}/value": self.q[:, i] for i, n in enumerate(self.qpos_labels)}
         states.update({f"{n}/speed": self.u[:, i] for i, n in enumerate(self.dof_labels)})
         states.update({f"{n}/activation": self.activation[:, i]
                        for i, n in enumerate(self.muscle_names)})
         forces = {n: self.muscle_force[:, i] for i, n in enumerate(self.muscle_names)}
-        forces.update({n: self.actuator_force[:, j] for j, n in enumerate(acts.names)})
+        forces.update({n: actuators[:, j] for j, n in enumerate(acts.names)})
         errors = {n: self.task_errors[:, i] for i, n in enumerate(self.task_labels)}
         return {name: pd.DataFrame(cols, index=index) for name, cols in (
             ("controls", controls), ("states", states), ("actuation_force", forces),
@@ -1176,6 +1232,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             rec_beta[k] = np.mean(stage.applied, axis=0)
 
     qpos_labels = _qpos_labels(model)
+    as_actuators = _residuals_as_actuators(model, acts, rec_q, rec_beta)
     muscle_names = tuple(object_names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)[i] for i in ids)
     metadata = {
         "tsmc_mode": problem.mode,
@@ -1191,7 +1248,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         mode=problem.mode, actuation=cfg.actuation, time=times, qpos_labels=qpos_labels,
         dof_labels=problem.dof_labels, q=rec_q, u=rec_u, muscle_names=muscle_names,
         activation=rec_act, excitation=rec_exc, muscle_force=rec_fm, actuators=acts,
-        actuator_force=rec_beta, reserve_plan=rec_plan, tau=rec_tau, task_labels=labels,
+        actuator_force=rec_beta, reserve_plan=rec_plan, residual_actuators=as_actuators,
+        tau=rec_tau, task_labels=labels,
         task_errors=rec_err,
         task_parts=parts, constraint_violation=violation, constraint_drift_max=drift_max,
         so_failures=tuple(failures), widenings=widenings, timings=timing, metadata=metadata,
@@ -1274,6 +1332,24 @@ def _midpoint_muscle_state(plant: Plant, ids: NDArray[np.int64], q: NDArray[np.f
     state = muscle_state(plant.model, plant.data, ids=ids)
     plant.set_state(q, v)
     return state
+
+
+def _residuals_as_actuators(model: mujoco.MjModel, acts: Actuators, q: NDArray[np.float64],
+                            beta: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """``(T, r)`` values of the set's residual actuators giving the root generalized forces
+    β of each recorded pose (:meth:`Actuators.residual_wrench_basis`), or ``None``."""
+    data = mujoco.MjData(model)
+    rows = np.flatnonzero(acts.residual)
+    out = np.zeros((q.shape[0], rows.size))
+    for k in range(q.shape[0]):
+        data.qpos[:] = q[k]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        basis = acts.residual_wrench_basis(model, data)
+        if basis is None:
+            return None
+        out[k] = np.linalg.solve(basis, beta[k, rows])
+    return out
 
 
 def _qpos_labels(model: mujoco.MjModel) -> tuple[str, ...]:
