@@ -85,6 +85,24 @@ class Frame:
     point: tuple[float, float, float]
 
 
+class _JointLayout:
+    """Index arrays of the joint-equality rows of one set of active equalities."""
+
+    def __init__(self, rows, eqs, first, dof, coupled, second, second_dof) -> None:
+        self.rows, self.eqs, self.first, self.dof = rows, eqs, first, dof
+        self.coupled, self.second, self.second_dof = coupled, second, second_dof
+
+    @classmethod
+    def of(cls, joints: list[tuple[_Equality, int]]) -> _JointLayout:
+        pairs = [e for e, _ in joints if e.dof[1] >= 0]
+        return cls(np.array([row for _, row in joints]), np.array([e.index for e, _ in joints]),
+                   np.array([e.qpos[0] for e, _ in joints]),
+                   np.array([e.dof[0] for e, _ in joints]),
+                   np.flatnonzero([e.dof[1] >= 0 for e, _ in joints]),
+                   np.array([e.qpos[1] for e in pairs], dtype=np.int64),
+                   np.array([e.dof[1] for e in pairs], dtype=np.int64))
+
+
 @dataclass(frozen=True)
 class _Equality:
     """One active-able equality constraint, as resolved from the model."""
@@ -124,6 +142,7 @@ class Plant:
         self._m = model
         self._d = mujoco.MjData(model) if data is None else data
         self._equalities = tuple(self._resolve_equality(i) for i in range(model.neq))
+        self._joint_layouts: dict[tuple[int, ...], _JointLayout] = {}
         nv = model.nv
         self._M = np.zeros((nv, nv))
         self._chol = np.zeros((nv, nv))  # lower Cholesky factor L of M = L Lᵀ
@@ -384,9 +403,10 @@ class Plant:
         rot_a = np.zeros((3, nv))
         rot_b = np.zeros((3, nv))
         row = 0
+        joints: list[tuple[_Equality, int]] = []
         for e in active:
             if e.kind == "joint":
-                self._joint_row(e, J[row], phi, b, row)
+                joints.append((e, row))
                 labels.append(f"{e.name}:f")
                 row += 1
                 continue
@@ -408,6 +428,12 @@ class Plant:
                 phi[row + 3 : row + 6] = self._weld_rotation_error(e, data)
                 labels += [f"{e.name}:mx", f"{e.name}:my", f"{e.name}:mz"]
             row += e.rows
+        if joints:
+            key = tuple(row for _, row in joints) + tuple(e.index for e, _ in joints)
+            layout = self._joint_layouts.get(key)
+            if layout is None:
+                layout = self._joint_layouts[key] = _JointLayout.of(joints)
+            self._joint_rows(layout, J, phi, b)
         self._Jc, self._b, self._phi, self._labels = J, b, phi, tuple(labels)
 
     def _anchor(self, e: _Equality, k: int, data: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -436,28 +462,28 @@ class Plant:
             mujoco.mju_mulQuat(target, quats[0], data[6:10])
         return _mujoco.quat_error(target, quats[1])
 
-    def _joint_row(
+    def _joint_rows(
         self,
-        e: _Equality,
-        J_row: NDArray[np.float64],  # noqa: N803
+        layout: _JointLayout,
+        J: NDArray[np.float64],  # noqa: N803
         phi: NDArray[np.float64],
         b: NDArray[np.float64],
-        row: int,
     ) -> None:
+        """Rows of the joint equalities q₁ − q₁⁰ = Σₖ cₖ (q₂ − q₂⁰)ᵏ (k = 0..4), all at once:
+        φ, J = [1 on q₁, −p′(x) on q₂] and b = −J̇ q̇ = p″(x) q̇₂²."""
         m, d = self._m, self._d
-        c = m.eq_data[e.index, :5]
-        J_row[e.dof[0]] = 1.0
-        value = d.qpos[e.qpos[0]] - m.qpos0[e.qpos[0]] - c[0]
-        if e.dof[1] < 0:
-            phi[row] = value
+        rows, first = layout.rows, layout.first
+        J[rows, layout.dof] = 1.0
+        c = m.eq_data[layout.eqs, :5]
+        phi[rows] = d.qpos[first] - m.qpos0[first] - c[:, 0]
+        if not layout.coupled.size:
             return
-        x = d.qpos[e.qpos[1]] - m.qpos0[e.qpos[1]]
-        poly = c[1] * x + c[2] * x**2 + c[3] * x**3 + c[4] * x**4
-        slope = c[1] + 2 * c[2] * x + 3 * c[3] * x**2 + 4 * c[4] * x**3
-        curvature = 2 * c[2] + 6 * c[3] * x + 12 * c[4] * x**2
-        phi[row] = value - poly
-        J_row[e.dof[1]] -= slope
-        b[row] = curvature * d.qvel[e.dof[1]] ** 2
+        on = layout.coupled
+        rows, c, second, dof = rows[on], c[on], layout.second, layout.second_dof
+        x = d.qpos[second] - m.qpos0[second]
+        phi[rows] -= x * (c[:, 1] + x * (c[:, 2] + x * (c[:, 3] + x * c[:, 4])))
+        J[rows, dof] -= c[:, 1] + x * (2 * c[:, 2] + x * (3 * c[:, 3] + x * 4 * c[:, 4]))
+        b[rows] = (2 * c[:, 2] + x * (6 * c[:, 3] + x * 12 * c[:, 4])) * d.qvel[dof] ** 2
 
     # ------------------------------------------------------------------ names and frames
 
