@@ -20,6 +20,8 @@ from tsmc.pipelines.tscmc import (
     _midpoint_muscle_state,
     _null_basis,
     _ReserveFeedback,
+    _SampledGoal,
+    hermite5_weights,
     prepare_cmc,
     simulate_cmc,
 )
@@ -149,6 +151,49 @@ def test_muscle_force_matches_muscle_state() -> None:
             muscle_generalized_force(plant, ids, a),
             muscle_state(plant.model, plant.data, ids=ids).generalized_force(a),
             rtol=1e-10, atol=1e-10)
+
+
+def test_quintic_hermite_reproduces_quintics() -> None:
+    """Any quintic is reproduced from its position, velocity and acceleration at the two
+    ends, with its derivatives (numpy's polynomial as the independent reference)."""
+    rng = np.random.default_rng(5)
+    poly = np.polynomial.Polynomial(rng.normal(size=6))
+    t0, dt = 0.3, 1 / 60
+    ends = np.array([poly(t0), poly.deriv()(t0), poly.deriv(2)(t0), poly.deriv(2)(t0 + dt),
+                     poly.deriv()(t0 + dt), poly(t0 + dt)])
+    for s in (0.0, 0.21, 0.5, 0.93, 1.0):
+        t = t0 + s * dt
+        np.testing.assert_allclose(hermite5_weights(s, dt) @ ends,
+                                   [poly(t), poly.deriv()(t), poly.deriv(2)(t)], rtol=1e-9,
+                                   atol=1e-9)
+
+
+def test_sampled_goals_follow_the_path_between_samples() -> None:
+    """A circle sampled at 60 Hz: between samples the goal stays on the circle (to the
+    quintic's error, not the chord's) and its velocity and acceleration are those of its
+    position (finite differences); a spatial goal keeps a unit quaternion."""
+    omega, radius = 2 * np.pi, 0.1
+    time = np.arange(31) / 60.0
+
+    def circle(t):
+        c, s = np.cos(omega * t), np.sin(omega * t)
+        return (radius * np.stack([c, s, 0 * t], -1), radius * omega * np.stack([-s, c, 0 * t], -1),
+                -radius * omega**2 * np.stack([c, s, 0 * t], -1))
+
+    x, v, a = circle(time)
+    goal = _SampledGoal(time, x, v, a, None)
+    for t in np.linspace(0.005, 0.495, 37):  # inside the samples (FD on both sides)
+        g = goal(t)
+        assert abs(np.linalg.norm(g.x) - radius) < 1e-7  # chord: up to 1.4e-3 m
+        h = 1e-6
+        np.testing.assert_allclose(g.v, (goal(t + h).x - goal(t - h).x) / (2 * h), atol=1e-5)
+        np.testing.assert_allclose(g.a, (goal(t + h).v - goal(t - h).v) / (2 * h), atol=1e-3)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (time.size, 1))
+    spatial = _SampledGoal(time, np.hstack([quat, x]), np.hstack([0 * v, v]),
+                           np.hstack([0 * a, a]), slice(0, 4))
+    g = spatial(0.123)
+    np.testing.assert_allclose(g.x[4:], goal(0.123).x, atol=1e-15)
+    np.testing.assert_allclose(g.x[:4], [1.0, 0.0, 0.0, 0.0])
 
 
 def test_reserve_feedback_completes_the_plan_within_bounds() -> None:

@@ -267,27 +267,65 @@ class _Tracked:
     weight: float = 1.0  # rows scaled by √weight inside the priority level
 
 
+_HERMITE5 = np.array([  # quintic Hermite basis on s ∈ [0, 1]: rows p₀, v₀Δ, a₀Δ², a₁Δ², v₁Δ, p₁
+    [1.0, 0.0, 0.0, -10.0, 15.0, -6.0],
+    [0.0, 1.0, 0.0, -6.0, 8.0, -3.0],
+    [0.0, 0.0, 0.5, -1.5, 1.5, -0.5],
+    [0.0, 0.0, 0.0, 0.5, -1.0, 0.5],
+    [0.0, 0.0, 0.0, -4.0, 7.0, -3.0],
+    [0.0, 0.0, 0.0, 10.0, -15.0, 6.0],
+])  # columns: coefficients of s⁰ … s⁵
+
+
+def hermite5_weights(s: float, dt: float) -> NDArray[np.float64]:
+    """``(3, 6)`` weights of (p₀, v₀, a₀, a₁, v₁, p₁) giving p, ṗ, p̈ at s = (t − t₀)/Δ of
+    the quintic that matches position, velocity and acceleration at both ends."""
+    powers = s ** np.arange(6)
+    d1 = np.arange(6) * np.concatenate([[0.0], s ** np.arange(5)])
+    d2 = np.arange(6) * (np.arange(6) - 1) * np.concatenate([[0.0, 0.0], s ** np.arange(4)])
+    basis = np.stack([powers, d1 / dt, d2 / dt**2]) @ _HERMITE5.T
+    return basis * np.array([1.0, dt, dt**2, dt**2, dt, 1.0])
+
+
 class _SampledGoal:
-    """Goals of one task sampled in time: linear interpolation, quaternions renormalised."""
+    """Goals of one task sampled in time.
+
+    Positions (and coordinates) with their velocities and accelerations follow the quintic
+    Hermite interpolant of the samples (x, ẋ, ẍ at both ends of each sample interval), so
+    the goal is C² and its derivatives are those of its position; quaternions are
+    interpolated linearly and renormalised, angular velocities and accelerations linearly.
+    (Linear interpolation of 60 Hz marker goals is off the path by up to Δ² |ẍ| / 8, 0.7 mm
+    for a foot at 20 m/s², and its acceleration does not belong to its position.)
+    """
 
     def __init__(self, time: NDArray[np.float64], x: NDArray[np.float64],
                  v: NDArray[np.float64], a: NDArray[np.float64], quat: slice | None) -> None:
         self.time, self.x, self.v, self.a, self.quat = time, x, v, a, quat
+        # position columns of x and the matching columns of v and a
+        self._px = np.arange(x.shape[1] - v.shape[1] + (0 if quat is None else 3), x.shape[1])
+        self._pv = np.arange(v.shape[1] - self._px.size, v.shape[1])
 
     def __call__(self, t: float) -> Goal:
         n = self.time.size
         k = int(np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, max(n - 2, 0)))
         if n == 1:
             return Goal(self.x[0].copy(), self.v[0].copy(), self.a[0].copy())
-        w = (t - self.time[k]) / (self.time[k + 1] - self.time[k])
+        dt = self.time[k + 1] - self.time[k]
+        w = (t - self.time[k]) / dt
         x0, x1 = self.x[k], self.x[k + 1].copy()
         if self.quat is not None and float(x0[self.quat] @ x1[self.quat]) < 0.0:
             x1[self.quat] *= -1.0
         x = (1.0 - w) * x0 + w * x1
+        v = (1.0 - w) * self.v[k] + w * self.v[k + 1]
+        a = (1.0 - w) * self.a[k] + w * self.a[k + 1]
         if self.quat is not None:
             x[self.quat] /= np.linalg.norm(x[self.quat])
-        return Goal(x, (1.0 - w) * self.v[k] + w * self.v[k + 1],
-                    (1.0 - w) * self.a[k] + w * self.a[k + 1])
+        px, pv = self._px, self._pv
+        if px.size and 0.0 <= w <= 1.0:
+            ends = np.stack([x0[px], self.v[k, pv], self.a[k, pv], self.a[k + 1, pv],
+                             self.v[k + 1, pv], x1[px]])
+            x[px], v[pv], a[pv] = hermite5_weights(w, dt) @ ends
+        return Goal(x, v, a)
 
 
 class _LastSample:
