@@ -68,8 +68,10 @@ def register(sub) -> None:
     parser.add_argument("--t1", type=float, default=None, help="end time [s]")
     parser.add_argument("--control-interval", type=float, default=0.01, metavar="S",
                         help="control interval [s] (default: %(default)s)")
-    parser.add_argument("--steps", type=int, default=CmcConfig.steps_per_interval, metavar="N",
-                        help="integration steps per control interval (default: %(default)s)")
+    parser.add_argument("--steps", type=int, default=None, metavar="N",
+                        help="integration steps per control interval (default: the fewest "
+                        "with steps of at most 5 ms and the shortest activation time "
+                        "constant)")
     parser.add_argument("--gamma", type=float, default=DEFAULT_GAMMA,
                         help="reserve penalty of Eq. 43 (default: %(default)g)")
     parser.add_argument("--lowpass", type=float, default=DEFAULT_KINEMATICS_LOWPASS_HZ,

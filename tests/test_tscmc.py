@@ -69,7 +69,7 @@ def test_arm_outputs_and_summary(arm_run: Path) -> None:
 
 def test_arm_states_controls_are_consistent(arm_run: Path) -> None:
     """Activations follow MuJoCo's activation dynamics from the written excitations."""
-    states, _ = read_storage(arm_run / "arm26_reach_states.sto")
+    states, header = read_storage(arm_run / "arm26_reach_states.sto")
     controls, _ = read_storage(arm_run / "arm26_reach_controls.sto")
     forces, _ = read_storage(arm_run / "arm26_reach_actuation_force.sto")
     model = mujoco.MjModel.from_xml_path(str(ARM))
@@ -80,7 +80,8 @@ def test_arm_states_controls_are_consistent(arm_run: Path) -> None:
     assert np.all(np.isfinite(states.to_numpy())) and np.all(np.isfinite(exc))
     assert np.all((exc >= 0.0) & (exc <= 1.0))
     dyn = ActivationDynamics.from_model(model, ids)
-    steps = CmcConfig.steps_per_interval
+    steps = int(header.metadata["steps_per_interval"])
+    assert steps == 2  # h = 5 ms: arm26's t_act / 2 is 5 ms too
     for k in range(len(act) - 1):
         np.testing.assert_allclose(dyn.advance(act[k], exc[k], 0.01 / steps, steps),
                                    act[k + 1], atol=1e-12)
@@ -419,7 +420,7 @@ def test_gait_joint_mode_muscles(data_dir: Path, tmp_path: Path) -> None:
     # activations stay within what the activation dynamics can reach in each interval
     dyn = ActivationDynamics.from_model(model, muscle_ids(model))
     for k in range(result.time.size - 1):
-        steps = config.steps_per_interval
+        steps = int(result.metadata["steps_per_interval"])
         low, high = dyn.reachable(result.activation[k], h=0.01 / steps, steps=steps)
         assert np.all(result.activation[k + 1] >= low - 1e-12)
         assert np.all(result.activation[k + 1] <= high + 1e-12)

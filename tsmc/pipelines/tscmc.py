@@ -195,10 +195,13 @@ class CmcConfig:
         t0: Start [s] (default: first goal time).
         t1: End [s] (default: last goal time); rounded down to whole intervals.
         control_interval: Δ [s] (> 0).
-        steps_per_interval: Integration steps per interval (≥ 1); h = Δ / steps. Default
-            5 (h = 2 ms): on gait2354 (0.83–1.19 s) 10 steps change the largest tracking
-            RMS by less than 1° (muscles) or not at all (torque, to 1e-9) and double the
-            integration time.
+        steps_per_interval: Integration steps per interval (≥ 1); h = Δ / steps. ``None``
+            (default): the fewest steps with h ≤ 5 ms and, with muscles, h no longer than
+            the shortest activation time constant (t_act / 2 at zero activation), so that
+            MuJoCo's Euler step of the activation never overshoots its excitation. On
+            gait2354 (0.83–1.19 s, muscles, Δ = 10 ms) 2, 5 and 10 steps give the same
+            tracking (largest RMS 0.829, 0.831, 0.831°) for 1, 2.5 and 5 times the
+            integration cost.
         gamma: Reserve penalty γ of Eq. (43).
         reserve_max: Default βᵐᵃˣ of the reserves [N m or N].
         residual_max: Default βᵐᵃˣ of the residuals [N or N m].
@@ -218,7 +221,7 @@ class CmcConfig:
     t0: float | None = None
     t1: float | None = None
     control_interval: float = 0.01
-    steps_per_interval: int = 5
+    steps_per_interval: int | None = None
     gamma: float = DEFAULT_GAMMA
     reserve_max: float = DEFAULT_BETA_MAX
     residual_max: float = DEFAULT_BETA_MAX
@@ -241,7 +244,7 @@ class CmcConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise InputError(f"{name} must be a number >= 0, got {value}")
-        if self.steps_per_interval < 1:
+        if self.steps_per_interval is not None and self.steps_per_interval < 1:
             raise InputError(f"steps_per_interval must be >= 1, got {self.steps_per_interval}")
         for name in ("t0", "t1"):
             value = getattr(self, name)
@@ -1146,7 +1149,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     muscles_on = cfg.actuation == "muscles"
     ids = problem.muscles if muscles_on else np.zeros(0, dtype=np.int64)
     m = int(ids.size)
-    n_steps = cfg.steps_per_interval
+    dyn = ActivationDynamics.from_model(model, ids) if muscles_on else None
+    n_steps = cfg.steps_per_interval or _default_steps(cfg.control_interval, dyn)
     h = cfg.control_interval / n_steps
     K = problem.intervals  # noqa: N806
     T = K + 1  # noqa: N806
@@ -1159,7 +1163,6 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
 
     plant.set_state(problem.q0, problem.v0)
     if muscles_on:
-        dyn = ActivationDynamics.from_model(model, ids)
         support = moment_arm_support(model, plant.data, ids=ids)
         if dep.size:
             # Zᵀ R_m: an independent DoF also collects the moment arms about the dependent
@@ -1212,7 +1215,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             R_r = state.R_m[ind] if Z is None else Z.T @ state.R_m  # noqa: N806
             reachable = dyn.reachable(act, h=h, steps=n_steps) if k else None
             if reachable is not None:  # the first interval starts in its own solution
-                qp.set_activation_bounds(*reachable)
+                qp.set_activation_bounds(*np.clip(reachable, 0.0, 1.0))
             try:
                 solution = solve(qp, tau=tau_r, R_m=R_r, gain=state.gain, bias=state.bias)
                 target, beta = solution.activations, solution.reserves
@@ -1370,6 +1373,17 @@ def _midpoint_muscle_state(plant: Plant, ids: NDArray[np.int64], q: NDArray[np.f
     state = muscle_state(plant.model, plant.data, ids=ids)
     plant.set_state(q, v)
     return state
+
+
+_MAX_STEP = 5e-3  # [s] largest default integration step
+
+
+def _default_steps(interval: float, dyn: ActivationDynamics | None) -> int:
+    """Steps per control interval of :attr:`CmcConfig.steps_per_interval` ``None``."""
+    longest = _MAX_STEP
+    if dyn is not None and dyn.m:
+        longest = min(longest, 0.5 * float(np.min(dyn.t_act)))
+    return max(1, math.ceil(interval / longest - 1e-9))
 
 
 def _residuals_as_actuators(model: mujoco.MjModel, acts: Actuators, q: NDArray[np.float64],
