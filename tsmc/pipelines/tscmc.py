@@ -6,7 +6,8 @@ coordinates file (``.mot``/``.sto``, e.g. OpenSim's RRA kinematics; *joint* mode
 coordinate task per coordinate, i.e. CMC's joint-space tracking on this plant). Every
 control interval Δ (default 10 ms) starting at t_k:
 
-1. the plant is set to (q_k, q̇_k) with the external loads at t_k in f (Eq. 8), and the
+1. the plant is set to (q_k, q̇_k) with the external loads of the interval in f (Eq. 8,
+   see Why the loads are held), and the
    tracking law, Eq. (35), gives every task its desired acceleration;
 2. the prioritized constrained controller (Algorithm 1, Eqs. 31–33; tasks of equal
    priority stacked into one level) gives the required generalized forces τ on every DoF,
@@ -53,7 +54,10 @@ Re-evaluating them at every stage (data interpolated in time, Jᵀ(q) [M; F] at 
 state) makes a ground reaction whose point stays fixed in the ground act as a spring on
 the light foot segments; with held actuation the stance foot then diverges (gait2354 in
 torque mode, 0.83–1.19 s, 10 ms intervals: mtp_angle_r error 96° RMS) while holding them
-tracks every coordinate within 0.52° RMS and 0.5 mm RMS.
+tracks every coordinate within 0.52° RMS and 0.5 mm RMS. The data of an interval are
+taken at its midpoint t_k + Δ/2 (the midpoint rule of the time-varying load; the point
+and Jacobian at the state of t_k): on that trial, muscles, the vertical residual falls from
+14.2 to 13.6 N and the largest tracking RMS from 0.83 to 0.81° against the data at t_k.
 
 Constrained DoFs. With hard constraints only the components of τ in the constraint null
 space move the model. Eq. (43)'s equilibrium is therefore written in independent
@@ -1196,7 +1200,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         t = float(times[k])
         clock = _time.perf_counter()
         plant.set_state(q, v)
-        ext = None if loads is None else loads.generalized_force(plant, t)
+        t_loads = t + 0.5 * cfg.control_interval if k < K else t  # the interval's midpoint
+        ext = None if loads is None else loads.generalized_force(plant, t_loads)
         if ext is not None:
             plant.update(qfrc_external=ext)
         terms, errors = _merged_terms(plant, problem.levels, t)
