@@ -31,7 +31,7 @@ reserves: every other independent DoF. Defaults: beta_max {DEFAULT_BETA_MAX:g} f
 gamma {DEFAULT_GAMMA:g}; --actuators (an OpenSim CMC force set) replaces them, with
 beta_max = F_opt sqrt(gamma m / k) (OpenSim's cost). In joint mode every coordinate column
 is tracked with kp/kd (default 100/20) unless --tasks (an OpenSim CMC task set) says which
-coordinates and gains.
+coordinates and gains; --kp/--kd replace the gains of every goal (task set or goals file).
 outputs in OUTDIR: <trial>_controls, _states (q, u, activations), _actuation_force,
 _task_errors (.sto, or .csv with --format csv), _summary.json and _report.md.
 wall_s counts from reading the inputs to writing the outputs (the model is loaded before)."""
@@ -72,6 +72,11 @@ def register(sub) -> None:
                         help="integration steps per control interval (default: the fewest "
                         "with steps of at most 5 ms and the shortest activation time "
                         "constant)")
+    parser.add_argument("--kp", type=float, default=None,
+                        help="position gain of every goal [1/s^2] (default: the goals "
+                        "file's or task set's; 100 for coordinates without a task set)")
+    parser.add_argument("--kd", type=float, default=None,
+                        help="velocity gain of every goal [1/s] (default: likewise; 20)")
     parser.add_argument("--gamma", type=float, default=DEFAULT_GAMMA,
                         help="reserve penalty of Eq. 43 (default: %(default)g)")
     parser.add_argument("--lowpass", type=float, default=DEFAULT_KINEMATICS_LOWPASS_HZ,
@@ -101,6 +106,8 @@ def run(args: argparse.Namespace) -> int:
         control_interval=args.control_interval,
         steps_per_interval=args.steps,
         gamma=args.gamma,
+        kp=args.kp,
+        kd=args.kd,
         kinematics_lowpass_hz=args.lowpass,
         loads_lowpass_hz=args.loads_lowpass,
         reserve_feedback=args.reserve_feedback,

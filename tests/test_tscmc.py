@@ -128,6 +128,19 @@ def test_joint_mode_tracks_the_task_run(arm_run: Path, tmp_path: Path) -> None:
     assert compared  # both coordinates matched and compared
 
 
+def test_gains_replace_those_of_the_goals(arm_run: Path) -> None:
+    plant = Plant.from_path(ARM)
+    default = prepare_cmc(REACH, plant, config=CmcConfig())
+    assert [(t.kp, t.kd) for t in default.levels[0]] == [(200.0, 20.0)]  # the file's
+    chosen = prepare_cmc(REACH, plant, config=CmcConfig(kp=900.0, kd=60.0))
+    assert [(t.kp, t.kd) for t in chosen.levels[0]] == [(900.0, 60.0)]
+    states = arm_run / "arm26_reach_states.sto"
+    joint = prepare_cmc(states, plant, config=CmcConfig())
+    assert {(t.kp, t.kd) for t in joint.levels[0]} == {(100.0, 20.0)}
+    joint = prepare_cmc(states, plant, config=CmcConfig(kd=30.0))
+    assert {(t.kp, t.kd) for t in joint.levels[0]} == {(100.0, 30.0)}
+
+
 def test_torque_mode_and_csv(tmp_path: Path) -> None:
     assert main(["cmc", str(REACH), "--model", str(ARM), "--actuation", "torque", "-o",
                  str(tmp_path), "--format", "csv", "--t0", "0.2", "--t1", "0.6",

@@ -161,6 +161,7 @@ from tsmc.solvers.redundancy import (
 
 __all__ = [
     "ACTUATIONS",
+    "DEFAULT_JOINT_GAINS",
     "DEFAULT_KINEMATICS_LOWPASS_HZ",
     "Actuators",
     "CmcConfig",
@@ -181,6 +182,8 @@ _FREE = int(mujoco.mjtJoint.mjJNT_FREE)
 _BALL = int(mujoco.mjtJoint.mjJNT_BALL)
 _AXIS_PARALLEL = 0.99  # |cos| above which an actuator direction is a DoF's axis
 _PROJECTION_TOLERANCE = 1e-10  # [m, rad] accepted |φ| after each step
+DEFAULT_JOINT_GAINS = (100.0, 20.0)
+"""(kp [1/s²], kd [1/s]) of coordinate goals without a CMC task set (CMC's usual gains)."""
 DEFAULT_KINEMATICS_LOWPASS_HZ = 15.0
 """Low-pass cutoff [Hz] of coordinate goals. Their accelerations come from a cubic spline;
 unfiltered, the noise of measured kinematics dominates them (gait2354, RRA kinematics,
@@ -209,8 +212,10 @@ class CmcConfig:
         gamma: Reserve penalty γ of Eq. (43).
         reserve_max: Default βᵐᵃˣ of the reserves [N m or N].
         residual_max: Default βᵐᵃˣ of the residuals [N or N m].
-        kp: Position gain of coordinate goals without a tasks file [1/s²].
-        kd: Velocity gain of coordinate goals without a tasks file [1/s].
+        kp: Position gain of Eq. (35) [1/s²] for every goal when given, replacing the gains
+            of a goals file or a CMC task set; ``None``: those gains, and
+            :data:`DEFAULT_JOINT_GAINS` for coordinates without a task set.
+        kd: Velocity gain [1/s], likewise.
         kinematics_lowpass_hz: Low-pass cutoff of coordinate goals [Hz] (joint mode);
             ``None`` or ≤ 0: not filtered.
         loads_lowpass_hz: Low-pass cutoff of the external loads [Hz].
@@ -229,8 +234,8 @@ class CmcConfig:
     gamma: float = DEFAULT_GAMMA
     reserve_max: float = DEFAULT_BETA_MAX
     residual_max: float = DEFAULT_BETA_MAX
-    kp: float = 100.0
-    kd: float = 20.0
+    kp: float | None = None
+    kd: float | None = None
     kinematics_lowpass_hz: float | None = DEFAULT_KINEMATICS_LOWPASS_HZ
     loads_lowpass_hz: float | None = None
     tau0: Literal["zero", "compensate"] = "zero"
@@ -246,7 +251,7 @@ class CmcConfig:
                 raise InputError(f"{name} must be a positive number, got {value}")
         for name in ("gamma", "kp", "kd"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
+            if value is not None and not (math.isfinite(value) and value >= 0.0):
                 raise InputError(f"{name} must be a number >= 0, got {value}")
         if self.steps_per_interval is not None and self.steps_per_interval < 1:
             raise InputError(f"steps_per_interval must be >= 1, got {self.steps_per_interval}")
@@ -376,7 +381,8 @@ def _task_from_spec(plant: Plant, spec, where: str) -> Task:
         raise UnknownNameError(exc.kind, exc.name, exc.valid, where=where) from None
 
 
-def _task_goals(plant: Plant, goals: GoalSet, where: str) -> tuple[tuple[_Tracked, ...], ...]:
+def _task_goals(plant: Plant, goals: GoalSet, where: str,
+                gains: tuple[float | None, float | None]) -> tuple[tuple[_Tracked, ...], ...]:
     levels = []
     for level in goals.levels():
         tracked = []
@@ -389,7 +395,8 @@ def _task_goals(plant: Plant, goals: GoalSet, where: str) -> tuple[tuple[_Tracke
             tracked.append(_Tracked(
                 task=task, kind=spec.type,
                 goal=_SampledGoal(goals.time, tg.x, tg.v, tg.a, quat),
-                kp=spec.kp, kd=spec.kd, translational=slide,
+                kp=spec.kp if gains[0] is None else gains[0],
+                kd=spec.kd if gains[1] is None else gains[1], translational=slide,
                 weight=spec.weight,
             ))
         levels.append(tuple(tracked))
@@ -422,7 +429,9 @@ def _coordinate_goals(
     if times.size < 2 or np.any(np.diff(times) <= 0.0):
         raise InputError(f"{path}: coordinate goals need 2 or more strictly increasing times")
     if tasks is None:
-        chosen = [(name, config.kp, config.kd, 1.0) for name in columns]
+        kp, kd = DEFAULT_JOINT_GAINS
+        chosen = [(name, kp if config.kp is None else config.kp,
+                   kd if config.kd is None else config.kd, 1.0) for name in columns]
     else:
         chosen = []
         for task in tasks:
@@ -437,7 +446,8 @@ def _coordinate_goals(
             if not task.weight > 0.0:
                 raise InputError(f"CMC task '{task.name}': weight must be > 0, got "
                                  f"{task.weight}")
-            chosen.append((task.coordinate, task.kp, task.kv, task.weight))
+            chosen.append((task.coordinate, task.kp if config.kp is None else config.kp,
+                           task.kv if config.kd is None else config.kd, task.weight))
         if not chosen:
             raise InputError("the CMC task set has no task that is on and active")
     names = [name for name, _, _, _ in chosen]
@@ -795,7 +805,7 @@ def prepare_cmc(
             raise InputError(f"{tasks}: a CMC task set applies to coordinate goals only; "
                              f"{goals} is a task goals file")
         goal_set = read_goals(goals)
-        levels = _task_goals(plant, goal_set, str(goals))
+        levels = _task_goals(plant, goal_set, str(goals), (config.kp, config.kd))
         mode, times = "task", goal_set.time
     else:
         cmc_tasks = None if tasks is None else read_cmc_tasks(tasks)
