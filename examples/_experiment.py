@@ -111,3 +111,35 @@ def experiment_main(
         prefix=prefix,
         plot=args.plot,
     )
+
+
+def reference_experiment_main(
+    argv: Sequence[str] | None,
+    *,
+    description: str,
+    duration: float,
+    model_file: Path,
+    run_experiment: Callable[..., dict],
+    prefix: str,
+) -> int:
+    """:func:`experiment_main` for an experiment on a model of the reference data.
+
+    Adds ``--data`` (default :func:`default_data_dir`); when ``model_file`` is not in it,
+    says so on stderr and prints ``{"skipped": reason}`` (exit 0). Otherwise runs
+    ``run_experiment(osim=..., duration=..., outdir=..., plot=...)``.
+    """
+    parser = experiment_parser(description, duration=duration)
+    parser.add_argument("--data", type=Path, default=None,
+                        help="reference data folder (default: $TSMC_SHARED_DATA or "
+                        "../shared/data)")
+    args = parser.parse_args(argv)
+    osim = (args.data or default_data_dir()) / model_file
+    if not osim.is_file():
+        reason = f"reference model not found: {osim} (give --data or set TSMC_SHARED_DATA)"
+        print(f"skipped: {reason}", file=sys.stderr)
+        print(json.dumps({"skipped": reason}))
+        return 0
+    return report(
+        lambda folder: run_experiment(osim=osim, duration=args.duration, outdir=folder,
+                                      plot=args.plot),
+        args.outdir, prefix=prefix, plot=args.plot)

@@ -69,14 +69,12 @@ so and prints ``{"skipped": ...}`` (exit code 0).
 
 from __future__ import annotations
 
-import json
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
 import numpy as np
-from _experiment import default_data_dir, experiment_parser, report
+from _experiment import reference_experiment_main
 from numpy.typing import NDArray
 
 from tsmc.control import CoordinateTask, Goal, PositionTask
@@ -271,28 +269,9 @@ def run_experiment(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = experiment_parser(__doc__.splitlines()[0], duration=DURATION)
-    parser.add_argument(
-        "--data",
-        type=Path,
-        default=None,
-        help="reference data folder (default: $TSMC_SHARED_DATA or ../shared/data)",
-    )
-    args = parser.parse_args(argv)
-    osim = (args.data or default_data_dir()) / MODEL_FILE
-    if not osim.is_file():
-        reason = f"reference model not found: {osim} (give --data or set TSMC_SHARED_DATA)"
-        print(f"skipped: {reason}", file=sys.stderr)
-        print(json.dumps({"skipped": reason}))
-        return 0
-    return report(
-        lambda folder: run_experiment(
-            osim=osim, duration=args.duration, outdir=folder, plot=args.plot
-        ),
-        args.outdir,
-        prefix="upper_limb",
-        plot=args.plot,
-    )
+    return reference_experiment_main(
+        argv, description=__doc__.splitlines()[0], duration=DURATION, model_file=MODEL_FILE,
+        run_experiment=lambda **inputs: run_experiment(**inputs), prefix="upper_limb")
 
 
 if __name__ == "__main__":
