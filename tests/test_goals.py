@@ -38,6 +38,11 @@ def test_round_trip_keeps_specs_values_and_metadata(tmp_path):
         np.testing.assert_array_equal(a.v, b.v)
         np.testing.assert_array_equal(a.a, b.a)
     assert back.metadata["source"] == "trial.trc"
+    rounded = read_goals(write_goals(tmp_path / "r_goals.sto", goals, digits=14))
+    assert [t.spec for t in rounded.tasks] == [t.spec for t in goals.tasks]
+    for a, b in zip(goals.tasks, rounded.tasks, strict=True):
+        for want, got in ((a.x, b.x), (a.v, b.v), (a.a, b.a)):
+            np.testing.assert_allclose(got, want, rtol=5e-14, atol=0.0)
     assert back.task("femur_r").spec.axes == (0, 2)
     assert back.task("R.Heel").spec.weight == 10.0
     assert [[t.spec.name for t in level] for level in back.levels()] == [

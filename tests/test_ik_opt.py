@@ -4,7 +4,8 @@ Derivations are checked against independent ones: the coupling (tsmc.osim.assemb
 solver's q(u) and G) against the polynomials evaluated directly and finite differences,
 the site Jacobians against mj_jacSite, the residual Jacobian against
 finite differences, the solutions against scipy.optimize.least_squares (bounded and not)
-and KKT conditions, the metrics against OpenSim 4.6's own marker error file.
+and KKT conditions, a frame started from the previous frame's linearisation against one
+started by evaluating there, the metrics against OpenSim 4.6's own marker error file.
 """
 
 from __future__ import annotations
@@ -522,3 +523,74 @@ def test_secant_term_keeps_the_minimum_and_saves_iterations(chain):
     r, J = problem.residual(warm.qpos, nxt)
     assert np.max(np.abs(J.T @ r)) < 1e-9
     assert warm.iterations < plain.iterations
+
+
+def _counting_evaluations(problem):
+    """Count the kinematics evaluations (r and J) of ``problem`` from now on."""
+    calls = []
+    evaluate = problem._evaluate
+
+    def counted(*args):
+        calls.append(1)
+        return evaluate(*args)
+
+    problem._evaluate = counted
+    return calls
+
+
+def test_linearisation_start_saves_one_evaluation(chain):
+    """A frame started from the previous frame's linearisation (its r moved to the new
+    targets, its J kept) takes the same steps as one started by evaluating at its qpos,
+    with one evaluation fewer; with other markers present it evaluates again."""
+    terms = (CoordinateTerm("wrist", 4.0, 0.2),)
+    problem = build_problem(chain, sites=SITES, weights=np.linspace(0.5, 2.0, len(SITES)),
+                            coordinate_terms=terms)
+    rng = np.random.default_rng(10)
+    truth = _random_pose(chain, rng, 0.3)
+    noisy = problem.site_positions(truth) + rng.normal(0, 0.01, (len(SITES), 3))
+    config = OptIkConfig(tolerance=1e-9)
+    first = solve_frame(problem, noisy, truth, config=config)
+    lin = first.linearisation
+    r, J = problem.residual(lin.qpos, noisy)  # the linearisation is an evaluation
+    np.testing.assert_array_equal(lin.residual, r)
+    np.testing.assert_array_equal(lin.jacobian, J)
+    assert lin.present.all() and lin.constraint_violation == 0.0
+    nxt = noisy + rng.normal(0, 0.003, noisy.shape)
+    calls = _counting_evaluations(problem)
+    fresh = solve_frame(problem, nxt, lin.qpos, config=config, secant=first.secant)
+    evaluations = len(calls)
+    calls.clear()
+    warm = solve_frame(problem, nxt, lin, config=config, secant=first.secant)
+    assert len(calls) == evaluations - 1 and warm.iterations == fresh.iterations
+    np.testing.assert_allclose(warm.qpos, fresh.qpos, rtol=0, atol=1e-12)
+    assert warm.cost == pytest.approx(fresh.cost, rel=1e-12)
+    gap = nxt.copy()
+    gap[3] = np.nan
+    calls.clear()
+    other = solve_frame(problem, gap, lin, config=config, secant=first.secant)
+    evaluations = len(calls)
+    calls.clear()
+    reference = solve_frame(problem, gap, lin.qpos, config=config, secant=first.secant)
+    assert evaluations == len(calls)
+    np.testing.assert_allclose(other.qpos, reference.qpos, rtol=0, atol=1e-12)
+    assert not other.linearisation.present[3]
+
+
+def test_last_step_is_taken_without_evaluating(chain):
+    """The step found below the tolerance is taken without an evaluation: the solution is
+    much closer to the minimum than the tolerance, and the reported cost (the Gauss–Newton
+    model's) is the objective there."""
+    problem = build_problem(chain, sites=SITES, weights=np.ones(len(SITES)))
+    rng = np.random.default_rng(11)
+    truth = _random_pose(chain, rng, 0.3)
+    noisy = problem.site_positions(truth) + rng.normal(0, 0.01, (len(SITES), 3))
+    start = _random_pose(chain, rng, 0.05)
+    tight = solve_frame(problem, noisy, start, config=OptIkConfig(tolerance=1e-12))
+    calls = _counting_evaluations(problem)
+    sol = solve_frame(problem, noisy, start, config=OptIkConfig(tolerance=1e-4))
+    assert sol.converged and len(calls) == sol.iterations  # the first, not the last
+    assert np.abs(problem.difference(tight.qpos, sol.qpos)).max() < 1e-5
+    r, _ = problem.residual(sol.qpos, noisy)
+    assert sol.cost == pytest.approx(r @ r, rel=1e-8)
+    assert sol.cost >= tight.cost * (1 - 1e-12)
+    assert not np.array_equal(sol.qpos, sol.linearisation.qpos)  # the step was taken

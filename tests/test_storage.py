@@ -173,6 +173,36 @@ def test_round_trip_full_precision(tmp_path, suffix, version, fmt):
         assert (header.metadata.get("DataType") == "double") == (version == 2)
 
 
+@pytest.mark.parametrize("suffix", [".sto", ".csv"])
+def test_digits_round_to_significant_digits(tmp_path, suffix):
+    """With ``digits`` every number is written with that many significant digits (an
+    independent reading of the text: Python's float parser); times and values read back
+    within half a unit of the last digit."""
+    frame = _random_frame(np.random.default_rng(8))
+    path = write_storage(tmp_path / f"out{suffix}", frame, digits=14)
+    back, _ = read_storage(path)
+    np.testing.assert_allclose(back.to_numpy(), frame.to_numpy(), rtol=5e-14, atol=0.0)
+    np.testing.assert_allclose(back.index, frame.index, rtol=5e-14, atol=0.0)
+    assert not back.equals(frame)  # some values changed: they needed more digits
+    separator = "," if suffix == ".csv" else "\t"
+    body = path.read_text().split("\n")[-len(frame) - 1:-1]
+    cells = [c for line in body for c in line.split(separator)]
+    mantissas = [re.sub(r"e.*$", "", c).lstrip("-").replace(".", "").lstrip("0") for c in cells
+                 if c != "nan"]
+    assert max(len(m) for m in mantissas) == 14
+    for cell in cells:
+        if cell != "nan":
+            assert float(cell) == float(f"{float(cell):.14g}")
+
+
+@pytest.mark.parametrize("digits", [0, 18, 2.5])
+def test_digits_must_be_an_integer_from_1_to_17(tmp_path, digits):
+    path = tmp_path / "out.sto"
+    with pytest.raises(InputError, match="digits must be an integer from 1 to 17"):
+        write_storage(path, _frame([[1.0], [2.0]]), digits=digits)
+    assert not path.exists()
+
+
 def test_default_name_and_empty_table(tmp_path):
     frame = pd.DataFrame({"x": []}, index=pd.Index([], name="time", dtype=float))
     path = write_storage(tmp_path / "empty_run.sto", frame)

@@ -157,18 +157,27 @@ def test_synthetic_motion_is_recovered(model, config):
         assert np.nanmax(np.abs(error)) < 5e-3, name
 
 
-def test_step_size_error_is_first_order(model):
-    """τ is held over each step (zero-order hold): the tracking error shrinks like h."""
+@pytest.mark.parametrize("held, order", [("start", 1), ("midpoint", 2)])
+def test_step_size_error_order(model, held, order):
+    """τ held over each step as computed at its start (zero-order hold): the tracking error
+    shrinks like h; extrapolated to the step's midpoint, like h²."""
     markers = _trial(model)
     q0 = _qpos(model, _coordinates(np.array([0.2]))[0][0])
     errors = []
     for h in (0.01, 0.0025):
         result = run_tsdik(model, markers, q0=q0, t0=0.2, t1=1.3,
-                           config=TsdikConfig(timestep=h))
+                           config=TsdikConfig(timestep=h, held_forces=held))
         expected = np.array([_qpos(model, q) for q in _coordinates(result.time)[0]])
         errors.append(np.abs(result.qpos - expected).max())
-    print(f"\nmax |q - q_true| [rad]: h = 10 ms {errors[0]:.2e}, h = 2.5 ms {errors[1]:.2e}")
-    assert 3.0 < errors[0] / errors[1] < 5.5
+    ratio = errors[0] / errors[1]
+    print(f"\n{held}: max |q - q_true| [rad]: h = 10 ms {errors[0]:.2e}, h = 2.5 ms "
+          f"{errors[1]:.2e} (ratio {ratio:.1f}; 4 for first order, 16 for second)")
+    if order == 1:
+        assert 3.0 < ratio < 5.5
+        assert errors[0] > 1e-2
+    else:
+        assert 11.0 < ratio < 22.0
+        assert errors[0] < 3e-3
 
 
 def test_ground_truth_tasks_and_priorities(model, tmp_path):
@@ -319,6 +328,8 @@ def test_bad_input(model):
             TsdikConfig(**bad)
     with pytest.raises(Exception, match="constraint model 'C'"):
         TsdikConfig(constraint_model="C")
+    with pytest.raises(InputError, match="held forces 'end' is unknown; valid: midpoint, start"):
+        TsdikConfig(held_forces="end")
 
 
 # ----------------------------------------------------------------------- real gait data
@@ -439,58 +450,27 @@ def test_walk1_feedforward_of_the_fit_removes_the_bias(gait):
     assert worst["markers"] > 2.0 and worst["fit"] < 0.5 * worst["markers"]
 
 
-def _fit_first_frame(model, markers, weights, qpos_start):
-    """Test oracle for q₀: scipy's least squares of the weighted marker errors of frame 0
-    over the independent joints (dependent ones from their equalities)."""
-    from scipy.optimize import least_squares
+def test_walk1_simulated_markers(data_dir):
+    """Synthetic markers of walk1 over the whole 0–2.5 s, at the command's defaults (TSDIK,
+    every marker weight 1, q₀ from the optimisation IK of the first frame) on the model
+    they were made with, ``gait2354_batch/gait2354_simbody_scaled_5.osim`` (the optimisation
+    IK fits them to 0.06 mm mean RMS). On ``subject01_simbody.osim``, which they do not fit
+    (about 2 mm left by any fit), the figure is printed only."""
+    from tsmc.pipelines.ik import IkConfig, run_ik
 
-    from tsmc.osim.assemble import complete_qpos, independent_dofs
-
-    names = [n for n in markers.labels if weights.get(n, 0) > 0
-             and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) >= 0]
-    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in names]
-    target = markers.positions[0, [markers.labels.index(n) for n in names]]
-    root_w = np.sqrt([weights[n] for n in names])[:, None]
-    adr = model.jnt_qposadr[model.dof_jntid[independent_dofs(model)]]
-    d = mujoco.MjData(model)
-
-    def qpos_of(x):
-        qpos = qpos_start.copy()
-        qpos[adr] = x
-        return complete_qpos(model, qpos)
-
-    def residual(x):
-        d.qpos[:] = qpos_of(x)
-        mujoco.mj_kinematics(model, d)
-        return (root_w * (d.site_xpos[ids] - target)).ravel()
-
-    fit = least_squares(residual, qpos_start[adr], method="lm", xtol=1e-12, ftol=1e-12)
-    return qpos_of(fit.x)
-
-
-def test_walk1_simulated_markers(gait):
-    """Synthetic markers of walk1 over the whole trial, q₀ fitted to the first frame.
-
-    Measured here (see the report): the markers do not fit this model exactly (a static
-    weighted least-squares fit of every frame leaves 1.96 mm mean RMS; OpenSim's IK with
-    the setup's locked subtalar and mtp joints 6.43 mm), so TSDIK cannot go below ~2 mm.
-    """
-    from tsmc.io.trc import read_trc
-
-    folder, model, weights, _, reference = gait
-    markers = read_trc(folder / "subject01_walk1_simulated.trc")
-    q0 = _fit_first_frame(model, markers, weights, _reference_qpos(model, reference.iloc[0]))
-    config = TsdikConfig(kp=400.0, kd=40.0, timestep=1 / 120)
-    result = run_tsdik(model, markers, q0=q0, t0=0.0, t1=2.5, weights=weights, config=config)
-    assert result.time.size == markers.time.size
-    rms, _ = _opensim_rms(model, result.qpos, markers, weights)
-    print(f"\nTSDIK walk1_simulated 0-2.5 s (kp 400, kd 40, h 1/120 s): marker RMS mean "
-          f"{rms.mean() * 1e3:.2f} mm, max {rms.max() * 1e3:.2f} mm (q0: {rms[0] * 1e3:.2f} mm)"
-          f"; {result.steps} steps, {result.timings['total']:.2f} s")
-    assert np.all(np.isfinite(result.qpos))
-    assert result.constraint_violation_max <= 1e-5
-    assert rms[0] < 1e-3
-    assert rms.mean() <= 0.0023
+    trial = data_dir / "gait2354" / "subject01_walk1_simulated.trc"
+    scaled = data_dir / "gait2354_batch" / "gait2354_simbody_scaled_5.osim"
+    run = run_ik(trial, scaled, config=IkConfig())
+    rms = run.errors.rms
+    other = run_ik(trial, data_dir / "gait2354" / "subject01_simbody.osim", config=IkConfig())
+    print(f"\nTSDIK walk1_simulated 0-2.5 s, defaults: scaled_5 marker RMS mean "
+          f"{np.mean(rms) * 1e3:.2f} mm, max {np.max(rms) * 1e3:.2f} mm, violation "
+          f"{run.constraint_violation_max:.1e}, {run.timings['solve']:.2f} s; subject01_simbody "
+          f"{np.mean(other.errors.rms) * 1e3:.2f} / {np.max(other.errors.rms) * 1e3:.2f} mm")
+    assert run.method == "tsdik" and run.time.size == 151
+    assert np.all(np.isfinite(run.qpos)) and np.all(np.isfinite(rms))
+    assert run.constraint_violation_max <= 1e-5
+    assert np.mean(rms) <= 2e-3
 
 
 def test_overdetermined_level_is_reduced_without_changing_the_controller(model):

@@ -16,18 +16,20 @@ with ``subject01_Setup_IK.xml`` (31 weighted markers, 4 coordinate tasks) on
   the walk) and the report too.
 
 Each is the best of ``--repeat`` runs (the host is shared; the best run is the one least
-disturbed by other processes); the CPU time of the same span (``time.process_time``,
-both single-threaded) is printed too, as it is less disturbed by other processes on a
-loaded host. Ratios are OpenSim time / tsmc time (> 1: tsmc is faster).
+disturbed by other processes), the runs of the methods and OpenSim interleaved (one of
+each per round) so that a change of the host's load between them does not bias the
+ratios; the CPU time of the same span (``time.process_time``, both single-threaded) is
+printed too. Ratios are OpenSim time / tsmc time (> 1: tsmc is faster).
 
 Part 2, scaling (the paper's Table S-1): the five ``gait2354_batch`` models (1 = pelvis
 only … 5 = all bodies) on ``subject01_walk1_simulated.trc`` over the whole 0–2.5 s, every
 marker of the model that the trial has weighted 1 (OpenSim gets the same task set; the
 trial is rewritten by :func:`tsmc.io.trc.write_trc` first because OpenSim's reader refuses
-its spacer columns), time
-per model for opt, TSDIK (wall and solve phase) and OpenSim, and TSDIK(all) / TSDIK(pelvis)
-on the solve phase (reading this 39-marker TRC alone takes tens of milliseconds, the same
-for every model).
+its spacer columns): per model the time of opt, TSDIK (wall and solve phase) and OpenSim,
+and the per-frame marker RMS (mean and max) of each, then TSDIK(all) / TSDIK(pelvis) on the
+solve phase (reading this 39-marker TRC alone takes tens of milliseconds, the same for
+every model). The trial was generated on ``gait2354_simbody_scaled_5.osim``: on that model
+the optimisation IK fits it to about 0.06 mm.
 
 ``--profile`` adds a cProfile of the opt solve on the walk (where the time goes).
 ``--skip-tsdik`` leaves TSDIK out. OpenSim is used only when ``opensim`` is importable.
@@ -53,6 +55,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from tsmc.io.storage import read_storage  # noqa: E402
 from tsmc.io.trc import read_trc, write_trc  # noqa: E402
 from tsmc.pipelines.ik import IkConfig, ik  # noqa: E402
 
@@ -107,10 +110,14 @@ def opensim_ik(opensim, model_file: Path, trc: Path, out: Path, *, setup: Path |
     tool.setEndTime(t1)
     tool.setResultsDir(str(out))
     tool.setOutputMotionFileName(str(out / "opensim_ik.mot"))
+    tool.set_report_errors(True)
     tick = time.perf_counter()
     tool.run()
     end = time.perf_counter()
-    return {"run_s": end - tick, "total_s": end - start, "cpu_s": time.process_time() - cpu}
+    timing = {"run_s": end - tick, "total_s": end - start, "cpu_s": time.process_time() - cpu}
+    errors, _ = read_storage(next(out.glob("*_ik_marker_errors.sto")))
+    rms = errors["marker_error_RMS"].to_numpy()
+    return {**timing, "rms_mean_mm": 1e3 * float(rms.mean()), "rms_max_mm": 1e3 * float(rms.max())}
 
 
 def tsmc_ik(trc: Path, model: Path, out: Path, *, setup: Path | None, method: str,
@@ -150,9 +157,16 @@ def main(argv: list[str] | None = None) -> int:
     tsmc_ik(trc, model, out / "warm", setup=setup, method="opt")  # fills the model cache
     methods = ["opt"] + ([] if args.skip_tsdik else ["tsdik"])
     walk: dict = {}
+    rounds: dict[str, list[dict]] = {name: [] for name in [*methods, "opensim"]}
+    for _ in range(args.repeat):  # interleaved: one run of each per round
+        for method in methods:
+            rounds[method].append(tsmc_ik(trc, model, out / method, setup=setup,
+                                          method=method))
+        if opensim is not None:
+            rounds["opensim"].append(opensim_ik(opensim, model, trc, out / "opensim",
+                                                setup=setup, t0=0.4, t1=1.6))
     for method in methods:
-        runs = [tsmc_ik(trc, model, out / method, setup=setup, method=method)
-                for _ in range(args.repeat)]
+        runs = rounds[method]
         chosen = best(runs, "wall_s")
         walk[method] = {
             "wall_s": chosen["wall_s"],
@@ -167,9 +181,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{walk[method]['marker_rms_mean_mm']:.2f} mm, max "
               f"{walk[method]['marker_rms_max_mm']:.2f} mm")
     if opensim is not None:
-        times = [opensim_ik(opensim, model, trc, out / "opensim", setup=setup, t0=0.4, t1=1.6)
-                 for _ in range(args.repeat)]
-        walk["opensim"] = {key: min(t[key] for t in times)
+        walk["opensim"] = {key: min(t[key] for t in rounds["opensim"])
                            for key in ("run_s", "total_s", "cpu_s")}
         print(f"walk1 OpenSim: inputs to outputs {walk['opensim']['total_s']:.3f} s "
               f"(tool.run() alone {walk['opensim']['run_s']:.3f} s, CPU "
@@ -218,11 +230,14 @@ def main(argv: list[str] | None = None) -> int:
                 row[f"{method}_s"] = chosen["wall_s"]
                 row[f"{method}_solve_s"] = min(r["solve_s"] for r in runs)
                 row[f"{method}_rms_mean_mm"] = 1e3 * chosen["marker_rms_mean_m"]
+                row[f"{method}_rms_max_mm"] = 1e3 * chosen["marker_rms_max_m"]
                 row["markers"] = len(chosen["markers_used"])
             if opensim is not None:
-                row["opensim_s"] = min(
-                    opensim_ik(opensim, osim, simulated, out / f"opensim{k}", setup=None,
-                               t0=0.0, t1=2.5)["total_s"] for _ in range(args.repeat))
+                runs = [opensim_ik(opensim, osim, simulated, out / f"opensim{k}", setup=None,
+                                   t0=0.0, t1=2.5) for _ in range(args.repeat)]
+                row["opensim_s"] = min(r["total_s"] for r in runs)
+                row["opensim_rms_mean_mm"] = runs[0]["rms_mean_mm"]
+                row["opensim_rms_max_mm"] = runs[0]["rms_max_mm"]
             rows.append(row)
             print("  ".join(f"{key}={value:.4g}" if isinstance(value, float) else
                             f"{key}={value}" for key, value in row.items()))

@@ -31,7 +31,7 @@ from types import MappingProxyType
 
 import numpy as np
 import pandas as pd
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from tsmc.errors import FileFormatError, InputError, UnknownNameError
 from tsmc.io.storage import read_storage, resolve_format, write_storage
@@ -199,25 +199,35 @@ class GoalSet:
         return [[t for t in self.tasks if t.spec.priority == p] for p in priorities]
 
 
-def write_goals(path: str | Path, goals: GoalSet) -> Path:
+def write_goals(path: str | Path, goals: GoalSet, *, digits: int | None = None) -> Path:
     """Write ``goals`` as a goals ``.sto`` (atomically).
 
+    Args:
+        path: The ``.sto`` file.
+        goals: The goals.
+        digits: Significant digits of the numbers, or ``None``: exact (see
+            :func:`tsmc.io.storage.write_storage`).
+
     Raises:
-        InputError: ``path`` names a CSV file, or metadata cannot be written in a header.
+        InputError: ``path`` names a CSV file, metadata cannot be written in a header, or
+            ``digits`` is not valid.
     """
     path = Path(path)
     if resolve_format(path, None) != "sto":
         raise InputError(f"{path}: goals files are .sto (CSV cannot hold the task header)")
-    columns: dict[str, ArrayLike] = {}
+    labels: list[str] = []
+    blocks: list[NDArray[np.float64]] = [np.empty((goals.time.size, 0))]
     metadata = {key: value for key, value in goals.metadata.items() if key != _MARKER}
     metadata[_MARKER] = _FORMAT_VERSION
     for task in goals.tasks:
         metadata[f"task.{task.spec.name}"] = task.spec.to_json()
         for label, values in (("x", task.x), ("v", task.v), ("a", task.a)):
-            for i in range(values.shape[1]):
-                columns[f"{task.spec.name}/{label}{i}"] = values[:, i]
-    data = pd.DataFrame(columns, index=pd.Index(goals.time, name="time"))
-    return write_storage(path, data, name="goals", metadata=metadata)
+            labels += [f"{task.spec.name}/{label}{i}" for i in range(values.shape[1])]
+            blocks.append(values)
+    # one (T, C) block: a frame of hundreds of separate columns costs more to build
+    data = pd.DataFrame(np.hstack(blocks), index=pd.Index(goals.time, name="time"),
+                        columns=labels)
+    return write_storage(path, data, name="goals", metadata=metadata, digits=digits)
 
 
 def is_goals_file(path: str | Path) -> bool:

@@ -30,7 +30,8 @@ degrees; derived joints of converted models are not coordinates and are not writ
 ``<trial>_marker_errors.sto``, ``<trial>_goals.sto``, ``<trial>_report.md`` and
 ``<trial>_summary.json``. Storage outputs are CSV with ``format='csv'`` (``_ik.csv``,
 ``_marker_errors.csv``); the goals are always a ``.sto`` (CSV cannot carry the task
-descriptions).
+descriptions). Numbers are written exactly (the shortest text that reads back to the same
+float64) but in the goals, which have :data:`GOALS_DIGITS` significant digits.
 
 Marker errors are always measured against the trial's markers as recorded (also when
 ``filter_hz`` low-passes the markers the solvers track).
@@ -86,6 +87,7 @@ from tsmc.solvers.ik_opt import (
 )
 
 __all__ = [
+    "GOALS_DIGITS",
     "METHODS",
     "SUMMARY_KEYS",
     "IkConfig",
@@ -115,6 +117,10 @@ SUMMARY_KEYS = (
     "wall_s",
 )
 """Keys every ``_summary.json`` has (more may follow)."""
+
+GOALS_DIGITS = 14
+"""Significant digits of the goals file (relative error ≤ 5e-14, far below the markers'
+resolution; formats about 40 % faster than the exact shortest text of the other outputs)."""
 
 _TIME_TOLERANCE = 1e-6  # [s] frame times within this of t0/t1 are inside the range
 _DEPENDENT_TEXT = "tsmc_dependent_joints"  # converter: derived joints and coupled coordinates
@@ -556,7 +562,7 @@ def write_outputs(
                   metadata={"tsmc_method": run.method})
     write_storage(paths["marker_errors"], marker_error_table(run.errors),
                   name="Model Marker Errors from IK", format=format)
-    write_goals(paths["goals"], run.goals)
+    write_goals(paths["goals"], run.goals, digits=GOALS_DIGITS)
     with atomic_text(paths["report"]) as handle:
         handle.write(format_report(run))
     wall = 0.0 if started is None else _time.perf_counter() - started

@@ -25,7 +25,8 @@ accelerations of the marker splines include ṙ and r̈, and the least-squares l
 them into joint accelerations (Jᵀ W r = 0 along the best fit, but Jᵀ W ṙ = −J̇ᵀ W r and
 Jᵀ W r̈ ≠ 0 as the segments turn), which biases the joints by roughly (kd J̇ r + J̈ r) / kp:
 on walk1 the left knee ran 2.66° RMS from OpenSim's IK at kp 200, kd 20 (1.92° at kp
-400, kd 40) while the marker RMS was fine. With ``feedforward='fit'`` (default) the goal
+400, kd 40; τ held as computed at the step start, 2.25° at kp 200 with the midpoint τ of
+Steps) while the marker RMS was fine. With ``feedforward='fit'`` (default) the goal
 velocities and accelerations of the marker position tasks are those of the model's
 weighted least-squares fit of the markers (the optimisation IK of every frame, with the
 same weights and coordinate tasks, :mod:`tsmc.solvers.ik_opt`, splined like the
@@ -34,15 +35,16 @@ the tracking law still pulls towards them and its equilibrium is the least-squar
 ``feedforward='markers'`` keeps the marker splines' derivatives (the paper's, and always
 used with ``body_tasks=True``, whose Kabsch goals are per-body fits already). Where a
 marker is missing in a long gap its fit is unknown and its task is dropped anyway. The fit
-costs one optimisation IK of the range (about 50 ms for walk1).
+costs one optimisation IK of the range (about 30 ms for walk1).
 
 Measured on gait2354 walk1 0.4–1.6 s (OpenSim IK's pose at t₀ as q₀, the setup's weights
-and coordinate tasks, one step per frame, kp 200, kd 20): per-frame marker RMS mean / max
-22.10 / 25.78 mm and a largest joint-angle RMS difference from OpenSim's IK of 1.02°
-(knee_angle_r) with the default structure and the fit's feedforward (OpenSim IK: 21.9 /
-25.7 mm); 22.48 / 26.40 mm and 2.66° (knee_angle_l) with the markers' feedforward; kp 400,
-kd 40 with the fit's: 21.98 / 25.76 mm, 0.51°. The paper's structure (measured with the
-markers' feedforward): 36.2 / 51.1 mm (absolute orientation fit; 34.1 / 46.2 mm relative).
+and coordinate tasks, one step per frame, kp 200, kd 20, τ extrapolated to the step
+midpoints): per-frame marker RMS mean / max 21.90 / 25.72 mm and a largest joint-angle RMS
+difference from OpenSim's IK of 0.62° (ankle_angle_l) with the default structure and the
+fit's feedforward (OpenSim IK: 21.9 / 25.7 mm); 22.34 / 26.45 mm and 2.25° (knee_angle_l)
+with the markers' feedforward; kp 400, kd 40 with the fit's: 21.84 / 25.69 mm, 0.59°. The
+paper's structure (measured with the markers' feedforward and τ held as computed at the
+step start): 36.2 / 51.1 mm (absolute orientation fit; 34.1 / 46.2 mm relative).
 Priorities along the tree stop the distal markers (feet, shanks) from correcting proximal
 joints, and orientation goals of bodies with fewer than 3 DoF relative to their parent
 (shank, foot) cannot be met, so their errors reach the feet through the chain. Joints that
@@ -51,14 +53,30 @@ without it the null-space motion is free and the toes spun by > 1000° over the 
 
 Steps. Every frame interval of the trial is split into ``ceil(Δt / timestep)`` equal
 steps (5 % slack for rounded TRC times), so the frames are step times. All goals are
-evaluated on all step times at once before the loop. With τ held over a step, the
-tracking error grows like h (measured on a synthetic trial: 2.6e-2 rad at h = 10 ms,
-6.3e-3 rad at 2.5 ms). On walk1 (kp 200, kd 20, the fit's feedforward) h = 1/60, 1/120,
-1/240 s give 22.10, 21.99, 21.95 mm mean RMS and a largest joint-angle RMS difference from
-OpenSim's IK of 1.02, 0.50, 0.29°, for 72, 144, 336 steps (0.34, 0.61, 1.13 s on a loaded
-host). With the markers' feedforward the bias above dominated and the step hardly mattered
-(2.66, 2.51, 2.55°). The default step is one 60 Hz frame: within the acceptance (2°) at
-the lowest cost.
+evaluated on all step times at once before the loop. The controller runs once per step and
+its τ is held over the step (RK4 of the constrained dynamics under that τ). Held as computed
+at the step's start (``held_forces='start'``, a zero-order hold), the motion lags the goals
+by a term proportional to h (measured on a synthetic trial: 2.6e-2 rad at h = 10 ms,
+6.3e-3 rad at 2.5 ms). By default (``held_forces='midpoint'``) the τ held over step k is
+the controller's extrapolated to the step's midpoint, ``τ_k + (τ_k − τ_{k−1}) / 2`` (the
+mean over the step of a linearly varying τ; not applied at the first step and where the set
+of defined tasks changes, where τ may jump): the lag becomes O(h²) (1.2e-3 rad at 10 ms,
+7.8e-5 rad at 2.5 ms) at no cost. The factor is ½ rather than the ratio of successive
+steps because TRC times are rounded (0.016 and 0.017 s for 60 Hz): the ratio makes τ
+jitter at the frame rate (walk1: 22.01 mm, 0.96° instead of 21.90 mm, 0.62°).
+
+Trade-off, walk1 (kp 200, kd 20, the fit's feedforward), mean RMS and largest joint-angle
+RMS difference from OpenSim's IK for h = 1/60, 1/120, 1/240 s (72, 144, 336 steps; TSDIK
+wall about 0.2–0.4, 0.5–0.9, 1.4–1.8 s on a loaded 2-core host, OpenSim's IK 0.7–1.4 s):
+midpoint 21.90, 21.94, 21.93 mm and 0.62, 0.12, 0.06°; start 22.10, 21.99, 21.95 mm and
+1.02, 0.51, 0.29°. On ``subject01_walk1_simulated.trc`` (synthetic markers, 0–2.5 s, on
+``gait2354_simbody_scaled_5.osim`` which they were made with; the optimisation IK fits them
+to 0.06 mm): midpoint 0.89 / 1.70 mm mean / max at 1/60 s, 0.18 / 0.40 mm at 1/120 s;
+start 1.92 / 3.01 mm at 1/60 s (0.93 mm at 1/120 s, 0.47 mm at 1/240 s: the lag, not the
+markers, left the 1.9 mm). Higher gains shrink the start lag (kp 400, kd 40: 1.01 mm) but
+not the midpoint's remaining error (1.04 mm). With the markers' feedforward the bias above
+dominates and the step hardly matters. The default step is one 60 Hz frame: within the
+acceptance (2 mm, 2°) at the lowest cost.
 
 Initial state. q₀ is given (an optimisation IK of the first frame); q̇₀ minimises the
 weighted Σ ‖J q̇ − v_d‖² over all tasks at t₀ subject to J_c q̇ = 0, so the tracking
@@ -112,6 +130,7 @@ from tsmc.solvers.ik_opt import CoordinateTerm, build_problem, solve_trajectory
 __all__ = [
     "DEFAULT_TIMESTEP",
     "FEEDFORWARDS",
+    "HELD_FORCES",
     "TsdikConfig",
     "TsdikResult",
     "coordinate_specs",
@@ -126,6 +145,10 @@ DEFAULT_TIMESTEP = 1.0 / 60.0
 
 FEEDFORWARDS = ("fit", "markers")
 """Sources of the goal velocities and accelerations of marker position tasks (module doc)."""
+
+HELD_FORCES = ("midpoint", "start")
+"""The generalized forces held over a step: the controller's, extrapolated to the step's
+midpoint, or as computed at its start (module doc, Steps)."""
 
 _TIME_TOLERANCE = 1e-9
 _STEP_SLACK = 0.05
@@ -161,6 +184,9 @@ class TsdikConfig:
             ``'fit'``, those of the model's least-squares fit of the markers; ``'markers'``,
             those of the marker splines (module docstring, Feedforward). The paper's body
             tasks (``body_tasks=True``) always use the markers'.
+        held_forces: The generalized forces held over a step: ``'midpoint'``, the
+            controller's τ extrapolated to the step's midpoint (O(h²) lag); ``'start'``, τ
+            as computed at the step's start (zero-order hold, O(h) lag). Module doc, Steps.
     """
 
     kp: float = 200.0
@@ -176,9 +202,13 @@ class TsdikConfig:
     coordinates: Mapping[str, tuple[float, float]] | None = None
     projection_tolerance: float = 1e-10
     feedforward: str = "fit"
+    held_forces: str = "midpoint"
 
     def __post_init__(self) -> None:
         ConstraintModel.parse(self.constraint_model, where="constraint model")
+        if self.held_forces not in HELD_FORCES:
+            raise InputError(f"held forces '{self.held_forces}' is unknown; valid: "
+                             f"{', '.join(HELD_FORCES)}")
         if self.feedforward not in FEEDFORWARDS:
             raise InputError(f"feedforward '{self.feedforward}' is unknown; valid: "
                              f"{', '.join(FEEDFORWARDS)}")
@@ -666,6 +696,11 @@ def run_tsdik(
     t_controller = t_integration = t_projection = 0.0
     frame_of_step = {int(s): f for f, s in enumerate(frame_steps)}
     steps = grid.size - 1
+    midpoint = config.held_forces == "midpoint"
+    valid = np.array([e.valid for e in tracked]).reshape(len(tracked), grid.size)
+    # step k has the tasks of step k − 1 (τ continues smoothly there)
+    same_tasks = np.concatenate([[False], np.all(valid[:, 1:] == valid[:, :-1], axis=0)])
+    tau_previous = np.zeros(model.nv)
     for k in range(grid.size):
         tick = _time.perf_counter()
         if not (np.array_equal(plant.data.qpos, q) and np.array_equal(plant.data.qvel, v)):
@@ -682,11 +717,18 @@ def run_tsdik(
         terms = _step_terms(plant, levels, k, v, kp, kd,
                             None if frame is None else (errors, frame))
         result = solve_priority(projection, terms)
-        qdd = result.qdd if c_model is ConstraintModel.A else hard_accelerations(plant,
-                                                                                 result.tau)
-        tock = _time.perf_counter()
         h = float(grid[k + 1] - grid[k])
-        q, v = rk4_step(plant, q, v, result.tau, h, a0=qdd)
+        tau = result.tau
+        if midpoint and same_tasks[k]:
+            # the controller's τ extrapolated to the step's midpoint (module doc, Steps)
+            tau = tau + 0.5 * (tau - tau_previous)
+        tau_previous = result.tau
+        if c_model is not ConstraintModel.A:
+            qdd = hard_accelerations(plant, tau)
+        else:
+            qdd = result.qdd if tau is result.tau else projection.accelerations(tau)
+        tock = _time.perf_counter()
+        q, v = rk4_step(plant, q, v, tau, h, a0=qdd)
         tack = _time.perf_counter()
         q, v, _, violation = project_state(plant, q, v, tolerance=config.projection_tolerance,
                                            velocity_tolerance=config.projection_tolerance / h,

@@ -21,12 +21,15 @@ that a step would push through a limit are fixed at it and the step is solved ag
 the others.
 
 **Method.** Levenberg–Marquardt on ``(JᵀJ + S + λ I) Δu = −Jᵀr`` with the analytic
-Jacobian, warm-started from the previous frame's solution (predicted at constant velocity
-from the two previous frames); a step is kept when it lowers E (λ shrinks), otherwise λ
-grows and the step is solved again. A frame ends when the largest component of the next
-step is below ``tolerance`` (the iterate is returned without taking that step: it is within
-about ``tolerance`` of the minimum, and the step would cost one more evaluation) or E stops
-decreasing (relative change below ``1e-12``).
+Jacobian; a step is kept when it lowers E (λ shrinks), otherwise λ grows and the step is
+solved again. A frame ends when the largest component of the next step is below
+``tolerance`` (that step is then taken without evaluating the kinematics: close to the
+minimum the iteration converges superlinearly, so the result is much closer to the minimum
+than ``tolerance``; the reported cost is the Gauss–Newton model's ``‖r + J Δu‖²``) or E stops
+decreasing (relative change below ``1e-12``). Each frame starts from the previous frame's
+last *evaluated* iterate with its r and J (:class:`Linearisation`): J does not depend on the
+targets and r changes by ``√w (m − m')``, so the first step of a frame needs no evaluation
+(the set of present markers must be the same; otherwise it evaluates there).
 
 ``S`` approximates the second-order term ``Σ rₖ ∇²rₖ`` that Gauss–Newton drops. Real
 markers leave residuals of centimetres (soft tissue, model mismatch), and without ``S``
@@ -41,9 +44,12 @@ at most a larger λ.
 
 **Kinematics.** The problem owns a private ``MjData`` and calls only ``mj_kinematics``
 and ``mj_comPos`` (no inertia, no constraint solver): an evaluation of r and J costs
-about 80 µs for gait2354. On the gait2354 walk (73 frames, 31 markers, 23 coordinates) the
-solve takes 3–4 iterations (3 evaluations after the first) per frame, about 60 ms, 15–18×
-less than OpenSim 4.6's ``InverseKinematicsTool.run()`` on the same host
+about 50 µs for gait2354. On the gait2354 walk (73 frames, 31 markers, 23 coordinates) the
+solve takes 2–3 evaluations and 3–4 steps per frame (188 evaluations, 260 steps; it was 286
+evaluations with a constant-velocity prediction evaluated at the start of each frame and
+tolerance 1e-5 without the final step, for angles within 1e-3° of each other and 6e-4° of a
+solve to 1e-11), about 30 ms; ``tsmc ik --method opt`` from reading the inputs to writing
+the outputs takes 50–100 ms, 12–18× less than OpenSim 4.6's IK on the same host
 (``examples/benchmarks/bench_ik.py``). The marker Jacobians of all sites come from MuJoCo's
 own formula, ``J_p[:, k] = cdof_lin[k] + cdof_ang[k] × (p − c_root)`` for the DoFs ``k``
 that move the site's body (the same quantity ``mj_jacSite`` returns; tested against it and
@@ -53,8 +59,10 @@ against finite differences), evaluated once per body and then per site as a (3, 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -62,12 +70,13 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import cho_factor, cho_solve, lapack
 
 from tsmc.errors import InputError, SolverError
-from tsmc.osim.assemble import Coupling, coordinate_scale, default_qpos
+from tsmc.osim.assemble import Coupling, coordinate_scale, default_qpos, joint_equalities
 from tsmc.plant import Plant, _mujoco
 
 __all__ = [
     "CoordinateTerm",
     "FrameSolution",
+    "Linearisation",
     "OptIkConfig",
     "OptIkProblem",
     "OptIkResult",
@@ -92,14 +101,15 @@ class OptIkConfig:
     """Settings of the per-frame solve.
 
     Attributes:
-        tolerance: A frame has converged when the next step has ``max |Δu| <`` this [rad or m].
+        tolerance: A frame has converged when the next step has ``max |Δu| <`` this [rad or
+            m]; that step is taken without an evaluation (module docstring).
         max_iterations: Iterations per frame (warm-started frames).
         first_iterations: Iterations for the first frame (started from the default pose).
         damping: Initial Levenberg–Marquardt λ, relative to the largest diagonal of JᵀJ.
         limits: Enforce the joint limits of independent coordinates.
     """
 
-    tolerance: float = 1e-5
+    tolerance: float = 1e-4
     max_iterations: int = 50
     first_iterations: int = 500
     damping: float = 1e-8
@@ -132,17 +142,46 @@ class CoordinateTerm:
 
 
 @dataclass(frozen=True, eq=False)
+class Linearisation:
+    """An evaluated configuration: r and ∂r/∂u there, reusable for other marker targets.
+
+    The Jacobian does not depend on the targets and ``r`` changes by ``√w (m − m')`` when
+    the targets move from ``m`` to ``m'``, so a frame can start from the previous frame's
+    last evaluation without a kinematics evaluation (:func:`solve_frame`).
+
+    Attributes:
+        qpos: ``(nq,)`` assembled (and projected) configuration.
+        present: ``(K,)`` markers with data in the targets the residual was evaluated for.
+        targets: ``(K', 3)`` [m] those targets (present markers).
+        residual: ``(3 K' + C,)`` r at ``qpos`` (:meth:`OptIkProblem.residual`).
+        jacobian: ``(3 K' + C, n)`` ∂r/∂u at ``qpos``.
+        loops: ``(φ (c,), J_c G (c, n))`` at ``qpos`` (:meth:`OptIkProblem.loop_constraints`).
+        constraint_violation: ``max |φ|`` at ``qpos`` [m, rad].
+    """
+
+    qpos: NDArray[np.float64]
+    present: NDArray[np.bool_]
+    targets: NDArray[np.float64]
+    residual: NDArray[np.float64]
+    jacobian: NDArray[np.float64]
+    loops: tuple[NDArray[np.float64], NDArray[np.float64]]
+    constraint_violation: float
+
+
+@dataclass(frozen=True, eq=False)
 class FrameSolution:
     """The solution of one frame.
 
     Attributes:
         qpos: ``(nq,)`` assembled configuration.
-        cost: E at ``qpos`` [m², weighted].
-        iterations: Iterations taken.
+        cost: E at ``qpos`` [m², weighted]; when the last step was taken without an
+            evaluation (module docstring), the Gauss–Newton model's ``‖r + J Δu‖²``.
+        iterations: Iterations taken (each solves for one step).
         converged: Whether the step tolerance (or a stalled decrease) was reached.
         constraint_violation: ``max |φ|`` of the loop equalities [m, rad] (0 without loops).
         secant: ``(n, n)`` the second-order term ``S`` at the end (module docstring), to
             start the next frame with.
+        linearisation: The last evaluated iterate, to start the next frame from.
     """
 
     qpos: NDArray[np.float64]
@@ -151,6 +190,19 @@ class FrameSolution:
     converged: bool
     constraint_violation: float
     secant: NDArray[np.float64] | None = None
+    linearisation: Linearisation | None = None
+
+
+class _FrameTerms(NamedTuple):
+    """One frame's prepared targets (:meth:`OptIkProblem._frame_terms`)."""
+
+    ids: NDArray[np.int64]  # (K',) site ids of the present markers
+    root: NDArray[np.int64]  # (K',) their root bodies
+    body: NDArray[np.int64]  # (K',) their rows of the body mask
+    sw: NDArray[np.float64]  # (K', 1) √w
+    targets: NDArray[np.float64]  # (K', 3) [m]
+    T: NDArray[np.float64]  # (K', 3, 6) work array
+    present: NDArray[np.bool_]  # (K,)
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,8 +254,17 @@ class OptIkProblem:
         self.marker_weights = marker_weights
         self.coordinate_terms = coordinate_terms
         self._data = mujoco.MjData(model)
+        # views of the data's arrays, taken once (each attribute access makes a new view)
+        self._qpos_view = self._data.qpos
+        self._site_xpos = self._data.site_xpos
+        self._subtree_com = self._data.subtree_com
+        self._cdof = self._data.cdof
         self._coupling = Coupling(model)
         self.independent = self._coupling.independent
+        self._coupled = bool(joint_equalities(model))  # else G is constant
+        self._G = self._coupling.matrix(model.qpos0)
+        self._independent_adr = model.jnt_qposadr[model.dof_jntid[self.independent]]
+        self._step_buffer = np.zeros(model.nv)
         n = self.independent.size
         self.lower = np.full(n, -np.inf)
         self.upper = np.full(n, np.inf)
@@ -228,6 +289,10 @@ class OptIkProblem:
                 self._body_mask[k, start : start + count] = 1.0
                 b = int(model.body_parentid[b])
         self._mask = self._body_mask[self._site_body]  # (K, nv)
+        self._last_terms: _FrameTerms | None = None  # reused while the same markers are present
+        self._body_mask_3 = np.ascontiguousarray(self._body_mask[:, None, :])  # (B, 1, nv)
+        self._masked_cdof = np.empty((distinct.size, 6, model.nv))
+        self._cdof_t = self._cdof.T  # (6, nv) view
         self._root = model.body_rootid[bodies]
         # coordinate rows √ω (q[adr] / scale − θ̄): qpos addresses, DoFs, 1 / scale, √ω, θ̄
         joints = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, t.joint)
@@ -266,8 +331,7 @@ class OptIkProblem:
     def coordinates(self, qpos: ArrayLike) -> NDArray[np.float64]:
         """Independent coordinate values ``u`` (n,) of ``qpos`` (scalar joints only)."""
         qpos = np.asarray(qpos, dtype=np.float64)
-        adr = self.model.jnt_qposadr[self.model.dof_jntid[self.independent]]
-        return qpos[adr] / self._coupling.scale
+        return qpos[self._independent_adr] / self._coupling.scale
 
     def difference(
         self, qpos_a: NDArray[np.float64], qpos_b: NDArray[np.float64]
@@ -283,7 +347,7 @@ class OptIkProblem:
 
     def step(self, qpos: NDArray[np.float64], du: NDArray[np.float64]) -> NDArray[np.float64]:
         """The configuration reached from ``qpos`` by the independent step ``du`` (n,)."""
-        dv = np.zeros(self.model.nv)
+        dv = self._step_buffer  # zero but for the independent DoFs
         dv[self.independent] = self._coupling.scale * du
         out = qpos.copy()
         mujoco.mj_integratePos(self.model, out, dv, 1.0)
@@ -291,10 +355,9 @@ class OptIkProblem:
 
     def kinematics(self, qpos: NDArray[np.float64]) -> None:
         """Run forward kinematics (``mj_kinematics``, ``mj_comPos``) at ``qpos``."""
-        d = self._data
-        d.qpos[:] = qpos
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_comPos(self.model, d)
+        self._qpos_view[:] = qpos
+        mujoco.mj_kinematics(self.model, self._data)
+        mujoco.mj_comPos(self.model, self._data)
 
     def site_positions(self, qpos: ArrayLike) -> NDArray[np.float64]:
         """``(K, 3)`` [m] ground positions of the marker sites at ``qpos``."""
@@ -315,21 +378,26 @@ class OptIkProblem:
         jac = (lin[None, :, :] + cross) * self._mask[:, :, None]
         return jac.transpose(0, 2, 1)
 
-    def _frame_terms(self, targets: NDArray[np.float64]) -> tuple:
+    def _frame_terms(self, targets: NDArray[np.float64]) -> _FrameTerms:
         """What :meth:`_evaluate` needs for one frame's targets (K, 3), computed once.
 
         ``T`` (K', 3, 6) holds ``√w [−[o]×, I]`` per present marker (module docstring of
         :meth:`_evaluate`); its identity block is set here, the rest per evaluation.
         """
         present = ~np.isnan(targets).any(axis=1)
+        last = self._last_terms
+        if last is not None and np.array_equal(last.present, present):  # same markers
+            return last._replace(targets=targets[present])
         sw = np.sqrt(self.marker_weights[present])[:, None]
         T = np.zeros((sw.size, 3, 6))
         T[:, [0, 1, 2], [3, 4, 5]] = sw
-        return (self.site_ids[present], self._root[present], self._site_body[present], sw,
-                targets[present], T)
+        self._last_terms = _FrameTerms(self.site_ids[present], self._root[present],
+                                       self._site_body[present], sw, targets[present], T,
+                                       present)
+        return self._last_terms
 
     def _evaluate(
-        self, qpos: NDArray[np.float64], terms: tuple
+        self, qpos: NDArray[np.float64], terms: _FrameTerms
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """r and ∂r/∂u at ``qpos`` (see :meth:`residual`) for prepared frame terms.
 
@@ -338,15 +406,15 @@ class OptIkProblem:
         ``X_b = (cdofᵀ ∘ mask_b) G`` (6, n) computed once per body: two batched products
         instead of per-DoF cross products.
         """
-        ids, root, body, sw, targets, T = terms
+        ids, root, body, sw, targets, T, _ = terms
         self.kinematics(qpos)
-        d = self._data
-        G = self._coupling.matrix(qpos)
-        p = d.site_xpos[ids]
+        G = self._coupling.matrix(qpos) if self._coupled else self._G
+        p = self._site_xpos[ids]
         r_markers = (sw * (p - targets)).ravel()
-        o = sw * (p - d.subtree_com[root])
+        o = sw * (p - self._subtree_com[root])
         T.reshape(-1, 18)[:, _SKEW_SLOTS] = o[:, _SKEW_AXES] * _SKEW_SIGNS
-        X = (d.cdof.T[None, :, :] * self._body_mask[:, None, :]) @ G  # (B, 6, n)
+        np.multiply(self._cdof_t, self._body_mask_3, out=self._masked_cdof)  # (B, 6, nv)
+        X = (self._masked_cdof.reshape(-1, self.model.nv) @ G).reshape(-1, 6, self.n)
         J_markers = (T @ X[body]).reshape(-1, self.n)
         if not self._coord_adr.size:
             return r_markers, J_markers
@@ -503,7 +571,7 @@ def _limited_step(
 def solve_frame(
     problem: OptIkProblem,
     targets: ArrayLike,
-    qpos_start: ArrayLike,
+    qpos_start: ArrayLike | Linearisation,
     *,
     max_iterations: int | None = None,
     config: OptIkConfig = OptIkConfig(),
@@ -515,7 +583,11 @@ def solve_frame(
         problem: From :func:`build_problem`.
         targets: ``(K, 3)`` [m] marker positions (NaN rows are left out).
         qpos_start: ``(nq,)`` start configuration (assembled and, with loops, projected
-            first; coordinates outside their limits are moved onto them).
+            first; coordinates outside their limits are moved onto them), or the
+            :class:`Linearisation` of an evaluated configuration (e.g. the previous frame's
+            :attr:`FrameSolution.linearisation`): the solve starts there with its r and J
+            moved to these targets, without evaluating the kinematics (evaluated again when
+            other markers are present).
         max_iterations: Iteration limit (default ``config.max_iterations``).
         config: Solver settings.
         secant: ``(n, n)`` start of the second-order term ``S`` (default zero: plain
@@ -529,47 +601,65 @@ def solve_frame(
     """
     iterations = config.max_iterations if max_iterations is None else max_iterations
     targets = np.asarray(targets, dtype=np.float64)
-    qpos = problem.assemble(np.asarray(qpos_start, dtype=np.float64))
-    if config.limits:
-        u = problem.coordinates(qpos)
-        clipped = np.clip(u, problem.lower, problem.upper)
-        if np.any(clipped != u):
-            qpos = problem.step(qpos, clipped - u)
-    qpos, violation = problem.project(qpos)
     terms = problem._frame_terms(targets)
-    r, J = problem._evaluate(qpos, terms)
+    start = qpos_start if isinstance(qpos_start, Linearisation) else None
+    if start is not None and np.array_equal(start.present, terms.present):
+        qpos, violation, (phi, C) = start.qpos, start.constraint_violation, start.loops
+        r = start.residual.copy()
+        r[: terms.targets.size] += (terms.sw * (start.targets - terms.targets)).ravel()
+        J = start.jacobian
+    else:
+        qpos = start.qpos if start is not None else problem.assemble(
+            np.asarray(qpos_start, dtype=np.float64))
+        if config.limits:
+            u = problem.coordinates(qpos)
+            clipped = np.clip(u, problem.lower, problem.upper)
+            if np.any(clipped != u):
+                qpos = problem.step(qpos, clipped - u)
+        qpos, violation = problem.project(qpos)
+        r, J = problem._evaluate(qpos, terms)
+        phi, C = problem.loop_constraints(qpos)
+    evaluated = (qpos, r, J, (phi, C), violation)
     cost = float(r @ r)
     lam = -1.0
     converged = False
     done = 0
-    diagonal = np.diag_indices(problem.n)
-    identity = np.eye(problem.n)
-    phi, C = problem.loop_constraints(qpos)
+    n = problem.n
+    diagonal = np.diag_indices(n)
     u = problem.coordinates(qpos) if problem.limited else None
-    S = np.zeros((problem.n, problem.n)) if secant is None else secant
+    S = np.zeros((n, n)) if secant is None else secant.copy()  # updated in place
     g = J.T @ r
     for done in range(1, iterations + 1):  # noqa: B007 - the count is returned
-        H = J.T @ J + S
+        H = J.T @ J
+        H += S
         if lam < 0.0:
             lam = config.damping * max(float(H[diagonal].max(initial=0.0)), 1e-12)
         accepted = False
         for _ in range(30):
-            A = H + lam * identity
+            A = H.copy()
+            A[diagonal] += lam
             du = _limited_step(problem, A, g, u, C, phi, config.limits)
             step_size = float(np.abs(du).max(initial=0.0))
-            if step_size < config.tolerance:  # converged: the iterate is kept as it is
+            if step_size < config.tolerance:
                 break
             trial, trial_violation = problem.project(problem.step(qpos, du))
             r_new, J_new = problem._evaluate(trial, terms)
             new_cost = float(r_new @ r_new)
-            if not np.isfinite(new_cost):
+            if not math.isfinite(new_cost):
                 raise SolverError("optimisation IK: the marker residual is not finite")
             if new_cost <= cost:
                 accepted = True
                 break
             lam = max(lam * 10.0, 1e-12)
         if not accepted:
-            converged = step_size < config.tolerance * 10.0
+            if step_size < config.tolerance:
+                converged = True
+                if step_size > 0.0:  # the last step, taken without evaluating
+                    predicted = r + J @ du
+                    qpos, violation = problem.project(problem.step(qpos, du))
+                    cost = float(predicted @ predicted)
+            else:  # 30 rejections: E no longer decreases along the steps
+                converged = step_size < config.tolerance * 10.0
             break
         decrease = cost - new_cost
         g_new = J_new.T @ r_new
@@ -577,26 +667,32 @@ def solve_frame(
         y_sharp = g_new - J.T @ r_new  # (J₊ − J)ᵀ r₊
         ys = float(y @ du)
         if ys > 1e-300:
-            sSs = float(du @ S @ du)
+            Ss = S @ du
+            sSs = float(du @ Ss)
             if sSs != 0.0:  # NL2SOL's sizing: shrink S when it overestimates the curvature
-                S = S * min(1.0, abs(float(du @ y_sharp)) / abs(sSs))
+                shrink = min(1.0, abs(float(du @ y_sharp)) / abs(sSs))
+                S *= shrink
+                Ss *= shrink
             # S + (v yᵀ + y vᵀ) / ys − (v·s) y yᵀ / ys², written as S + w yᵀ + y wᵀ
-            v = y_sharp - S @ du
+            v = y_sharp - Ss
             w = v / ys - (0.5 * float(v @ du) / ys**2) * y
-            outer = np.outer(w, y)
-            S = S + outer + outer.T
+            outer = w[:, None] * y
+            S += outer
+            S += outer.T
         g = g_new
         qpos, r, J, violation = trial, r_new, J_new, trial_violation
         cost = new_cost
         lam *= 0.3
+        if problem.has_loops:
+            phi, C = problem.loop_constraints(qpos)
+        evaluated = (qpos, r, J, (phi, C), violation)
         if decrease <= _RELATIVE_DECREASE * max(cost, 1e-30):
             converged = True
             break
-        if problem.has_loops:
-            phi, C = problem.loop_constraints(qpos)
         if problem.limited:
             u = problem.coordinates(qpos)
-    return FrameSolution(qpos, cost, done, converged, violation, S)
+    last = Linearisation(evaluated[0], terms.present, terms.targets, *evaluated[1:])
+    return FrameSolution(qpos, cost, done, converged, violation, S, last)
 
 
 def solve_trajectory(
@@ -607,7 +703,7 @@ def solve_trajectory(
     config: OptIkConfig = OptIkConfig(),
     progress=None,  # noqa: ANN001 - callable(done: int, total: int) or None
 ) -> OptIkResult:
-    """Solve every frame, each warm-started from the previous frame's solution.
+    """Solve every frame, each started from the previous frame's last evaluated iterate.
 
     Args:
         problem: From :func:`build_problem`.
@@ -633,7 +729,9 @@ def solve_trajectory(
     empty = np.flatnonzero(~np.any(present, axis=1))
     if empty.size:
         raise InputError(f"frame {int(empty[0])} has no weighted marker with data")
-    q = default_qpos(problem.model) if qpos_start is None else np.asarray(qpos_start, float)
+    start: ArrayLike | Linearisation = (
+        default_qpos(problem.model) if qpos_start is None else np.asarray(qpos_start, float)
+    )
     qpos = np.empty((T, problem.model.nq))
     cost = np.empty(T)
     iterations = np.empty(T, dtype=np.int64)
@@ -641,15 +739,12 @@ def solve_trajectory(
     secant = None
     for k in range(T):
         limit = config.first_iterations if k == 0 else config.max_iterations
-        if k >= 2:  # constant-velocity prediction from the two previous frames
-            q = problem.step(qpos[k - 1], problem.difference(qpos[k - 2], qpos[k - 1]))
-        sol = solve_frame(problem, targets[k], q, max_iterations=limit, config=config,
-                          secant=None if k == 0 else secant)
-        secant = sol.secant
+        sol = solve_frame(problem, targets[k], start, max_iterations=limit, config=config,
+                          secant=secant)
+        start, secant = sol.linearisation, sol.secant
         qpos[k], cost[k], iterations[k], converged[k] = (
             sol.qpos, sol.cost, sol.iterations, sol.converged,
         )
-        q = sol.qpos
         if progress is not None:
             progress(k + 1, T)
     return OptIkResult(qpos, cost, iterations, converged, constraint_violation(problem, qpos))
