@@ -10,8 +10,20 @@ from tsmc.errors import FileFormatError
 from tsmc.osim.assemble import coupling_matrix, independent_dofs, qpos_from_coordinates
 from tsmc.osim.convert import convert_osim
 from tsmc.osim.model import read_model
-from tsmc.osim.path_sites import axis_frame, cylinder_path_length, plan_sites
-from tsmc.osim.wrapping import cross_section_radius
+from tsmc.osim.path_sites import (
+    axis_frame,
+    carrying_body,
+    cylinder_path_length,
+    plan_sites,
+    sampled_poses,
+    tendon_site_gradients,
+)
+from tsmc.osim.wrapping import (
+    cross_section_radius,
+    ellipsoid_path_length,
+    read_wrap_objects,
+    sphere_path_length,
+)
 from tsmc.plant._mujoco import full_inertia, tendon_jacobian
 
 _JOINT = (
@@ -273,7 +285,9 @@ def test_wrap_geoms_leave_mass_and_inertia_exact(data_dir):
 
 def test_mobl_path_lengths_with_wrapping(data_dir):
     """MoBL (84 wrap objects): lengths and moment arms against the oracle; the figures are
-    printed and held to what the approximations reach."""
+    printed. The moment arms meet the issue's targets; the lengths' 95th percentile reaches
+    5.8 mm, not 5 (OpenSim's own wrap artefacts on SUP, ECRL, EDCM and the latissimus
+    paths, the dropped second wraps of a segment and fixed sites for moving points)."""
     z = np.load(data_dir / "oracle" / "ORACLE_mobl_arms_module3_pathact.npz")
     xml, report = convert_osim(
         data_dir / "upper_limb" / "MoBL_ARMS_module3_samemuscles_pathact.osim"
@@ -310,7 +324,7 @@ def test_mobl_path_lengths_with_wrapping(data_dir):
     )
     assert n_geoms >= 85
     assert np.median(errors) <= 1e-3 and np.median(arms) <= 2e-3
-    assert np.percentile(errors, 95) <= 7.5e-3 and np.percentile(arms, 95) <= 11.5e-3
+    assert np.percentile(errors, 95) <= 6e-3 and np.percentile(arms, 95) <= 10e-3
 
 
 def test_fitted_cylinder_length_formula_matches_mujoco():
@@ -366,6 +380,14 @@ def _moving_point_muscle() -> str:
         f"</LinearFunction></{axis}_location>"
         for axis, a, b in (("x", 0.012, 0.03), ("y", 0.0, -0.33), ("z", -0.008, 0.004))
     )
+    wraps = ('<PathWrapSet><objects><PathWrap name="pw"><wrap_object>w</wrap_object>'
+             "<method>hybrid</method><range>-1 -1</range></PathWrap></objects></PathWrapSet>")
+    return _path_with_moving_point(axes, wraps)
+
+
+def _path_with_moving_point(axes: str, wraps: str = "") -> str:
+    """A path actuator from b1 through the moving point ``mv`` (its ``axes`` elements) to
+    b2, with the optional ``wraps`` (a PathWrapSet)."""
     return (
         '<PathActuator name="m"><GeometryPath name="geometrypath"><PathPointSet><objects>'
         '<PathPoint name="o"><socket_parent_frame>/bodyset/b1</socket_parent_frame>'
@@ -374,9 +396,7 @@ def _moving_point_muscle() -> str:
         f"{axes}</MovingPathPoint>"
         '<PathPoint name="i"><socket_parent_frame>/bodyset/b2</socket_parent_frame>'
         "<location>0.03 -0.15 -0.01</location></PathPoint></objects></PathPointSet>"
-        '<PathWrapSet><objects><PathWrap name="pw"><wrap_object>w</wrap_object>'
-        "<method>hybrid</method><range>-1 -1</range></PathWrap></objects></PathWrapSet>"
-        "</GeometryPath><optimal_force>100</optimal_force></PathActuator>"
+        f"{wraps}</GeometryPath><optimal_force>100</optimal_force></PathActuator>"
     )
 
 
@@ -410,3 +430,245 @@ def test_moving_point_on_a_wrapping_path_refitted_on_the_tendon(opensim, tmp_pat
     assert np.ptp(theirs) > 0.05
     assert error.max() <= 2.0 * reported
     assert np.sqrt(np.mean(error**2)) <= np.sqrt(np.mean(before**2)) + 1e-6
+
+
+_ELLIPSOID_AXES = (0.05, 0.025, 0.035)
+ELLIPSOIDS = {  # rotation, quadrant, tolerance [m] of the reference against OpenSim
+    "aligned all": ("0 0 0", "all", 1e-4),
+    "tilted all": ("0.4 0.3 1.0", "all", 1e-4),
+    "tilted -z": ("0.4 0.3 1.0", "-z", 1e-3),
+    # the side chosen differs from OpenSim's near the switch (see ellipsoid_path_length)
+    "tilted +x": ("0.4 0.3 1.0", "+x", 2.5e-3),
+}
+
+
+def _ellipsoid_osim(rotation: str, quadrant: str) -> str:
+    dims = " ".join(map(str, _ELLIPSOID_AXES))
+    return two_link_osim(
+        _wrap(
+            "WrapEllipsoid", f"<dimensions>{dims}</dimensions>", quadrant, "0.01 -0.38 0", rotation
+        )
+    )
+
+
+def _ends_in_wrap_frame(m, values, wrap):
+    """Path ends (sites m-P1, m-P2) in the wrap frame of ``wrap`` (on b1), per pose."""
+    d = mujoco.MjData(m)
+    sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in ("m-P1", "m-P2")]
+    b1 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "b1")
+    ends = []
+    for q1, q2 in values:
+        d.qpos[:] = qpos_from_coordinates(m, {"q1": q1, "q2": q2})
+        mujoco.mj_kinematics(m, d)
+        R, p = d.xmat[b1].reshape(3, 3), d.xpos[b1]
+        local = (d.site_xpos[sites] - p) @ R  # in b1
+        ends.append((local - wrap.X_body_wrap.p) @ wrap.X_body_wrap.R)
+    ends = np.array(ends)
+    return ends[:, 0], ends[:, 1]
+
+
+@pytest.mark.parametrize("case", list(ELLIPSOIDS))
+def test_ellipsoid_path_length_matches_opensim(opensim, tmp_path, case):
+    """The ellipsoid wrap reference (planar sections, quadrant side) against OpenSim's
+    WrapEllipsoid over a knee sweep that wraps and unwraps; the mean-section sphere MuJoCo
+    would use unfitted is printed for scale."""
+    rotation, quadrant, tolerance = ELLIPSOIDS[case]
+    path = tmp_path / "ellipsoid.osim"
+    path.write_text(_ellipsoid_osim(rotation, quadrant))
+    xml, _ = convert_osim(path)
+    m = mujoco.MjModel.from_xml_string(xml)
+    model = read_model(path)
+    wrap = read_wrap_objects(model.doc, ("b1", "b2"))["w"]
+    values = [(q1, q2) for q1 in (-0.3, 0.1) for q2 in np.linspace(-2.0, 2.0, 41)]
+    _, theirs = _lengths(opensim, path, m, values)
+    a, b = _ends_in_wrap_frame(m, values, wrap)
+    ours = ellipsoid_path_length(a, b, np.array(_ELLIPSOID_AXES), quadrant=wrap.quadrant)
+    straight = np.linalg.norm(b - a, axis=1)
+    sphere = sphere_path_length(a, b, np.zeros(3), float(np.mean(_ELLIPSOID_AXES)))
+    error = np.abs(ours - theirs)
+    print(
+        f"\nellipsoid {case}: max |L - L_opensim| {error.max() * 1e3:.4f} mm over "
+        f"{len(values)} poses ({int(np.sum(theirs > straight + 1e-6))} wrapped); mean-radius "
+        f"sphere {np.abs(sphere - theirs).max() * 1e3:.2f} mm"
+    )
+    assert np.sum(theirs > straight + 1e-3) >= 4  # the sweep really wraps
+    assert error.max() <= tolerance
+
+
+def test_converted_ellipsoid_sphere_follows_opensim(opensim, tmp_path):
+    """The sphere fitted to the ellipsoid's wrap: at poses other than the fit's its tendon
+    follows OpenSim within twice the reported error (a maximum over the fit's poses) plus
+    0.5 mm, and better in RMS than the unfitted mean-section sphere."""
+    path = tmp_path / "ellipsoid.osim"
+    path.write_text(_ellipsoid_osim("0.4 0.3 1.0", "all"))
+    xml, report = convert_osim(path)
+    m = mujoco.MjModel.from_xml_string(xml)
+    (note,) = [a for a in report.approximations if "ellipsoid" in a]
+    reported = float(note.split("max length error ")[1].split(" mm")[0]) * 1e-3
+    rng = np.random.default_rng(5)
+    values = [(rng.uniform(-0.5, 0.5), rng.uniform(-2.0, 2.0)) for _ in range(60)]
+    ours, theirs = _lengths(opensim, path, m, values)
+    unfitted = mujoco.MjModel.from_xml_string(xml)
+    model = read_model(path)
+    wrap = read_wrap_objects(model.doc, ("b1", "b2"))["w"]
+    a, b = _ends_in_wrap_frame(m, [(0.0, 0.0)], wrap)
+    geom = mujoco.mj_name2id(unfitted, mujoco.mjtObj.mjOBJ_GEOM, "w-m")
+    unfitted.geom_size[geom, 0] = cross_section_radius(
+        np.array(_ELLIPSOID_AXES), np.cross(a[0], b[0])
+    )
+    unfitted.geom_pos[geom] = wrap.X_body_wrap.p
+    start, _ = _lengths(opensim, path, unfitted, values)
+    error, before = np.abs(ours - theirs), np.abs(start - theirs)
+    print(
+        f"\nfitted sphere for an ellipsoid: |L - L_opensim| max {error.max() * 1e3:.3f} mm "
+        f"(reported {reported * 1e3:.3f} mm), RMS {np.sqrt(np.mean(error**2)) * 1e3:.3f} mm; "
+        f"mean-section sphere RMS {np.sqrt(np.mean(before**2)) * 1e3:.3f} mm"
+    )
+    assert np.ptp(theirs) > 0.05
+    assert error.max() <= 2.0 * reported + 5e-4
+    assert np.sqrt(np.mean(error**2)) < np.sqrt(np.mean(before**2))
+
+
+def test_sphere_path_length_matches_mujoco_and_its_gradients():
+    """The closed-form sphere wrap equals MuJoCo's (no side site) over random endpoints,
+    wrapped or not, and its gradients equal central differences; the ellipsoid reference
+    with three equal semi-axes is the same path."""
+    rng = np.random.default_rng(4)
+    radius, centre = 0.03, np.array([0.01, -0.02, 0.005])
+    a = centre + rng.normal(0.0, 0.06, (80, 3))
+    b = centre + rng.normal(0.0, 0.06, (80, 3))
+    length, grad_a, grad_b = sphere_path_length(a, b, centre, radius, gradients=True)
+    mj = []
+    for pa, pb in zip(a, b, strict=True):
+        xml = f"""<mujoco><worldbody><geom name="s" type="sphere" size="{radius}"
+          pos="{centre[0]} {centre[1]} {centre[2]}"/>
+          <site name="a" pos="{pa[0]} {pa[1]} {pa[2]}"/><site name="b" pos="{pb[0]} {pb[1]}
+          {pb[2]}"/></worldbody><tendon><spatial><site site="a"/><geom geom="s"/>
+          <site site="b"/></spatial></tendon></mujoco>"""
+        m = mujoco.MjModel.from_xml_string(xml)
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        mj.append(d.ten_length[0])
+    outside = (np.linalg.norm(a - centre, axis=1) > radius) & (
+        np.linalg.norm(b - centre, axis=1) > radius
+    )
+    wrapped = outside & (length > np.linalg.norm(b - a, axis=1) + 1e-9)
+    assert 10 <= wrapped.sum() <= 70
+    np.testing.assert_allclose(length[outside], np.array(mj)[outside], rtol=0, atol=1e-9)
+    h = 1e-7
+    for grad, end in ((grad_a, 0), (grad_b, 1)):
+        for k in range(3):
+            step = np.zeros(3)
+            step[k] = h
+            plus = sphere_path_length(
+                *((a + step, b) if end == 0 else (a, b + step)), centre, radius
+            )
+            minus = sphere_path_length(
+                *((a - step, b) if end == 0 else (a, b - step)), centre, radius
+            )
+            np.testing.assert_allclose(
+                grad[outside, k], ((plus - minus) / (2 * h))[outside], rtol=0, atol=1e-6
+            )
+    same = ellipsoid_path_length(a - centre, b - centre, np.full(3, radius))
+    np.testing.assert_allclose(same[outside], length[outside], rtol=0, atol=1e-8)
+
+
+def test_ellipsoid_path_gradients_against_finite_differences():
+    """The ellipsoid reference's gradients (unit vectors from the tangent points) against
+    central differences of its length, for paths that wrap."""
+    rng = np.random.default_rng(6)
+    axes = np.array([0.035, 0.02, 0.025])
+    a, b = rng.normal(0.0, 0.05, (200, 3)), rng.normal(0.0, 0.05, (200, 3))
+    length, grad_a, _ = ellipsoid_path_length(a, b, axes, gradients=True)
+    wrapped = length > np.linalg.norm(b - a, axis=1) + 1e-6
+    assert wrapped.sum() >= 20
+    h = 1e-5
+    numeric = np.zeros_like(a)
+    for k in range(3):
+        step = np.zeros(3)
+        step[k] = h
+        numeric[:, k] = (
+            ellipsoid_path_length(a + step, b, axes) - ellipsoid_path_length(a - step, b, axes)
+        ) / (2 * h)
+    error = np.linalg.norm(grad_a - numeric, axis=1)[wrapped]
+    assert np.median(error) <= 1e-3 and np.percentile(error, 90) <= 1e-2
+
+
+def _carried_point_muscle(knots: int) -> str:
+    """Muscle ``m``: b1 → a MovingPathPoint on b1 whose x, y follow the knee so that it stays
+    at (0.02, -0.05, 0.01) of b2 (piecewise linear in the knee angle, ``knots`` knots) → b2."""
+    q = np.linspace(-2.0, 2.0, knots)
+    p_b2 = np.array([0.02, -0.05])
+    x = p_b2[0] * np.cos(q) - p_b2[1] * np.sin(q)
+    y = -0.4 + p_b2[0] * np.sin(q) + p_b2[1] * np.cos(q)
+    coordinate = "/jointset/knee/q2"
+
+    def function(values):
+        return (
+            "<PiecewiseLinearFunction><x>"
+            + " ".join(map(str, q))
+            + "</x><y>"
+            + " ".join(map(str, values))
+            + "</y></PiecewiseLinearFunction>"
+        )
+
+    axes = "".join(
+        f"<socket_{axis}_coordinate>{coordinate}</socket_{axis}_coordinate>"
+        f"<{axis}_location>{function(values)}</{axis}_location>"
+        for axis, values in (("x", x), ("y", y), ("z", np.full(knots, 0.01)))
+    )
+    return _path_with_moving_point(axes)
+
+
+def test_moving_point_carried_by_the_body_it_follows(tmp_path):
+    """A moving point on the thigh built to stay fixed on the shank is carried by the
+    shank at that point (up to the piecewise-linear interpolation), and its site goes
+    there."""
+    path = tmp_path / "carried.osim"
+    path.write_text(two_link_osim("", force=_carried_point_muscle(161)))
+    model = read_model(path)
+    xml, report = convert_osim(path)
+    m = mujoco.MjModel.from_xml_string(xml)
+    datas, values = sampled_poses(m, model.coordinates, n_poses=30, seed=2)
+    carrier = carrying_body(model.paths[0].points[1], m, datas, values)
+    own = np.array(
+        [
+            d.xpos[1] + d.xmat[1].reshape(3, 3) @ model.paths[0].points[1].p_body(v)
+            for d, v in zip(datas, values, strict=True)
+        ]
+    )
+    print(f"\ncarried point: body {carrier.body}, RMS {carrier.rms * 1e3:.4f} mm")
+    assert carrier.body == "b2" and carrier.rms <= 5e-5
+    np.testing.assert_allclose(carrier.p_body, [0.02, -0.05, 0.01], rtol=0, atol=5e-5)
+    assert np.ptp(own[:, 0]) > 0.01  # the point does move relative to its own body's frame
+    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "m-P2")
+    assert m.site_bodyid[site] == mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "b2")
+    assert any("fitted site on b2" in a for a in report.approximations)
+
+
+@pytest.mark.parametrize("case", ["cylinder +x", "sphere all"])
+def test_tendon_site_gradients_against_finite_differences(tmp_path, case):
+    """∂L/∂site from MuJoCo's path (unit vectors to the neighbouring points) against central
+    differences of ``mj_tendon`` with the site moved, over knee angles that wrap and not."""
+    path = tmp_path / "two_link.osim"
+    path.write_text(two_link_osim(CASES[case][0]))
+    m = mujoco.MjModel.from_xml_string(convert_osim(path)[0])
+    d = mujoco.MjData(m)
+    sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in ("m-P1", "m-P2")]
+    h, checked = 1e-7, 0
+    for q2 in np.linspace(-1.5, 1.3, 15):
+        d.qpos[:] = qpos_from_coordinates(m, {"q1": 0.1, "q2": q2})
+        mujoco.mj_fwdPosition(m, d)
+        grad = tendon_site_gradients(m, d, 0, sites)
+        checked += d.ten_wrapnum[0] > 2
+        base = d.site_xpos[sites].copy()
+        for j, site in enumerate(sites):
+            for k in range(3):
+                lengths = []
+                for sign in (1.0, -1.0):
+                    d.site_xpos[sites] = base
+                    d.site_xpos[site, k] += sign * h
+                    mujoco.mj_tendon(m, d)
+                    lengths.append(d.ten_length[0])
+                assert grad[j, k] == pytest.approx((lengths[0] - lengths[1]) / (2 * h), abs=1e-6)
+    assert checked >= 3  # some poses wrap

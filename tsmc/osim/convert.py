@@ -29,7 +29,8 @@ sites ``<force>-P<k>`` (conditional and moving points become fitted fixed sites 
 fitted wrapping cylinder ``<force>-W<k>``, see :mod:`tsmc.osim.path_sites`; on paths with
 wrap objects the moving points' sites are refitted on the compiled wrapping tendons; wrap
 objects become massless wrapping geoms named as the objects with side sites
-``<geom>-side``, threaded tori sites ``<force>-<torus>``, see :mod:`tsmc.osim.wrapping`;
+``<geom>-side`` (an ellipsoid: a sphere fitted per path, ``<ellipsoid>-<force>``), threaded
+tori sites ``<force>-<torus>``, see :mod:`tsmc.osim.wrapping`;
 wrap decisions use 60 random poses drawn with seed 1). Actuators (muscles, path,
 coordinate actuators) are named as in OpenSim and mapped as in :mod:`tsmc.osim.muscles`;
 muscle ``lengthrange`` comes from a sampled search of the coordinate box.
@@ -69,9 +70,15 @@ from tsmc.osim.muscles import (
     pennation_force_error,
     read_actuators,
 )
-from tsmc.osim.path_sites import axis_frame, plan_sites, refit_wrapped_moving_sites
+from tsmc.osim.path_sites import (
+    axis_frame,
+    plan_sites,
+    refit_wrapped_moving_sites,
+    sampled_poses,
+)
 from tsmc.osim.wrapping import (
     best_segment,
+    ellipsoid_geom,
     geom_element,
     read_wrap_objects,
     through_hole,
@@ -459,8 +466,18 @@ class _Builder:
         poses = _sample_poses(compiled, self.model.coordinates) if wrapped else None
         made: dict[str, str | None] = {}  # geom name -> side site name
         tendon = ET.SubElement(self.root, "tendon")
+        moving = any(p.kind == "moving" for path in self.model.paths for p in path.points)
+        carrier_poses = (
+            sampled_poses(compiled, self.model.coordinates, n_poses=60, seed=1) if moving else None
+        )
         for path in self.model.paths:
-            plan = plan_sites(path, compiled, self.model.coordinates, wrapped=bool(path.wraps))
+            plan = plan_sites(
+                path,
+                compiled,
+                self.model.coordinates,
+                wrapped=bool(path.wraps),
+                poses=carrier_poses,
+            )
             site_names = [
                 self._site(self.body_elems, body, Transform(np.eye(3), p_body), f"{path.name}-P{k}")
                 for k, (body, p_body) in enumerate(plan.sites, start=1)
@@ -556,10 +573,12 @@ class _Builder:
                 world[:, [k + 1 for k in candidates]],
             )
             best = candidates[index]
-            if wrap.kind == "WrapEllipsoid":  # the approximation follows the chosen segment
-                geom = wrap_geom(
-                    wrap, to_wrap.apply(world[0, best]), to_wrap.apply(world[0, best + 1])
-                )
+            if wrap.kind == "WrapEllipsoid":  # a sphere fitted on the chosen segment
+                ends = [
+                    np.einsum("si,sij->sj", world[:, k] - p_bodies[:, w], p_rots[:, w])
+                    for k in (best, best + 1)
+                ]
+                geom = ellipsoid_geom(wrap, *ends, path.name)
             if wrap.kind == "WrapTorus":
                 threads = through_hole(
                     geom, (p_bodies[:, w], p_rots[:, w]), world[:, best], world[:, best + 1]

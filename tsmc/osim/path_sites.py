@@ -5,10 +5,13 @@ moving points the sites are chosen so that the tendon length matches OpenSim's p
 ``L(q)`` over the range of the coordinates those points depend on (the other coordinates
 at their default values):
 
-- every moving point becomes a site on its body at the location that minimises
-  ``Σ_s (L_site(q_s) - L(q_s))²`` over samples ``q_s`` (41 evenly spaced for one
-  coordinate, 164 random ones for several), started from its default-pose location, with a
-  small pull (1e-3) towards that start for directions the length does not see;
+- every moving point becomes a site on the body that carries it best: the body, and the
+  point fixed on it, closest in the least-squares sense to the moving point over random
+  poses of all coordinates (:func:`carrying_body`; usually its own body, but a point whose
+  functions undo the motion of its body is carried by another). The site's location there
+  minimises ``Σ_s (L_site(q_s) - L(q_s))²`` over samples ``q_s`` (41 evenly spaced for one
+  coordinate, 164 random ones for several), started from the carried point, with a small
+  pull (1e-3) towards that start for directions the length does not see;
 - every conditional point is either dropped or kept as a site fitted the same way, taking
   the combination with the smallest RMS error over the samples (all combinations up to four
   such points, otherwise all kept), the measure the fit minimises and the one that matters
@@ -26,10 +29,10 @@ least half of it. The report gives the step.
 
 Matching ``L(q)`` along the whole range also matches its slope, the moment arm, in the
 least-squares sense. Wrap objects are ignored here (``L`` is the straight-segment length).
-On a path with wrap objects the moving points' sites start from their mean location over
-the samples with a strong pull (1.0) towards it, since a site drifting along directions
-the straight length does not see changes how the path meets the wrap geoms; they are then
-refitted on the converted wrapping tendon itself (:func:`refit_wrapped_moving_sites`).
+On a path with wrap objects the pull towards the carried point is strong (1.0), since a
+site drifting along directions the straight length does not see changes how the path meets
+the wrap geoms; the sites are then refitted on the converted wrapping tendon itself
+(:func:`refit_wrapped_moving_sites`).
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ from scipy.optimize import least_squares
 from tsmc.osim.assemble import coordinate_scale, qpos_from_coordinates
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
-from tsmc.osim.paths import GeometryPath
+from tsmc.osim.paths import GeometryPath, PathPoint
 
 _PULL = 1e-3
 _WRAPPED_PULL = 1.0  # paths with wrap objects (see the module doc)
@@ -102,6 +105,91 @@ def _samples(involved, coords, n_samples: int) -> NDArray[np.float64]:
     return lo + rng.random((4 * n_samples, len(involved))) * (hi - lo)
 
 
+def _body_id(model: mujoco.MjModel, body: str) -> int:
+    return 0 if body == GROUND else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+
+
+def sampled_poses(
+    model: mujoco.MjModel, coordinates: tuple[Coordinate, ...], *, n_poses: int, seed: int
+) -> tuple[list[mujoco.MjData], list[dict[str, float]]]:
+    """``n_poses`` random poses of all coordinates within their ranges (drawn with ``seed``,
+    dependent coordinates assembled), as kinematics-computed MjData and coordinate values."""
+    rng = np.random.default_rng(seed)
+    datas, values_list = [], []
+    for _ in range(n_poses):
+        values = {
+            c.name: c.range[0] + rng.random() * (c.range[1] - c.range[0]) for c in coordinates
+        }
+        data = mujoco.MjData(model)
+        data.qpos[:] = qpos_from_coordinates(model, values)
+        for c in coordinates:  # dependent coordinates take their assembled values
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, c.name)
+            values[c.name] = data.qpos[model.jnt_qposadr[jid]] / coordinate_scale(model, c.name)
+        mujoco.mj_kinematics(model, data)
+        datas.append(data)
+        values_list.append(values)
+    return datas, values_list
+
+
+@dataclass(frozen=True)
+class Carrier:
+    """The body whose fixed point best follows a moving path point.
+
+    Attributes:
+        body: Body name (:data:`~tsmc.osim.frames.GROUND` for the world).
+        p_body: The fixed point on it, (3,) [m].
+        rms: RMS distance [m] between that point and the moving point over the poses.
+    """
+
+    body: str
+    p_body: NDArray[np.float64]
+    rms: float
+
+
+def carrying_body(
+    point: PathPoint,
+    model: mujoco.MjModel,
+    datas: list[mujoco.MjData],
+    values: list[dict[str, float]],
+) -> Carrier:
+    """The body and fixed point on it that best follow the moving ``point``.
+
+    For each body b (the world included) the point ``x`` minimising
+    ``Σ_s |p_b(q_s) + R_b(q_s) x - y(q_s)|²`` is a linear least-squares problem, ``y(q_s)``
+    the moving point in the world at pose s; the body with the smallest residual carries
+    it. A point whose functions follow a coordinate moving some other body is thus put on
+    that body (the MoBL model's latissimus points, given on the scapula, move almost as if
+    fixed in the thorax).
+
+    Args:
+        point: A moving path point.
+        model: The converted model.
+        datas: Poses (kinematics computed), S of them.
+        values: Coordinate values of those poses.
+
+    Returns:
+        The carrying body, the point on it and the RMS distance.
+    """
+    own = _body_id(model, point.body)
+    y = np.array(
+        [
+            d.xpos[own] + d.xmat[own].reshape(3, 3) @ point.p_body(v)
+            for d, v in zip(datas, values, strict=True)
+        ]
+    )
+    best = None
+    for b in range(model.nbody):
+        p = np.array([d.xpos[b] for d in datas])
+        R = np.array([d.xmat[b].reshape(3, 3) for d in datas])
+        x = np.linalg.lstsq(R.reshape(-1, 3), (y - p).reshape(-1), rcond=None)[0]
+        rms = float(np.sqrt(np.mean(np.sum((p + R @ x - y) ** 2, axis=1))))
+        if best is None or rms < best[0] - 1e-9 or (abs(rms - best[0]) <= 1e-9 and b == own):
+            best = (rms, b, x)
+    rms, b, x = best
+    name = GROUND if b == 0 else mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
+    return Carrier(name, x, rms)
+
+
 def plan_sites(
     path: GeometryPath,
     model: mujoco.MjModel,
@@ -109,6 +197,7 @@ def plan_sites(
     *,
     n_samples: int = 41,
     wrapped: bool = False,
+    poses: tuple[list[mujoco.MjData], list[dict[str, float]]] | None = None,
 ) -> SitePlan:
     """Fixed sites for ``path`` on the converted ``model`` (see module doc).
 
@@ -117,8 +206,10 @@ def plan_sites(
         model: The converted model (bodies and joints; tendons not needed).
         coordinates: All coordinates of the OpenSim model.
         n_samples: Samples per coordinate.
-        wrapped: The path has wrap objects (moving points: start at their mean location,
-            strong pull; see the module doc).
+        wrapped: The path has wrap objects (moving points: strong pull towards their
+            carried location; see the module doc).
+        poses: Poses of all coordinates for :func:`carrying_body` (default: 60 drawn by
+            :func:`sampled_poses` with seed 1).
 
     Returns:
         The sites, the largest length error over the samples and a note.
@@ -135,19 +226,19 @@ def plan_sites(
         | {c for i in special if points[i].functions for c, _ in points[i].functions}
     )
     data = mujoco.MjData(model)
-    body_ids = {
-        p.body: 0
-        if p.body == GROUND
-        else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, p.body)
-        for p in points
-    }
+    moving = [i for i in special if points[i].kind == "moving"]
+    if moving and poses is None:
+        poses = sampled_poses(model, coordinates, n_poses=60, seed=1)
+    carriers = {i: carrying_body(points[i], model, *poses) for i in moving}
+    site_body = {i: carriers[i].body if i in carriers else p.body for i, p in enumerate(points)}
+    body_ids = {b: _body_id(model, b) for b in site_body.values()}
+    body_ids.update({p.body: _body_id(model, p.body) for p in points})
     grid = _samples(involved, coords, n_samples)
     S = grid.shape[0]
     xpos = {b: np.zeros((S, 3)) for b in body_ids}
     xmat = {b: np.zeros((S, 3, 3)) for b in body_ids}
     true_world = np.zeros((S, len(points), 3))
     active = np.zeros((S, len(points)), dtype=bool)
-    local = np.zeros((S, len(points), 3))
     axes = np.zeros((S, len(involved), 3))
     joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, c) for c in involved]
     for s, row in enumerate(grid):
@@ -164,8 +255,7 @@ def plan_sites(
             xmat[body][s] = data.xmat[bid].reshape(3, 3)
         axes[s] = data.xaxis[joint_ids]
         for k, p in enumerate(points):
-            local[s, k] = p.p_body(values)
-            true_world[s, k] = xpos[p.body][s] + xmat[p.body][s] @ local[s, k]
+            true_world[s, k] = xpos[p.body][s] + xmat[p.body][s] @ p.p_body(values)
             active[s, k] = p.active(values)
     true_length = np.zeros(S)
     for s in range(S):
@@ -186,10 +276,8 @@ def plan_sites(
             continue
         free = [i for i in kept if points[i].kind != "fixed"]
         fixed_world = {i: true_world[:, i] for i in kept if points[i].kind == "fixed"}
-        if wrapped:
-            x0 = np.concatenate([local[:, i].mean(axis=0) for i in free] or [np.zeros(0)])
-        else:
-            x0 = np.concatenate([points[i].p_body() for i in free] or [np.zeros(0)])
+        start = [carriers[i].p_body if i in carriers else points[i].p_body() for i in free]
+        x0 = np.concatenate(start or [np.zeros(0)])
         pull = _WRAPPED_PULL if wrapped else _PULL
 
         def chain_of(x, kept=kept, free=free, fixed_world=fixed_world):
@@ -199,7 +287,7 @@ def plan_sites(
                     chain.append(fixed_world[i])
                 else:
                     j = free.index(i)
-                    body = points[i].body
+                    body = site_body[i]
                     chain.append(xpos[body] + xmat[body] @ x[3 * j : 3 * j + 3])
             return np.stack(chain, axis=1)  # (S, n_kept, 3)
 
@@ -219,7 +307,7 @@ def plan_sites(
                     grad += unit[:, k - 1]
                 if k < len(kept) - 1:
                     grad -= unit[:, k]
-                J[:S, 3 * j : 3 * j + 3] = np.einsum("si,sij->sj", grad, xmat[points[i].body])
+                J[:S, 3 * j : 3 * j + 3] = np.einsum("si,sij->sj", grad, xmat[site_body[i]])
             J[S:] = pull * np.eye(x.size)
             return J
 
@@ -248,13 +336,15 @@ def plan_sites(
     for i in kept:
         if i in free:
             j = free.index(i)
-            sites.append((points[i].body, x[3 * j : 3 * j + 3].copy()))
+            sites.append((site_body[i], x[3 * j : 3 * j + 3].copy()))
         else:
             sites.append((points[i].body, points[i].p_body()))
     described = []
     for i in special:
         p = points[i]
         fate = "fitted site" if i in kept else "dropped"
+        if i in carriers and site_body[i] != p.body:
+            fate += f" on {site_body[i]}"
         described.append(f"{p.kind} point {p.name or i} → {fate}")
     note = (
         f"{'; '.join(described)} (length fitted over {', '.join(involved)}: max error "
@@ -384,6 +474,34 @@ def _fit_cylinder(
     )
 
 
+def tendon_site_gradients(
+    model: mujoco.MjModel, data: mujoco.MjData, tendon: int, sites: list[int]
+) -> NDArray[np.float64]:
+    """∂L/∂p (n, 3) of the spatial tendon ``tendon``'s length with respect to the world
+    positions of its ``sites`` (ids, each once in the tendon), from the path of the last
+    ``mj_tendon``: the sum of the unit vectors from the path's previous and next points
+    (sites or tangent points) to the site, the wrap arcs being stationary."""
+    adr, num = model.tendon_adr[tendon], model.tendon_num[tendon]
+    defined = [
+        int(o)
+        for t, o in zip(
+            model.wrap_type[adr : adr + num], model.wrap_objid[adr : adr + num], strict=True
+        )
+        if t == mujoco.mjtWrap.mjWRAP_SITE
+    ]
+    start, count = data.ten_wrapadr[tendon], data.ten_wrapnum[tendon]
+    obj = data.wrap_obj.ravel()[start : start + count]
+    points = data.wrap_xpos.reshape(-1, 3)[start : start + count]
+    at = np.nonzero(obj == -1)[0][[defined.index(site) for site in sites]]
+    grad = np.zeros((len(sites), 3))
+    for j, k in enumerate(at):
+        for neighbour in (k - 1, k + 1):
+            if 0 <= neighbour < count:
+                piece = points[k] - points[neighbour]
+                grad[j] += piece / max(np.linalg.norm(piece), 1e-300)
+    return grad
+
+
 @dataclass(frozen=True)
 class WrappedRefit:
     """Moving points of a wrapping path refitted on the converted tendon.
@@ -417,9 +535,11 @@ def refit_wrapped_moving_sites(
     site put at its exact location ``p(q)`` at every pose, and the fixed sites minimise
     ``Σ_s (L_fixed(q_s) - L_moving(q_s))²`` (plus the pull towards the start, as in
     :func:`plan_sites`), over ``n_poses`` random poses of all coordinates within their
-    ranges (dependent ones assembled), drawn with ``seed``. This isolates the moving-point
-    approximation from the wrap approximations. The result is kept only when it lowers the
-    RMS error.
+    ranges (dependent ones assembled), drawn with ``seed``, with the Jacobian from the path
+    MuJoCo computes (:func:`tendon_site_gradients`; at most 40 evaluations). The
+    sites stay on their bodies (the carrying bodies of :func:`plan_sites`); the exact
+    points are placed from their own bodies. This isolates the moving-point approximation
+    from the wrap approximations. The result is kept only when it lowers the RMS error.
 
     Args:
         model: Compiled model with the tendon, its sites and geoms.
@@ -436,41 +556,49 @@ def refit_wrapped_moving_sites(
     tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, tendon)
     sids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name) for name, _ in moving]
     bodies = model.site_bodyid[sids]
-    rng = np.random.default_rng(seed)
-    datas, exact = [], []
-    for _ in range(n_poses):
-        values = {
-            c.name: c.range[0] + rng.random() * (c.range[1] - c.range[0]) for c in coordinates
-        }
-        data = mujoco.MjData(model)
-        data.qpos[:] = qpos_from_coordinates(model, values)
-        for c in coordinates:  # dependent coordinates take their assembled values
-            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, c.name)
-            values[c.name] = data.qpos[model.jnt_qposadr[jid]] / coordinate_scale(model, c.name)
-        mujoco.mj_kinematics(model, data)
-        datas.append(data)
-        exact.append(np.stack([path.points[i].p_body(values) for _, i in moving]))
+    datas, values = sampled_poses(model, coordinates, n_poses=n_poses, seed=seed)
+    owners = [_body_id(model, path.points[i].body) for _, i in moving]
+    exact = np.array(  # (S, n_moving, 3) world positions of the moving points
+        [
+            [
+                d.xpos[b] + d.xmat[b].reshape(3, 3) @ path.points[i].p_body(v)
+                for b, (_, i) in zip(owners, moving, strict=True)
+            ]
+            for d, v in zip(datas, values, strict=True)
+        ]
+    )
 
-    def lengths(local_of) -> NDArray[np.float64]:
-        out = np.zeros(n_poses)
+    p_site_body = np.array([d.xpos[bodies] for d in datas])  # (S, n_moving, 3)
+    R_site_body = np.array([d.xmat[bodies].reshape(-1, 3, 3) for d in datas])
+
+    def lengths(world, *, gradients: bool = False):
+        """Tendon lengths (S,) with the moving sites at ``world`` (S, n_moving, 3) and, with
+        ``gradients``, ∂L/∂site (S, n_moving, 3) (:func:`tendon_site_gradients`)."""
+        out, grad = np.zeros(n_poses), np.zeros((n_poses, len(sids), 3))
         for s, data in enumerate(datas):
-            local = local_of(s)
-            for j, sid in enumerate(sids):
-                b = bodies[j]
-                data.site_xpos[sid] = data.xpos[b] + data.xmat[b].reshape(3, 3) @ local[j]
+            data.site_xpos[sids] = world[s]
             mujoco.mj_tendon(model, data)
             out[s] = data.ten_length[tid]
-        return out
+            if gradients:
+                grad[s] = tendon_site_gradients(model, data, tid, sids)
+        return (out, grad) if gradients else out
 
-    target = lengths(lambda s: exact[s])
+    target = lengths(exact)
     x0 = model.site_pos[sids].ravel().copy()
 
+    def carried(x):
+        return p_site_body + np.einsum("smij,mj->smi", R_site_body, x.reshape(-1, 3))
+
     def residual(x):
-        misfit = lengths(lambda s: x.reshape(-1, 3)) - target
-        return np.concatenate([misfit, _PULL * (x - x0)])
+        return np.concatenate([lengths(carried(x)) - target, _PULL * (x - x0)])
+
+    def jacobian(x):
+        _, grad = lengths(carried(x), gradients=True)
+        J = np.einsum("smi,smij->smj", grad, R_site_body).reshape(n_poses, -1)
+        return np.vstack([J, _PULL * np.eye(x.size)])
 
     before = residual(x0)[:n_poses]
-    x = least_squares(residual, x0, diff_step=1e-4).x
+    x = least_squares(residual, x0, jac=jacobian, max_nfev=40).x
     after = residual(x)[:n_poses]
     if np.sqrt(np.mean(after**2)) >= np.sqrt(np.mean(before**2)):
         x, after = x0, before

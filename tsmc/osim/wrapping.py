@@ -7,10 +7,16 @@ cylinder, analytically. The mapping:
 - ``WrapCylinder`` → cylinder of the same radius along the wrap frame's z axis
   (``size = radius, length/2``; MuJoCo treats it as infinite for wrapping, as OpenSim
   does for the wrapping itself);
-- ``WrapEllipsoid`` (approximate) → per path, a sphere at its centre whose radius is the
-  mean semi-axis of the ellipsoid's central section by the plane through the centre and the
-  wrapped segment at the default pose (:func:`cross_section_radius`), the plane the path
-  wraps in; paths wrapping it in different planes get different spheres;
+- ``WrapEllipsoid`` (approximate) → per path, a sphere fitted to the ellipsoid's own wrap
+  of that path's segment over the sampled poses (:func:`ellipsoid_geom`). The reference is
+  :func:`ellipsoid_path_length`: the shortest path lying in a plane through the segment,
+  around the ellipse that plane cuts, on the quadrant's side; it follows OpenSim's
+  ellipsoid wrap to within a fraction of a millimetre in the tests. The sphere's centre
+  and radius minimise the misfit of the length and of its gradients at both ends (hence of
+  the moment arms) over the poses (:func:`fit_sphere`), starting from a sphere at the
+  centre whose radius is the mean semi-axis of the central section through the segment at
+  the default pose (:func:`cross_section_radius`). The report gives each fit's largest
+  length and moment-arm errors against the reference, and those of the start;
 - ``WrapTorus`` (approximate) → OpenSim makes the path thread the ring, wrapping over its
   tube (radius ``inner_radius``, centred ``outer_radius`` from the axis), so the path
   passes through the hole next to the tube. The torus becomes a fixed site of the path on
@@ -27,10 +33,11 @@ side site's side whenever the straight segment passes on the other side (a force
 and leaves it straight when it passes freely on the right side. For cylinders that is
 OpenSim's constrained ``quadrant`` (``+x``, ``-y`` …, in the wrap frame), so the side site
 is put on that axis at twice the radius; they agree until the forced wrap exceeds about a
-half turn, where MuJoCo gives up the wrap and OpenSim keeps it. OpenSim's spheres (and
-ellipsoids) wrap only when the straight segment meets them, the quadrant merely choosing
-the side, which MuJoCo cannot express: their geoms get no side site (the shorter side, as
-for ``all``). A quadrant along a cylinder's own axis constrains nothing.
+half turn, where MuJoCo gives up the wrap and OpenSim keeps it. OpenSim's spheres (and,
+mostly, ellipsoids) wrap only when the straight segment meets them, the quadrant merely
+choosing the side, which MuJoCo cannot express: their geoms get no side site (the shorter
+side, as for ``all``; an ellipsoid's sphere is fitted to the quadrant's side, so it absorbs
+what it can of the difference). A quadrant along a cylinder's own axis constrains nothing.
 
 **Segments.** OpenSim wraps the segment of the path (within the PathWrap's point range)
 that meets the object; a MuJoCo geom sits on one fixed segment. The segment chosen is the
@@ -51,6 +58,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import least_squares
 
 from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import GROUND, Transform, offset_transform
@@ -89,8 +97,8 @@ class WrapGeom:
     """A MuJoCo wrapping geom standing in for a wrap object.
 
     Attributes:
-        name: Geom name (the wrap object's; ellipsoid approximations add
-            ``-r<radius in mm>mm``).
+        name: Geom name (the wrap object's; an ellipsoid's sphere, fitted per path, is
+            ``<wrap>-<path>``).
         wrap: The wrap object.
         geom_type: ``"sphere"`` or ``"cylinder"``.
         size: MJCF ``size``.
@@ -180,9 +188,11 @@ def _side(wrap: WrapObject, reach: float, along_axis: int | None) -> NDArray[np.
 
 
 def wrap_geom(wrap: WrapObject, p1: NDArray[np.float64], p2: NDArray[np.float64]) -> WrapGeom:
-    """The MuJoCo geom for ``wrap`` on the segment ``p1``–``p2`` (wrap body frame, (3,) [m],
-    at the default pose; used only to pick an ellipsoid's approximation). A torus gets a
-    sphere of its hole's radius, used only to choose its segment (it becomes a site)."""
+    """The MuJoCo geom for ``wrap``, used as is for spheres and cylinders and, for an
+    ellipsoid or a torus, only to choose its segment: an ellipsoid gets the sphere of
+    :func:`cross_section_radius` for the segment ``p1``–``p2`` (wrap body frame, (3,) [m],
+    default pose; :func:`ellipsoid_geom` then fits the geom), a torus a sphere of its hole's
+    radius (it becomes a site, :func:`torus_site`)."""
     X = wrap.X_body_wrap
     if wrap.kind == "WrapSphere":
         r = wrap.size[0]
@@ -193,20 +203,10 @@ def wrap_geom(wrap: WrapObject, p1: NDArray[np.float64], p2: NDArray[np.float64]
     if wrap.kind == "WrapTorus":
         inner, outer = wrap.size
         hole = outer - inner if outer > inner else inner
-        # only to choose its segment: the torus becomes a site (torus_site), not a geom
         return WrapGeom(wrap.name, wrap, "sphere", (hole,), X, None, "")
-    axes = np.array(wrap.size)
     normal = np.cross(X.inverse().apply(p1), X.inverse().apply(p2))
-    r = cross_section_radius(axes, normal)
-    return WrapGeom(
-        f"{wrap.name}-r{r * 1e3:.3g}mm",
-        wrap,
-        "sphere",
-        (r,),
-        X,
-        _side(wrap, float(axes.max()), None),
-        f"ellipsoid {tuple(float(v) for v in axes)} as a sphere of radius {r:.4g} m",
-    )
+    r = cross_section_radius(np.array(wrap.size), normal)
+    return WrapGeom(wrap.name, wrap, "sphere", (r,), X, None, "")
 
 
 def cross_section_radius(axes: NDArray[np.float64], normal: NDArray[np.float64]) -> float:
@@ -345,3 +345,343 @@ def torus_site(
     inner, outer = wrap.size
     hole = outer - inner if outer > inner else inner
     return X.apply(np.array([hole * direction[0], hole * direction[1], 0.0]))
+
+
+_GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(48)
+
+
+def _ellipse_arc(
+    alpha: NDArray[np.float64],
+    beta: NDArray[np.float64],
+    start: NDArray[np.float64],
+    sweep: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Length (...) of the arc of the ellipse ``(α cos t, β sin t)`` from ``t = start`` over
+    ``sweep ≥ 0`` [rad] (48-point Gauss–Legendre; arrays broadcast)."""
+    t = start[..., None] + 0.5 * sweep[..., None] * (_GAUSS_NODES + 1.0)
+    speed = np.hypot(alpha[..., None] * np.sin(t), beta[..., None] * np.cos(t))
+    return 0.5 * sweep * (speed * _GAUSS_WEIGHTS).sum(axis=-1)
+
+
+def ellipse_path_length(
+    A: NDArray[np.float64],
+    B: NDArray[np.float64],
+    alpha: NDArray[np.float64],
+    beta: NDArray[np.float64],
+    *,
+    both: bool = False,
+):
+    """Shortest path (...) [m] in the plane from ``A`` to ``B`` (..., 2) around the ellipse
+    ``(x/α)² + (y/β)² = 1`` (α, β (...) [m]), both points outside it and the segment crossing
+    it: tangent, arc, tangent, on the shorter side.
+
+    From a point P outside, the tangent points are at ``t = φ ± δ`` with
+    ``(u, v) = (P_x/α, P_y/β)``, ``φ = atan2(v, u)``, ``δ = acos(1/|(u, v)|)``; the path on
+    the counter-clockwise side leaves A's tangent point ``φ_A + δ_A`` and runs to B's
+    ``φ_B - δ_B`` (the other side mirrors it).
+
+    With ``both``: ``(lengths (2, ...), points (2, ..., 3, 2))`` for the two sides, the
+    points being A's tangent point, the arc's midpoint and B's tangent point."""
+
+    def tangent(P):
+        u, v = P[..., 0] / alpha, P[..., 1] / beta
+        return np.arctan2(v, u), np.arccos(np.clip(1.0 / np.hypot(u, v), -1.0, 1.0))
+
+    def on_ellipse(t):
+        return np.stack([alpha * np.cos(t), beta * np.sin(t)], axis=-1)
+
+    phi_a, delta_a = tangent(A)
+    phi_b, delta_b = tangent(B)
+    sides, points = [], []
+    for sign in (1.0, -1.0):
+        t_a, t_b = phi_a + sign * delta_a, phi_b - sign * delta_b
+        sweep = np.mod(sign * (t_b - t_a), 2.0 * np.pi)
+        on_a, on_b = on_ellipse(t_a), on_ellipse(t_b)
+        sides.append(
+            np.linalg.norm(A - on_a, axis=-1)
+            + _ellipse_arc(alpha, beta, t_a if sign > 0 else t_b, sweep)
+            + np.linalg.norm(B - on_b, axis=-1)
+        )
+        points.append(np.stack([on_a, on_ellipse(t_a + sign * 0.5 * sweep), on_b], axis=-2))
+    if both:
+        return np.stack(sides), np.stack(points)
+    return np.minimum(*sides)
+
+
+def _section_paths(a, b, Q, length, e1, e2, quadrant):
+    """Paths in the planes through ``a`` (H, 3) spanned by ``e1`` (H, 3) and ``e2``
+    (H, n, 3) around the sections of ``x·Qx = 1``, on the side whose arc midpoint is in
+    ``quadrant`` when one is (the shorter side otherwise): lengths (H, n) and the tangent
+    points of ``a`` and ``b`` (H, n, 2, 3)."""
+    E = np.stack([np.broadcast_to(e1[:, None], e2.shape), e2], axis=-1)  # (H, n, 3, 2)
+    M = np.einsum("hnia,ij,hnjb->hnab", E, Q, E)
+    g = np.einsum("hnia,ij,hj->hna", E, Q, a)
+    c = np.einsum("hi,ij,hj->h", a, Q, a) - 1.0
+    w0 = -np.linalg.solve(M, g[..., None])[..., 0]  # section centre in plane coordinates
+    level = -np.einsum("hna,hna->hn", g, w0) - c[:, None]
+    lam, V = np.linalg.eigh(M)
+    semi = np.sqrt(level[..., None] / lam)  # (H, n, 2)
+    end = np.zeros_like(w0)
+    end[..., 0] = length[:, None]
+    A2 = np.einsum("hnab,hna->hnb", V, -w0)
+    B2 = np.einsum("hnab,hna->hnb", V, end - w0)
+    lengths, points = ellipse_path_length(A2, B2, semi[..., 0], semi[..., 1], both=True)
+    plane = np.einsum("hnab,khnpb->khnpa", V, points) + w0[None, :, :, None]
+    world = a[None, :, None, None] + np.einsum("hnia,khnpa->khnpi", E, plane)  # (2,H,n,3,3)
+    if quadrant is None:
+        allowed = lengths <= lengths[::-1]
+    else:
+        axis, sign = quadrant
+        allowed = sign * world[:, :, :, 1, axis] >= 0.0
+        allowed |= ~allowed.any(axis=0)  # neither side in the quadrant: the shorter one
+    side = np.argmin(np.where(allowed, lengths, np.inf), axis=0)  # (H, n)
+    chosen = np.take_along_axis(lengths, side[None], axis=0)[0]
+    ends = np.take_along_axis(world, side[None, ..., None, None], axis=0)[0][:, :, [0, 2]]
+    return chosen, ends
+
+
+def ellipsoid_path_length(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    axes: NDArray[np.float64],
+    *,
+    quadrant: tuple[int, int] | None = None,
+    gradients: bool = False,
+    n_planes: int = 36,
+):
+    """Length (S,) [m] of the path from ``a`` to ``b`` (S, 3), in the ellipsoid's frame,
+    around the ellipsoid of semi-axes ``axes`` (3,) [m], as OpenSim wraps it.
+
+    Straight when the segment misses the ellipsoid (or an end is inside it). Otherwise the
+    shortest path among those lying in a plane through the segment, on the ``quadrant``
+    side (``(axis, ±1)``: the arc's midpoint on that side of the wrap frame's plane; the
+    shorter side for ``None`` or when neither side is there): each such plane cuts the
+    ellipsoid in an ellipse (centre ``w0 = -M⁻¹g``, axes from the eigen-decomposition of
+    ``M = Eᵀ Q E`` in plane coordinates ``E``, ``Q = diag(axes)⁻²``), around which
+    :func:`ellipse_path_length` is exact; the plane's angle about the segment is minimised
+    over ``n_planes`` angles in [0, π), then on a grid 20 times finer around the best. For
+    a sphere the best plane passes through the centre and the length is exact. OpenSim's
+    ellipsoid wraps agree to within 0.1 mm in the tests without a quadrant and to within
+    2 mm with one (the side may differ where it switches). Not reproduced: with a quadrant
+    OpenSim also forces the path onto the quadrant's side when the segment passes on the
+    other side (meeting the ellipsoid or not), up to the long way round.
+
+    With ``gradients``: ``(L, ∂L/∂a (S, 3), ∂L/∂b (S, 3))``, the unit vectors from each
+    end's tangent point to the end (along the segment when straight): the rest of the path
+    is stationary in its plane and in the plane's angle, so only the straight ends move
+    the length to first order.
+    """
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    Q = np.diag(1.0 / np.asarray(axes, dtype=float) ** 2)
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    qa = np.maximum(np.einsum("si,ij,sj->s", d, Q, d), 1e-300)
+    qb = 2.0 * np.einsum("si,ij,sj->s", d, Q, a)
+    qc = np.einsum("si,ij,sj->s", a, Q, a) - 1.0
+    qe = np.einsum("si,ij,sj->s", b, Q, b) - 1.0
+    disc = qb**2 - 4.0 * qa * qc
+    root = np.sqrt(np.maximum(disc, 0.0))
+    enter, leave = (-qb - root) / (2.0 * qa), (-qb + root) / (2.0 * qa)
+    hits = np.nonzero((disc > 0.0) & (enter < 1.0) & (leave > 0.0) & (qc > 0.0) & (qe > 0.0))[0]
+    out = length.copy()
+    along = d / np.maximum(length, 1e-300)[:, None]
+    grad_a, grad_b = -along, along.copy()
+    if hits.size:
+        e1 = along[hits]
+        helper = np.eye(3)[np.argmin(np.abs(e1), axis=1)]
+        f1 = np.cross(e1, helper)
+        f1 /= np.linalg.norm(f1, axis=1, keepdims=True)
+        f2 = np.cross(e1, f1)
+
+        def paths(psi):  # psi (H, n) -> lengths (H, n), tangent points (H, n, 2, 3)
+            e2 = np.cos(psi)[..., None] * f1[:, None] + np.sin(psi)[..., None] * f2[:, None]
+            return _section_paths(a[hits], b[hits], Q, length[hits], e1, e2, quadrant)
+
+        step = np.pi / n_planes
+        coarse, _ = paths(np.broadcast_to(np.arange(n_planes) * step, (hits.size, n_planes)))
+        centre = np.argmin(coarse, axis=1) * step
+        fine, touching = paths(centre[:, None] + np.linspace(-step, step, 41)[None])
+        best = np.argmin(fine, axis=1)
+        rows = np.arange(hits.size)
+        out[hits] = fine[rows, best]
+        for k, (end, grad) in enumerate(((a, grad_a), (b, grad_b))):
+            leaving = end[hits] - touching[rows, best, k]
+            grad[hits] = leaving / np.linalg.norm(leaving, axis=1, keepdims=True)
+    if gradients:
+        return out, grad_a, grad_b
+    return out
+
+
+def sphere_path_length(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    centre: NDArray[np.float64],
+    radius: float,
+    *,
+    gradients: bool = False,
+):
+    """Length (S,) [m] of the shortest path from ``a`` to ``b`` (S, 3) around the sphere at
+    ``centre`` (3,) of ``radius`` [m], as MuJoCo wraps a sphere without a side site:
+    straight unless the segment passes within the radius with both ends outside, then
+    ``√(d_a² - r²) + √(d_b² - r²) + r (θ - acos(r/d_a) - acos(r/d_b))``, θ the angle
+    between the ends seen from the centre.
+
+    With ``gradients``: ``(L, ∂L/∂a (S, 3), ∂L/∂b (S, 3))``, the unit vectors from each
+    end's tangent point (``c + r (cos δ u + sin δ w)``, ``δ = acos(r/d)``, u towards the
+    end, w towards the other end, perpendicular to u) to the end; along the segment when
+    straight."""
+    ra, rb = a - centre, b - centre
+    da, db = np.linalg.norm(ra, axis=1), np.linalg.norm(rb, axis=1)
+    chord = b - a
+    straight = np.linalg.norm(chord, axis=1)
+    wraps = (segment_distance(np.asarray(centre), a, b) < radius) & (da > radius) & (db > radius)
+    da, db = np.maximum(da, radius), np.maximum(db, radius)
+    theta = np.arccos(np.clip(np.einsum("si,si->s", ra, rb) / (da * db), -1.0, 1.0))
+    arc = np.maximum(theta - np.arccos(radius / da) - np.arccos(radius / db), 0.0)
+    wrapped = np.sqrt(da**2 - radius**2) + np.sqrt(db**2 - radius**2) + radius * arc
+    length = np.where(wraps, wrapped, straight)
+    if not gradients:
+        return length
+
+    def leaving(r_end, d_end, r_other):
+        u = r_end / d_end[:, None]
+        w = r_other - np.einsum("si,si->s", r_other, u)[:, None] * u
+        w /= np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-300)
+        delta = np.arccos(radius / d_end)[:, None]
+        tangent = radius * (np.cos(delta) * u + np.sin(delta) * w)
+        g = r_end - tangent
+        return g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+
+    along = chord / np.maximum(straight, 1e-300)[:, None]
+    grad_a = np.where(wraps[:, None], leaving(ra, da, rb), -along)
+    grad_b = np.where(wraps[:, None], leaving(rb, db, ra), along)
+    return length, grad_a, grad_b
+
+
+@dataclass(frozen=True)
+class FittedSphere:
+    """A sphere standing in for an ellipsoid on one path segment.
+
+    Attributes:
+        centre: Centre in the ellipsoid's frame, (3,) [m].
+        radius: [m].
+        max_error: Largest ``|L_sphere - L_ellipsoid|`` over the poses [m].
+        max_arm_error: Largest ``|p| |∂L_sphere/∂p - ∂L_ellipsoid/∂p|`` over the poses and
+            both ends p [m], the moment-arm error about an axis through the centre.
+        start_error: ``max_error`` of the fit's start, the sphere of
+            :func:`cross_section_radius` at the ellipsoid's centre [m].
+        start_arm_error: ``max_arm_error`` of that start [m].
+        n_wrapped: Poses at which the ellipsoid path wraps.
+    """
+
+    centre: NDArray[np.float64]
+    radius: float
+    max_error: float
+    max_arm_error: float
+    start_error: float
+    start_arm_error: float
+    n_wrapped: int
+
+
+_SPHERE_PULL = 1e-2
+_ARM_WEIGHT = 0.5  # of moment-arm errors against length errors in the sphere fit
+
+
+def fit_sphere(
+    axes: NDArray[np.float64],
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    radius: float,
+    *,
+    quadrant: tuple[int, int] | None = None,
+) -> FittedSphere:
+    """The sphere whose wrap of the segments ``a``–``b`` (S, 3, in the ellipsoid's frame;
+    S sampled poses) best matches the wrap over the ellipsoid of semi-axes ``axes`` (3,).
+
+    The moment arm of a path about any axis is ``∂L/∂a · ȧ + ∂L/∂b · ḃ`` with the ends'
+    velocities in the wrap frame, so matching the length and its gradients at both ends
+    matches the lengths and moment arms of every coordinate. The fit minimises, over the
+    centre and the log-radius,
+    ``Σ_s (ΔL_s² + w² (|a_s|² |Δ∂L/∂a|² + |b_s|² |Δ∂L/∂b|²))`` (Δ: sphere minus the
+    ellipsoid reference on the ``quadrant`` side, :func:`sphere_path_length`,
+    :func:`ellipsoid_path_length`, both with their gradients; ``|p| |Δ∂L/∂p|`` is the
+    moment-arm error of a rotation about an axis through the centre, weighted by
+    ``w = 0.5``), starting from the ellipsoid's centre and ``radius`` [m], with a small
+    pull (1e-2) towards that start for what the poses do not determine (at most 100
+    evaluations). Kept only when it lowers that sum.
+    """
+    target, target_a, target_b = ellipsoid_path_length(
+        a, b, axes, quadrant=quadrant, gradients=True
+    )
+    reach_a = np.linalg.norm(a, axis=1)[:, None]
+    reach_b = np.linalg.norm(b, axis=1)[:, None]
+    start = np.concatenate([np.zeros(3), [np.log(radius)]])
+
+    def misfit(x):
+        length, grad_a, grad_b = sphere_path_length(
+            a, b, x[:3], float(np.exp(x[3])), gradients=True
+        )
+        return (
+            length - target,
+            np.linalg.norm(reach_a * (grad_a - target_a), axis=1),
+            np.linalg.norm(reach_b * (grad_b - target_b), axis=1),
+        )
+
+    def weighted(parts):
+        return np.concatenate([parts[0], _ARM_WEIGHT * parts[1], _ARM_WEIGHT * parts[2]])
+
+    def residual(x):
+        pull = _SPHERE_PULL * (x - start) * [1.0, 1.0, 1.0, radius]
+        return np.concatenate([weighted(misfit(x)), pull])
+
+    def cost(parts):
+        return float(np.sum(weighted(parts) ** 2))
+
+    straight = np.linalg.norm(b - a, axis=1)
+    n_wrapped = int(np.sum(target > straight + 1e-9))
+    before = misfit(start)
+    x = least_squares(residual, start, x_scale=[radius, radius, radius, 1.0], max_nfev=100).x
+    after = misfit(x)
+    if cost(after) >= cost(before):
+        x, after = start, before
+    return FittedSphere(
+        x[:3].copy(),
+        float(np.exp(x[3])),
+        float(np.abs(after[0]).max()),
+        float(max(after[1].max(), after[2].max())),
+        float(np.abs(before[0]).max()),
+        float(max(before[1].max(), before[2].max())),
+        n_wrapped,
+    )
+
+
+def ellipsoid_geom(
+    wrap: WrapObject, a: NDArray[np.float64], b: NDArray[np.float64], path: str
+) -> WrapGeom:
+    """The sphere standing in for the ellipsoid ``wrap`` on one path's segment, fitted with
+    :func:`fit_sphere` to the segment ``a``–``b`` (S, 3) [m], given in the wrap's body frame
+    at S sampled poses (the first the default pose, whose section plane gives the start
+    radius :func:`cross_section_radius`). Named ``<wrap>-<path>``."""
+    X = wrap.X_body_wrap
+    a_wrap, b_wrap = (a - X.p) @ X.R, (b - X.p) @ X.R
+    axes = np.array(wrap.size)
+    start = cross_section_radius(axes, np.cross(a_wrap[0], b_wrap[0]))
+    fit = fit_sphere(axes, a_wrap, b_wrap, start, quadrant=wrap.quadrant)
+    note = (
+        f"ellipsoid {tuple(float(v) for v in axes)} on path '{path}' as a sphere of radius "
+        f"{fit.radius:.4g} m at {tuple(round(float(v), 4) for v in fit.centre)} m in its frame, "
+        f"fitted to the ellipsoid's wrap (planar sections, quadrant side) over {len(a)} "
+        f"sampled poses ({fit.n_wrapped} wrapping): max length error "
+        f"{fit.max_error * 1e3:.3g} mm, moment-arm error about its centre "
+        f"{fit.max_arm_error * 1e3:.3g} mm (sphere of the mean section radius: "
+        f"{fit.start_error * 1e3:.3g} mm, {fit.start_arm_error * 1e3:.3g} mm)"
+    )
+    return WrapGeom(
+        f"{wrap.name}-{path}",
+        wrap,
+        "sphere",
+        (fit.radius,),
+        Transform(X.R, X.apply(fit.centre)),
+        None,
+        note,
+    )
