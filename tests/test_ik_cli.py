@@ -80,8 +80,9 @@ def test_embedded_example_tracks_the_planned_motion(tmp_path, method, planned, c
     assert "## Markers" in report and "r_ulna_m2" in report and "## Notes" in report
 
 
-def test_opt_goals_are_the_solved_kinematics(tmp_path):
-    code = main(["ik", str(TRIAL), "--model", str(ARM), "--method", "opt", "-o",
+@pytest.mark.parametrize("method", ["opt", "tsdik"])
+def test_goals_are_the_solved_kinematics(tmp_path, method):
+    code = main(["ik", str(TRIAL), "--model", str(ARM), "--method", method, "-o",
                  str(tmp_path), "--quiet", "--format", "csv"])
     assert code == 0
     for name in ("arm26_reach_ik.csv", "arm26_reach_marker_errors.csv",
@@ -92,7 +93,7 @@ def test_opt_goals_are_the_solved_kinematics(tmp_path):
     model = mujoco.MjModel.from_xml_path(str(ARM))
     data = mujoco.MjData(model)
     time = motion.index.to_numpy()
-    assert goals.metadata["method"] == "opt" and goals.tasks
+    assert goals.metadata["method"] == method and goals.tasks
     for task in goals.tasks:
         spec = task.spec
         for k in (0, 45, 90):
@@ -106,7 +107,8 @@ def test_opt_goals_are_the_solved_kinematics(tmp_path):
                 assert abs(abs(data.xquat[bid] @ task.x[k, :4]) - 1.0) < 1e-12
         if spec.type == "position":  # the velocities integrate to the displacement
             travelled = np.trapezoid(task.v, time, axis=0)
-            np.testing.assert_allclose(travelled, task.x[-1] - task.x[0], rtol=0, atol=1e-3)
+            # (trapezoid rule over the 91 frames: TSDIK's start transient bends v more)
+            np.testing.assert_allclose(travelled, task.x[-1] - task.x[0], rtol=0, atol=2e-3)
             assert np.linalg.norm(task.x[-1] - task.x[0]) > 0.05
 
 

@@ -468,6 +468,31 @@ def test_gait_joint_mode_muscles_tracks_its_goals(data_dir: Path) -> None:
     assert figures[False][2] == 0.0 and 0.0 < figures[True][2] < 10.0
 
 
+def test_tscmc_on_the_goals_of_tsmc_ik(data_dir: Path, tmp_path: Path) -> None:
+    """walk1: ``tsmc ik --method opt --filter 6`` then muscle-driven TSCMC on its goals file
+    alone (critically damped gains 900/60), OpenSim's CMC window: within 1 mm and 1°."""
+    g = _gait(data_dir)
+    assert main(["ik", str(g / "subject01_walk1.trc"), "--model",
+                 str(g / "subject01_simbody.osim"), "--setup", str(g / "subject01_Setup_IK.xml"),
+                 "--method", "opt", "--filter", "6", "-o", str(tmp_path / "ik"),
+                 "--quiet"]) == 0
+    assert main(["cmc", str(tmp_path / "ik" / "subject01_walk1_goals.sto"), "--model",
+                 str(g / "subject01_simbody_adjusted.osim"), "--external-loads",
+                 str(g / "subject01_walk1_grf.xml"), "--actuators",
+                 str(g / "gait2354_CMC_Actuators.xml"), "--t0", "0.83", "--t1", "1.19",
+                 "--kp", "900", "--kd", "60", "-o", str(tmp_path / "cmc"), "--quiet"]) == 0
+    summary = json.loads((tmp_path / "cmc" / "subject01_walk1_summary.json").read_text())
+    rms = summary["task_error_rms"]
+    worst_m = max(v for k, v in rms.items() if k.endswith("[m]"))
+    worst_rad = max(v for k, v in rms.items() if k.endswith("[rad]"))
+    print(f"\nTSCMC on tsmc ik's walk1 goals, 0.83-1.19 s, muscles: worst RMS "
+          f"{worst_m * 1e3:.3f} mm, {np.degrees(worst_rad):.3f} deg; residual maxima "
+          f"{summary['residual_force_max_N']} N, {summary['residual_moment_max_Nm']} N m")
+    assert summary["mode"] == "task" and summary["so_failures"] == 0
+    assert summary["constraint_violation_max"] <= 1e-5
+    assert worst_m <= 1e-3 and worst_rad <= np.radians(1.0)
+
+
 def test_residuals_as_opensim_actuators_against_mj_applyft(data_dir: Path) -> None:
     """The OpenSim-convention residuals: actuator values whose point forces and ground
     torques, applied by MuJoCo's mj_applyFT, give back the root generalized forces."""

@@ -17,7 +17,12 @@ Methods:
 
 Both methods write the goals of the same tasks (:func:`tsmc.pipelines.tsdik.task_plans`,
 :func:`~tsmc.pipelines.tsdik.task_spec`, :func:`~tsmc.pipelines.tsdik.coordinate_specs`):
-TSDIK's goals, or for ``opt`` the task values of the solved motion.
+the task values of the solved motion (positions, orientations and coordinates with their
+velocities and accelerations, by splines of the solution at the frame times), not the
+markers TSDIK tracked. Those goals are what ``tsmc cmc`` can reach: measured markers are
+not (soft-tissue artefact and model mismatch: walk1's R.Acromium is 78 mm from the model's
+in every frame of OpenSim's IK), so TSCMC on them would track the IK's errors rather than
+its own; the markers stay in the trial and their errors in ``_marker_errors.sto``.
 
 Setup: marker tasks give the weights (``apply=false`` or weight 0 leave a marker out; a
 setup lists the markers it uses, so markers it does not name are left out), coordinate
@@ -316,7 +321,7 @@ def _filtered(time: NDArray, targets: NDArray, cutoff: float, max_gap: float) ->
 
 def _kinematic_goals(
     problem, model: mujoco.MjModel, plans, tsdik_config: TsdikConfig, time: NDArray,
-    qpos: NDArray, max_gap: float, source: str,
+    qpos: NDArray, max_gap: float, source: str, method: str,
 ) -> GoalSet:
     """Goals of the marker and coordinate tasks from the solved kinematics (splines → v, a).
 
@@ -368,7 +373,10 @@ def _kinematic_goals(
     for k, spec in enumerate(coordinate_tasks):
         col = slice(first + k, first + k + 1)
         tasks.append(TaskGoals(spec, px[:, col], pv[:, col], pa[:, col]))
-    return GoalSet(time.copy(), tuple(tasks), {"source": source, "method": "opt"})
+    metadata = {"source": source, "method": method, "goals": "task values of the solved motion"}
+    if tsdik_config.filter_hz is not None:
+        metadata["filter_hz"] = repr(tsdik_config.filter_hz)
+    return GoalSet(time.copy(), tuple(tasks), metadata)
 
 
 # ----------------------------------------------------------------------------- run
@@ -439,9 +447,9 @@ def run_ik(
     tsdik_config = TsdikConfig(constraint_model=config.constraint_model,
                                filter_hz=config.filter_hz, max_gap=config.max_gap,
                                coordinates={t.joint: (t.target, t.weight) for t in terms})
+    # the task set TSDIK uses: both methods write its goals
+    plans = task_plans(model, group_markers(model, match), tsdik_config)
     if config.method == "opt":
-        # the task set TSDIK uses, so both methods write the same goals
-        plans = task_plans(model, group_markers(model, match), tsdik_config)
         result = solve_trajectory(problem, targets_used, config=config.opt, progress=progress)
         qpos, iterations = result.qpos, result.iterations
         violation = result.constraint_violation_max
@@ -449,18 +457,21 @@ def run_ik(
             bad = np.flatnonzero(~result.converged)
             notes.append(f"optimisation did not converge in {bad.size} frames (first at "
                          f"t = {time[bad[0]]:.4g} s); their solution is the best iterate")
-        goals = _kinematic_goals(problem, model, plans, tsdik_config, time, qpos,
-                                 config.max_gap, source)
-        task_errors = {t.spec.name: 0.0 for t in goals.tasks}
-        notes.append("goals are the task values of the solved motion (opt tracks markers, "
-                     "not tasks: task errors are zero by construction)")
+        task_errors = None
     else:
-        qpos, iterations, violation, goals, task_errors, tsdik_notes, tsdik_timings = (
+        qpos, iterations, violation, _, task_errors, tsdik_notes, tsdik_timings = (
             _run_tsdik(model, markers, problem, targets_used[0], time, weights, match,
                        config, tsdik_config, progress)
         )
         notes += tsdik_notes
         timings.update({f"tsdik_{k}": v for k, v in tsdik_timings.items()})
+    goals = _kinematic_goals(problem, model, plans, tsdik_config, time, qpos, config.max_gap,
+                             source, config.method)
+    if task_errors is None:
+        task_errors = {t.spec.name: 0.0 for t in goals.tasks}
+        notes.append("opt tracks markers, not tasks: its task errors are zero by construction")
+    notes.append("the goals file holds the task values of the solved motion (reachable "
+                 "goals for tsmc cmc); the markers themselves are in the trial")
     timings["solve"] = _time.perf_counter() - tick
 
     tick = _time.perf_counter()
