@@ -15,12 +15,12 @@ from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, read_goals, write_goals
 from tsmc.io.storage import read_storage
 from tsmc.pipelines.tscmc import (
     CmcConfig,
+    SampledGoals,
     _dependent_dofs,
     _merged_terms,
     _midpoint_muscle_state,
     _null_basis,
     _ReserveFeedback,
-    _SampledGoal,
     hermite5_weights,
     prepare_cmc,
     simulate_cmc,
@@ -195,7 +195,11 @@ def test_sampled_goals_follow_the_path_between_samples() -> None:
                 -radius * omega**2 * np.stack([c, s, 0 * t], -1))
 
     x, v, a = circle(time)
-    goal = _SampledGoal(time, x, v, a, None)
+    table = SampledGoals(time, [(x, v, a, False)])
+
+    def goal(t):
+        return table(t)[0]
+
     for t in np.linspace(0.005, 0.495, 37):  # inside the samples (FD on both sides)
         g = goal(t)
         assert abs(np.linalg.norm(g.x) - radius) < 1e-7  # chord: up to 1.4e-3 m
@@ -203,11 +207,13 @@ def test_sampled_goals_follow_the_path_between_samples() -> None:
         np.testing.assert_allclose(g.v, (goal(t + h).x - goal(t - h).x) / (2 * h), atol=1e-5)
         np.testing.assert_allclose(g.a, (goal(t + h).v - goal(t - h).v) / (2 * h), atol=1e-3)
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (time.size, 1))
-    spatial = _SampledGoal(time, np.hstack([quat, x]), np.hstack([0 * v, v]),
-                           np.hstack([0 * a, a]), slice(0, 4))
-    g = spatial(0.123)
-    np.testing.assert_allclose(g.x[4:], goal(0.123).x, atol=1e-15)
-    np.testing.assert_allclose(g.x[:4], [1.0, 0.0, 0.0, 0.0])
+    both = SampledGoals(time, [(np.hstack([quat, x]), np.hstack([0 * v, v]),
+                                np.hstack([0 * a, a]), True), (x, v, a, False)])
+    spatial, position = both(0.123)
+    np.testing.assert_allclose(spatial.x[4:], goal(0.123).x, atol=1e-15)
+    np.testing.assert_allclose(position.x, goal(0.123).x, atol=1e-15)
+    np.testing.assert_allclose(spatial.x[:4], [1.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(spatial.v[3:], goal(0.123).v, atol=1e-15)
 
 
 def test_reserve_feedback_completes_the_plan_within_bounds() -> None:

@@ -299,45 +299,86 @@ def hermite5_weights(s: float, dt: float) -> NDArray[np.float64]:
     return basis * np.array([1.0, dt, dt**2, dt**2, dt, 1.0])
 
 
-class _SampledGoal:
-    """Goals of one task sampled in time.
+class SampledGoals:
+    """Goals of several tasks sampled on one time grid, evaluated together at each time.
 
     Positions (and coordinates) with their velocities and accelerations follow the quintic
     Hermite interpolant of the samples (x, ẋ, ẍ at both ends of each sample interval), so
-    the goal is C² and its derivatives are those of its position; quaternions are
+    each goal is C² and its derivatives are those of its position; quaternions are
     interpolated linearly and renormalised, angular velocities and accelerations linearly.
     (Linear interpolation of 60 Hz marker goals is off the path by up to Δ² |ẍ| / 8, 0.7 mm
-    for a foot at 20 m/s², and its acceleration does not belong to its position.)
+    for a foot at 20 m/s², and its acceleration does not belong to its position.) Outside
+    the samples the goals are extrapolated linearly.
+
+    Args:
+        time: ``(T,)`` strictly increasing sample times [s].
+        tasks: Per task ``(x, v, a, quaternion)``: ``(T, n_x)``, ``(T, n_v)``, ``(T, n_v)``
+            samples and whether x starts with a unit quaternion (orientation, spatial).
     """
 
-    def __init__(self, time: NDArray[np.float64], x: NDArray[np.float64],
-                 v: NDArray[np.float64], a: NDArray[np.float64], quat: slice | None) -> None:
-        self.time, self.x, self.v, self.a, self.quat = time, x, v, a, quat
-        # position columns of x and the matching columns of v and a
-        self._px = np.arange(x.shape[1] - v.shape[1] + (0 if quat is None else 3), x.shape[1])
-        self._pv = np.arange(v.shape[1] - self._px.size, v.shape[1])
+    def __init__(self, time: NDArray[np.float64],
+                 tasks: Sequence[tuple[NDArray, NDArray, NDArray, bool]]) -> None:
+        self.time = np.asarray(time, dtype=np.float64)
+        self.x = np.hstack([np.asarray(x, dtype=np.float64) for x, _, _, _ in tasks])
+        self.v = np.hstack([np.asarray(v, dtype=np.float64) for _, v, _, _ in tasks])
+        self.a = np.hstack([np.asarray(a, dtype=np.float64) for _, _, a, _ in tasks])
+        self._slices, quats, px, pv = [], [], [], []
+        cx = cv = 0
+        for x, v, _, quat in tasks:
+            nx, nv = x.shape[1], v.shape[1]
+            self._slices.append((slice(cx, cx + nx), slice(cv, cv + nv)))
+            if quat:
+                quats.append(cx)
+            n_pos = nx - 4 if quat else nx  # position columns end x and v
+            px.extend(range(cx + nx - n_pos, cx + nx))
+            pv.extend(range(cv + nv - n_pos, cv + nv))
+            cx, cv = cx + nx, cv + nv
+        self._quat = (np.array(quats, dtype=np.int64)[:, None] + np.arange(4)).reshape(-1)
+        self._px, self._pv = np.array(px, dtype=np.int64), np.array(pv, dtype=np.int64)
+        self._t: float | None = None
+        self._goals: list[Goal] = []
+
+    def __call__(self, t: float) -> list[Goal]:
+        """The goal of every task at time t [s]."""
+        if t != self._t:
+            self._t, self._goals = t, self._evaluate(t)
+        return self._goals
+
+    def _evaluate(self, t: float) -> list[Goal]:
+        n = self.time.size
+        if n == 1:
+            x, v, a = self.x[0].copy(), self.v[0].copy(), self.a[0].copy()
+        else:
+            k = int(np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, n - 2))
+            dt = self.time[k + 1] - self.time[k]
+            w = (t - self.time[k]) / dt
+            x0, x1 = self.x[k], self.x[k + 1].copy()
+            if self._quat.size:
+                q0, q1 = x0[self._quat].reshape(-1, 4), x1[self._quat].reshape(-1, 4)
+                q1 *= np.where(np.sum(q0 * q1, axis=1) < 0.0, -1.0, 1.0)[:, None]
+                x1[self._quat] = q1.reshape(-1)
+            x = (1.0 - w) * x0 + w * x1
+            v = (1.0 - w) * self.v[k] + w * self.v[k + 1]
+            a = (1.0 - w) * self.a[k] + w * self.a[k + 1]
+            if self._quat.size:
+                q = x[self._quat].reshape(-1, 4)
+                x[self._quat] = (q / np.linalg.norm(q, axis=1, keepdims=True)).reshape(-1)
+            px, pv = self._px, self._pv
+            if px.size and 0.0 <= w <= 1.0:
+                ends = np.stack([x0[px], self.v[k, pv], self.a[k, pv], self.a[k + 1, pv],
+                                 self.v[k + 1, pv], x1[px]])
+                x[px], v[pv], a[pv] = hermite5_weights(w, dt) @ ends
+        return [Goal(x[sx].copy(), v[sv].copy(), a[sv].copy()) for sx, sv in self._slices]
+
+
+class _SampledGoal:
+    """The goal of task ``index`` of a :class:`SampledGoals`."""
+
+    def __init__(self, table: SampledGoals, index: int) -> None:
+        self.table, self.index = table, index
 
     def __call__(self, t: float) -> Goal:
-        n = self.time.size
-        k = int(np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, max(n - 2, 0)))
-        if n == 1:
-            return Goal(self.x[0].copy(), self.v[0].copy(), self.a[0].copy())
-        dt = self.time[k + 1] - self.time[k]
-        w = (t - self.time[k]) / dt
-        x0, x1 = self.x[k], self.x[k + 1].copy()
-        if self.quat is not None and float(x0[self.quat] @ x1[self.quat]) < 0.0:
-            x1[self.quat] *= -1.0
-        x = (1.0 - w) * x0 + w * x1
-        v = (1.0 - w) * self.v[k] + w * self.v[k + 1]
-        a = (1.0 - w) * self.a[k] + w * self.a[k + 1]
-        if self.quat is not None:
-            x[self.quat] /= np.linalg.norm(x[self.quat])
-        px, pv = self._px, self._pv
-        if px.size and 0.0 <= w <= 1.0:
-            ends = np.stack([x0[px], self.v[k, pv], self.a[k, pv], self.a[k + 1, pv],
-                             self.v[k + 1, pv], x1[px]])
-            x[px], v[pv], a[pv] = hermite5_weights(w, dt) @ ends
-        return Goal(x, v, a)
+        return self.table(t)[self.index]
 
 
 class _LastSample:
@@ -383,18 +424,21 @@ def _task_from_spec(plant: Plant, spec, where: str) -> Task:
 
 def _task_goals(plant: Plant, goals: GoalSet, where: str,
                 gains: tuple[float | None, float | None]) -> tuple[tuple[_Tracked, ...], ...]:
+    table = SampledGoals(goals.time, [(tg.x, tg.v, tg.a, tg.spec.type in ("orientation",
+                                                                       "spatial"))
+                                      for tg in goals.tasks])
+    index = {id(tg): i for i, tg in enumerate(goals.tasks)}
     levels = []
     for level in goals.levels():
         tracked = []
         for tg in level:
             spec = tg.spec
-            quat = {"orientation": slice(0, 4), "spatial": slice(0, 4)}.get(spec.type)
             task = _task_from_spec(plant, spec, f"{where}, task '{spec.name}'")
             slide = isinstance(task, CoordinateTask) and int(
                 plant.model.jnt_type[plant.joint_id(task.joint)]) == _SLIDE
             tracked.append(_Tracked(
                 task=task, kind=spec.type,
-                goal=_SampledGoal(goals.time, tg.x, tg.v, tg.a, quat),
+                goal=_SampledGoal(table, index[id(tg)]),
                 kp=spec.kp if gains[0] is None else gains[0],
                 kd=spec.kd if gains[1] is None else gains[1], translational=slide,
                 weight=spec.weight,
