@@ -538,6 +538,41 @@ def test_residuals_as_opensim_actuators_against_mj_applyft(data_dir: Path) -> No
         np.testing.assert_allclose(qfrc[others], 0.0, atol=1e-12)  # the root DoFs only
 
 
+def test_level_accelerations_are_the_tracking_law(tmp_path: Path) -> None:
+    """The stacked level's desired accelerations equal tracking_acceleration (Eq. 35) of each
+    task: spatial, orientation, position on selected axes and coordinate tasks."""
+    from tsmc.control import tracking_acceleration
+
+    rng = np.random.default_rng(9)
+    time = np.linspace(0.0, 0.2, 5)
+
+    def series(n):
+        return np.tile(rng.normal(size=n), (time.size, 1))
+
+    quat = rng.normal(size=4)
+    quat /= np.linalg.norm(quat)
+    specs = [
+        (TaskSpec(name="upper", type="spatial", target="r_humerus", kp=300.0, kd=25.0),
+         np.tile(np.concatenate([quat, [0.1, 0.2, 0.3]]), (time.size, 1)), 6),
+        (TaskSpec(name="fore", type="orientation", target="r_ulna_radius_hand", priority=1),
+         np.tile(quat, (time.size, 1)), 3),
+        (TaskSpec(name="hand", type="position", target="r_hand", frame="site", axes=(0, 2),
+                  priority=1, kp=50.0, kd=5.0), series(3), 3),
+        (TaskSpec(name="elbow", type="coordinate", target="r_elbow_flex", frame="joint",
+                  priority=2), series(1), 1),
+    ]
+    goals = write_goals(tmp_path / "mixed_goals.sto", GoalSet(time, tuple(
+        TaskGoals(spec, x, series(nv), series(nv)) for spec, x, nv in specs)))
+    plant = Plant.from_path(ARM)
+    problem = prepare_cmc(goals, plant, config=CmcConfig(actuation="torque"))
+    plant.set_state(np.array([0.4, 1.2]), np.array([0.7, -1.1]))
+    terms, _ = _merged_terms(plant, problem.levels, 0.07)
+    for term, level in zip(terms, problem.levels, strict=True):
+        expected = np.concatenate([tracking_acceleration(plant, tr.task, tr.goal(0.07),
+                                                         kp=tr.kp, kd=tr.kd) for tr in level])
+        np.testing.assert_allclose(term.acceleration, expected, rtol=1e-12, atol=1e-12)
+
+
 def test_level_rows_are_scaled_by_root_weight(tmp_path: Path) -> None:
     data = read_goals(REACH)
     task = data.tasks[0]

@@ -124,7 +124,6 @@ from tsmc.control import (
     Task,
     TaskTerm,
     solve_priority,
-    tracking_acceleration,
 )
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import PositionSpline
@@ -1142,17 +1141,22 @@ def _merged_terms(plant: Plant, levels, t: float) -> tuple[list[TaskTerm], list[
     scaled by √weight: a weighted least-squares term when the level is over-determined.
     """
     terms, errors = [], []
+    qvel = plant.data.qvel
     for level in levels:
         jac, bias, acc = [], [], []
         for tr in level:
             j, b = tr.task.jacobian_and_bias(plant)
             goal = tr.goal(t)
+            axes = list(tr.task.axes)
+            error = tr.task.error(plant, goal.x)
+            # Eq. (35), as tracking_acceleration, reusing J (v = J q̇) and the error
+            a_d = 0.0 if goal.a is None else np.asarray(goal.a).reshape(-1)[axes]
+            v_d = 0.0 if goal.v is None else np.asarray(goal.v).reshape(-1)[axes]
             scale = math.sqrt(tr.weight)
             jac.append(scale * j)
             bias.append(scale * b)
-            acc.append(scale * tracking_acceleration(plant, tr.task, goal, kp=tr.kp,
-                                                     kd=tr.kd))
-            errors.append(tr.task.error(plant, goal.x))
+            acc.append(scale * (a_d + tr.kp * error + tr.kd * (v_d - j @ qvel)))
+            errors.append(error)
         terms.append(TaskTerm("+".join(tr.task.name for tr in level), np.vstack(jac),
                               np.concatenate(bias), np.concatenate(acc)))
     return terms, errors
