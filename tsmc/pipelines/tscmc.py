@@ -804,12 +804,17 @@ def _initial_task_state(plant: Plant, levels, t: float, dep: NDArray[np.int64],
     margin = 0.1 * (high - low)
     q[adr] = np.clip(q[adr], low + margin, high - margin)
     v = np.zeros(model.nv)
+    previous = np.inf
     for _ in range(100):
         q, v = _assemble(plant, q, v, dep, ind)
         errors = np.concatenate([tr.task.error(plant, g.x) for tr, g in zip(tracked, goals,
                                                                            strict=True)])
-        if np.max(np.abs(errors)) < 1e-10:
+        size, worst = float(np.linalg.norm(errors)), float(np.max(np.abs(errors)))
+        # met, or within 0.1 mm (1e-4 rad) and no longer improving: the least-squares pose
+        # of goals that do not fit exactly, or a joint held at its range
+        if worst < 1e-10 or (worst < 1e-4 and size > previous * (1.0 - 1e-6)):
             break
+        previous = size
         J = np.vstack([tr.task.jacobian(plant) for tr in tracked])  # noqa: N806
         step = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(J.shape[0]), errors)
         mujoco.mj_integratePos(model, q, step, 1.0)
