@@ -7,6 +7,9 @@ the model loaded before, as OpenSim's ``CMCTool.run()``):
 * ``gait_joint_{torque,muscles}``: gait2354 (converted ``subject01_simbody_adjusted.osim``)
   on OpenSim's RRA kinematics with ``gait2354_CMC_Tasks.xml``,
   ``gait2354_CMC_Actuators.xml`` and the GRF of ``subject01_walk1_grf.xml``;
+* ``gait_ik_goals_{cmc_window,whole}``: TSCMC with muscles on the goals file of ``tsmc ik``
+  (``--method opt --filter 6``, walk1 0.4-1.6 s; the task values of the solved motion),
+  over OpenSim's CMC window and the whole 0.4-1.6 s, gains 900 and 60 (critically damped);
 * ``gait_task_{torque,muscles}``: the same with task goals: a spatial task per body (its
   pose, velocity and acceleration by forward kinematics of the low-passed RRA
   kinematics), all at one priority level, written with ``write_goals``, with critically
@@ -154,6 +157,16 @@ def _run(name: str, goals: Path, plant: Plant, out: Path, config: CmcConfig, **i
     return record
 
 
+def _ik_goals(out: Path) -> Path:
+    """Goals file of ``tsmc ik`` (opt, markers low-passed at 6 Hz) on walk1 (0.4-1.6 s)."""
+    from tsmc.pipelines.ik import IkConfig, ik, output_paths  # noqa: PLC0415
+
+    trial = DATA / "subject01_walk1.trc"
+    ik(trial, DATA / "subject01_simbody.osim", setup=DATA / "subject01_Setup_IK.xml",
+       outdir=out / "ik", config=IkConfig(method="opt", filter_hz=6.0))
+    return output_paths(trial, out / "ik")["goals"]
+
+
 def _opensim_cmc(t0: float, t1: float, out: Path) -> tuple[float, dict[str, float]]:
     import opensim  # noqa: PLC0415 - optional oracle
 
@@ -200,6 +213,12 @@ def main() -> None:
                 tasks=DATA / "gait2354_CMC_Tasks.xml", **inputs)
             results[f"gait_task_{actuation}"] = _run(
                 f"gait_task_{actuation}", goals, plant, out, config, **inputs)
+        if has_muscles:
+            ik_goals = _ik_goals(out)
+            for name, (t0, t1) in (("cmc_window", (args.t0, args.t1)), ("whole", (None, None))):
+                config = CmcConfig(t0=t0, t1=t1, kp=900.0, kd=60.0)
+                results[f"gait_ik_goals_{name}"] = _run(
+                    f"gait_ik_goals_{name}", ik_goals, plant, out, config, **inputs)
         results["opensim_residual_max"] = OPENSIM_RESIDUALS
         results["opensim_reference_residual_max"] = residual_maxima(
             DATA / "reference" / "ResultsCMC" / "subject01_walk1_Actuation_force.sto",

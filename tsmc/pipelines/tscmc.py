@@ -36,13 +36,14 @@ activation dynamics (deactivation takes tens of ms), and with MuJoCo's rigid ten
 whole path velocity reaches the fibres, so the force–velocity curve changes the force as
 soon as the joints accelerate. Measured on gait2354 (0.83–1.19 s, OpenSim's RRA
 kinematics, tasks and actuators, 10 ms intervals): holding β* gives tracking errors up to
-13.3° RMS (mtp_angle_r; hips 4–5°) although every solve meets Zᵀ τ exactly, whereas the
+13–17° RMS (mtp_angle_r; hips 4–5°) although every solve meets Zᵀ τ exactly, whereas the
 same loop with the planned muscle force held constant over each interval tracks within
-0.83°. Per stage the shortfall Zᵀ (R_m f_planned − R_m f(a(t), x(t))) on each reserve DoF
+0.83° (with the feedback: 0.81°). Per stage the shortfall Zᵀ (R_m f_planned − R_m f(a(t), x(t))) on each reserve DoF
 is therefore added to β* (clipped to βᵐᵃˣ, or to the widened bound): muscles stay the
 prime movers and the reserves take only the within-interval shortfall, which the report
-gives (``reserve_feedback_max_Nm``: largest interval mean of applied − planned; 2.5 N m
-on that trial, at the left hip). The recorded reserves are the interval means of those
+gives (``reserve_feedback_max_Nm``: largest interval mean of applied − planned; 2.5–2.8
+N m on that trial, at the left hip; OpenSim's CMC reserves there stay below 0.1 N m, its
+compliant-tendon muscles follow their plan more closely). The recorded reserves are the interval means of those
 applied. Evaluating the muscles at the midpoint state (q + q̇ Δ/2 + q̈ Δ²/8, q̇ + q̈ Δ/2,
 q̈ the controller's) instead of at t_k lowers that shortfall (hip_flexion_l 6.4 → 4.4 N m
 at its largest step). Aiming the excitations at the interval's mean activation instead
