@@ -233,8 +233,8 @@ def test_path_lengths_against_oracle(data_dir, key):
     assert np.median(errors) <= 1e-3 and np.median(arm_errors) <= 2e-3
     if not any(p.wraps for p in report.paths):  # issue 4 targets met without wrapping
         assert np.percentile(errors, 95) <= 5e-3 and np.percentile(arm_errors, 95) <= 10e-3
-    else:  # MoBL: 5.8 mm (OpenSim's own wrap artefacts and approximations) and 8.9 mm
-        assert np.percentile(errors, 95) <= 6e-3 and np.percentile(arm_errors, 95) <= 10e-3
+    else:  # MoBL: 5.6 mm (OpenSim's own wrap artefacts and approximations) and 8.75 mm
+        assert np.percentile(errors, 95) <= 5.75e-3 and np.percentile(arm_errors, 95) <= 10e-3
 
 
 def test_fitted_paths_match_opensim_within_their_reported_error(data_dir, opensim):

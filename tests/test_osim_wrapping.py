@@ -21,6 +21,8 @@ from tsmc.osim.path_sites import (
 from tsmc.osim.wrapping import (
     cross_section_radius,
     ellipsoid_path_length,
+    fit_cylinder,
+    fit_sphere,
     read_wrap_objects,
     sphere_path_length,
 )
@@ -286,7 +288,7 @@ def test_wrap_geoms_leave_mass_and_inertia_exact(data_dir):
 def test_mobl_path_lengths_with_wrapping(data_dir):
     """MoBL (84 wrap objects): lengths and moment arms against the oracle; the figures are
     printed. The moment arms meet the issue's targets; the lengths' 95th percentile reaches
-    5.8 mm, not 5 (OpenSim's own wrap artefacts on SUP, ECRL, EDCM and the latissimus
+    5.6 mm, not 5 (OpenSim's own wrap artefacts on SUP, ECRL, EDCM and the latissimus
     paths, the dropped second wraps of a segment and fixed sites for moving points)."""
     z = np.load(data_dir / "oracle" / "ORACLE_mobl_arms_module3_pathact.npz")
     xml, report = convert_osim(
@@ -324,7 +326,7 @@ def test_mobl_path_lengths_with_wrapping(data_dir):
     )
     assert n_geoms >= 85
     assert np.median(errors) <= 1e-3 and np.median(arms) <= 2e-3
-    assert np.percentile(errors, 95) <= 6e-3 and np.percentile(arms, 95) <= 10e-3
+    assert np.percentile(errors, 95) <= 5.75e-3 and np.percentile(arms, 95) <= 10e-3
 
 
 def test_fitted_cylinder_length_formula_matches_mujoco():
@@ -380,8 +382,10 @@ def _moving_point_muscle() -> str:
         f"</LinearFunction></{axis}_location>"
         for axis, a, b in (("x", 0.012, 0.03), ("y", 0.0, -0.33), ("z", -0.008, 0.004))
     )
-    wraps = ('<PathWrapSet><objects><PathWrap name="pw"><wrap_object>w</wrap_object>'
-             "<method>hybrid</method><range>-1 -1</range></PathWrap></objects></PathWrapSet>")
+    wraps = (
+        '<PathWrapSet><objects><PathWrap name="pw"><wrap_object>w</wrap_object>'
+        "<method>hybrid</method><range>-1 -1</range></PathWrap></objects></PathWrapSet>"
+    )
     return _path_with_moving_point(axes, wraps)
 
 
@@ -672,3 +676,138 @@ def test_tendon_site_gradients_against_finite_differences(tmp_path, case):
                     lengths.append(d.ten_length[0])
                 assert grad[j, k] == pytest.approx((lengths[0] - lengths[1]) / (2 * h), abs=1e-6)
     assert checked >= 3  # some poses wrap
+
+
+def test_cylinder_path_gradients_against_finite_differences():
+    """The cylinder wrap's end gradients (tangent-point unit vectors, unrolled with the
+    axial offset) against central differences of its length, wrapped or not."""
+    rng = np.random.default_rng(8)
+    frame = axis_frame(rng.normal(size=3))
+    radius, centre = 0.03, np.array([0.01, -0.02, 0.005])
+    a = centre + rng.normal(0.0, 0.06, (200, 3))
+    b = centre + rng.normal(0.0, 0.06, (200, 3))
+    args = (np.tile(centre, (200, 1)), np.tile(frame, (200, 1, 1)), radius)
+    length, grad_a, grad_b = cylinder_path_length(a, b, *args, gradients=True)
+    np.testing.assert_array_equal(length, cylinder_path_length(a, b, *args))
+    wrapped = length > np.linalg.norm(b - a, axis=1) + 1e-9
+    assert 20 <= wrapped.sum() <= 180
+    h = 1e-7
+    for k in range(3):
+        step = np.zeros(3)
+        step[k] = h
+        along_a = cylinder_path_length(a + step, b, *args) - cylinder_path_length(
+            a - step, b, *args
+        )
+        along_b = cylinder_path_length(a, b + step, *args) - cylinder_path_length(
+            a, b - step, *args
+        )
+        np.testing.assert_allclose(grad_a[:, k], along_a / (2 * h), rtol=0, atol=1e-6)
+        np.testing.assert_allclose(grad_b[:, k], along_b / (2 * h), rtol=0, atol=1e-6)
+
+
+def test_fit_cylinder_recovers_a_cylinder():
+    """Fitted to the wrap of a known cylinder (tilted from the long semi-axis, off centre),
+    the cylinder stand-in recovers its radius, axis and lengths; a sphere fitted to the same
+    target leaves a misfit many times larger."""
+    rng = np.random.default_rng(9)
+    axes = np.array([0.02, 0.1, 0.018])  # the long semi-axis is y
+    axis = np.array([0.08, 1.0, -0.05]) / np.linalg.norm([0.08, 1.0, -0.05])
+    centre, radius = np.array([0.003, 0.0, -0.002]), 0.022
+    a = rng.uniform([0.05, -0.04, -0.04], [0.09, 0.04, 0.04], (80, 3))
+    b = rng.uniform([-0.09, -0.04, -0.04], [-0.05, 0.04, 0.04], (80, 3))
+    target = cylinder_path_length(
+        a,
+        b,
+        np.tile(centre, (80, 1)),
+        np.tile(axis_frame(axis), (80, 1, 1)),
+        radius,
+        gradients=True,
+    )
+    assert np.sum(target[0] > np.linalg.norm(b - a, axis=1) + 1e-3) >= 20
+    fit = fit_cylinder(a, b, target, axes)
+    sphere = fit_sphere(a, b, target, 0.02)
+    assert fit.geom_type == "cylinder" and sphere.geom_type == "sphere"
+    assert fit.radius == pytest.approx(radius, abs=1e-6)
+    assert abs(fit.axis @ axis) == pytest.approx(1.0, abs=1e-9)
+    offset = fit.centre - centre  # along the axis the centre is free
+    assert np.linalg.norm(offset - (offset @ axis) * axis) <= 1e-6
+    assert fit.max_error <= 1e-6 and fit.start_error > 1e-3
+    assert sphere.cost > 1e6 * fit.cost
+
+
+def _mujoco_lengths(m, values):
+    d = mujoco.MjData(m)
+    out = []
+    for q1, q2 in values:
+        d.qpos[:] = qpos_from_coordinates(m, {"q1": q1, "q2": q2})
+        mujoco.mj_fwdPosition(m, d)
+        out.append(d.ten_length[0])
+    return np.array(out)
+
+
+def test_elongated_ellipsoid_as_a_fitted_cylinder(opensim, tmp_path):
+    """An elongated, tilted ellipsoid becomes a fitted cylinder, its misfit to the
+    ellipsoid's wrap (the planar-section reference) being smaller than the fitted sphere's,
+    mostly in the moment arms. At poses other than the fit's: the tendon length follows
+    that reference within twice the reported error plus 0.1 mm, its knee moment arm
+    (central differences) is closer to the reference's in RMS than the fitted sphere's, and
+    it follows OpenSim within the reference's own departure from OpenSim plus that bound
+    (the reference is not OpenSim's algorithm: for this ellipsoid they differ by several mm,
+    printed)."""
+    dims = "<dimensions>0.03 0.1 0.05</dimensions>"
+    path = tmp_path / "long_ellipsoid.osim"
+    path.write_text(two_link_osim(_wrap("WrapEllipsoid", dims, "all", rot="0.06 1.0 0.57")))
+    xml, report = convert_osim(path)
+    m = mujoco.MjModel.from_xml_string(xml)
+    geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "w-m")
+    assert m.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CYLINDER
+    (note,) = [a for a in report.approximations if "ellipsoid" in a]
+    assert "as a cylinder" in note
+    reported = float(note.split("max length error ")[1].split(" mm")[0]) * 1e-3
+    wrap = read_wrap_objects(read_model(path).doc, ("b1", "b2"))["w"]
+    axes = np.array(wrap.size)
+    grid = [(q1, q2) for q1 in np.linspace(-0.5, 0.5, 5) for q2 in np.linspace(-2.0, 2.0, 13)]
+    target = ellipsoid_path_length(*_ends_in_wrap_frame(m, grid, wrap), axes, gradients=True)
+    sphere = fit_sphere(
+        *_ends_in_wrap_frame(m, grid, wrap), target, cross_section_radius(axes, np.zeros(3))
+    )
+    with_sphere = mujoco.MjModel.from_xml_string(xml)
+    with_sphere.geom_type[geom] = mujoco.mjtGeom.mjGEOM_SPHERE
+    with_sphere.geom_size[geom, 0] = sphere.radius
+    with_sphere.geom_pos[geom] = wrap.X_body_wrap.apply(sphere.centre)
+    rng = np.random.default_rng(10)
+    values = [(rng.uniform(-0.5, 0.5), rng.uniform(-2.0, 2.0)) for _ in range(60)]
+    ours, theirs = _lengths(opensim, path, m, values)
+    spheres = _mujoco_lengths(with_sphere, values)
+    a, b = _ends_in_wrap_frame(m, values, wrap)
+    reference = ellipsoid_path_length(a, b, axes)  # the path is this one segment
+    h = 1e-5
+    arms = {}
+    for name, lengths in (
+        ("reference", lambda v: ellipsoid_path_length(*_ends_in_wrap_frame(m, v, wrap), axes)),
+        ("cylinder", lambda v: _mujoco_lengths(m, v)),
+        ("sphere", lambda v: _mujoco_lengths(with_sphere, v)),
+    ):
+        plus = lengths([(q1, q2 + h) for q1, q2 in values])
+        minus = lengths([(q1, q2 - h) for q1, q2 in values])
+        arms[name] = -(plus - minus) / (2 * h)
+    arm_rms = {
+        k: float(np.sqrt(np.mean((arms[k] - arms["reference"]) ** 2)))
+        for k in ("cylinder", "sphere")
+    }
+    error = np.abs(ours - reference)
+    departure = np.abs(reference - theirs)
+    print(
+        f"\nfitted cylinder for a long ellipsoid: |L - L_reference| max {error.max() * 1e3:.3f} "
+        f"mm (reported {reported * 1e3:.3f} mm; fitted sphere "
+        f"{np.abs(spheres - reference).max() * 1e3:.3f} mm); knee moment arm RMS error "
+        f"{arm_rms['cylinder'] * 1e3:.3f} mm (sphere {arm_rms['sphere'] * 1e3:.3f} mm); "
+        f"|L - L_opensim| max {np.abs(ours - theirs).max() * 1e3:.3f} mm (sphere "
+        f"{np.abs(spheres - theirs).max() * 1e3:.3f} mm); reference vs OpenSim max "
+        f"{departure.max() * 1e3:.3f} mm"
+    )
+    assert np.ptp(theirs) > 0.05
+    assert np.sum(reference > np.linalg.norm(b - a, axis=1) + 1e-3) >= 10
+    assert error.max() <= 2.0 * reported + 1e-4
+    assert arm_rms["cylinder"] < arm_rms["sphere"]
+    assert np.all(np.abs(ours - theirs) <= departure + 2.0 * reported + 1e-4)

@@ -29,7 +29,8 @@ sites ``<force>-P<k>`` (conditional and moving points become fitted fixed sites 
 fitted wrapping cylinder ``<force>-W<k>``, see :mod:`tsmc.osim.path_sites`; on paths with
 wrap objects the moving points' sites are refitted on the compiled wrapping tendons; wrap
 objects become massless wrapping geoms named as the objects with side sites
-``<geom>-side`` (an ellipsoid: a sphere fitted per path, ``<ellipsoid>-<force>``), threaded
+``<geom>-side`` (an ellipsoid: a sphere or cylinder fitted per path,
+``<ellipsoid>-<force>``), threaded
 tori sites ``<force>-<torus>``, see :mod:`tsmc.osim.wrapping`;
 wrap decisions use 60 random poses drawn with seed 1). Actuators (muscles, path,
 coordinate actuators) are named as in OpenSim and mapped as in :mod:`tsmc.osim.muscles`;
@@ -573,7 +574,7 @@ class _Builder:
                 world[:, [k + 1 for k in candidates]],
             )
             best = candidates[index]
-            if wrap.kind == "WrapEllipsoid":  # a sphere fitted on the chosen segment
+            if wrap.kind == "WrapEllipsoid":  # a sphere or cylinder fitted on the chosen segment
                 ends = [
                     np.einsum("si,sij->sj", world[:, k] - p_bodies[:, w], p_rots[:, w])
                     for k in (best, best + 1)

@@ -379,13 +379,22 @@ def cylinder_path_length(
     b: NDArray[np.float64],
     centre: NDArray[np.float64],
     frame: NDArray[np.float64],
-    radius: float,
-) -> NDArray[np.float64]:
+    radius: float | NDArray[np.float64],
+    *,
+    gradients: bool = False,
+):
     """Length (S,) [m] of the shortest path from ``a`` to ``b`` (S, 3) around an infinite
     cylinder, as MuJoCo wraps without a side site: straight unless the segment's projection
     crosses the circle with both ends outside it, then tangent + arc + tangent, unrolled
     with the axial offset. ``centre`` (S, 3) is on the axis, ``frame`` (S, 3, 3) has
-    columns u, v, axis; ``radius`` [m]."""
+    columns u, v, axis; ``radius`` [m] (one, or (S,) for one cylinder per row).
+
+    With ``gradients``: ``(L, ∂L/∂a (S, 3), ∂L/∂b (S, 3))``. Unrolled, the wrapped length
+    is ``L = √(P² + Δz²)`` with the planar length P and the axial offset ``Δz = z_b - z_a``;
+    ``∂P/∂a`` is the unit vector in the cross-section from a's tangent point (on the side
+    the path turns towards b, ``φ_a ± acos(r/d_a)``) to a, so
+    ``∂L/∂a = (P ∂P/∂a - Δz e_z) / L`` (b alike, ``+Δz e_z``); along the segment when
+    straight."""
     ra, rb = a - centre, b - centre
     pa = np.einsum("si,sij->sj", ra, frame)
     pb = np.einsum("si,sij->sj", rb, frame)
@@ -402,22 +411,42 @@ def cylinder_path_length(
     ca = np.arccos(np.clip(radius / np.maximum(da, radius), -1.0, 1.0))
     cb = np.arccos(np.clip(radius / np.maximum(db, radius), -1.0, 1.0))
     arc = np.maximum(theta - ca - cb, 0.0)
-    planar = (
-        np.sqrt(np.maximum(da**2 - radius**2, 0.0))
-        + np.sqrt(np.maximum(db**2 - radius**2, 0.0))
-        + radius * arc
-    )
-    wrapped = np.sqrt(planar**2 + (pb[:, 2] - pa[:, 2]) ** 2)
-    return np.where(wraps, wrapped, straight)
+    la = np.sqrt(np.maximum(da**2 - radius**2, 0.0))
+    lb = np.sqrt(np.maximum(db**2 - radius**2, 0.0))
+    planar = la + lb + radius * arc
+    dz = pb[:, 2] - pa[:, 2]
+    wrapped = np.sqrt(planar**2 + dz**2)
+    length = np.where(wraps, wrapped, straight)
+    if not gradients:
+        return length
+    turn = np.where(pa[:, 0] * pb[:, 1] - pa[:, 1] * pb[:, 0] >= 0.0, 1.0, -1.0)
+
+    def planar_gradient(p, offset, tangent_length, sign):  # from the tangent point to the end
+        phi = np.arctan2(p[:, 1], p[:, 0]) + sign * offset
+        tangent = np.asarray(radius)[..., None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+        return (p[:, :2] - tangent) / np.maximum(tangent_length, 1e-300)[:, None]
+
+    scale = planar / np.maximum(wrapped, 1e-300)
+    local_a = np.zeros_like(pa)
+    local_b = np.zeros_like(pb)
+    local_a[:, :2] = scale[:, None] * planar_gradient(pa, ca, la, turn)
+    local_b[:, :2] = scale[:, None] * planar_gradient(pb, cb, lb, -turn)
+    local_a[:, 2] = -dz / np.maximum(wrapped, 1e-300)
+    local_b[:, 2] = dz / np.maximum(wrapped, 1e-300)
+    along = (b - a) / np.maximum(straight, 1e-300)[:, None]
+    grad_a = np.where(wraps[:, None], np.einsum("sij,sj->si", frame, local_a), -along)
+    grad_b = np.where(wraps[:, None], np.einsum("sij,sj->si", frame, local_b), along)
+    return length, grad_a, grad_b
 
 
 def axis_frame(axis: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation (3, 3) whose columns are u, v and the unit ``axis`` (3,) (right-handed)."""
-    w = axis / np.linalg.norm(axis)
-    helper = np.eye(3)[int(np.argmin(np.abs(w)))]
+    """Rotation (..., 3, 3) whose columns are u, v and the unit ``axis`` (..., 3)
+    (right-handed)."""
+    w = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    helper = np.eye(3)[np.argmin(np.abs(w), axis=-1)]
     u = np.cross(helper, w)
-    u /= np.linalg.norm(u)
-    return np.stack([u, np.cross(w, u), w], axis=1)
+    u /= np.linalg.norm(u, axis=-1, keepdims=True)
+    return np.stack([u, np.cross(w, u), w], axis=-1)
 
 
 def _fit_cylinder(
