@@ -86,21 +86,17 @@ class Frame:
 
 
 class _JointLayout:
-    """Index arrays of the joint-equality rows of one set of active equalities."""
+    """The joint-equality rows of one set of active equalities, as plain numbers: per row
+    ``(row, equality, q₁ address, q₁⁰, q₁ DoF, q₂ address, q₂⁰, q₂ DoF)`` (q₂ address −1 for
+    a constant). A handful of rows is evaluated faster in Python scalars than in numpy."""
 
-    def __init__(self, rows, eqs, first, dof, coupled, second, second_dof) -> None:
-        self.rows, self.eqs, self.first, self.dof = rows, eqs, first, dof
-        self.coupled, self.second, self.second_dof = coupled, second, second_dof
-
-    @classmethod
-    def of(cls, joints: list[tuple[_Equality, int]]) -> _JointLayout:
-        pairs = [e for e, _ in joints if e.dof[1] >= 0]
-        return cls(np.array([row for _, row in joints]), np.array([e.index for e, _ in joints]),
-                   np.array([e.qpos[0] for e, _ in joints]),
-                   np.array([e.dof[0] for e, _ in joints]),
-                   np.flatnonzero([e.dof[1] >= 0 for e, _ in joints]),
-                   np.array([e.qpos[1] for e in pairs], dtype=np.int64),
-                   np.array([e.dof[1] for e in pairs], dtype=np.int64))
+    def __init__(self, joints: list[tuple[_Equality, int]], qpos0: NDArray[np.float64]) -> None:
+        self.eqs = np.array([e.index for e, _ in joints], dtype=np.int64)
+        self.items = tuple(
+            (row, int(e.qpos[0]), float(qpos0[e.qpos[0]]), int(e.dof[0]),
+             int(e.qpos[1]) if e.dof[1] >= 0 else -1,
+             float(qpos0[e.qpos[1]]) if e.dof[1] >= 0 else 0.0, int(e.dof[1]))
+            for e, row in joints)
 
 
 @dataclass(frozen=True)
@@ -432,7 +428,7 @@ class Plant:
             key = tuple(row for _, row in joints) + tuple(e.index for e, _ in joints)
             layout = self._joint_layouts.get(key)
             if layout is None:
-                layout = self._joint_layouts[key] = _JointLayout.of(joints)
+                layout = self._joint_layouts[key] = _JointLayout(joints, self._m.qpos0)
             self._joint_rows(layout, J, phi, b)
         self._Jc, self._b, self._phi, self._labels = J, b, phi, tuple(labels)
 
@@ -469,21 +465,21 @@ class Plant:
         phi: NDArray[np.float64],
         b: NDArray[np.float64],
     ) -> None:
-        """Rows of the joint equalities q₁ − q₁⁰ = Σₖ cₖ (q₂ − q₂⁰)ᵏ (k = 0..4), all at once:
-        φ, J = [1 on q₁, −p′(x) on q₂] and b = −J̇ q̇ = p″(x) q̇₂²."""
-        m, d = self._m, self._d
-        rows, first = layout.rows, layout.first
-        J[rows, layout.dof] = 1.0
-        c = m.eq_data[layout.eqs, :5]
-        phi[rows] = d.qpos[first] - m.qpos0[first] - c[:, 0]
-        if not layout.coupled.size:
-            return
-        on = layout.coupled
-        rows, c, second, dof = rows[on], c[on], layout.second, layout.second_dof
-        x = d.qpos[second] - m.qpos0[second]
-        phi[rows] -= x * (c[:, 1] + x * (c[:, 2] + x * (c[:, 3] + x * c[:, 4])))
-        J[rows, dof] -= c[:, 1] + x * (2 * c[:, 2] + x * (3 * c[:, 3] + x * 4 * c[:, 4]))
-        b[rows] = (2 * c[:, 2] + x * (6 * c[:, 3] + x * 12 * c[:, 4])) * d.qvel[dof] ** 2
+        """Rows of the joint equalities q₁ − q₁⁰ = Σₖ cₖ (q₂ − q₂⁰)ᵏ (k = 0..4): φ,
+        J = [1 on q₁, −p′(x) on q₂] and b = −J̇ q̇ = p″(x) q̇₂²."""
+        q, qd = self._d.qpos.tolist(), self._d.qvel.tolist()
+        coefficients = self._m.eq_data[layout.eqs, :5].tolist()
+        for (row, first, q1_0, dof, second, q2_0, dof2), c in zip(
+                layout.items, coefficients, strict=True):
+            J[row, dof] = 1.0
+            value = q[first] - q1_0 - c[0]
+            if second < 0:
+                phi[row] = value
+                continue
+            x = q[second] - q2_0
+            phi[row] = value - x * (c[1] + x * (c[2] + x * (c[3] + x * c[4])))
+            J[row, dof2] -= c[1] + x * (2 * c[2] + x * (3 * c[3] + x * 4 * c[4]))
+            b[row] = (2 * c[2] + x * (6 * c[3] + x * 12 * c[4])) * qd[dof2] ** 2
 
     # ------------------------------------------------------------------ names and frames
 
