@@ -265,3 +265,18 @@ def test_shared_data_and_update():
     other = mujoco.MjData(mujoco.MjModel.from_xml_string(MIXED))
     with pytest.raises(InputError, match="not made for its MjModel"):
         Plant(model, data=other)
+
+
+@pytest.mark.parametrize("xml", [CHAIN_POLY, MIXED])
+def test_set_velocity_equals_set_state(xml):
+    rng = np.random.default_rng(12)
+    plant, reference = Plant.from_xml_string(xml), Plant.from_xml_string(xml)
+    q, qd = random_state(plant.model, rng)
+    _, other = random_state(plant.model, rng)
+    plant.set_state(q, other)
+    plant.set_velocity(qd)
+    reference.set_state(q, qd)
+    for name in ("M", "f", "J_c", "b", "phi"):
+        np.testing.assert_array_equal(getattr(plant, name), getattr(reference, name), name)
+    with pytest.raises(InputError):
+        Plant.from_xml_string(xml).set_velocity(qd)  # no state yet

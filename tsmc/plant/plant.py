@@ -262,6 +262,19 @@ class Plant:
         self._d.qvel[:] = qd
         self.update(qfrc_external=qfrc_external)
 
+    def set_velocity(self, qd: ArrayLike) -> None:
+        """Set q̇ at the current q (after :meth:`set_state`): as ``set_state(q, qd)`` without
+        the position stage (M, its factor and φ stay; f, J_c and b are recomputed).
+
+        Raises:
+            InputError: ``qd`` has the wrong shape or is not finite, or no state is set.
+        """
+        self._need_state()
+        self._d.qvel[:] = checked_array(qd, (self.nv,), "qd")
+        mujoco.mj_fwdVelocity(self._m, self._d)
+        self._f = self._d.qfrc_bias - self._d.qfrc_passive
+        self._build_constraints()
+
     def update(self, *, qfrc_external: ArrayLike | None = None) -> None:
         """Recompute every state-dependent quantity from ``data.qpos`` and ``data.qvel``.
 

@@ -139,7 +139,7 @@ def project_state(
     velocity_residual = plant.J_c @ v
     if np.max(np.abs(velocity_residual)) > velocity_tolerance:
         v = v + _mass_weighted_correction(plant, -velocity_residual)
-        plant.set_state(q, v)
+        plant.set_velocity(v)
     return q, v, before, violation
 
 
