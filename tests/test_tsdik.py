@@ -473,6 +473,53 @@ def test_walk1_simulated_markers(data_dir):
     assert np.mean(rms) <= 2e-3
 
 
+def test_site_batch_rows_equal_the_tasks_own(model):
+    """A level mixing site position tasks (evaluated together) with a body-point position
+    task and a coordinate task: each row, bias and acceleration equals the task's own
+    (Jacobian, bias, error and Eq. 35 from the task objects), rows scaled by the weights."""
+    from tsmc.control import CoordinateTask, PositionTask
+    from tsmc.io.goals import TaskSpec
+    from tsmc.pipelines.tsdik import _step_terms, _Tracked
+    from tsmc.plant import Plant
+
+    plant = Plant(model)
+    rng = np.random.default_rng(6)
+    q = _qpos(model, _coordinates(np.array([0.3]))[0][0])
+    v = rng.normal(0.0, 0.3, model.nv)
+    plant.set_state(q, v)
+    joint = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, 0)
+    body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, 1)
+    tasks = [
+        (TaskSpec("c", "coordinate", joint, frame="joint"), CoordinateTask(plant, joint=joint)),
+        (TaskSpec("p0", "position", LABELS[0], frame="site"), PositionTask(plant, site=LABELS[0])),
+        (TaskSpec("b", "position", body), PositionTask(plant, body=body, point=(0.01, 0.02, 0))),
+        (TaskSpec("p1", "position", LABELS[1], frame="site", axes=(0, 2)),
+         PositionTask(plant, site=LABELS[1], axes=(0, 2))),  # two axes: one by one
+    ]
+    level = []
+    for k, (spec, task) in enumerate(tasks):
+        x = (task.value(plant) + rng.normal(0.0, 0.01, task.full_dim))[None]
+        level.append(_Tracked(spec, task, x, rng.normal(0, 0.1, (1, task.dim)),
+                              rng.normal(0, 1, (1, task.dim)), np.ones(1, dtype=bool),
+                              scale=float(1.0 + 0.5 * k)))
+    errors = {spec.name: np.zeros((1, task.dim)) for spec, task in tasks}
+    (term,) = _step_terms(plant, [level], 0, v, 200.0, 20.0, (errors, 0))
+    order = [1, 0, 2, 3]  # the three-axis site task first
+    J = np.concatenate([level[i].scale * level[i].task.jacobian(plant) for i in order])
+    b = np.concatenate([level[i].scale * level[i].task.bias(plant) for i in order])
+    acc = np.concatenate([
+        level[i].scale * (level[i].a[0] + 200.0 * level[i].task.error(plant, level[i].x[0])
+                          + 20.0 * (level[i].v[0] - level[i].task.velocity(plant)))
+        for i in order])
+    assert J.shape[0] <= model.nv  # no reduction: rows compare one to one
+    np.testing.assert_allclose(term.jacobian, J, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(term.bias, b, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(term.acceleration, acc, rtol=1e-12, atol=1e-10)
+    for i in order:
+        np.testing.assert_allclose(errors[level[i].spec.name][0],
+                                   level[i].task.error(plant, level[i].x[0]), atol=1e-15)
+
+
 def test_overdetermined_level_is_reduced_without_changing_the_controller(model):
     """A level with more rows than DoFs is passed as its thin-QR equivalent: the forces
     and accelerations of Algorithm 1 equal those of the full stacked level."""

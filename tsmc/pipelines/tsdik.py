@@ -577,6 +577,52 @@ def _levels(tracked: list[_Tracked]) -> list[list[_Tracked]]:
     return levels
 
 
+class _SiteBatch:
+    """The position tasks of a level on sites with all three axes, evaluated together (one
+    array operation for their errors and accelerations; MuJoCo's Jacobians per site)."""
+
+    def __init__(self, level: Sequence[_Tracked]) -> None:
+        self.members = [i for i, e in enumerate(level)
+                        if isinstance(e.task, PositionTask) and e.task.frame.site_id >= 0
+                        and tuple(e.task.axes) == (0, 1, 2)]
+        self.others = [i for i in range(len(level)) if i not in set(self.members)]
+        chosen = [level[i] for i in self.members]
+        self.sites = np.array([e.task.frame.site_id for e in chosen], dtype=np.int64)
+        self.bodies = [e.task.frame.body_id for e in chosen]
+        self.names = [e.spec.name for e in chosen]
+        if chosen:  # (S, n, 3) goals, (S, n) validity, (n, 1) row scales
+            self.x = np.stack([e.x for e in chosen], axis=1)
+            self.v = np.stack([e.v for e in chosen], axis=1)
+            self.a = np.stack([e.a for e in chosen], axis=1)
+            self.valid = np.stack([e.valid for e in chosen], axis=1)
+            self.scale = np.array([e.scale for e in chosen])[:, None]
+
+    def terms(self, plant: Plant, k: int, v: NDArray[np.float64], kp: float, kd: float,
+              record: tuple[dict[str, NDArray[np.float64]], int] | None):
+        """``(J (3n, nv), b (3n,), ẍ (3n,), names)`` of the valid members at step k."""
+        rows = np.flatnonzero(self.valid[k])
+        if not rows.size:
+            return None
+        m, d = plant.model, plant.data
+        n = rows.size
+        jac, jac_dot = np.empty((3 * n, plant.nv)), np.empty((3 * n, plant.nv))
+        points = d.site_xpos[self.sites[rows]]
+        for r, j in enumerate(rows):
+            mujoco.mj_jac(m, d, jac[3 * r : 3 * r + 3], None, points[r], self.bodies[j])
+            mujoco.mj_jacDot(m, d, jac_dot[3 * r : 3 * r + 3], None, points[r],
+                             self.bodies[j])
+        error = self.x[k, rows] - points
+        if record is not None:
+            for r, j in enumerate(rows):
+                record[0][self.names[j]][record[1]] = error[r]
+        velocity = (jac @ v).reshape(n, 3)
+        acc = self.a[k, rows] + kp * error + kd * (self.v[k, rows] - velocity)
+        scale = self.scale[rows]
+        rows_scale = np.repeat(scale[:, 0], 3)
+        return (rows_scale[:, None] * jac, -(rows_scale * (jac_dot @ v)),
+                (scale * acc).reshape(-1), [self.names[j] for j in rows])
+
+
 def _step_terms(
     plant: Plant,
     levels: list[list[_Tracked]],
@@ -585,11 +631,15 @@ def _step_terms(
     kp: float,
     kd: float,
     record: tuple[dict[str, NDArray[np.float64]], int] | None,
+    batches: Sequence[_SiteBatch] | None = None,
 ) -> list[TaskTerm]:
     """One :class:`TaskTerm` per level at step k: the stacked Jacobians, biases and the
     tracking law's accelerations, Eq. (35), of the tasks defined there, rows scaled by √w.
 
     ``record = (errors, frame)`` stores each task's error x_d ⊖ x at that frame.
+    ``batches`` (one :class:`_SiteBatch` per level, made once) evaluate a level's site
+    position tasks together; their rows come first (the level's solution does not depend on
+    the order of its rows).
 
     A level with more rows m than DoFs (one position task per marker) is replaced by its
     equivalent nv rows: with the thin QR ``J = Q R``, ``(R, Qᵀ b, Qᵀ ẍ)``. The controller's
@@ -600,9 +650,17 @@ def _step_terms(
     markers), which made its cost grow with the cube of the number of markers.
     """
     terms = []
-    for level in levels:
+    for index, level in enumerate(levels):
+        batch = _SiteBatch(level) if batches is None else batches[index]
         J_parts, b_parts, a_parts, names = [], [], [], []
-        for e in level:
+        together = batch.terms(plant, k, v, kp, kd, record) if batch.members else None
+        if together is not None:
+            J_parts.append(together[0])
+            b_parts.append(together[1])
+            a_parts.append(together[2])
+            names += together[3]
+        for i in batch.others:
+            e = level[i]
             if not e.valid[k]:
                 continue
             J, b = e.task.jacobian_and_bias(plant)
@@ -700,6 +758,7 @@ def run_tsdik(
     valid = np.array([e.valid for e in tracked]).reshape(len(tracked), grid.size)
     # step k has the tasks of step k − 1 (τ continues smoothly there)
     same_tasks = np.concatenate([[False], np.all(valid[:, 1:] == valid[:, :-1], axis=0)])
+    batches = [_SiteBatch(level) for level in levels]
     tau_previous = np.zeros(model.nv)
     for k in range(grid.size):
         tick = _time.perf_counter()
@@ -715,7 +774,7 @@ def run_tsdik(
             break
         projection = project(plant, c_model)
         terms = _step_terms(plant, levels, k, v, kp, kd,
-                            None if frame is None else (errors, frame))
+                            None if frame is None else (errors, frame), batches)
         result = solve_priority(projection, terms)
         h = float(grid[k + 1] - grid[k])
         tau = result.tau
