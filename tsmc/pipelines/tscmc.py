@@ -30,25 +30,26 @@ control interval Δ (default 10 ms) starting at t_k:
    generalized force of the external loads at t_k are held over the interval; the
    activation advances by MuJoCo's Euler step after each step.
 
-Reserve feedback. Over an interval the muscles do not deliver the generalized force
-Eq. (43) planned at t_k: their activations move from a(t_k) towards a* with the
-activation dynamics (deactivation takes tens of ms), and with MuJoCo's rigid tendons the
-whole path velocity reaches the fibres, so the force–velocity curve changes the force as
-soon as the joints accelerate. Measured on gait2354 (0.83–1.19 s, OpenSim's RRA
-kinematics, tasks and actuators, 10 ms intervals): holding β* gives tracking errors up to
-13–17° RMS (mtp_angle_r; hips 4–5°) although every solve meets Zᵀ τ exactly, whereas the
-same loop with the planned muscle force held constant over each interval tracks within
-0.83° (with the feedback: 0.81°). Per stage the shortfall Zᵀ (R_m f_planned − R_m f(a(t), x(t))) on each reserve DoF
-is therefore added to β* (clipped to βᵐᵃˣ, or to the widened bound): muscles stay the
-prime movers and the reserves take only the within-interval shortfall, which the report
-gives (``reserve_feedback_max_Nm``: largest interval mean of applied − planned; 2.5–2.8
-N m on that trial, at the left hip; OpenSim's CMC reserves there stay below 0.1 N m, its
-compliant-tendon muscles follow their plan more closely). The recorded reserves are the interval means of those
-applied. Evaluating the muscles at the midpoint state (q + q̇ Δ/2 + q̈ Δ²/8, q̇ + q̈ Δ/2,
-q̈ the controller's) instead of at t_k lowers that shortfall (hip_flexion_l 6.4 → 4.4 N m
-at its largest step). Aiming the excitations at the interval's mean activation instead
-of its end removes the activation lag but rings from interval to interval (each end
-overshoots; the right ankle then diverged by 8°), so it is not used.
+Reserve feedback. Over an interval the muscles do not deliver the generalized force Eq.
+(43) planned at t_k: their activations move from a(t_k) towards a* with the activation
+dynamics (deactivation takes tens of ms), and with MuJoCo's rigid tendons the whole path
+velocity reaches the fibres, so the force–velocity curve changes the force as soon as the
+joints accelerate. Measured on gait2354 (0.83–1.19 s, OpenSim's RRA kinematics, tasks and
+actuators, 10 ms intervals): holding β* gives tracking errors up to 13–17° RMS
+(mtp_angle_r; hips 4–5°) although every solve meets Zᵀ τ exactly, whereas the same loop
+with the planned muscle force held constant over each interval tracks within 0.83° (with
+the feedback: 0.81°). Per stage the shortfall Zᵀ (R_m f_planned − R_m f(a(t), x(t))) on
+each reserve DoF is therefore added to β* (clipped to βᵐᵃˣ, or to the widened bound):
+muscles stay the prime movers and the reserves take only the within-interval shortfall,
+which the report gives (``reserve_feedback_max_Nm``: largest interval mean of applied −
+planned; 2.5–2.8 N m on that trial, at the left hip; OpenSim's CMC reserves there stay
+below 0.1 N m, its compliant-tendon muscles follow their plan more closely). The recorded
+reserves are the interval means of those applied. Evaluating the muscles at the midpoint
+state (q + q̇ Δ/2 + q̈ Δ²/8, q̇ + q̈ Δ/2, q̈ the controller's) instead of at t_k lowers
+that shortfall (hip_flexion_l 6.4 → 4.4 N m at its largest step). Aiming the excitations
+at the interval's mean activation instead of its end removes the activation lag but rings
+from interval to interval (each end overshoots; the right ankle then diverged by 8°), so
+it is not used.
 
 Why the loads are held. Measured loads are data, sampled once per interval like the goals.
 Re-evaluating them at every stage (data interpolated in time, Jᵀ(q) [M; F] at the stage's
@@ -982,11 +983,11 @@ class CmcResult:
             values[:, self.actuators.residual] = self.residual_actuators
         return values
 
-    def residual_stats(self) -> list[tuple[str, str, float, float, float]]:
-        """Per residual: ``(name, unit, rms, max |β|, time of max)`` (:meth:`residual_values`)."""
-        out = []
+    def _actuator_stats(self, columns: NDArray[np.int64]
+                        ) -> list[tuple[str, str, float, float, float]]:
         forces = self.residual_values()
-        for j in np.flatnonzero(self.actuators.residual):
+        out = []
+        for j in columns:
             values = forces[:, j]
             k = int(np.argmax(np.abs(values)))
             unit = "N" if self.actuators.translational[j] else "N m"
@@ -994,16 +995,14 @@ class CmcResult:
                         float(self.time[k])))
         return out
 
+    def residual_stats(self) -> list[tuple[str, str, float, float, float]]:
+        """Per residual: ``(name, unit, rms, max |β|, time of max)`` (:meth:`residual_values`)."""
+        return self._actuator_stats(np.flatnonzero(self.actuators.residual))
+
     def reserve_stats(self) -> list[tuple[str, str, float, float, float]]:
         """Per reserve: ``(name, unit, rms, max |β|, time of max)``, largest first."""
-        out = []
-        for j in np.flatnonzero(~self.actuators.residual):
-            values = self.actuator_force[:, j]
-            k = int(np.argmax(np.abs(values)))
-            unit = "N" if self.actuators.translational[j] else "N m"
-            out.append((self.actuators.names[j], unit, _rms(values), float(abs(values[k])),
-                        float(self.time[k])))
-        return sorted(out, key=lambda r: -r[3])
+        return sorted(self._actuator_stats(np.flatnonzero(~self.actuators.residual)),
+                      key=lambda r: -r[3])
 
     def reserve_feedback(self) -> tuple[str, float, float]:
         """``(name, max |applied − planned|, time)`` over the reserves (feedback share)."""
@@ -1088,20 +1087,14 @@ class CmcResult:
                  "t = {2:.4g} s".format(*self.reserve_feedback()),
                  f"- constraint violation max: {np.max(self.constraint_violation):.3g} "
                  f"(before projection: {self.constraint_drift_max:.3g})", ""]
-        residuals = self.residual_stats()
-        if residuals:
-            lines += ["## Residuals (root DoFs)", "", "| actuator | unit | RMS | max | t(max) |",
-                      "|---|---|---|---|---|"]
-            lines += [f"| {n} | {u} | {r:.4g} | {m:.4g} | {t:.4g} |"
-                      for n, u, r, m, t in residuals]
-            lines.append("")
-        reserves = self.reserve_stats()[:8]
-        if reserves:
-            lines += ["## Largest reserves", "", "| actuator | unit | RMS | max | t(max) |",
-                      "|---|---|---|---|---|"]
-            lines += [f"| {n} | {u} | {r:.4g} | {m:.4g} | {t:.4g} |"
-                      for n, u, r, m, t in reserves]
-            lines.append("")
+        for title, stats in (("Residuals (root DoFs)", self.residual_stats()),
+                             ("Largest reserves", self.reserve_stats()[:8])):
+            if stats:
+                lines += [f"## {title}", "", "| actuator | unit | RMS | max | t(max) |",
+                          "|---|---|---|---|---|"]
+                lines += [f"| {n} | {u} | {r:.4g} | {m:.4g} | {t:.4g} |"
+                          for n, u, r, m, t in stats]
+                lines.append("")
         lines += ["## Tracking errors (goal − actual)", "", "| task | RMS | max |",
                   "|---|---|---|"]
         for name, unit, rms, mx in self.task_stats():
@@ -1227,6 +1220,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     reduced = {int(d): i for i, d in enumerate(ind)}
     reserve_rows = np.array([reduced[int(d)] for d in acts.dofs], dtype=np.int64)
     S = np.zeros((nv, acts.dofs.size))  # noqa: N806
+    independent_basis = np.eye(nv)[:, ind]  # Z without constraints
     S[acts.dofs, np.arange(acts.dofs.size)] = 1.0
 
     plant.set_state(problem.q0, problem.v0)
@@ -1319,7 +1313,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             planned[reserve_rows] -= beta
             bound = np.maximum(acts.beta_max, np.abs(beta))  # widened bounds stay widened
             stage = _StageForces(ids, ext_force, feedback=_ReserveFeedback(
-                np.eye(nv)[:, ind] if Z is None else Z, planned, beta, bound, reserve_rows, S))
+                independent_basis if Z is None else Z, planned, beta, bound, reserve_rows, S))
         elif muscles_on:
             stage = _StageForces(ids, S @ beta + ext_force)
         held = tau + ext_force

@@ -585,7 +585,7 @@ class _SiteBatch:
         self.members = [i for i, e in enumerate(level)
                         if isinstance(e.task, PositionTask) and e.task.frame.site_id >= 0
                         and tuple(e.task.axes) == (0, 1, 2)]
-        self.others = [i for i in range(len(level)) if i not in set(self.members)]
+        self.others = sorted(set(range(len(level))) - set(self.members))
         chosen = [level[i] for i in self.members]
         self.sites = np.array([e.task.frame.site_id for e in chosen], dtype=np.int64)
         self.bodies = [e.task.frame.body_id for e in chosen]
