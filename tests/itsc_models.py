@@ -164,6 +164,15 @@ TWO_LINK_ABSOLUTE = """
 """
 
 
+CONSTRAINED_MODELS = {
+    "chain_poly": CHAIN_POLY,
+    "closed_chain": CLOSED_CHAIN,
+    "weld_free": WELD_FREE,
+    "two_link_absolute": TWO_LINK_ABSOLUTE,
+}
+"""The models with equality constraints, by name, for parametrized tests."""
+
+
 def absolute_state(theta: np.ndarray, theta_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(q, q̇) of TWO_LINK_ABSOLUTE matching pin angles and rates of TWO_LINK."""
     t1, t2 = theta

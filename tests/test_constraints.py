@@ -8,6 +8,7 @@ import scipy.linalg
 from itsc_models import (
     CHAIN_POLY,
     CLOSED_CHAIN,
+    CONSTRAINED_MODELS,
     TWO_LINK_ABSOLUTE,
     WELD_FREE,
     absolute_state,
@@ -18,12 +19,7 @@ from itsc_models import (
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.plant import ConstraintModel, Plant, pinv, project
 
-MODELS = {
-    "chain_poly": CHAIN_POLY,
-    "closed_chain": CLOSED_CHAIN,
-    "weld_free": WELD_FREE,
-    "two_link_absolute": TWO_LINK_ABSOLUTE,
-}
+MODELS = CONSTRAINED_MODELS
 
 
 def _states(name: str, plant: Plant, count: int, seed: int):

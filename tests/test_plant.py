@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from itsc_models import (
     CHAIN_POLY,
-    CLOSED_CHAIN,
+    CONSTRAINED_MODELS,
     MIXED,
     TWO_LINK_ABSOLUTE,
     WELD_FREE,
@@ -21,12 +21,7 @@ from tsmc.errors import FileFormatError, InputError, UnknownNameError
 from tsmc.plant import Plant, quat_error
 from tsmc.plant import _mujoco as mj
 
-MODELS = {
-    "chain_poly": CHAIN_POLY,
-    "closed_chain": CLOSED_CHAIN,
-    "weld_free": WELD_FREE,
-    "two_link_absolute": TWO_LINK_ABSOLUTE,
-}
+MODELS = CONSTRAINED_MODELS
 
 
 
