@@ -52,6 +52,7 @@ from tsmc.geometry.splines import PositionSpline  # noqa: E402
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals  # noqa: E402
 from tsmc.io.storage import read_storage  # noqa: E402
 from tsmc.model_loading import load_model_any  # noqa: E402
+from tsmc.pipelines.ik import IkConfig, ik, output_paths  # noqa: E402
 from tsmc.pipelines.tscmc import CmcConfig, run_cmc  # noqa: E402
 from tsmc.plant import Plant  # noqa: E402
 from tsmc.reports.compare import CompareConfig, compare_files  # noqa: E402
@@ -159,8 +160,6 @@ def _run(name: str, goals: Path, plant: Plant, out: Path, config: CmcConfig, **i
 
 def _ik_goals(out: Path) -> Path:
     """Goals file of ``tsmc ik`` (opt, markers low-passed at 6 Hz) on walk1 (0.4-1.6 s)."""
-    from tsmc.pipelines.ik import IkConfig, ik, output_paths  # noqa: PLC0415
-
     trial = DATA / "subject01_walk1.trc"
     ik(trial, DATA / "subject01_simbody.osim", setup=DATA / "subject01_Setup_IK.xml",
        outdir=out / "ik", config=IkConfig(method="opt", filter_hz=6.0))
