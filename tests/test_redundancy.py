@@ -22,7 +22,7 @@ from tsmc.solvers.redundancy import (
     solve,
 )
 
-BACKENDS = ["clarabel", "cvxpy"]
+BACKENDS = ["newton", "clarabel", "cvxpy"]
 
 
 def _synthetic(seed: int = 0, nv: int = 20, m: int = 50, load: float = 0.3):
@@ -239,9 +239,15 @@ def test_backends_agree() -> None:
               tau=tau, R_m=R, gain=gain, bias=bias)
         for b in BACKENDS
     ]
-    np.testing.assert_allclose(sols[0].activations, sols[1].activations, atol=1e-7)
-    np.testing.assert_allclose(sols[0].reserves, sols[1].reserves, atol=1e-5)
-    np.testing.assert_allclose(sols[0].cost, sols[1].cost, rtol=1e-7)
+    assert [s.solver for s in sols] == ["newton", "clarabel", "clarabel"]
+    np.testing.assert_allclose(sols[1].activations, sols[2].activations, atol=1e-7)
+    np.testing.assert_allclose(sols[1].reserves, sols[2].reserves, atol=1e-5)
+    # The interior point stops 8e-5 short of a lower bound here, the dual Newton method
+    # lands on it: the same optimum to Clarabel's accuracy, and a cost no higher.
+    for other in sols[1:]:
+        np.testing.assert_allclose(sols[0].activations, other.activations, atol=2e-4)
+        np.testing.assert_allclose(sols[0].cost, other.cost, rtol=1e-8)
+        assert sols[0].cost <= other.cost + 1e-14
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -259,7 +265,13 @@ def test_compiled_once_and_reused(backend: str) -> None:
                       tau=tau, R_m=R, gain=gain, bias=bias)
         np.testing.assert_allclose(sol.activations, fresh.activations, atol=1e-12)
         np.testing.assert_allclose(sol.reserves, fresh.reserves, atol=1e-10)
-        if backend == "clarabel":
+        if backend == "newton":  # warm-started: the same data again need no Newton step
+            assert sol.solver == "newton" and sol.iterations > 0
+            again = solve(p, tau=tau, R_m=R, gain=gain, bias=bias)
+            assert again.iterations == 0
+            np.testing.assert_allclose(again.activations, sol.activations, atol=1e-14)
+            handles.append(p._A_eq)
+        elif backend == "clarabel":
             handles.append(p._clarabel_solver)
         else:
             handles.append(p.cvxpy_problem._cache.param_prog)

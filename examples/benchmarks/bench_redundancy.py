@@ -7,8 +7,9 @@ knee's coupled DoFs), moment arms of 1-6 cm, peak forces 100-3000 N, and a reser
 residual actuator on every DoF. A sequence of ``--steps`` states varies smoothly, as
 consecutive control intervals do; τ comes from smooth activations plus a small mismatch.
 
-Reported per back end (``clarabel`` direct and ``cvxpy``), with the dense muscle block and
-with the moment-arm support (sparsity) given at build time:
+Reported per back end (``newton``, the default dual Newton method warm-started from the
+previous state, ``clarabel`` direct and ``cvxpy``), with the dense muscle block and with the
+moment-arm support (sparsity) given at build time:
 
 * ``first_ms``: build + first solve;
 * ``warm_us_median`` / ``warm_us_mean``: one warm :func:`solve` (data written, solved,
@@ -96,7 +97,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     results = {}
-    for backend in ("clarabel", "cvxpy"):
+    for backend in ("newton", "clarabel", "cvxpy"):
         for use_support in (False, True):
             key = f"{backend}_{'sparse' if use_support else 'dense'}"
             results[key] = _run(backend, use_support, args.steps, args.seed)

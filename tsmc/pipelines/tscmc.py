@@ -13,7 +13,7 @@ control interval Δ (default 10 ms) starting at t_k:
    priority stacked into one level) gives the required generalized forces τ on every DoF,
    the root (pelvis) included;
 3. *muscles*: the redundancy problem, Eq. (43), splits τ into muscle activations a* and
-   reserve/residual forces β (:mod:`tsmc.solvers.redundancy`, built once, Clarabel),
+   reserve/residual forces β (:mod:`tsmc.solvers.redundancy`, built once, warm-started),
    with each activation bounded by the range the activation dynamics can reach from
    its current value by t_k + Δ (with [0, 1] instead, about 30 of gait2354's 54 targets
    are out of reach at every interval and the model drifts by 10–15° from its goals),

@@ -17,22 +17,28 @@ actuators on the pelvis (root) DoFs and reserve actuators on the others. The pap
 Build, then solve. :func:`build_redundancy_problem` fixes the sizes, the reserve layout,
 βᵐᵃˣ and γ and returns a :class:`RedundancyProblem`; :func:`solve` writes the state data (τ,
 R_m, gain, bias) into it and solves. Internally the reserves are scaled, β = βᵐᵃˣ ∘ s, so
-that every variable is O(1) and the cost is (1/m)‖a‖² + (γ/k)‖s‖². Two interchangeable
+that every variable is O(1) and the cost is (1/m)‖a‖² + (γ/k)‖s‖². Three interchangeable
 back ends solve the same quadratic programme:
 
-* ``"clarabel"`` (default): Clarabel's interior-point solver on the QP written directly in
+* ``"newton"`` (default): Newton's method on the QP's dual
+  (:mod:`tsmc.solvers.dual_newton`), warm-started from the previous solve's multipliers;
+  when it does not converge (e.g. τ is out of reach within the bounds) the same solve is
+  handed to Clarabel, and the solution records which solver produced it.
+* ``"clarabel"``: Clarabel's interior-point solver on the QP written directly in
   its ``P, q, A, b, cones`` form; the solver object is created once and later solves only
   update the numerical values of A and b (same sparsity pattern).
 * ``"cvxpy"``: a cvxpy :class:`cvxpy.Problem` whose data are :class:`cvxpy.Parameter` s,
   disciplined parametrized (DPP), so that it is canonicalised once and re-solved with
   Clarabel.
 
-An interior-point method cannot start from a previous solution, so "warm" means that the
-problem is compiled and allocated once and only its numbers change between intervals. The
-equilibrium rows are scaled by their largest coefficient at every state and Clarabel's own
-equilibration (which it computes once, at the first solve) and presolve are turned off, so
-that a re-solved problem gives the same answer as a freshly built one. Giving the moment-arm
-``support`` (sparsity) at build time makes each solve several times faster on gait models.
+The QP is strictly convex, so all three give the same solution, to their tolerances. An
+interior-point method cannot start from a previous solution, so for Clarabel "warm" means
+that the problem is compiled and allocated once and only its numbers change between
+intervals. The equilibrium rows are scaled by their largest coefficient at every state and
+Clarabel's own equilibration (which it computes once, at the first solve) and presolve are
+turned off, so that a re-solved problem gives the same answer as a freshly built one. Giving
+the moment-arm ``support`` (sparsity) at build time makes each Clarabel solve several times
+faster on gait models.
 
 Fallback (explicit, recorded): when the solve does not end ``solved`` (e.g. τ is out of
 reach with |β| ≤ βᵐᵃˣ), the reserve bounds are widened by ``widen_factor`` and the QP is
@@ -46,8 +52,9 @@ actuator of optimal force βᵐᵃˣ / √(γ m / k) ≈ 0.7 N m in OpenSim's st
 (cost Σ u², force = u · F_opt), close to the 1 N m reserves of OpenSim's CMC set-ups (see
 :func:`beta_max_for_optimal_force` to carry such a set over exactly), while
 a muscle gives tens of N m per unit activation. The paper (Sec. II-I) picks βᵐᵃˣ as the
-peak reserve over the trial and then samples γ; it solves to 1e-5, here Clarabel's
-tolerances are 1e-9.
+peak reserve over the trial and then samples γ; it solves to 1e-5, here the tolerances are
+1e-9 (Clarabel's gaps and feasibility; the largest equilibrium residual of a scaled row for
+the dual Newton method).
 """
 
 from __future__ import annotations
@@ -64,6 +71,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError, SolverError, checked_array
+from tsmc.solvers.dual_newton import DualNewtonResult, solve_dual_newton
 
 __all__ = [
     "DEFAULT_BETA_MAX",
@@ -83,9 +91,12 @@ DEFAULT_GAMMA = 1.0e4
 DEFAULT_BETA_MAX = 100.0
 """Default reserve bound βᵐᵃˣ [N m or N] of Eq. (43)."""
 
-Backend = Literal["clarabel", "cvxpy"]
+Backend = Literal["newton", "clarabel", "cvxpy"]
 
 _SUCCESS = {"solved", "almost_solved"}
+
+_NEWTON_STEPS = 30
+"""Dual Newton steps before a solve is handed to Clarabel (warm solves take 3-10)."""
 
 
 @dataclass(frozen=True)
@@ -97,16 +108,19 @@ class RedundancySettings:
         a_min: Lower activation bound in [0, 1) (MuJoCo muscles: 0).
         widen_factor: Factor > 1 applied to the reserve bounds at each fallback.
         max_widenings: Number of fallback re-solves (0 disables the fallback).
-        backend: ``"clarabel"`` (direct) or ``"cvxpy"`` (DPP problem, Clarabel inside).
-        tolerance: Clarabel's feasibility and duality-gap tolerances (absolute and relative).
-        max_iter: Clarabel's iteration limit.
+        backend: ``"newton"`` (dual Newton, Clarabel when it does not converge),
+            ``"clarabel"`` (direct) or ``"cvxpy"`` (DPP problem, Clarabel inside).
+        tolerance: Clarabel's feasibility and duality-gap tolerances (absolute and
+            relative); for the dual Newton method, the largest equilibrium residual of a
+            scaled row.
+        max_iter: Clarabel's iteration limit (the dual Newton method's too).
     """
 
     gamma: float = DEFAULT_GAMMA
     a_min: float = 0.0
     widen_factor: float = 10.0
     max_widenings: int = 3
-    backend: Backend = "clarabel"
+    backend: Backend = "newton"
     tolerance: float = 1e-9
     max_iter: int = 100
 
@@ -119,8 +133,10 @@ class RedundancySettings:
             raise InputError(f"widen_factor must be > 1, got {self.widen_factor}")
         if self.max_widenings < 0:
             raise InputError(f"max_widenings must be >= 0, got {self.max_widenings}")
-        if self.backend not in ("clarabel", "cvxpy"):
-            raise InputError(f"backend '{self.backend}' is unknown; valid: clarabel, cvxpy")
+        if self.backend not in ("newton", "clarabel", "cvxpy"):
+            raise InputError(
+                f"backend '{self.backend}' is unknown; valid: newton, clarabel, cvxpy"
+            )
         if not self.tolerance > 0.0:
             raise InputError(f"tolerance must be > 0, got {self.tolerance}")
 
@@ -137,7 +153,8 @@ class MuscleSolution:
         status: Status of the accepted solve: ``"solved"`` or ``"almost_solved"``
             (Clarabel's reduced-accuracy success).
         solve_time_s: Wall time of the whole call, all attempts included [s].
-        iterations: Interior-point iterations of the accepted solve.
+        iterations: Iterations of the accepted solve (interior-point or Newton steps).
+        solver: Which solver produced it: ``"newton"`` or ``"clarabel"``.
         widenings: Fallback re-solves needed (0: the first solve succeeded).
         beta_max: ``(k,)`` reserve bounds of the accepted solve [N m or N]
             (βᵐᵃˣ · widen_factor ** widenings).
@@ -151,6 +168,7 @@ class MuscleSolution:
     status: str
     solve_time_s: float
     iterations: int
+    solver: str = "clarabel"
     widenings: int = 0
     beta_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     cost: float = float("nan")
@@ -228,6 +246,8 @@ class RedundancyProblem:
         self._cvx_vars: tuple[cp.Variable, cp.Variable | None] | None = None
         self._cvx_params: dict[str, cp.Parameter] = {}
         self._clarabel_solver: clarabel.DefaultSolver | None = None
+        self._A_eq = np.zeros((nv, m + k))  # the scaled equilibrium rows, dense
+        self._multipliers = np.zeros(nv)  # of the unscaled rows, the dual Newton warm start
 
     # ------------------------------------------------------------------ data
 
@@ -278,6 +298,8 @@ class RedundancyProblem:
         values = A_m[self._sup_rows, self._sup_cols]
         self._A.data[self._eq_index] = values
         self._A.data[self._reserve_index] = S_beta[self.reserve_dofs, np.arange(self.k)]
+        self._A_eq[:, : self.m] = A_m
+        self._A_eq[:, self.m :] = S_beta
         self._b[: self.nv] = rhs
         self._row_scale = row_scale
         if self._cvx is not None:
@@ -450,10 +472,30 @@ class RedundancyProblem:
 
     # ------------------------------------------------------------------ solving
 
-    def _solve_once(self) -> tuple[str, NDArray[np.float64], int]:
-        if self.settings.backend == "clarabel":
-            return self._solve_clarabel()
-        return self._solve_cvxpy()
+    def _solve_once(self) -> tuple[str, NDArray[np.float64], int, str]:
+        """(status, x, iterations, solver) of one attempt at the current bounds."""
+        backend = self.settings.backend
+        if backend == "newton" and self.settings.gamma > 0.0:
+            result = self._solve_newton()
+            if result.converged:
+                return "solved", result.x, result.iterations, "newton"
+        if backend == "cvxpy":
+            return (*self._solve_cvxpy(), "clarabel")
+        return (*self._solve_clarabel(), "clarabel")
+
+    def _solve_newton(self) -> DualNewtonResult:
+        nv, n = self.nv, self.m + self.k
+        w = 0.5 * self._P.diagonal()
+        upper = self._b[nv : nv + n]
+        lower = -self._b[nv + n : nv + 2 * n]
+        result = solve_dual_newton(
+            self._A_eq, self._b[:nv], w, lower, upper,
+            multipliers=self._multipliers / self._row_scale,
+            tolerance=self.settings.tolerance, max_iter=min(self.settings.max_iter, _NEWTON_STEPS),
+        )
+        if result.converged:
+            self._multipliers = result.multipliers * self._row_scale
+        return result
 
     def _clarabel_settings(self) -> clarabel.DefaultSettings:
         st = clarabel.DefaultSettings()
@@ -624,7 +666,7 @@ def solve(
     while True:
         scale = st.widen_factor**widenings
         problem._set_reserve_scale(scale)
-        status, x, iterations = problem._solve_once()
+        status, x, iterations, solver = problem._solve_once()
         if status in _SUCCESS and np.all(np.isfinite(x)):
             break
         if widenings >= st.max_widenings or problem.k == 0:
@@ -646,6 +688,7 @@ def solve(
         status=status,
         solve_time_s=time.perf_counter() - start,
         iterations=iterations,
+        solver=solver,
         widenings=widenings,
         beta_max=problem.beta_max * scale,
         cost=cost,
