@@ -1133,32 +1133,72 @@ def _rms(values: NDArray[np.float64]) -> float:
 # ------------------------------------------------------------------------------ loop
 
 
-def _merged_terms(plant: Plant, levels, t: float) -> tuple[list[TaskTerm], list[NDArray]]:
-    """One TaskTerm per priority level and the task errors.
+class _LevelRows:
+    """The stacked rows of one priority level, evaluated at every interval.
 
-    The tasks of a level are stacked, each task's rows (J, b and the desired acceleration)
-    scaled by √weight: a weighted least-squares term when the level is over-determined.
+    The tasks of a level are stacked, each task's rows (J, b and the desired acceleration
+    of Eq. 35) scaled by √weight: a weighted least-squares term when the level is
+    over-determined. Coordinate tasks are evaluated together: their Jacobian rows are
+    constant (√weight at their DoF), their bias is zero, and when their goals are columns
+    of one coordinates spline (joint-space CMC) that spline is read once for all of them.
     """
-    terms, errors = [], []
-    qvel = plant.data.qvel
-    for level in levels:
-        jac, bias, acc = [], [], []
-        for tr in level:
+
+    def __init__(self, plant: Plant, level: Sequence[_Tracked]) -> None:
+        self.level = level
+        self.name = "+".join(tr.task.name for tr in level)
+        offsets = np.cumsum([0, *(tr.task.dim for tr in level)])
+        self.n = int(offsets[-1])
+        batch = [i for i, tr in enumerate(level) if isinstance(tr.task, CoordinateTask)]
+        self.others = [(level[i], int(offsets[i]), int(offsets[i + 1]))
+                       for i in range(len(level)) if i not in set(batch)]
+        chosen = [level[i] for i in batch]
+        self.rows = offsets[batch].astype(np.int64)
+        self.qpos = np.array([tr.task.qpos_adr for tr in chosen], dtype=np.int64)
+        self.scale = np.sqrt([tr.weight for tr in chosen])
+        self.kp = np.array([tr.kp for tr in chosen])
+        self.kd = np.array([tr.kd for tr in chosen])
+        self.dofs = np.array([tr.task.dof_adr for tr in chosen], dtype=np.int64)
+        self.J = np.zeros((self.n, plant.nv))  # coordinate rows set once
+        self.J[self.rows, self.dofs] = self.scale
+        goals = [tr.goal for tr in chosen]
+        shared = bool(goals) and all(isinstance(g, _SplineGoal) for g in goals) and len(
+            {id(g.spline) for g in goals}) == 1
+        self.spline = goals[0].spline if shared else None
+        self.columns = np.array([g.column for g in goals], dtype=np.int64) if shared else None
+        self.goals = goals
+
+    def _coordinate_goals(self, t: float):
+        if self.spline is not None:
+            x, v, a = self.spline(t)
+            c = self.columns
+            return x[c], v[c], a[c]
+        goals = [g(t) for g in self.goals]
+        return tuple(np.array([0.0 if getattr(g, f) is None else np.asarray(getattr(g, f))
+                               .reshape(-1)[0] for g in goals]) for f in ("x", "v", "a"))
+
+    def term(self, plant: Plant, t: float) -> tuple[TaskTerm, NDArray[np.float64]]:
+        """``(TaskTerm, error (n,))`` at the plant's state and time t."""
+        jac, bias, acc, error = self.J.copy(), np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
+        qvel = plant.data.qvel
+        if self.rows.size:
+            x_d, v_d, a_d = self._coordinate_goals(t)
+            e = x_d - plant.data.qpos[self.qpos]
+            error[self.rows] = e
+            acc[self.rows] = self.scale * (a_d + self.kp * e + self.kd * (v_d - qvel[self.dofs]))
+        for tr, lo, hi in self.others:
             j, b = tr.task.jacobian_and_bias(plant)
             goal = tr.goal(t)
             axes = list(tr.task.axes)
-            error = tr.task.error(plant, goal.x)
+            e = tr.task.error(plant, goal.x)
             # Eq. (35), as tracking_acceleration, reusing J (v = J q̇) and the error
             a_d = 0.0 if goal.a is None else np.asarray(goal.a).reshape(-1)[axes]
             v_d = 0.0 if goal.v is None else np.asarray(goal.v).reshape(-1)[axes]
             scale = math.sqrt(tr.weight)
-            jac.append(scale * j)
-            bias.append(scale * b)
-            acc.append(scale * (a_d + tr.kp * error + tr.kd * (v_d - j @ qvel)))
-            errors.append(error)
-        terms.append(TaskTerm("+".join(tr.task.name for tr in level), np.vstack(jac),
-                              np.concatenate(bias), np.concatenate(acc)))
-    return terms, errors
+            jac[lo:hi] = scale * j
+            bias[lo:hi] = scale * b
+            acc[lo:hi] = scale * (a_d + tr.kp * e + tr.kd * (v_d - j @ qvel))
+            error[lo:hi] = e
+        return TaskTerm(self.name, jac, bias, acc), error
 
 
 _AXIS_NAMES = {
@@ -1238,6 +1278,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             settings=RedundancySettings(gamma=cfg.gamma))
 
     labels, parts = _error_layout(problem.levels)
+    level_rows = [_LevelRows(plant, level) for level in problem.levels]
     rec_q, rec_u = np.zeros((T, nq)), np.zeros((T, nv))
     rec_act, rec_exc, rec_fm = np.zeros((T, m)), np.zeros((T, m)), np.zeros((T, m))
     rec_beta, rec_tau = np.zeros((T, acts.dofs.size)), np.zeros((T, nv))
@@ -1262,9 +1303,9 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         ext = None if loads is None else loads.generalized_force(plant, t_loads)
         if ext is not None:
             plant.update(qfrc_external=ext)
-        terms, errors = _merged_terms(plant, problem.levels, t)
+        terms, errors = zip(*(rows.term(plant, t) for rows in level_rows), strict=True)
         projection = project(plant, c_model)
-        result = solve_priority(projection, terms, tau0=cfg.tau0)
+        result = solve_priority(projection, list(terms), tau0=cfg.tau0)
         tau = result.tau
         rec_q[k], rec_u[k], rec_tau[k] = q, v, tau
         rec_err[k] = np.concatenate(errors)
