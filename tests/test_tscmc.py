@@ -11,13 +11,14 @@ import pytest
 import scipy.linalg
 from tsmc.cli.main import main
 
+from tsmc.control import tracking_acceleration
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, read_goals, write_goals
 from tsmc.io.storage import read_storage
 from tsmc.pipelines.tscmc import (
     CmcConfig,
     SampledGoals,
     _dependent_dofs,
-    _merged_terms,
+    _LevelRows,
     _midpoint_muscle_state,
     _null_basis,
     _ReserveFeedback,
@@ -541,8 +542,6 @@ def test_residuals_as_opensim_actuators_against_mj_applyft(data_dir: Path) -> No
 def test_level_accelerations_are_the_tracking_law(tmp_path: Path) -> None:
     """The stacked level's desired accelerations equal tracking_acceleration (Eq. 35) of each
     task: spatial, orientation, position on selected axes and coordinate tasks."""
-    from tsmc.control import tracking_acceleration
-
     rng = np.random.default_rng(9)
     time = np.linspace(0.0, 0.2, 5)
 
@@ -566,11 +565,33 @@ def test_level_accelerations_are_the_tracking_law(tmp_path: Path) -> None:
     plant = Plant.from_path(ARM)
     problem = prepare_cmc(goals, plant, config=CmcConfig(actuation="torque"))
     plant.set_state(np.array([0.4, 1.2]), np.array([0.7, -1.1]))
-    terms, _ = _merged_terms(plant, problem.levels, 0.07)
-    for term, level in zip(terms, problem.levels, strict=True):
-        expected = np.concatenate([tracking_acceleration(plant, tr.task, tr.goal(0.07),
+    _check_level_rows(plant, problem.levels, 0.07)
+
+
+def _check_level_rows(plant: Plant, levels, t: float) -> None:
+    """Each level's stacked rows against its tasks evaluated one by one."""
+    for level in levels:
+        term, error = _LevelRows(plant, level).term(plant, t)
+        expected = np.concatenate([tracking_acceleration(plant, tr.task, tr.goal(t),
                                                          kp=tr.kp, kd=tr.kd) for tr in level])
         np.testing.assert_allclose(term.acceleration, expected, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(term.jacobian, np.vstack(
+            [tr.task.jacobian(plant) for tr in level]), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(term.bias, np.concatenate(
+            [tr.task.bias(plant) for tr in level]), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(error, np.concatenate(
+            [tr.task.error(plant, tr.goal(t).x) for tr in level]), rtol=1e-12, atol=1e-15)
+
+
+def test_coordinate_rows_together_match_the_tasks(arm_run: Path) -> None:
+    """Joint-space goals (one spline of all coordinates) give the rows of each task."""
+    plant = Plant.from_path(ARM)
+    problem = prepare_cmc(arm_run / "arm26_reach_states.sto", plant,
+                          config=CmcConfig(actuation="torque"))
+    rows = _LevelRows(plant, problem.levels[0])
+    assert rows.spline is not None and rows.rows.size == len(problem.levels[0]) == 2
+    plant.set_state(np.array([0.3, 1.0]), np.array([-0.4, 0.9]))
+    _check_level_rows(plant, problem.levels, 0.33)
 
 
 def test_level_rows_are_scaled_by_root_weight(tmp_path: Path) -> None:
@@ -583,7 +604,7 @@ def test_level_rows_are_scaled_by_root_weight(tmp_path: Path) -> None:
     plant = Plant.from_path(ARM)
     problem = prepare_cmc(goals, plant, config=CmcConfig(actuation="torque", t1=0.1))
     plant.set_state(problem.q0, problem.v0)
-    (term,), _ = _merged_terms(plant, problem.levels, 0.05)
+    term, _ = _LevelRows(plant, problem.levels[0]).term(plant, 0.05)
     jac = problem.levels[0][1].task.jacobian(plant)
     np.testing.assert_allclose(term.jacobian[:2], 2.0 * jac, rtol=1e-12)
     np.testing.assert_allclose(term.jacobian[2:], jac, rtol=1e-12)
