@@ -18,6 +18,7 @@ from itsc_models import (
 
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.plant import ConstraintModel, Plant, pinv, project
+from tsmc.plant.constraints import _pivoted_cholesky_pinv
 
 MODELS = CONSTRAINED_MODELS
 
@@ -182,6 +183,29 @@ def test_pinv_matches_numpy_and_handles_degenerate_input():
     assert pinv(noise @ noise.T, hermitian=True, scale=1.0)[1] == 0
     zero_inv, zero_rank = pinv(np.zeros((2, 2)))
     assert zero_rank == 0 and not zero_inv.any()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_low_rank_psd_pinv_by_pivoted_cholesky_matches_the_eigen_cut(seed: int):
+    """Over-determined task levels (72 rows of rank 23): the pivoted-Cholesky path gives the
+    eigen-decomposition's rank and pseudo-inverse; an unclear rank falls back to it."""
+    rng = np.random.default_rng(seed)
+    factor = rng.normal(size=(72, 23)) @ rng.normal(size=(23, 29)) * 10.0 ** rng.uniform(-3, 3)
+    a = factor @ factor.T
+    fast = _pivoted_cholesky_pinv(a, rtol=1e-9, scale=0.0)
+    assert fast is not None and fast[1] == 23
+    w, v = np.linalg.eigh(a)
+    kept = w > 1e-9 * w[-1]
+    reference = (v[:, kept] / w[kept]) @ v[:, kept].T
+    np.testing.assert_allclose(fast[0], reference, rtol=0, atol=1e-11 * np.abs(reference).max())
+    inv, rank = pinv(a, hermitian=True)
+    assert rank == 23
+    np.testing.assert_array_equal(inv, fast[0])
+    # eigenvalues spread across the cut-off (1e-6 ... 1e-12 of the largest): no clear rank
+    basis, _ = np.linalg.qr(rng.normal(size=(12, 12)))
+    spread = (basis * np.logspace(0, -12, 12)) @ basis.T
+    assert _pivoted_cholesky_pinv(spread, rtol=1e-9, scale=0.0) is None
+    assert pinv(spread, hermitian=True)[1] == int(np.sum(np.logspace(0, -12, 12) > 1e-9))
 
 
 def test_constraint_model_parsing():

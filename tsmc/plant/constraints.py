@@ -15,9 +15,11 @@ projected into the constraint null space by one of three models:
 b_c and f⊥ (the quantities the task equations of :mod:`tsmc.control.priority` use) together
 with a factorisation of its M for solves.
 
-Pseudo-inverses are taken by SVD (:func:`pinv`), discarding singular values below ``rtol``
-times the largest one: redundant constraint sets (e.g. two ``connect`` points on one hinge
-axis give 6 rows of rank 5) make J_c and J_c M⁻¹ J_cᵀ rank deficient.
+Pseudo-inverses (:func:`pinv`) discard singular values below ``rtol`` times the largest one:
+redundant constraint sets (e.g. two ``connect`` points on one hinge axis give 6 rows of rank
+5) make J_c and J_c M⁻¹ J_cᵀ rank deficient. General matrices go through an SVD; positive
+semi-definite ones through Cholesky (full rank), pivoted Cholesky (a clear-cut low rank) or
+else an eigen-decomposition.
 """
 
 from __future__ import annotations
@@ -86,6 +88,9 @@ def pinv(
                 inv.flat[:: n + 1] *= 0.5
                 if np.vdot(inv, inv) * (rtol * max(np.sqrt(np.vdot(a, a)), scale)) ** 2 < 1.0:
                     return inv, n
+        low_rank = _pivoted_cholesky_pinv(a, rtol=rtol, scale=scale)
+        if low_rank is not None:
+            return low_rank
         # eigenvalues come in ascending order, so the kept ones are a trailing block
         w, v, _ = lapack.dsyevd(a, compute_v=1, lower=1)
         cut = rtol * max(float(w[-1]), scale)
@@ -96,6 +101,46 @@ def pinv(
         return (kept / w[first:]) @ kept.T, n - first
     a_pinv, rank, _ = _svd_pinv(a, rtol=rtol, scale=scale)
     return a_pinv, rank
+
+
+def _pivoted_cholesky_pinv(
+    a: NDArray[np.float64], *, rtol: float, scale: float
+) -> tuple[NDArray[np.float64], int] | None:
+    """:func:`pinv` of a positive semi-definite ``a`` of low rank by pivoted Cholesky, or
+    ``None`` when its rank is not clear-cut.
+
+    a = B Bᵀ + R with B ``(n, r)`` the first r columns of the pivoted factor and R ⪰ 0 the
+    rest. By Weyl's inequality a has r eigenvalues ≥ λ_min(BᵀB) ≥ 1/‖(BᵀB)⁻¹‖_F − ‖R‖_F
+    and n − r eigenvalues ≤ ‖R‖_F; when the first bound clears the cut-off computed from
+    ‖a‖_F (≥ σ_max) and the second is below the one computed from max diag(a) (≤ σ_max), the
+    rank is the one the eigen-decomposition would give, and a⁺ = B (BᵀB)⁻² Bᵀ up to the
+    discarded R (its eigenvalues are below the cut-off). Several times cheaper than the
+    eigen-decomposition for the over-determined task levels (72 rows of rank 23 in gait).
+    """
+    diagonal = np.diagonal(a)
+    low_cut = rtol * max(float(diagonal.max()), scale)
+    high_cut = rtol * max(float(np.sqrt(np.vdot(a, a))), scale)
+    factor, piv, rank, info = lapack.dpstrf(a, tol=low_cut, lower=1)
+    if info < 0 or rank == 0:
+        return None
+    B = np.zeros((a.shape[0], rank))  # noqa: N806
+    B[piv - 1] = np.tril(factor[:, :rank])
+    remainder = a - B @ B.T
+    dropped = float(np.sqrt(np.vdot(remainder, remainder)))
+    if dropped > low_cut:
+        return None
+    gram, info = lapack.dpotrf(B.T @ B, lower=1, clean=1)
+    if info != 0:
+        return None
+    gram_inv, info = lapack.dpotri(gram, lower=1)  # lower triangle of (BᵀB)⁻¹
+    if info != 0:
+        return None
+    gram_inv = gram_inv + gram_inv.T
+    gram_inv.flat[:: rank + 1] *= 0.5
+    if 1.0 / np.sqrt(np.vdot(gram_inv, gram_inv)) - dropped <= high_cut:
+        return None
+    K = B @ gram_inv  # noqa: N806 - B (BᵀB)⁻¹
+    return K @ K.T, rank
 
 
 def _svd_pinv(
