@@ -19,6 +19,7 @@ from itsc_models import (
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.plant import ConstraintModel, Plant, pinv, project
 from tsmc.plant.constraints import _pivoted_cholesky_pinv
+from tsmc.plant.stepping import hard_accelerations
 
 MODELS = CONSTRAINED_MODELS
 
@@ -48,6 +49,21 @@ def test_closed_chain_states_lie_on_the_manifold():
         plant.set_state(q, qd)
         np.testing.assert_allclose(plant.phi, 0.0, atol=1e-12)
         np.testing.assert_allclose(plant.J_c @ qd, 0.0, atol=1e-12)
+
+
+def test_hard_accelerations_solve_the_kkt_system(case):
+    """The stepping's q̈ (without N_cᵀ) against a KKT solve and Model-A's projection."""
+    name, plant = case
+    rng = np.random.default_rng(11)
+    for q, qd in _states(name, plant, 3, 4):
+        plant.set_state(q, qd)
+        tau = rng.normal(size=plant.nv)
+        qdd = hard_accelerations(plant, tau)
+        qdd_ref, _ = hard_forward_dynamics(plant.M, plant.f, plant.J_c, plant.b, tau)
+        np.testing.assert_allclose(qdd, qdd_ref, rtol=1e-8, atol=1e-8)
+        np.testing.assert_allclose(qdd, project(plant, "A").accelerations(tau), rtol=1e-10,
+                                   atol=1e-10)
+        np.testing.assert_allclose(plant.J_c @ qdd, plant.b, atol=1e-8)
 
 
 def test_projectors_against_svd_null_space(case):

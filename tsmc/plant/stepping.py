@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.errors import SolverError
-from tsmc.plant.constraints import ConstraintModel, project
+from tsmc.plant.constraints import ConstraintModel, pinv, project
 from tsmc.plant.plant import Plant
 
 __all__ = ["advance", "hard_accelerations", "project_state", "rk4_step"]
@@ -45,8 +45,18 @@ def advance(
 
 
 def hard_accelerations(plant: Plant, tau: NDArray[np.float64]) -> NDArray[np.float64]:
-    """q̈ (nv,) of the hard-constrained dynamics under τ at the plant's current state."""
-    return project(plant, ConstraintModel.A).accelerations(tau)
+    """q̈ (nv,) of the hard-constrained dynamics under τ at the plant's current state.
+
+    Model-A's M⁻¹ (N_cᵀ τ − N_cᵀ f − b_c) without forming N_cᵀ: with q̈₀ = M⁻¹ (τ − f) and
+    W = M⁻¹ J_cᵀ, q̈ = q̈₀ − W Λ_c (J_c q̈₀ − b), Λ_c = (J_c W)⁺ (Eqs. 15–16).
+    """
+    free = plant.solve_M(np.asarray(tau, dtype=np.float64) - plant.f)
+    if plant.nc == 0:
+        return free
+    J_c = plant.J_c  # noqa: N806
+    W = plant.solve_M(J_c.T)  # noqa: N806
+    Lambda_c, _ = pinv(J_c @ W, hermitian=True)  # noqa: N806
+    return free - W @ (Lambda_c @ (J_c @ free - plant.b))
 
 
 def rk4_step(
