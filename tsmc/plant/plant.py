@@ -138,7 +138,7 @@ class Plant:
         self._m = model
         self._d = mujoco.MjData(model) if data is None else data
         self._equalities = tuple(self._resolve_equality(i) for i in range(model.neq))
-        self._joint_layouts: dict[tuple[int, ...], _JointLayout] = {}
+        self._active_layouts: dict[bytes, tuple] = {}  # by the eq_active flags
         nv = model.nv
         self._M = np.zeros((nv, nv))
         self._chol = np.zeros((nv, nv))  # lower Cholesky factor L of M = L Lᵀ
@@ -400,25 +400,21 @@ class Plant:
     def _build_constraints(self) -> None:
         m, d = self._m, self._d
         nv = self.nv
-        active = [e for e in self._equalities if d.eq_active[e.index]]
-        nc = sum(e.rows for e in active)
-        J = np.zeros((nc, nv))
+        active_key = d.eq_active.tobytes()
+        layout = self._active_layouts.get(active_key)
+        if layout is None:
+            layout = self._active_layouts[active_key] = self._active_layout()
+        frames, joints, nc, labels = layout
+        J = np.zeros((nc, nv))  # noqa: N806
         b = np.zeros(nc)
         phi = np.zeros(nc)
-        labels: list[str] = []
-        qd = d.qvel
-        jac_a = np.zeros((3, nv))
-        jac_b = np.zeros((3, nv))
-        rot_a = np.zeros((3, nv))
-        rot_b = np.zeros((3, nv))
-        row = 0
-        joints: list[tuple[_Equality, int]] = []
-        for e in active:
-            if e.kind == "joint":
-                joints.append((e, row))
-                labels.append(f"{e.name}:f")
-                row += 1
-                continue
+        if frames:
+            qd = d.qvel
+            jac_a = np.zeros((3, nv))
+            jac_b = np.zeros((3, nv))
+            rot_a = np.zeros((3, nv))
+            rot_b = np.zeros((3, nv))
+        for e, row in frames:
             data = m.eq_data[e.index]
             p = [self._anchor(e, k, data) for k in (0, 1)]
             phi[row : row + 3] = p[0] - p[1]
@@ -431,19 +427,34 @@ class Plant:
             mujoco.mj_jacDot(m, d, jac_a, rot_a if want_rot else None, p[0], e.body[0])
             mujoco.mj_jacDot(m, d, jac_b, rot_b if want_rot else None, p[1], e.body[1])
             b[row : row + 3] = -(jac_a - jac_b) @ qd
-            labels += [f"{e.name}:fx", f"{e.name}:fy", f"{e.name}:fz"]
             if want_rot:
                 b[row + 3 : row + 6] = -(rot_a - rot_b) @ qd
                 phi[row + 3 : row + 6] = self._weld_rotation_error(e, data)
-                labels += [f"{e.name}:mx", f"{e.name}:my", f"{e.name}:mz"]
+        if joints is not None:
+            self._joint_rows(joints, J, phi, b)
+        self._Jc, self._b, self._phi, self._labels = J, b, phi, labels
+
+    def _active_layout(self):
+        """Rows of the active equalities: ``(connect/weld equalities with their first row,
+        the joint layout or None, number of rows, row labels)``."""
+        frames: list[tuple[_Equality, int]] = []
+        joints: list[tuple[_Equality, int]] = []
+        labels: list[str] = []
+        row = 0
+        for e in self._equalities:
+            if not self._d.eq_active[e.index]:
+                continue
+            if e.kind == "joint":
+                joints.append((e, row))
+                labels.append(f"{e.name}:f")
+            else:
+                frames.append((e, row))
+                labels += [f"{e.name}:f{a}" for a in "xyz"]
+                if e.rows == 6:
+                    labels += [f"{e.name}:m{a}" for a in "xyz"]
             row += e.rows
-        if joints:
-            key = tuple(row for _, row in joints) + tuple(e.index for e, _ in joints)
-            layout = self._joint_layouts.get(key)
-            if layout is None:
-                layout = self._joint_layouts[key] = _JointLayout(joints, self._m.qpos0)
-            self._joint_rows(layout, J, phi, b)
-        self._Jc, self._b, self._phi, self._labels = J, b, phi, tuple(labels)
+        layout = _JointLayout(joints, self._m.qpos0) if joints else None
+        return tuple(frames), layout, row, tuple(labels)
 
     def _anchor(self, e: _Equality, k: int, data: NDArray[np.float64]) -> NDArray[np.float64]:
         """Ground position [m] of the anchor of object k (0 or 1) of a connect or weld."""
