@@ -22,12 +22,15 @@ tracking errors, where the time goes, and for muscle runs the excitations agains
 OpenSim's ``_controls.sto`` (per-muscle r and RMS through ``tsmc compare``'s
 :func:`compare_files`). With ``--opensim`` (and ``opensim`` importable) OpenSim's CMC runs
 on the same window from its shipped setup, for the speed ratio (about 50 s here).
+Each configuration runs ``--repeat`` times (default 3) and the median run is reported, with
+the fastest and slowest wall times beside it; the machine's 1-minute load average before and
+after is printed too, since another busy process on a 2-core host can double every time.
 Peak memory is the process's maximum resident set size. BLAS threads are limited to one
 (as the ``tsmc`` command does): multi-threaded BLAS on these small matrices makes the
 controller tens of times slower on a shared 2-core host (5.9 s instead of 0.12 s).
 
-Run: ``python examples/benchmarks/bench_cmc.py [--opensim]``; the last stdout line is one
-JSON object.
+Run: ``python examples/benchmarks/bench_cmc.py [--opensim] [--repeat N]``; the last stdout
+line is one JSON object.
 """
 
 from __future__ import annotations
@@ -133,11 +136,19 @@ def _excitations(run_dir: Path, trial: str) -> dict:
     }
 
 
-def _run(name: str, goals: Path, plant: Plant, out: Path, config: CmcConfig, **inputs) -> dict:
-    run = run_cmc(goals, plant, config=config, outdir=out, trial=name, **inputs)
+def _run(name: str, goals: Path, plant: Plant, out: Path, config: CmcConfig, *, repeat: int,
+         **inputs) -> dict:
+    walls = []
+    for _ in range(repeat):  # the same run again; the records below are of the median one
+        attempt = run_cmc(goals, plant, config=config, outdir=out, trial=name, **inputs)
+        walls.append((attempt.wall_s, len(walls), attempt))
+    walls.sort(key=lambda w: w[:2])
+    run = walls[len(walls) // 2][2]
     s = run.summary
     record = {
         "wall_s": round(run.wall_s, 4),
+        "wall_s_min": round(walls[0][0], 4),
+        "wall_s_max": round(walls[-1][0], 4),
         "simulated_s": s["sim_t1"] - s["sim_t0"],
         "realtime_factor": round((s["sim_t1"] - s["sim_t0"]) / run.wall_s, 3),
         "timings_s": {k: round(v, 4) for k, v in run.result.timings.items()},
@@ -190,12 +201,15 @@ def main() -> None:
     parser.add_argument("--t0", type=float, default=0.83)
     parser.add_argument("--t1", type=float, default=1.19)
     parser.add_argument("--opensim", action="store_true", help="also time OpenSim's CMC")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="runs of each configuration; the median one is reported")
     args = parser.parse_args()
+    load_before = os.getloadavg()
     out = Path(tempfile.mkdtemp(prefix="bench_cmc_"))
     results: dict = {}
     arm = Plant(load_model_any(ROOT / "models" / "arm26.xml"))
     results["arm26"] = _run("arm26", ROOT / "examples" / "data" / "arm26_reach_goals.sto",
-                            arm, out, CmcConfig())
+                            arm, out, CmcConfig(), repeat=args.repeat)
     if DATA.is_dir():
         model = load_model_any(DATA / "subject01_simbody_adjusted.osim")
         has_muscles = bool(np.any(model.actuator_gaintype == int(mujoco.mjtGain.mjGAIN_MUSCLE)))
@@ -208,16 +222,17 @@ def main() -> None:
         for actuation in ("torque", "muscles") if has_muscles else ("torque",):
             config = CmcConfig(actuation=actuation, t0=args.t0, t1=args.t1)
             results[f"gait_joint_{actuation}"] = _run(
-                f"gait_joint_{actuation}", rra, plant, out, config,
+                f"gait_joint_{actuation}", rra, plant, out, config, repeat=args.repeat,
                 tasks=DATA / "gait2354_CMC_Tasks.xml", **inputs)
             results[f"gait_task_{actuation}"] = _run(
-                f"gait_task_{actuation}", goals, plant, out, config, **inputs)
+                f"gait_task_{actuation}", goals, plant, out, config, repeat=args.repeat, **inputs)
         if has_muscles:
             ik_goals = _ik_goals(out)
             for name, (t0, t1) in (("cmc_window", (args.t0, args.t1)), ("whole", (None, None))):
                 config = CmcConfig(t0=t0, t1=t1, kp=900.0, kd=60.0)
                 results[f"gait_ik_goals_{name}"] = _run(
-                    f"gait_ik_goals_{name}", ik_goals, plant, out, config, **inputs)
+                    f"gait_ik_goals_{name}", ik_goals, plant, out, config, repeat=args.repeat,
+                    **inputs)
         results["opensim_residual_max"] = OPENSIM_RESIDUALS
         results["opensim_reference_residual_max"] = residual_maxima(
             DATA / "reference" / "ResultsCMC" / "subject01_walk1_Actuation_force.sto",
@@ -229,6 +244,8 @@ def main() -> None:
                 if isinstance(record, dict) and "wall_s" in record and key.startswith("gait"):
                     record["speedup_vs_opensim"] = round(wall / record["wall_s"], 1)
     results["peak_rss_MB"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+    results["machine"] = {"cpus": os.cpu_count(), "load_average_1min_before": load_before[0],
+                          "load_average_1min_after": os.getloadavg()[0]}
     shutil.rmtree(out, ignore_errors=True)
     print(json.dumps(results))
 
