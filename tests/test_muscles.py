@@ -101,6 +101,46 @@ def test_generalized_force_equals_mujoco(model: mujoco.MjModel) -> None:
         assert np.all(np.isfinite(state.R_m))
 
 
+def _gain_bias_one_by_one(m: mujoco.MjModel, d: mujoco.MjData, ids) -> tuple:
+    gain = [-mujoco.mju_muscleGain(d.actuator_length[i], d.actuator_velocity[i],
+                                   m.actuator_lengthrange[i], m.actuator_acc0[i],
+                                   m.actuator_gainprm[i, :9]) for i in ids]
+    bias = [-mujoco.mju_muscleBias(d.actuator_length[i], m.actuator_lengthrange[i],
+                                   m.actuator_acc0[i], m.actuator_biasprm[i, :9]) for i in ids]
+    return np.array(gain), np.array(bias)
+
+
+@pytest.mark.parametrize("early", [False, True])
+def test_gain_and_bias_are_mujocos_curves_and_leave_data_alone(early: bool) -> None:
+    """gain and bias against mju_muscleGain/Bias muscle by muscle, also with actearly (and
+    an integrator muscle, which takes the one-by-one path); data's controls, activations
+    and actuation outputs are left as they were."""
+    m = mujoco.MjModel.from_xml_string(ARM_XML)
+    tri = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "tri")
+    m.actuator_actearly[tri] = True  # muscle dynamics: the actuation-stage path still holds
+    if early:
+        elbow = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "elbow_m")
+        m.actuator_dyntype[elbow] = int(mujoco.mjtDyn.mjDYN_INTEGRATOR)
+        m.actuator_actearly[elbow] = True
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(3)
+    ids = muscle_ids(m)
+    for _ in range(5):
+        _random_state(m, d, rng)
+        d.ctrl[:] = rng.uniform(0.0, 1.0, m.nu)
+        d.act[:] = rng.uniform(0.0, 1.0, m.na)
+        mujoco.mj_forward(m, d)
+        before = [np.array(a) for a in (d.ctrl, d.act, d.act_dot, d.actuator_force,
+                                        d.qfrc_actuator)]
+        state = muscle_state(m, d, ids=ids)
+        gain, bias = _gain_bias_one_by_one(m, d, ids)
+        np.testing.assert_allclose(state.gain, gain, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(state.bias, bias, rtol=1e-12, atol=1e-9)
+        after = (d.ctrl, d.act, d.act_dot, d.actuator_force, d.qfrc_actuator)
+        for old, new in zip(before, after, strict=True):
+            np.testing.assert_array_equal(old, new)
+
+
 def test_moment_arms_are_minus_length_gradient(model: mujoco.MjModel) -> None:
     """R_m = −∂L/∂q by central differences of actuator_length (mj_integratePos)."""
     m = model

@@ -36,6 +36,7 @@ What the affine map does not represent (rejected or documented):
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import mujoco
@@ -143,23 +144,12 @@ def muscle_state(
     moment = _mujoco.actuator_moment(model, data)  # (nu, nv), ∂L/∂q
     length = np.array(data.actuator_length[ids], dtype=np.float64)
     velocity = np.array(data.actuator_velocity[ids], dtype=np.float64)
-    lengthranges = np.ascontiguousarray(model.actuator_lengthrange[ids], dtype=np.float64)
+    gainprm = np.asarray(model.actuator_gainprm[ids, :_NPRM], dtype=np.float64)
     acc0 = np.asarray(model.actuator_acc0[ids], dtype=np.float64)
-    gainprm = np.ascontiguousarray(model.actuator_gainprm[ids, :_NPRM], dtype=np.float64)
-    biasprm = np.ascontiguousarray(model.actuator_biasprm[ids, :_NPRM], dtype=np.float64)
-    gain = np.empty(ids.size)
-    bias = np.empty(ids.size)
-    for k in range(ids.size):
-        gain[k] = -mujoco.mju_muscleGain(
-            length[k], velocity[k], lengthranges[k], acc0[k], gainprm[k]
-        )
-        bias[k] = -mujoco.mju_muscleBias(length[k], lengthranges[k], acc0[k], biasprm[k])
+    gain, bias = _affine_map(model, data, ids, length, velocity)
     # force < 0 in gainprm means "scale / acc0", as MuJoCo resolves it.
     f0 = np.where(gainprm[:, 2] > 0, gainprm[:, 2], gainprm[:, 3] / acc0)
-    names = tuple(
-        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, int(i)) or f"actuator{i}"
-        for i in ids
-    )
+    names = _names(model, ids)
     return MuscleState(
         names=names,
         ids=ids,
@@ -170,6 +160,64 @@ def muscle_state(
         velocity=velocity,
         F0=f0,
     )
+
+
+_FILTERS = np.array([int(mujoco.mjtDyn.mjDYN_NONE), int(mujoco.mjtDyn.mjDYN_FILTER),
+                     int(mujoco.mjtDyn.mjDYN_FILTEREXACT), int(mujoco.mjtDyn.mjDYN_MUSCLE)])
+_NAMES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # model -> {ids: names}
+
+
+def _names(model: mujoco.MjModel, ids: NDArray[np.int64]) -> tuple[str, ...]:
+    """Actuator names of ``ids``, looked up once per model."""
+    by_ids = _NAMES.setdefault(model, {})
+    key = ids.tobytes()
+    if key not in by_ids:
+        by_ids[key] = tuple(
+            mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, int(i)) or f"actuator{i}"
+            for i in ids)
+    return by_ids[key]
+
+
+def _affine_map(
+    model: mujoco.MjModel, data: mujoco.MjData, ids: NDArray[np.int64],
+    length: NDArray[np.float64], velocity: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(gain, bias)`` (m,) [N] of the muscles at the state in ``data``.
+
+    From MuJoCo's actuation stage run with every muscle's control and activation at 0 (the
+    bias) and at 1 (gain + bias): with ctrl = act the activation rate of filter and muscle
+    dynamics is zero, so ``actearly`` changes nothing. ``data``'s controls, activations and
+    actuation outputs are restored. Muscles with other dynamics and ``actearly`` go through
+    ``mju_muscleGain``/``mju_muscleBias`` one by one.
+    """
+    early = np.asarray(model.actuator_actearly[ids], dtype=bool)
+    if np.any(early & ~np.isin(model.actuator_dyntype[ids], _FILTERS)):
+        lengthranges = np.ascontiguousarray(model.actuator_lengthrange[ids], dtype=np.float64)
+        acc0 = np.asarray(model.actuator_acc0[ids], dtype=np.float64)
+        gainprm = np.ascontiguousarray(model.actuator_gainprm[ids, :_NPRM], dtype=np.float64)
+        biasprm = np.ascontiguousarray(model.actuator_biasprm[ids, :_NPRM], dtype=np.float64)
+        gain = np.empty(ids.size)
+        bias = np.empty(ids.size)
+        for k in range(ids.size):
+            gain[k] = -mujoco.mju_muscleGain(
+                length[k], velocity[k], lengthranges[k], acc0[k], gainprm[k]
+            )
+            bias[k] = -mujoco.mju_muscleBias(length[k], lengthranges[k], acc0[k], biasprm[k])
+        return gain, bias
+    saved = [np.array(a) for a in (data.ctrl, data.act, data.act_dot, data.actuator_force,
+                                   data.qfrc_actuator)]
+    adr = model.actuator_actadr[ids]
+    has_act = adr >= 0
+    forces = []
+    for value in (0.0, 1.0):
+        data.ctrl[ids] = value
+        data.act[adr[has_act]] = value
+        mujoco.mj_fwdActuation(model, data)
+        forces.append(-np.array(data.actuator_force[ids]))
+    for target, value in zip((data.ctrl, data.act, data.act_dot, data.actuator_force,
+                              data.qfrc_actuator), saved, strict=True):
+        target[:] = value
+    return forces[1] - forces[0], forces[0]
 
 
 def moment_arm_support(
