@@ -186,10 +186,11 @@ _PROJECTION_TOLERANCE = 1e-10  # [m, rad] accepted |φ| after each step
 DEFAULT_JOINT_GAINS = (100.0, 20.0)
 """(kp [1/s²], kd [1/s]) of coordinate goals without a CMC task set (CMC's usual gains)."""
 DEFAULT_KINEMATICS_LOWPASS_HZ = 15.0
-"""Low-pass cutoff [Hz] of coordinate goals. Their accelerations come from a cubic spline;
-unfiltered, the noise of measured kinematics dominates them (gait2354, RRA kinematics,
-torque mode, 0.83–1.19 s: vertical pelvis residual up to 1168 N unfiltered, 13.5 N at
-15 Hz, 49 N at 6 Hz). OpenSim's CMC smooths its goals with GCV splines for the same reason."""
+"""Low-pass cutoff [Hz] of coordinate goals, whose accelerations come from a cubic spline:
+measurement noise would dominate them. On gait2354's RRA kinematics (already smooth; torque
+mode, 0.83–1.19 s) the largest vertical pelvis residual is 16.1 N unfiltered, 16.1 N at
+30 Hz, 12.8 N at 15 Hz and 59.6 N at 6 Hz, where the filter starts to cut the motion
+itself. OpenSim's CMC fits quintic GCV splines to its goals instead."""
 
 
 @dataclass(frozen=True)
