@@ -298,19 +298,21 @@ def read_goals(path: str | Path) -> GoalSet:
         raise FileFormatError(path, "the goals file describes no task", line=header_line)
     used: set[str] = set()
     tasks = []
+    table = data.to_numpy(dtype=np.float64)
+    column = {name: i for i, name in enumerate(data.columns)}
     for spec in specs:
         nx, nv = spec.sizes()
         arrays = []
         for label, width in (("x", nx), ("v", nv), ("a", nv)):
             names = [f"{spec.name}/{label}{i}" for i in range(width)]
-            missing = [n for n in names if n not in data.columns]
+            missing = [n for n in names if n not in column]
             if missing:
                 raise FileFormatError(
                     path, f"task '{spec.name}' ({spec.type}) needs column(s) "
                     f"{', '.join(missing)}", line=header.first_data_line - 1,
                 )
             used.update(names)
-            arrays.append(data[names].to_numpy(dtype=np.float64))
+            arrays.append(table[:, [column[n] for n in names]])
         tasks.append(TaskGoals(spec, *arrays))
     extra = [c for c in data.columns if c not in used]
     if extra:
