@@ -569,16 +569,20 @@ def test_level_accelerations_are_the_tracking_law(tmp_path: Path) -> None:
 
 
 def _check_level_rows(plant: Plant, levels, t: float) -> None:
-    """Each level's stacked rows against its tasks evaluated one by one."""
+    """Each level's stacked rows against its tasks evaluated one by one (rows × √weight)."""
     for level in levels:
         term, error = _LevelRows(plant, level).term(plant, t)
-        expected = np.concatenate([tracking_acceleration(plant, tr.task, tr.goal(t),
-                                                         kp=tr.kp, kd=tr.kd) for tr in level])
+        scale = [np.sqrt(tr.weight) for tr in level]
+        expected = np.concatenate([s * tracking_acceleration(plant, tr.task, tr.goal(t),
+                                                             kp=tr.kp, kd=tr.kd)
+                                   for s, tr in zip(scale, level, strict=True)])
         np.testing.assert_allclose(term.acceleration, expected, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(term.jacobian, np.vstack(
-            [tr.task.jacobian(plant) for tr in level]), rtol=1e-12, atol=1e-15)
+            [s * tr.task.jacobian(plant) for s, tr in zip(scale, level, strict=True)]),
+            rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(term.bias, np.concatenate(
-            [tr.task.bias(plant) for tr in level]), rtol=1e-12, atol=1e-12)
+            [s * tr.task.bias(plant) for s, tr in zip(scale, level, strict=True)]),
+            rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(error, np.concatenate(
             [tr.task.error(plant, tr.goal(t).x) for tr in level]), rtol=1e-12, atol=1e-15)
 
@@ -609,3 +613,28 @@ def test_level_rows_are_scaled_by_root_weight(tmp_path: Path) -> None:
     np.testing.assert_allclose(term.jacobian[:2], 2.0 * jac, rtol=1e-12)
     np.testing.assert_allclose(term.jacobian[2:], jac, rtol=1e-12)
     np.testing.assert_allclose(term.acceleration[:2], 2.0 * term.acceleration[2:], rtol=1e-12)
+
+
+def test_site_rows_together_match_the_tasks(tmp_path: Path) -> None:
+    """Position tasks on sites (all axes, weighted) and a coordinate task in one level: the
+    level's rows, evaluated together, equal each task's; weights scale them by √w."""
+    rng = np.random.default_rng(21)
+    time = np.linspace(0.0, 0.2, 11)
+    sites = ("r_hand", "r_humerus_m1", "r_humerus_m2")
+    specs = [(TaskSpec(name=site, type="position", target=site, frame="site", kp=150.0 + k,
+                       kd=12.0 + k, weight=1.0 + 2.0 * k), 3) for k, site in enumerate(sites)]
+    specs.append((TaskSpec(name="elbow", type="coordinate", target="r_elbow_flex",
+                           frame="joint"), 1))
+    goals = write_goals(tmp_path / "sites_goals.sto", GoalSet(time, tuple(
+        TaskGoals(spec, *(np.cumsum(rng.normal(size=(time.size, n)), axis=0) * 0.01
+                          for _ in range(3))) for spec, n in specs)))
+    plant = Plant.from_path(ARM)
+    problem = prepare_cmc(goals, plant, config=CmcConfig(actuation="torque", t1=0.2))
+    (level,) = problem.levels
+    rows = _LevelRows(plant, level)
+    assert rows.site_ids.size == 3 and rows.rows.size == 1 and not rows.others
+    plant.set_state(np.array([0.5, 0.9]), np.array([1.3, -0.6]))
+    _check_level_rows(plant, problem.levels, 0.137)
+    term, _ = rows.term(plant, 0.137)
+    single = level[2].task.jacobian(plant)
+    np.testing.assert_allclose(term.jacobian[6:9], np.sqrt(5.0) * single, rtol=1e-12)

@@ -338,15 +338,29 @@ class SampledGoals:
         self._quat = (np.array(quats, dtype=np.int64)[:, None] + np.arange(4)).reshape(-1)
         self._px, self._pv = np.array(px, dtype=np.int64), np.array(pv, dtype=np.int64)
         self._t: float | None = None
-        self._goals: list[Goal] = []
+        self._arrays: tuple[NDArray[np.float64], ...] = ()
+        self._goals: list[Goal] | None = None
+
+    def columns(self, index: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Columns of task ``index`` in the arrays of :meth:`arrays`: ``(x, v and a)``."""
+        sx, sv = self._slices[index]
+        return np.arange(sx.start, sx.stop), np.arange(sv.start, sv.stop)
+
+    def arrays(self, t: float) -> tuple[NDArray[np.float64], ...]:
+        """``(x, v, a)`` of all tasks side by side at time t [s] (read-only use)."""
+        if t != self._t:
+            self._t, self._arrays, self._goals = t, self._evaluate(t), None
+        return self._arrays
 
     def __call__(self, t: float) -> list[Goal]:
         """The goal of every task at time t [s]."""
-        if t != self._t:
-            self._t, self._goals = t, self._evaluate(t)
+        x, v, a = self.arrays(t)
+        if self._goals is None:
+            self._goals = [Goal(x[sx].copy(), v[sv].copy(), a[sv].copy())
+                           for sx, sv in self._slices]
         return self._goals
 
-    def _evaluate(self, t: float) -> list[Goal]:
+    def _evaluate(self, t: float) -> tuple[NDArray[np.float64], ...]:
         n = self.time.size
         if n == 1:
             x, v, a = self.x[0].copy(), self.v[0].copy(), self.a[0].copy()
@@ -370,7 +384,7 @@ class SampledGoals:
                 ends = np.stack([x0[px], self.v[k, pv], self.a[k, pv], self.a[k + 1, pv],
                                  self.v[k + 1, pv], x1[px]])
                 x[px], v[pv], a[pv] = hermite5_weights(w, dt) @ ends
-        return [Goal(x[sx].copy(), v[sv].copy(), a[sv].copy()) for sx, sv in self._slices]
+        return x, v, a
 
 
 class _SampledGoal:
@@ -1139,9 +1153,15 @@ class _LevelRows:
 
     The tasks of a level are stacked, each task's rows (J, b and the desired acceleration
     of Eq. 35) scaled by √weight: a weighted least-squares term when the level is
-    over-determined. Coordinate tasks are evaluated together: their Jacobian rows are
-    constant (√weight at their DoF), their bias is zero, and when their goals are columns
-    of one coordinates spline (joint-space CMC) that spline is read once for all of them.
+    over-determined. Two kinds of task are evaluated together:
+
+    * coordinate tasks: their Jacobian rows are constant (√weight at their DoF), their bias
+      is zero, and when their goals are columns of one coordinates spline (joint-space CMC)
+      that spline is read once for all of them;
+    * position tasks on sites with all three axes whose goals come from one goals table
+      (a goals file's markers): Jacobians and J̇ q̇ by
+      :meth:`~tsmc.plant.Plant.site_position_jacobians`, errors and accelerations as
+      arrays.
     """
 
     def __init__(self, plant: Plant, level: Sequence[_Tracked]) -> None:
@@ -1150,8 +1170,15 @@ class _LevelRows:
         offsets = np.cumsum([0, *(tr.task.dim for tr in level)])
         self.n = int(offsets[-1])
         batch = [i for i, tr in enumerate(level) if isinstance(tr.task, CoordinateTask)]
+        tables = [tr.goal.table for tr in level if isinstance(tr.goal, _SampledGoal)]
+        self.table = tables[0] if tables else None
+        sites = [i for i, tr in enumerate(level)
+                 if isinstance(tr.task, PositionTask) and tr.task.frame.site_id >= 0
+                 and tuple(tr.task.axes) == (0, 1, 2) and isinstance(tr.goal, _SampledGoal)
+                 and tr.goal.table is self.table]
+        batched = set(batch) | set(sites)
         self.others = [(level[i], int(offsets[i]), int(offsets[i + 1]))
-                       for i in range(len(level)) if i not in set(batch)]
+                       for i in range(len(level)) if i not in batched]
         chosen = [level[i] for i in batch]
         self.rows = offsets[batch].astype(np.int64)
         self.qpos = np.array([tr.task.qpos_adr for tr in chosen], dtype=np.int64)
@@ -1167,6 +1194,15 @@ class _LevelRows:
         self.spline = goals[0].spline if shared else None
         self.columns = np.array([g.column for g in goals], dtype=np.int64) if shared else None
         self.goals = goals
+        on_sites = [level[i] for i in sites]
+        self.site_ids = np.array([tr.task.frame.site_id for tr in on_sites], dtype=np.int64)
+        self.site_rows = (offsets[sites][:, None] + np.arange(3)).reshape(-1).astype(np.int64)
+        columns = [self.table.columns(tr.goal.index) for tr in on_sites]
+        self.site_x = np.concatenate([c[0] for c in columns]) if columns else np.zeros(0, int)
+        self.site_v = np.concatenate([c[1] for c in columns]) if columns else np.zeros(0, int)
+        self.site_scale = np.repeat(np.sqrt([tr.weight for tr in on_sites]), 3)
+        self.site_kp = np.repeat([tr.kp for tr in on_sites], 3)
+        self.site_kd = np.repeat([tr.kd for tr in on_sites], 3)
 
     def _coordinate_goals(self, t: float):
         if self.spline is not None:
@@ -1186,6 +1222,16 @@ class _LevelRows:
             e = x_d - plant.data.qpos[self.qpos]
             error[self.rows] = e
             acc[self.rows] = self.scale * (a_d + self.kp * e + self.kd * (v_d - qvel[self.dofs]))
+        if self.site_ids.size:
+            x, v, a = self.table.arrays(t)
+            j, jdq = plant.site_position_jacobians(self.site_ids)
+            e = x[self.site_x] - plant.data.site_xpos[self.site_ids].reshape(-1)
+            rows, scale = self.site_rows, self.site_scale
+            jac[rows] = scale[:, None] * j
+            bias[rows] = -scale * jdq
+            acc[rows] = scale * (a[self.site_v] + self.site_kp * e
+                                 + self.site_kd * (v[self.site_v] - j @ qvel))
+            error[rows] = e
         for tr, lo, hi in self.others:
             j, b = tr.task.jacobian_and_bias(plant)
             goal = tr.goal(t)

@@ -588,7 +588,6 @@ class _SiteBatch:
         self.others = sorted(set(range(len(level))) - set(self.members))
         chosen = [level[i] for i in self.members]
         self.sites = np.array([e.task.frame.site_id for e in chosen], dtype=np.int64)
-        self.bodies = [e.task.frame.body_id for e in chosen]
         self.names = [e.spec.name for e in chosen]
         if chosen:  # (S, n, 3) goals, (S, n) validity, (n, 1) row scales
             self.x = np.stack([e.x for e in chosen], axis=1)
@@ -603,15 +602,9 @@ class _SiteBatch:
         rows = np.flatnonzero(self.valid[k])
         if not rows.size:
             return None
-        m, d = plant.model, plant.data
         n = rows.size
-        jac, jac_dot = np.empty((3 * n, plant.nv)), np.empty((3 * n, plant.nv))
-        points = d.site_xpos[self.sites[rows]]
-        for r, j in enumerate(rows):
-            mujoco.mj_jac(m, d, jac[3 * r : 3 * r + 3], None, points[r], self.bodies[j])
-            mujoco.mj_jacDot(m, d, jac_dot[3 * r : 3 * r + 3], None, points[r],
-                             self.bodies[j])
-        error = self.x[k, rows] - points
+        jac, jac_dot_qd = plant.site_position_jacobians(self.sites[rows])
+        error = self.x[k, rows] - plant.data.site_xpos[self.sites[rows]]
         if record is not None:
             for r, j in enumerate(rows):
                 record[0][self.names[j]][record[1]] = error[r]
@@ -619,7 +612,7 @@ class _SiteBatch:
         acc = self.a[k, rows] + kp * error + kd * (self.v[k, rows] - velocity)
         scale = self.scale[rows]
         rows_scale = np.repeat(scale[:, 0], 3)
-        return (rows_scale[:, None] * jac, -(rows_scale * (jac_dot @ v)),
+        return (rows_scale[:, None] * jac, -(rows_scale * jac_dot_qd),
                 (scale * acc).reshape(-1), [self.names[j] for j in rows])
 
 

@@ -588,6 +588,30 @@ class Plant:
         mujoco.mj_jacDot(m, d, jac_dot[3:], jac_dot[:3], point, frame.body_id)
         return jac.copy(), np.dot(jac_dot, d.qvel)
 
+    def site_position_jacobians(
+        self, sites: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Translational Jacobians of several sites and their J̇ q̇, stacked.
+
+        Args:
+            sites: ``(n,)`` site ids.
+
+        Returns:
+            ``(J (3n, nv), J̇ q̇ (3n,))``: rows 3i..3i+2 map q̇ to the velocity of site i
+            [m/s] and give its J̇ q̇ [m/s²]; new arrays.
+        """
+        self._need_state()
+        m, d = self._m, self._d
+        n = len(sites)
+        jac, jac_dot = np.empty((3 * n, self.nv)), np.empty((3 * n, self.nv))
+        points = d.site_xpos[sites]
+        bodies = m.site_bodyid[sites]
+        for r in range(n):
+            rows = slice(3 * r, 3 * r + 3)
+            mujoco.mj_jac(m, d, jac[rows], None, points[r], int(bodies[r]))
+            mujoco.mj_jacDot(m, d, jac_dot[rows], None, points[r], int(bodies[r]))
+        return jac, jac_dot @ d.qvel
+
     def frame_jacobian(self, frame: Frame) -> NDArray[np.float64]:
         """``(6, nv)`` frame Jacobian [angular; linear] in the ground frame.
 
