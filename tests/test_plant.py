@@ -174,6 +174,23 @@ def test_frame_jacobians_and_bias_against_finite_differences():
                                        rtol=1e-5, atol=1e-6)
 
 
+def test_site_position_jacobians_stack_the_frame_rows():
+    """The batched site Jacobians are the translational rows of frame_jacobian_and_bias
+    (tested against finite differences above), site by site, in the order given."""
+    plant = Plant.from_xml_string(MIXED)
+    sites = [i for i in range(plant.model.nsite)] * 2
+    rng = np.random.default_rng(8)
+    for _ in range(3):
+        plant.set_state(*random_state(plant.model, rng))
+        jac, jdot_qd = plant.site_position_jacobians(np.array(sites[::-1]))
+        for r, site in enumerate(sites[::-1]):
+            name = mujoco.mj_id2name(plant.model, mujoco.mjtObj.mjOBJ_SITE, site)
+            single, single_bias = plant.frame_jacobian_and_bias(plant.frame(site=name))
+            np.testing.assert_allclose(jac[3 * r : 3 * r + 3], single[3:], rtol=0, atol=1e-15)
+            np.testing.assert_allclose(jdot_qd[3 * r : 3 * r + 3], single_bias[3:], rtol=0,
+                                       atol=1e-13)
+
+
 def test_sparse_helpers_match_definitions():
     xml = """
     <mujoco><worldbody><body><joint name="a"/><geom size=".1"/>
