@@ -7,6 +7,8 @@ the model loaded before, as OpenSim's ``CMCTool.run()``):
 * ``gait_joint_{torque,muscles}``: gait2354 (converted ``subject01_simbody_adjusted.osim``)
   on OpenSim's RRA kinematics with ``gait2354_CMC_Tasks.xml``,
   ``gait2354_CMC_Actuators.xml`` and the GRF of ``subject01_walk1_grf.xml``;
+* ``gait_joint_opensim_ik_muscles``: the same on OpenSim's IK kinematics
+  (``reference/subject01_walk1_ik.mot``: no RRA), with muscles;
 * ``gait_ik_goals_{cmc_window,whole}``: TSCMC with muscles on the goals file of ``tsmc ik``
   (``--method opt --filter 6``, walk1 0.4-1.6 s; the task values of the solved motion),
   over OpenSim's CMC window and the whole 0.4-1.6 s, gains 900 and 60 (critically damped);
@@ -21,7 +23,8 @@ reports the pelvis residual maxima next to OpenSim's (``reference/ResultsCMC``),
 tracking errors, where the time goes, and for muscle runs the excitations against
 OpenSim's ``_controls.sto`` (per-muscle r and RMS through ``tsmc compare``'s
 :func:`compare_files`). With ``--opensim`` (and ``opensim`` importable) OpenSim's CMC runs
-on the same window from its shipped setup, for the speed ratio (about 50 s here).
+on the same window from its shipped setup, for the speed ratio (about 50 s here), and once
+more on OpenSim's IK kinematics instead of RRA's, for the residuals CMC meets without RRA.
 Each configuration runs ``--repeat`` times (default 3) and the median run is reported, with
 the fastest and slowest wall times beside it; the machine's 1-minute load average before and
 after is printed too, since another busy process on a 2-core host can double every time.
@@ -66,6 +69,8 @@ OPENSIM_RESIDUALS = {"FX": 2.3, "FY": 9.3, "FZ": 1.7, "MX": 9.3, "MY": 5.3, "MZ"
 """Pelvis residual maxima of OpenSim's CMC on this trial as quoted for the targets [N, N m]
 (the maxima of the shipped ``reference/ResultsCMC`` forces are printed beside them)."""
 RESIDUALS = tuple(OPENSIM_RESIDUALS)
+IK_KINEMATICS = DATA / "reference" / "subject01_walk1_ik.mot"
+"""OpenSim's own IK of walk1: kinematics without RRA's adjustments, for CMC on IK results."""
 
 
 def residual_maxima(path: Path, t0: float, t1: float) -> dict[str, float]:
@@ -177,7 +182,10 @@ def _ik_goals(out: Path) -> Path:
     return output_paths(trial, out / "ik")["goals"]
 
 
-def _opensim_cmc(t0: float, t1: float, out: Path) -> tuple[float, dict[str, float]]:
+def _opensim_cmc(t0: float, t1: float, out: Path, *, kinematics: Path | None = None
+                 ) -> tuple[float, dict[str, float]]:
+    """OpenSim's CMC from its shipped setup (RRA kinematics, or ``kinematics`` instead):
+    wall time of ``run()`` and pelvis residual maxima over [t0, t1]."""
     import opensim  # noqa: PLC0415 - optional oracle
 
     work = out / "opensim"
@@ -185,15 +193,17 @@ def _opensim_cmc(t0: float, t1: float, out: Path) -> tuple[float, dict[str, floa
     # the setup names ResultsRRA/ next to itself; the data keep it under reference/
     shutil.copytree(DATA / "reference" / "ResultsRRA", work / "ResultsRRA", dirs_exist_ok=True)
     tool = opensim.CMCTool(str(work / "subject01_Setup_CMC.xml"))
+    if kinematics is not None:
+        tool.setDesiredKinematicsFileName(str(kinematics))
+    results = work / ("results" if kinematics is None else f"results_{kinematics.stem}")
     tool.setInitialTime(t0)
     tool.setFinalTime(t1)
-    tool.setResultsDir(str(work / "results"))
+    tool.setResultsDir(str(results))
     start = time.perf_counter()
     if not tool.run():
         raise RuntimeError("OpenSim's CMC failed")
     wall = time.perf_counter() - start
-    return wall, residual_maxima(work / "results" / "subject01_walk1_Actuation_force.sto",
-                                 t0, t1)
+    return wall, residual_maxima(results / "subject01_walk1_Actuation_force.sto", t0, t1)
 
 
 def main() -> None:
@@ -227,6 +237,10 @@ def main() -> None:
             results[f"gait_task_{actuation}"] = _run(
                 f"gait_task_{actuation}", goals, plant, out, config, repeat=args.repeat, **inputs)
         if has_muscles:
+            config = CmcConfig(t0=args.t0, t1=args.t1)
+            results["gait_joint_opensim_ik_muscles"] = _run(
+                "gait_joint_opensim_ik_muscles", IK_KINEMATICS, plant, out, config,
+                repeat=args.repeat, tasks=DATA / "gait2354_CMC_Tasks.xml", **inputs)
             ik_goals = _ik_goals(out)
             for name, (t0, t1) in (("cmc_window", (args.t0, args.t1)), ("whole", (None, None))):
                 config = CmcConfig(t0=t0, t1=t1, kp=900.0, kd=60.0)
@@ -240,6 +254,8 @@ def main() -> None:
         if args.opensim:
             wall, results["opensim_run_residual_max"] = _opensim_cmc(args.t0, args.t1, out)
             results["opensim_cmc_wall_s"] = round(wall, 3)
+            _, results["opensim_on_ik_residual_max"] = _opensim_cmc(
+                args.t0, args.t1, out, kinematics=IK_KINEMATICS)
             for key, record in results.items():
                 if isinstance(record, dict) and "wall_s" in record and key.startswith("gait"):
                     record["speedup_vs_opensim"] = round(wall / record["wall_s"], 1)
