@@ -190,7 +190,8 @@ DEFAULT_KINEMATICS_LOWPASS_HZ = 15.0
 measurement noise would dominate them. On gait2354's RRA kinematics (already smooth; torque
 mode, 0.83–1.19 s) the largest vertical pelvis residual is 16.1 N unfiltered, 16.1 N at
 30 Hz, 12.8 N at 15 Hz and 59.6 N at 6 Hz, where the filter starts to cut the motion
-itself. OpenSim's CMC fits quintic GCV splines to its goals instead."""
+itself. OpenSim's CMC interpolates its goals with quintic splines (GCVSpline with error
+variance 0, which fits the samples exactly) and filters them only when asked."""
 
 
 @dataclass(frozen=True)
