@@ -66,6 +66,7 @@ def test_arm_outputs_and_summary(arm_run: Path) -> None:
     assert 0.0 < summary["activation_mean"] < 1.0
     report = (arm_run / "arm26_reach_report.md").read_text()
     assert "## Tracking errors" in report and "hand" in report
+    assert "handed from the dual Newton method to Clarabel: 0" in report
 
 
 def test_arm_states_controls_are_consistent(arm_run: Path) -> None:

@@ -959,6 +959,8 @@ class CmcResult:
         constraint_drift_max: Largest |φ| after a step, before its projection.
         so_failures: Times [s] of the intervals where Eq. (43) failed.
         widenings: ``(T,)`` reserve widenings of each solve.
+        interior_point_solves: Solves of Eq. (43) that the dual Newton method handed to
+            Clarabel (it did not converge within its step limit).
         timings: Wall time per phase [s].
         metadata: Settings, for file headers.
     """
@@ -986,6 +988,7 @@ class CmcResult:
     constraint_drift_max: float
     so_failures: tuple[float, ...]
     widenings: NDArray[np.int64]
+    interior_point_solves: int = 0
     timings: dict[str, float] = field(default_factory=dict)
     metadata: dict[str, str] = field(default_factory=dict)
 
@@ -1098,7 +1101,8 @@ class CmcResult:
                  f"- SO failures: {len(self.so_failures)}" + (
                      " at t = " + ", ".join(f"{t:.4g}" for t in self.so_failures) + " s"
                      if self.so_failures else ""),
-                 f"- reserve widenings: {int(np.sum(self.widenings))}",
+                 f"- reserve widenings: {int(np.sum(self.widenings))}; solves handed from "
+                 f"the dual Newton method to Clarabel: {self.interior_point_solves}",
                  "- reserve feedback (applied − planned, largest): {1:.4g} on {0} at "
                  "t = {2:.4g} s".format(*self.reserve_feedback()),
                  f"- constraint violation max: {np.max(self.constraint_violation):.3g} "
@@ -1334,6 +1338,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     rec_err = np.zeros((T, len(labels)))
     violation = np.zeros(T)
     widenings = np.zeros(T, dtype=np.int64)
+    interior_point_solves = 0
     failures: list[float] = []
     drift_max = 0.0
     timing = dict.fromkeys(("controller", "redundancy", "activation", "integration"), 0.0)
@@ -1372,6 +1377,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                 solution = solve(qp, tau=tau_r, R_m=R_r, gain=state.gain, bias=state.bias)
                 target, beta = solution.activations, solution.reserves
                 widenings[k] = solution.widenings
+                interior_point_solves += solution.solver == "clarabel"
             except RedundancyError:
                 failures.append(t)
                 target = act.copy() if k else np.zeros(m)
@@ -1445,7 +1451,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         tau=rec_tau, task_labels=labels,
         task_errors=rec_err,
         task_parts=parts, constraint_violation=violation, constraint_drift_max=drift_max,
-        so_failures=tuple(failures), widenings=widenings, timings=timing, metadata=metadata,
+        so_failures=tuple(failures), widenings=widenings,
+        interior_point_solves=interior_point_solves, timings=timing, metadata=metadata,
     )
 
 
