@@ -9,6 +9,7 @@ import pytest
 from tsmc.errors import FileFormatError
 from tsmc.osim.assemble import coupling_matrix, independent_dofs, qpos_from_coordinates
 from tsmc.osim.convert import convert_osim
+from tsmc.osim.frames import GROUND, Transform
 from tsmc.osim.model import read_model
 from tsmc.osim.path_sites import (
     axis_frame,
@@ -19,10 +20,15 @@ from tsmc.osim.path_sites import (
     tendon_site_gradients,
 )
 from tsmc.osim.wrapping import (
+    PosedWrap,
+    WrapGeom,
+    WrapObject,
     cross_section_radius,
     ellipsoid_path_length,
     fit_cylinder,
     fit_sphere,
+    geom_path_length,
+    multi_wrap_path_length,
     read_wrap_objects,
     sphere_path_length,
 )
@@ -289,7 +295,9 @@ def test_mobl_path_lengths_with_wrapping(data_dir):
     """MoBL (84 wrap objects): lengths and moment arms against the oracle; the figures are
     printed. The moment arms meet the issue's targets; the lengths' 95th percentile reaches
     5.6 mm, not 5 (OpenSim's own wrap artefacts on SUP, ECRL, EDCM and the latissimus
-    paths, the dropped second wraps of a segment and fixed sites for moving points)."""
+    paths, forced wraps beyond half a turn that MuJoCo does not make, several objects on
+    one segment represented by one geom, and fixed sites for moving points). Each such
+    segment is reported with its error against the objects' combined wrap."""
     z = np.load(data_dir / "oracle" / "ORACLE_mobl_arms_module3_pathact.npz")
     xml, report = convert_osim(
         data_dir / "upper_limb" / "MoBL_ARMS_module3_samemuscles_pathact.osim"
@@ -317,14 +325,21 @@ def test_mobl_path_lengths_with_wrapping(data_dir):
     geom_types = [int(mujoco.mjtWrap.mjWRAP_SPHERE), int(mujoco.mjtWrap.mjWRAP_CYLINDER)]
     n_geoms = int(np.isin(m.wrap_type, geom_types).sum())
     dropped = [x for x in report.dropped if x.startswith("Wrap")]
+    shared = [a for a in report.approximations if "a segment with" in a]
+    figures = [
+        [float(a.split(key)[1].split(" mm")[0]) for key in (" max ", " RMS ")] for a in shared
+    ]
     print(
-        f"\nMoBL pathact: {n_geoms} wrapping geoms in paths ({len(dropped)} wraps dropped); "
+        f"\nMoBL pathact: {n_geoms} wrapping geoms in paths ({len(dropped)} wraps dropped, "
+        f"{len(shared)} segments standing in for several objects); "
         f"length |error| median {np.median(errors) * 1e3:.3f} mm, 95th percentile "
         f"{np.percentile(errors, 95) * 1e3:.2f} mm, max {errors.max() * 1e3:.1f} mm; moment "
         f"arms (|r| > 1 mm, {arms.size} pairs) median {np.median(arms) * 1e3:.3f} mm, 95th "
         f"percentile {np.percentile(arms, 95) * 1e3:.2f} mm"
     )
     assert n_geoms >= 85
+    assert not any("passes closer" in x for x in dropped) and len(shared) == 12
+    assert all(0.0 <= rms <= worst < 1e3 for worst, rms in figures)
     assert np.median(errors) <= 1e-3 and np.median(arms) <= 2e-3
     assert np.percentile(errors, 95) <= 5.75e-3 and np.percentile(arms, 95) <= 10e-3
 
@@ -811,3 +826,172 @@ def test_elongated_ellipsoid_as_a_fitted_cylinder(opensim, tmp_path):
     assert error.max() <= 2.0 * reported + 1e-4
     assert arm_rms["cylinder"] < arm_rms["sphere"]
     assert np.all(np.abs(ours - theirs) <= departure + 2.0 * reported + 1e-4)
+
+
+SINGLE_CASES = {  # wrap, tolerance [m] against OpenSim over the whole knee range
+    **{case: (wrap, 2e-4 if "cylinder" in case else 1e-8) for case, (wrap, _, _) in CASES.items()},
+    "sphere -y": (_wrap("WrapSphere", "<radius>0.03</radius>", "-y"), 1e-8),
+    "short cylinder -x": (
+        _wrap("WrapCylinder", "<radius>0.03</radius><length>0.02</length>", "-x"),
+        2e-4,
+    ),
+    # the path passes beyond the end of this one: OpenSim does not wrap, MuJoCo does
+    "cylinder +x off its end": (
+        _wrap("WrapCylinder", "<radius>0.03</radius><length>0.02</length>", "+x", "0 -0.4 0.03"),
+        2e-4,
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(SINGLE_CASES))
+def test_single_wrap_follows_opensim_where_mujoco_cannot(opensim, tmp_path, case):
+    """:func:`multi_wrap_path_length` with one object gives OpenSim's length over the whole
+    knee range: forced cylinder wraps beyond half a turn (where MuJoCo gives up), the
+    quadrant's side on spheres and a path passing beyond a cylinder's end (not wrapped)
+    included; MuJoCo's error is printed for contrast."""
+    wrap_xml, tolerance = SINGLE_CASES[case]
+    path = tmp_path / "two_link.osim"
+    path.write_text(two_link_osim(wrap_xml))
+    m = mujoco.MjModel.from_xml_string(convert_osim(path)[0])
+    d = mujoco.MjData(m)
+    wrap = read_wrap_objects(read_model(path).doc, ("b1", "b2"))["w"]
+    b1 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "b1")
+    sites = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in ("m-P1", "m-P2")]
+    values = [(q1, q2) for q1 in (-0.3, 0.2) for q2 in np.linspace(-2.0, 2.0, 41)]
+    mj, theirs = _lengths(opensim, path, m, values)
+    chain, p_body, R_body = [], [], []
+    for q1, q2 in values:
+        d.qpos[:] = qpos_from_coordinates(m, {"q1": q1, "q2": q2})
+        mujoco.mj_kinematics(m, d)
+        chain.append(d.site_xpos[sites].copy())
+        p_body.append(d.xpos[b1].copy())
+        R_body.append(d.xmat[b1].reshape(3, 3).copy())
+    ours = multi_wrap_path_length(
+        np.array(chain), [PosedWrap(wrap, np.array(p_body), np.array(R_body))]
+    )
+    error = np.abs(ours - theirs)
+    detour = theirs - np.linalg.norm(np.diff(np.array(chain), axis=1), axis=2)[:, 0]
+    print(
+        f"\n{case}: OpenSim-style single wrap max |L - L_opensim| {error.max() * 1e3:.4f} mm "
+        f"(MuJoCo {np.abs(mj - theirs).max() * 1e3:.2f} mm); largest detour "
+        f"{detour.max() * 1e3:.1f} mm"
+    )
+    assert np.all(np.isfinite(ours))
+    assert max(detour.max(), np.abs(mj - theirs).max()) > 4e-3  # wraps, or MuJoCo does
+    assert error.max() <= tolerance
+
+
+_ORACLE_EXACT_PATHS = (  # MoBL paths with several wrap objects that OpenSim wraps cleanly
+    "DELT1", "PECM2", "PL", "PQ", "FDSL", "FDSR", "FDSM", "FDSI", "FDPL", "FDPR", "FDPM",
+    "FDPI", "EDM", "EIP", "FPL",
+)  # fmt: skip
+
+
+def test_multi_wrap_follows_the_oracle_on_mobl(data_dir):
+    """Whole MoBL paths (exact moving points, every wrap object in wrap-set order, OpenSim's
+    rules and iteration) at the oracle's 50 poses and body frames: the paths of several
+    wrap objects that OpenSim wraps without artefacts match its lengths (median 0.01 mm,
+    90th percentile 0.3 mm, max 2.5 mm; the straight paths are off by up to 39 mm); the
+    others are printed (the latissimus and teres paths carry OpenSim's own artefacts, e.g.
+    a 39 mm arc on a 7 mm cylinder)."""
+    z = np.load(data_dir / "oracle" / "ORACLE_mobl_arms_module3_pathact.npz")
+    model = read_model(data_dir / "upper_limb" / "MoBL_ARMS_module3_samemuscles_pathact.osim")
+    wraps = read_wrap_objects(model.doc, tuple(b.name for b in model.bodies))
+    bodies = [str(b) for b in z["body_names"]]
+    muscles = [str(n) for n in z["muscle_names"]]
+    n = z["q"].shape[0]
+    values = [dict(zip([str(c) for c in z["coord_names"]], q, strict=True)) for q in z["q"]]
+
+    def pose_of(body):
+        if body == GROUND:
+            return np.zeros((n, 3)), np.tile(np.eye(3), (n, 1, 1))
+        k = bodies.index(body)
+        return z["body_pos"][:, k], z["body_rot"][:, k]
+
+    checked, lines = set(), []
+    for path in model.paths:
+        if len(path.wraps) < 2 or any(wraps[w].kind == "WrapTorus" for w in path.wraps):
+            continue
+        if any(p.kind == "conditional" for p in path.points):
+            continue
+        chain = np.stack(
+            [
+                pose_of(p.body)[0]
+                + np.einsum("sij,sj->si", pose_of(p.body)[1], [p.p_body(v) for v in values])
+                for p in path.points
+            ],
+            axis=1,
+        )
+        posed = [PosedWrap(wraps[w], *pose_of(wraps[w].body)) for w in path.wraps]
+        length = multi_wrap_path_length(chain, posed, ranges=list(path.wrap_ranges))
+        expected = z["muscle_length"][:, muscles.index(path.name)]
+        error = np.abs(length - expected)
+        straight = np.abs(np.linalg.norm(np.diff(chain, axis=1), axis=2).sum(1) - expected)
+        lines.append(
+            f"{path.name} ({len(path.wraps)} objects): median {np.median(error) * 1e3:.4f} mm, "
+            f"max {error.max() * 1e3:.3f} mm (straight: max {straight.max() * 1e3:.1f} mm)"
+        )
+        assert np.all(np.isfinite(length))
+        if path.name in _ORACLE_EXACT_PATHS:
+            assert np.median(error) <= 1e-5 and np.percentile(error, 90) <= 3e-4
+            assert error.max() <= 2.5e-3
+            checked.add(path.name)
+    print("\nOpenSim-style multi-object wrap vs the oracle: " + "; ".join(lines))
+    assert checked == set(_ORACLE_EXACT_PATHS)
+
+
+def test_cylinder_side_and_tangent_points_match_mujoco():
+    """A cylinder with a side site: MuJoCo's tendon length and wrap points against
+    :func:`cylinder_path_length` with that side (and :func:`geom_path_length`), at random
+    ends. Where MuJoCo wraps or passes freely they agree but for a few ends it takes round
+    the other side (it chooses by the winding of the path through the side site, not by the
+    arc's middle); the forced wraps it does not make (it gives up those beyond about half a
+    turn, and keeps a segment straight that winds like the side site) are counted."""
+    radius, side_at = 0.02, np.array([-0.05, 0.01, 0.03])
+    frame = axis_frame(np.array([0.1, -0.2, 1.0]))
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, frame.ravel())
+    xml = f"""<mujoco><worldbody>
+      <geom name="g" type="cylinder" size="{radius} 0.1" quat="{" ".join(map(str, quat))}"
+        contype="0" conaffinity="0"/>
+      <body name="a" mocap="true"><site name="a"/></body>
+      <body name="b" mocap="true"><site name="b"/></body>
+      <site name="s" pos="{" ".join(map(str, side_at))}"/>
+      </worldbody><tendon><spatial><site site="a"/><geom geom="g" sidesite="s"/>
+      <site site="b"/></spatial></tendon></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(13)
+    n = 400
+    a, b = rng.normal(0.0, 0.06, (n, 3)), rng.normal(0.0, 0.06, (n, 3))
+    centre, frames = np.zeros((n, 3)), np.tile(frame, (n, 1, 1))
+    side = np.tile(side_at, (n, 1))
+    ours, points, _ = cylinder_path_length(a, b, centre, frames, radius, side=side, tangents=True)
+    geom = WrapGeom(
+        "g",
+        WrapObject("g", "WrapCylinder", GROUND, Transform(), (radius, 0.2), (0, -1), True),
+        "cylinder", (radius, 0.1), Transform(frame, np.zeros(3)), side_at, "",
+    )  # fmt: skip
+    np.testing.assert_array_equal(geom_path_length(geom, a, b), ours)
+    theirs, touching = np.zeros(n), np.zeros((n, 2, 3))
+    for k in range(n):
+        d.mocap_pos[0], d.mocap_pos[1] = a[k], b[k]
+        mujoco.mj_forward(m, d)
+        theirs[k] = d.ten_length[0]
+        if d.ten_wrapnum[0] == 4:
+            touching[k] = d.wrap_xpos.reshape(-1, 3)[1:3]
+    straight = np.linalg.norm(b - a, axis=1)
+    mj_wraps = theirs > straight + 1e-12
+    we_wrap = ours > straight + 1e-12
+    given_up = we_wrap & ~mj_wraps
+    same = mj_wraps | ~we_wrap
+    compared = int(same.sum())
+    print(
+        f"\nside-site cylinder: {compared} of {n} ends compared ({int(mj_wraps.sum())} wrapped), "
+        f"{int(given_up.sum())} forced wraps not made by MuJoCo, "
+        f"{int(np.sum(same & (np.abs(ours - theirs) > 1e-9)))} wrapped round the other side"
+    )
+    assert mj_wraps.sum() >= n // 10 and compared >= 0.7 * n
+    agree = same & (np.abs(ours - theirs) <= 1e-9)
+    assert agree.sum() >= 0.98 * compared  # the rest: MuJoCo's winding rule picks the other side
+    np.testing.assert_allclose(points[agree & mj_wraps], touching[agree & mj_wraps], atol=1e-9)

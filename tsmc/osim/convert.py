@@ -78,10 +78,12 @@ from tsmc.osim.path_sites import (
     sampled_poses,
 )
 from tsmc.osim.wrapping import (
+    PosedWrap,
     best_segment,
     ellipsoid_geom,
     geom_element,
     read_wrap_objects,
+    shared_segment_error,
     through_hole,
     torus_site,
     wrap_geom,
@@ -613,6 +615,7 @@ class _Builder:
                 )
                 continue
             options.append((score, best, geom))
+        absorbed: dict[int, list] = {}  # segment -> wrap objects sharing its geom
         for _, best, geom in sorted(options, key=lambda o: o[0]):
             wrap = geom.wrap
             after = False
@@ -626,10 +629,13 @@ class _Builder:
                 )
                 after = parts[0] == 1
             elif best in chosen:
-                self.dropped.append(
-                    f"{wrap.kind} {wrap.name} on path '{path.name}' (its segment wraps over "
-                    f"'{chosen[best][0][1]}', which passes closer)"
-                )
+                if best in absorbed:
+                    absorbed[best].append(wrap)
+                else:
+                    self.dropped.append(
+                        f"{wrap.kind} {wrap.name} on path '{path.name}' (its segment wraps "
+                        f"over '{chosen[best][0][1]}', which passes closer)"
+                    )
                 continue
             if geom.name not in made:
                 geom_element(
@@ -652,11 +658,43 @@ class _Builder:
                     self.approximations.append(f"wrap object '{wrap.name}': {geom.approximation}")
             if best not in chosen:
                 chosen[best] = [("geom", geom.name)]
+                absorbed[best] = [geom]
             elif after:
                 chosen[best].append(("geom", geom.name))
             else:
                 chosen[best].insert(0, ("geom", geom.name))
+        for best, (kept, *others) in absorbed.items():
+            if others:
+                self._note_shared_segment(path, wraps, poses, compiled, kept, others, best, world)
         return chosen
+
+    def _note_shared_segment(self, path, wraps, poses, compiled, kept, others, k, world) -> None:
+        """Report the wrap objects ``others`` left off segment ``k`` (sites k, k+1; ``world``
+        (S, n_sites, 3) at the sampled ``poses``), whose geom ``kept`` stands in for all of
+        them, with its length error against their combined wrap
+        (:func:`shared_segment_error`)."""
+        p_bodies, p_rots = poses
+        names = {kept.wrap.name, *(w.name for w in others)}
+        posed = [
+            PosedWrap(
+                wraps[name],
+                p_bodies[:, _body_index(compiled, wraps[name].body)],
+                p_rots[:, _body_index(compiled, wraps[name].body)],
+            )
+            for name in path.wraps
+            if name in names
+        ]
+        w = _body_index(compiled, kept.wrap.body)
+        worst, rms = shared_segment_error(
+            kept, posed, world[:, k], world[:, k + 1], (p_bodies[:, w], p_rots[:, w])
+        )
+        left = ", ".join(f"{o.kind} '{o.name}'" for o in others)
+        verb = "shares" if len(others) == 1 else "share"
+        self.approximations.append(
+            f"path '{path.name}': {left} {verb} a segment with '{kept.name}', which MuJoCo wraps "
+            f"alone: length error against their combined wrap (OpenSim's order and rules) max "
+            f"{worst * 1e3:.3g} mm, RMS {rms * 1e3:.3g} mm over {len(world)} sampled poses"
+        )
 
     def add_actuators(self, compiled: mujoco.MjModel) -> None:
         """``<actuator>``: muscles with ``lengthrange`` from :func:`length_ranges` on the

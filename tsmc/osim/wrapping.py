@@ -50,8 +50,17 @@ that meets the object; a MuJoCo geom sits on one fixed segment. The segment chos
 one in range whose straight line passes closest to the wrap centre (a cylinder: its axis),
 relative to the geom's size, in the median over sampled poses. Two wrap objects on one
 segment cannot be expressed (MuJoCo needs a site between two geoms): the one passing closer
-(the smaller median ratio) is kept and the other dropped with a report line (a torus site
-splits a segment, see above).
+(the smaller median ratio) is kept alone, and the report gives its length error against the
+segment wrapped over all of them as OpenSim applies them (:func:`shared_segment_error`;
+a torus site splits a segment, see above; on a segment of a fitted conditional-point
+cylinder the others are dropped with a report line).
+
+**OpenSim's wrapping, as a reference.** :func:`single_wrap` wraps a segment over one
+sphere, cylinder or ellipsoid by OpenSim's rules, which MuJoCo's geoms do not all follow
+(finite cylinders, forced wraps of any extent, the far side of a sphere), and
+:func:`multi_wrap_path_length` applies a path's whole wrap set in OpenSim's order and
+iteration. They reproduce OpenSim's lengths to within a fraction of a millimetre on the
+test models and on the MoBL paths OpenSim wraps without artefacts.
 
 Wrap geoms are massless (``mass 0``; inertia is never taken from geoms), contact-free
 (``contype``/``conaffinity`` 0) and in geom group 4.
@@ -454,6 +463,7 @@ def ellipsoid_path_length(
     *,
     quadrant: tuple[int, int] | None = None,
     gradients: bool = False,
+    tangents: bool = False,
     n_planes: int = 36,
 ):
     """Length (S,) [m] of the path from ``a`` to ``b`` (S, 3), in the ellipsoid's frame,
@@ -476,7 +486,8 @@ def ellipsoid_path_length(
     With ``gradients``: ``(L, ∂L/∂a (S, 3), ∂L/∂b (S, 3))``, the unit vectors from each
     end's tangent point to the end (along the segment when straight): the rest of the path
     is stationary in its plane and in the plane's angle, so only the straight ends move
-    the length to first order.
+    the length to first order. With ``tangents`` the tuple ends with the tangent points
+    (S, 2, 3) of a and b (the ends themselves when straight).
     """
     a, b = np.atleast_2d(a), np.atleast_2d(b)
     Q = np.diag(1.0 / np.asarray(axes, dtype=float) ** 2)
@@ -493,6 +504,7 @@ def ellipsoid_path_length(
     out = length.copy()
     along = d / np.maximum(length, 1e-300)[:, None]
     grad_a, grad_b = -along, along.copy()
+    points = np.stack([a, b], axis=1)
     if hits.size:
         e1 = along[hits]
         helper = np.eye(3)[np.argmin(np.abs(e1), axis=1)]
@@ -511,12 +523,42 @@ def ellipsoid_path_length(
         best = np.argmin(fine, axis=1)
         rows = np.arange(hits.size)
         out[hits] = fine[rows, best]
+        points[hits] = touching[rows, best]
         for k, (end, grad) in enumerate(((a, grad_a), (b, grad_b))):
             leaving = end[hits] - touching[rows, best, k]
             grad[hits] = leaving / np.linalg.norm(leaving, axis=1, keepdims=True)
-    if gradients:
-        return out, grad_a, grad_b
-    return out
+    result = (out, grad_a, grad_b) if gradients else (out,)
+    if tangents:
+        result = (*result, points)
+    return result if len(result) > 1 else out
+
+
+def _sphere_sides(ra: NDArray[np.float64], rb: NDArray[np.float64], radius: float):
+    """The two wraps of the ends ``ra``, ``rb`` (S, 3, from the centre) around a sphere in
+    their great-circle plane: lengths ``(short, long)`` (S,) [m] (tangent, arc
+    ``r (θ - δ_a - δ_b)`` or ``r (2π - θ - δ_a - δ_b)``, tangent; ``δ = acos(r/d)``, θ the
+    angle between the ends) and tangent points ``(short, long)`` (S, 2, 3) from the centre
+    (``r (cos δ u ± sin δ w)``, u towards the end, w towards the other end, perpendicular
+    to u)."""
+    da, db = np.linalg.norm(ra, axis=1), np.linalg.norm(rb, axis=1)
+    da, db = np.maximum(da, radius), np.maximum(db, radius)
+    theta = np.arccos(np.clip(np.einsum("si,si->s", ra, rb) / (da * db), -1.0, 1.0))
+    delta_a, delta_b = np.arccos(radius / da), np.arccos(radius / db)
+    tangent = np.sqrt(da**2 - radius**2) + np.sqrt(db**2 - radius**2)
+    short = tangent + radius * np.maximum(theta - delta_a - delta_b, 0.0)
+    long = tangent + radius * (2.0 * np.pi - theta - delta_a - delta_b)
+
+    def touching(r_end, d_end, r_other, delta, sign):
+        u = r_end / d_end[:, None]
+        w = r_other - np.einsum("si,si->s", r_other, u)[:, None] * u
+        w /= np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-300)
+        return radius * (np.cos(delta)[:, None] * u + sign * np.sin(delta)[:, None] * w)
+
+    points = [
+        np.stack([touching(ra, da, rb, delta_a, sign), touching(rb, db, ra, delta_b, sign)], axis=1)
+        for sign in (1.0, -1.0)
+    ]
+    return (short, long), (points[0], points[1])
 
 
 def sphere_path_length(
@@ -531,37 +573,24 @@ def sphere_path_length(
     ``centre`` (3,) of ``radius`` [m], as MuJoCo wraps a sphere without a side site:
     straight unless the segment passes within the radius with both ends outside, then
     ``√(d_a² - r²) + √(d_b² - r²) + r (θ - acos(r/d_a) - acos(r/d_b))``, θ the angle
-    between the ends seen from the centre.
+    between the ends seen from the centre (:func:`_sphere_sides`).
 
     With ``gradients``: ``(L, ∂L/∂a (S, 3), ∂L/∂b (S, 3))``, the unit vectors from each
-    end's tangent point (``c + r (cos δ u + sin δ w)``, ``δ = acos(r/d)``, u towards the
-    end, w towards the other end, perpendicular to u) to the end; along the segment when
-    straight."""
+    end's tangent point to the end; along the segment when straight."""
     ra, rb = a - centre, b - centre
     da, db = np.linalg.norm(ra, axis=1), np.linalg.norm(rb, axis=1)
     chord = b - a
     straight = np.linalg.norm(chord, axis=1)
     wraps = (segment_distance(np.asarray(centre), a, b) < radius) & (da > radius) & (db > radius)
-    da, db = np.maximum(da, radius), np.maximum(db, radius)
-    theta = np.arccos(np.clip(np.einsum("si,si->s", ra, rb) / (da * db), -1.0, 1.0))
-    arc = np.maximum(theta - np.arccos(radius / da) - np.arccos(radius / db), 0.0)
-    wrapped = np.sqrt(da**2 - radius**2) + np.sqrt(db**2 - radius**2) + radius * arc
-    length = np.where(wraps, wrapped, straight)
+    (short, _), (points, _) = _sphere_sides(ra, rb, radius)
+    length = np.where(wraps, short, straight)
     if not gradients:
         return length
-
-    def leaving(r_end, d_end, r_other):
-        u = r_end / d_end[:, None]
-        w = r_other - np.einsum("si,si->s", r_other, u)[:, None] * u
-        w /= np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-300)
-        delta = np.arccos(radius / d_end)[:, None]
-        tangent = radius * (np.cos(delta) * u + np.sin(delta) * w)
-        g = r_end - tangent
-        return g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
-
     along = chord / np.maximum(straight, 1e-300)[:, None]
-    grad_a = np.where(wraps[:, None], leaving(ra, da, rb), -along)
-    grad_b = np.where(wraps[:, None], leaving(rb, db, ra), along)
+    leaving = np.stack([ra, rb], axis=1) - points
+    leaving /= np.maximum(np.linalg.norm(leaving, axis=2, keepdims=True), 1e-300)
+    grad_a = np.where(wraps[:, None], leaving[:, 0], -along)
+    grad_b = np.where(wraps[:, None], leaving[:, 1], along)
     return length, grad_a, grad_b
 
 
@@ -821,3 +850,284 @@ def ellipsoid_geom(
         f"{fit.start_error * 1e3:.3g} mm, {fit.start_arm_error * 1e3:.3g} mm{compared})"
     )
     return WrapGeom(f"{wrap.name}-{path}", wrap, fit.geom_type, size, X_body_geom, None, note)
+
+
+@dataclass(frozen=True)
+class PosedWrap:
+    """A wrap object at S poses.
+
+    Attributes:
+        wrap: The wrap object.
+        p_world_body: Its body's origin in the world at each pose, (S, 3) [m].
+        R_world_body: Its body's orientation at each pose, (S, 3, 3).
+    """
+
+    wrap: WrapObject
+    p_world_body: NDArray[np.float64]
+    R_world_body: NDArray[np.float64]
+
+    def frame(self, rows: NDArray[np.intp]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Origin (N, 3) [m] and axes (N, 3, 3) of the wrap frame at poses ``rows`` (N,)."""
+        X = self.wrap.X_body_wrap
+        R = self.R_world_body[rows]
+        return self.p_world_body[rows] + R @ X.p, R @ X.R
+
+
+WRAP_NONE, WRAP_FORCED, WRAP_MET = 0, 1, 2  # statuses of :func:`single_wrap`
+
+
+def _cylinder_tangent_heights(pa, pb, touching, length, radius):
+    """Axial positions (N, 2) [m] of the tangent points on a cylinder as OpenSim places
+    them to decide whether a wrap lies within the cylinder's length: where the lines along
+    the axis through the tangent points ``touching`` (N, 2, 3, wrap frame) meet the plane
+    through the ends ``pa``, ``pb`` (N, 3) and the apex, the surface point at the middle of
+    the wrap's arc at the height of the point of the segment dividing it in the ratio of
+    the ends' distances from the axis; a tangent point keeps its end's height unless that
+    moves it towards the other end. ``length`` (N,) is the wrapped length [m]."""
+    da, db = np.linalg.norm(pa[:, :2], axis=1), np.linalg.norm(pb[:, :2], axis=1)
+    dz = pb[:, 2] - pa[:, 2]
+    la = np.linalg.norm(pa[:, :2] - touching[:, 0, :2], axis=1)
+    lb = np.linalg.norm(pb[:, :2] - touching[:, 1, :2], axis=1)
+    arc = np.maximum((np.sqrt(np.maximum(length**2 - dz**2, 0.0)) - la - lb) / radius, 0.0)
+    heading = touching[:, 0, :2] - pa[:, :2]
+    turn = np.where(
+        touching[:, 0, 0] * heading[:, 1] - touching[:, 0, 1] * heading[:, 0] >= 0.0, 1.0, -1.0
+    )
+    middle = np.arctan2(touching[:, 0, 1], touching[:, 0, 0]) + 0.5 * turn * arc
+    share = da / np.maximum(da + db, 1e-300)
+    apex = np.stack(
+        [radius * np.cos(middle), radius * np.sin(middle), pa[:, 2] + share * dz], axis=1
+    )
+    normal = np.cross(pa - apex, pb - apex)
+    offset = touching[:, :, :2] - pa[:, None, :2]
+    heights = pa[:, None, 2] - np.einsum("nki,ni->nk", offset, normal[:, :2]) / np.where(
+        np.abs(normal[:, 2:3]) > 1e-300, normal[:, 2:3], 1e-300
+    )
+    ends = np.stack([pa[:, 2], pb[:, 2]], axis=1)
+    other = ends[:, ::-1]
+    towards = np.abs(heights - other) < np.abs(ends - other)
+    return np.where(towards, heights, ends)
+
+
+def single_wrap(
+    posed: PosedWrap, rows: NDArray[np.intp], p: NDArray[np.float64], q: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+    """The segments ``p``–``q`` (N, 3, world [m]) at poses ``rows`` (N,) wrapped over one
+    sphere, cylinder or ellipsoid by OpenSim's rules (no wrap when an end is inside).
+
+    With a quadrant ``(axis, sign)``, an end is on the active side when
+    ``sign · x[axis] > 0`` in the wrap frame.
+
+    - Cylinder (:func:`~tsmc.osim.path_sites.cylinder_path_length`, infinite, round the
+      quadrant's side): unconstrained, it wraps when the segment crosses it. Constrained
+      (quadrant x or y): with an end on the active side it wraps when the segment crosses
+      it, or (a forced wrap) when the ends are on opposite sides and the line's closest
+      point to the axis is not on the active side; with neither end there it always wraps
+      (forced). No wrap when both tangent points are beyond the cylinder's ends
+      (``|z| > length/2``).
+    - Sphere: wraps only when the segment crosses it, in the great-circle plane of the
+      ends (:func:`_sphere_sides`): the short way, or, constrained with an end off the
+      active side, the long way when its tangent directions ``(T_a - a) + (T_b - b)``
+      point to the active side, the short way otherwise (OpenSim's "wrapped" status when
+      neither end is on the active side).
+    - Ellipsoid: :func:`ellipsoid_path_length` on the quadrant's side (its forced wraps
+      are not reproduced).
+
+    Returns:
+        Lengths (N,) [m], tangent points (N, 2, 3) [m] (the ends when straight) and the
+        status (N,): :data:`WRAP_MET` when the segment meets the object (OpenSim's
+        mandatory wrap), :data:`WRAP_FORCED` for its other wraps, :data:`WRAP_NONE` when
+        straight.
+    """
+    wrap = posed.wrap
+    origin, R = posed.frame(rows)
+    local_p = np.einsum("ni,nij->nj", p - origin, R)
+    local_q = np.einsum("ni,nij->nj", q - origin, R)
+    straight = np.linalg.norm(q - p, axis=1)
+    ends = np.stack([p, q], axis=1)
+    axis, sign = wrap.quadrant if wrap.quadrant is not None else (2, 0)
+    active_p, active_q = sign * local_p[:, axis] > 0.0, sign * local_q[:, axis] > 0.0
+    if wrap.kind == "WrapCylinder":
+        radius, height = wrap.size
+        seg = local_q[:, :2] - local_p[:, :2]
+        t = -np.einsum("ni,ni->n", local_p[:, :2], seg) / np.maximum((seg**2).sum(1), 1e-300)
+        line = local_p[:, :2] + t[:, None] * seg  # the line's closest point to the axis
+        crosses = (np.linalg.norm(line, axis=1) < radius) & (t > 0.0) & (t < 1.0)
+        side = None
+        if sign == 0 or axis == 2:
+            status = np.where(crosses, WRAP_MET, WRAP_NONE)
+        else:
+            side = sign * R[:, :, axis]
+            either = active_p | active_q
+            forced = ~either | ((active_p != active_q) & ~(sign * line[:, axis] > 0.0))
+            status = np.where(either & crosses, WRAP_MET, np.where(forced, WRAP_FORCED, WRAP_NONE))
+        length, points, _ = cylinder_path_length(
+            p, q, origin, R, radius, side=side, wrap=status != WRAP_NONE, tangents=True
+        )
+        touching = np.einsum("nki,nij->nkj", points - origin[:, None], R)
+        beyond = (
+            np.abs(_cylinder_tangent_heights(local_p, local_q, touching, length, radius))
+            > 0.5 * height
+        ).all(axis=1)
+        status = np.where(length > straight + 1e-12, status, WRAP_NONE)
+        status = np.where(beyond, WRAP_NONE, status)
+    elif wrap.kind == "WrapSphere":
+        radius = wrap.size[0]
+        (short, long), (near, far) = _sphere_sides(local_p, local_q, radius)
+        dp, dq = np.linalg.norm(local_p, axis=1), np.linalg.norm(local_q, axis=1)
+        crosses = (segment_distance(np.zeros(3), local_p, local_q) < radius) & (
+            (dp > radius) & (dq > radius)
+        )
+        ends_local = np.stack([local_p, local_q], axis=1)
+        flip = np.zeros_like(crosses)
+        if sign != 0:  # the long way unless its tangent directions point off the active side
+            heading = (far - ends_local).sum(axis=1)
+            flip = ~(active_p & active_q) & (sign * heading[:, axis] >= 0.0)
+        length = np.where(flip, long, short)
+        local = np.where(flip[:, None, None], far, near)
+        points = origin[:, None] + np.einsum("nij,nkj->nki", R, local)
+        met = crosses & (active_p | active_q | (sign == 0))
+        status = np.where(met, WRAP_MET, np.where(crosses, WRAP_FORCED, WRAP_NONE))
+    else:
+        length, local = ellipsoid_path_length(
+            local_p, local_q, np.array(wrap.size), quadrant=wrap.quadrant, tangents=True
+        )
+        points = origin[:, None] + np.einsum("nij,nkj->nki", R, local)
+        status = np.where(length > straight + 1e-12, WRAP_MET, WRAP_NONE)
+    none = status == WRAP_NONE
+    return (
+        np.where(none, straight, length),
+        np.where(none[:, None, None], ends, points),
+        status,
+    )
+
+
+_MULTI_ITERATIONS = 8  # OpenSim's passes over the wrap objects of a path
+_MULTI_TOLERANCE = 5e-4  # [m] change of the length at which OpenSim stops iterating
+
+
+def multi_wrap_path_length(
+    chain: NDArray[np.float64],
+    wraps: list[PosedWrap],
+    *,
+    ranges: list[tuple[int, int]] | None = None,
+) -> NDArray[np.float64]:
+    """Length (S,) [m] of the path through the points ``chain`` (S, n, 3, world) wrapped
+    over several objects, as OpenSim applies a path's wrap set.
+
+    Each pass takes the objects in order; each object's tangent points are first removed
+    from the path, then the object is tried on every piece of the path within its range
+    (between consecutive points, except between two tangent points of one object) with
+    :func:`single_wrap`: the first piece that meets it is wrapped, otherwise the forced
+    wrap lengthening its piece least, and its two tangent points are inserted (the arc
+    between them counted with its own length). Passes stop when the length changes by less
+    than 0.5 mm, after at most 8 (one for a single object). Not reproduced: OpenSim
+    swapping the first two objects when the second has an end inside it, and conditional
+    points (all points are taken as active).
+
+    Args:
+        chain: (S, n, 3) the path's points at S poses [m].
+        wraps: The objects, in the path's wrap-set order.
+        ranges: Per object, the first and last point (indices into ``chain``) of the part
+            it may wrap; the whole path by default.
+
+    Returns:
+        The lengths (S,) [m].
+    """
+    S, n = chain.shape[:2]
+    ranges = ranges or [(0, n - 1)] * len(wraps)
+    # per pose: the points of the path, the object each touches (-1: a path point) and the
+    # index in ``chain`` of each path point (-1: a tangent point)
+    points = [list(chain[s]) for s in range(S)]
+    owners = [[-1] * n for _ in range(S)]
+    origins = [list(range(n)) for _ in range(S)]
+    arcs = np.zeros((S, len(wraps)))
+    length = np.full(S, np.inf)
+    busy = np.ones(S, dtype=bool)
+    for _ in range(_MULTI_ITERATIONS if len(wraps) > 1 else 1):
+        for i, (posed, (first, last)) in enumerate(zip(wraps, ranges, strict=True)):
+            rows, pieces = [], []
+            for s in np.nonzero(busy)[0]:
+                keep = [k for k, o in enumerate(owners[s]) if o != i]
+                points[s] = [points[s][k] for k in keep]
+                owners[s] = [owners[s][k] for k in keep]
+                origins[s] = [origins[s][k] for k in keep]
+                for j in range(origins[s].index(first), origins[s].index(last)):
+                    o1, o2 = owners[s][j], owners[s][j + 1]
+                    if o1 == -1 or o2 == -1 or o1 != o2:
+                        rows.append(s)
+                        pieces.append(j)
+            if not rows:
+                continue
+            p = np.array([points[s][j] for s, j in zip(rows, pieces, strict=True)])
+            q = np.array([points[s][j + 1] for s, j in zip(rows, pieces, strict=True)])
+            wrapped, touching, status = single_wrap(posed, np.array(rows), p, q)
+            change = wrapped - np.linalg.norm(q - p, axis=1)
+            chosen: dict[int, int] = {}  # pose -> row of the chosen piece
+            for k, s in enumerate(rows):
+                if status[k] == WRAP_NONE:
+                    continue
+                best = chosen.get(s)
+                if best is not None and status[best] == WRAP_MET:
+                    continue
+                if best is None or status[k] == WRAP_MET or change[k] < change[best]:
+                    chosen[s] = k
+            for s, k in chosen.items():
+                j = pieces[k] + 1
+                points[s][j:j] = [touching[k, 0], touching[k, 1]]
+                owners[s][j:j] = [i, i]
+                origins[s][j:j] = [-1, -1]
+                arcs[s, i] = (
+                    wrapped[k]
+                    - np.linalg.norm(touching[k, 0] - p[k])
+                    - np.linalg.norm(q[k] - touching[k, 1])
+                )
+        for s in np.nonzero(busy)[0]:
+            pieces_length = np.linalg.norm(np.diff(np.array(points[s]), axis=0), axis=1)
+            total = 0.0
+            for j, piece in enumerate(pieces_length):
+                o1, o2 = owners[s][j], owners[s][j + 1]
+                total += arcs[s, o1] if o1 != -1 and o1 == o2 else piece
+            busy[s] = abs(total - length[s]) >= _MULTI_TOLERANCE
+            length[s] = total
+        if not busy.any():
+            break
+    return length
+
+
+def geom_path_length(
+    geom: WrapGeom, a: NDArray[np.float64], b: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Length (S,) [m] of the segments ``a``–``b`` (S, 3, in the geom's body frame) as
+    MuJoCo wraps them over ``geom``: :func:`sphere_path_length`, or
+    :func:`~tsmc.osim.path_sites.cylinder_path_length` with the side site's direction.
+    Not reproduced for cylinders with a side site: the forced wraps MuJoCo does not make
+    (beyond about half a turn) and the few where it takes the other side (it chooses by
+    the winding of the path through the side site)."""
+    X = geom.X_body_geom
+    if geom.geom_type == "sphere":
+        return sphere_path_length(a, b, X.p, geom.size[0])
+    S = a.shape[0]
+    side = None if geom.side is None else np.broadcast_to(geom.side - X.p, (S, 3))
+    centre, frame = np.broadcast_to(X.p, (S, 3)), np.broadcast_to(X.R, (S, 3, 3))
+    return cylinder_path_length(a, b, centre, frame, geom.size[0], side=side)
+
+
+def shared_segment_error(
+    kept: WrapGeom,
+    wraps: list[PosedWrap],
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    X_world_body: tuple[NDArray[np.float64], NDArray[np.float64]],
+) -> tuple[float, float]:
+    """Largest and RMS length errors [m] of one geom standing in for several wrap objects
+    on a segment: ``kept`` as MuJoCo wraps it (:func:`geom_path_length`) against the
+    segment wrapped over all of ``wraps`` (wrap-set order) as OpenSim applies them
+    (:func:`multi_wrap_path_length`), over the segments ``a``–``b`` (S, 3, world [m]);
+    ``X_world_body = (p (S, 3), R (S, 3, 3))`` is the pose of ``kept``'s body."""
+    p, R = X_world_body
+    to_body = [np.einsum("si,sij->sj", end - p, R) for end in (a, b)]
+    error = geom_path_length(kept, *to_body) - multi_wrap_path_length(
+        np.stack([a, b], axis=1), wraps
+    )
+    return float(np.abs(error).max()), float(np.sqrt(np.mean(error**2)))
