@@ -257,8 +257,10 @@ def main() -> None:
             results["opensim_cmc_wall_s"] = round(wall, 3)
             _, results["opensim_on_ik_residual_max"] = _opensim_cmc(
                 args.t0, args.t1, out, kinematics=IK_KINEMATICS)
-            for key, record in results.items():
-                if isinstance(record, dict) and "wall_s" in record and key.startswith("gait"):
+            window = args.t1 - args.t0
+            for key, record in results.items():  # the runs over OpenSim's window
+                if (isinstance(record, dict) and "wall_s" in record and key.startswith("gait")
+                        and abs(record["simulated_s"] - window) < 1e-9):
                     record["speedup_vs_opensim"] = round(wall / record["wall_s"], 1)
     results["peak_rss_MB"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     results["machine"] = {"cpus": os.cpu_count(), "load_average_1min_before": load_before[0],
