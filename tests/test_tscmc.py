@@ -37,6 +37,7 @@ SUMMARY_KEYS = {
     "mode", "actuation", "wall_s", "sim_t0", "sim_t1", "residual_force_rms_N",
     "residual_force_max_N", "residual_moment_rms_Nm", "residual_moment_max_Nm",
     "reserve_max_Nm", "reserve_feedback_max_Nm", "task_error_rms", "task_error_max", "so_failures",
+    "so_interior_point_solves",
     "constraint_violation_max", "activation_mean",
 }
 PARTS = ("controls", "states", "actuation_force", "task_errors")
@@ -58,6 +59,7 @@ def test_arm_outputs_and_summary(arm_run: Path) -> None:
     assert set(summary) == SUMMARY_KEYS
     assert summary["mode"] == "task" and summary["actuation"] == "muscles"
     assert summary["so_failures"] == 0
+    assert summary["so_interior_point_solves"] == 0
     assert (summary["sim_t0"], summary["sim_t1"]) == (0.0, pytest.approx(1.0))
     assert summary["residual_force_rms_N"] == {}  # the arm has no floating root
     # measured 1.7 mm RMS, 3.1 mm max (activation lag over 10 ms intervals)

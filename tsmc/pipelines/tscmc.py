@@ -1064,6 +1064,7 @@ class CmcResult:
             "task_error_rms": {f"{t[0]} [{t[1]}]": t[2] for t in tasks},
             "task_error_max": {f"{t[0]} [{t[1]}]": t[3] for t in tasks},
             "so_failures": len(self.so_failures),
+            "so_interior_point_solves": self.interior_point_solves,
             "constraint_violation_max": float(np.max(self.constraint_violation)),
             "activation_mean": (float(np.mean(self.activation)) if self.activation.size
                                 else None),
