@@ -10,6 +10,8 @@ Versions are compared as integer tuples, never as strings.
 
 from __future__ import annotations
 
+import weakref
+
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
@@ -149,10 +151,21 @@ _COUNTS = {
 }
 
 
+_NAMES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # model -> {type: names}
+
+
 def object_names(m: mujoco.MjModel, objtype: mujoco.mjtObj) -> tuple[str, ...]:
-    """Names of all objects of one type, by id (unnamed objects give ``''``)."""
-    count = int(getattr(m, _COUNTS[objtype]))
-    return tuple(mujoco.mj_id2name(m, objtype, i) or "" for i in range(count))
+    """Names of all objects of one type, by id (unnamed objects give ``''``).
+
+    Looked up once per model and type (a compiled model's names do not change).
+    """
+    by_type = _NAMES.setdefault(m, {})
+    names = by_type.get(objtype)
+    if names is None:
+        count = int(getattr(m, _COUNTS[objtype]))
+        names = by_type[objtype] = tuple(
+            mujoco.mj_id2name(m, objtype, i) or "" for i in range(count))
+    return names
 
 
 def object_id(m: mujoco.MjModel, objtype: mujoco.mjtObj, name: str, *, where: str = "") -> int:

@@ -36,7 +36,6 @@ What the affine map does not represent (rejected or documented):
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 
 import mujoco
@@ -149,7 +148,8 @@ def muscle_state(
     gain, bias = _affine_map(model, data, ids, length, velocity)
     # force < 0 in gainprm means "scale / acc0", as MuJoCo resolves it.
     f0 = np.where(gainprm[:, 2] > 0, gainprm[:, 2], gainprm[:, 3] / acc0)
-    names = _names(model, ids)
+    actuators = _mujoco.object_names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)
+    names = tuple(actuators[i] or f"actuator{i}" for i in ids)
     return MuscleState(
         names=names,
         ids=ids,
@@ -164,20 +164,6 @@ def muscle_state(
 
 _FILTERS = np.array([int(mujoco.mjtDyn.mjDYN_NONE), int(mujoco.mjtDyn.mjDYN_FILTER),
                      int(mujoco.mjtDyn.mjDYN_FILTEREXACT), int(mujoco.mjtDyn.mjDYN_MUSCLE)])
-_NAMES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # model -> {ids: names}
-
-
-def _names(model: mujoco.MjModel, ids: NDArray[np.int64]) -> tuple[str, ...]:
-    """Actuator names of ``ids``, looked up once per model."""
-    by_ids = _NAMES.setdefault(model, {})
-    key = ids.tobytes()
-    if key not in by_ids:
-        by_ids[key] = tuple(
-            mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, int(i)) or f"actuator{i}"
-            for i in ids)
-    return by_ids[key]
-
-
 def _affine_map(
     model: mujoco.MjModel, data: mujoco.MjData, ids: NDArray[np.int64],
     length: NDArray[np.float64], velocity: NDArray[np.float64],
