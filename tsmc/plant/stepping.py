@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.errors import SolverError
-from tsmc.plant.constraints import ConstraintModel, pinv, project
+from tsmc.plant.constraints import pinv
 from tsmc.plant.plant import Plant
 
 __all__ = ["advance", "hard_accelerations", "project_state", "rk4_step"]
@@ -47,16 +47,14 @@ def advance(
 def hard_accelerations(plant: Plant, tau: NDArray[np.float64]) -> NDArray[np.float64]:
     """q̈ (nv,) of the hard-constrained dynamics under τ at the plant's current state.
 
-    Model-A's M⁻¹ (N_cᵀ τ − N_cᵀ f − b_c) without forming N_cᵀ: with q̈₀ = M⁻¹ (τ − f) and
-    W = M⁻¹ J_cᵀ, q̈ = q̈₀ − W Λ_c (J_c q̈₀ − b), Λ_c = (J_c W)⁺ (Eqs. 15–16).
+    Model-A's M⁻¹ (N_cᵀ τ − N_cᵀ f − b_c) without forming N_cᵀ: with q̈₀ = M⁻¹ (τ − f),
+    q̈ = q̈₀ − W Λ_c (J_c q̈₀ − b), the least M-norm correction that meets J_c q̈ = b
+    (Eqs. 15–16; W = M⁻¹ J_cᵀ, Λ_c = (J_c W)⁺).
     """
     free = plant.solve_M(np.asarray(tau, dtype=np.float64) - plant.f)
     if plant.nc == 0:
         return free
-    J_c = plant.J_c  # noqa: N806
-    W = plant.solve_M(J_c.T)  # noqa: N806
-    Lambda_c, _ = pinv(J_c @ W, hermitian=True)  # noqa: N806
-    return free - W @ (Lambda_c @ (J_c @ free - plant.b))
+    return free - _mass_weighted_correction(plant, plant.J_c @ free - plant.b)
 
 
 def rk4_step(
@@ -154,6 +152,8 @@ def project_state(
 
 
 def _mass_weighted_correction(plant: Plant, residual: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Δ (nv,) of least M-norm with J_c Δ = residual: M⁻¹ J_cᵀ (J_c M⁻¹ J_cᵀ)⁺ residual."""
-    dynamics = project(plant, ConstraintModel.A)
-    return plant.solve_M(dynamics.J_c.T @ (dynamics.Lambda_c @ residual))
+    """Δ (nv,) of least M-norm with J_c Δ = residual: W Λ_c residual with W = M⁻¹ J_cᵀ and
+    Λ_c = (J_c W)⁺ (Model-A's, Eq. 15)."""
+    W = plant.solve_M(plant.J_c.T)  # noqa: N806
+    Lambda_c, _ = pinv(plant.J_c @ W, hermitian=True)  # noqa: N806
+    return W @ (Lambda_c @ residual)
