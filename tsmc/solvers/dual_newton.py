@@ -17,12 +17,13 @@ d is concave and continuously differentiable with ∇d(λ) = b − A x(λ), and 
 (the feasible set is a polytope) the maximiser λ* gives the primal optimum x(λ*), feasible
 exactly when ∇d(λ*) = 0. ∇d is piecewise linear, so a generalized Newton step (semismooth
 Newton) uses the Hessian −A_F diag(1/(2w_F)) A_Fᵀ over the free variables F (those not
-clipped), with a backtracking (Armijo) line search on d for global convergence. From the
-previous interval's λ the active set rarely changes and the method ends in a few steps,
-each an (r × r) Cholesky solve: much cheaper than an interior-point solve, which cannot be
-warm-started. A problem whose equality rows cannot be met within the bounds has an
-unbounded dual; the iteration then reports that it did not converge and the caller falls
-back to an interior-point solver.
+clipped). The full step is taken when it raises d enough (Armijo); otherwise the step goes to
+the exact maximiser of d along the Newton direction (:func:`_exact_step`), which keeps the
+ascent global. From the previous interval's λ the active set rarely changes and the method
+ends in a few steps, each one (r × r) linear solve: much cheaper than an interior-point
+solve, which cannot be warm-started. A problem whose equality rows cannot be met within the
+bounds has an unbounded dual; the iteration then reports that it did not converge and the
+caller falls back to an interior-point solver.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ from numpy.typing import NDArray
 
 __all__ = ["DualNewtonResult", "solve_dual_newton"]
 
-_ARMIJO = 1e-4
+_ARMIJO = 1e-4  # sufficient increase of the dual for a full step
+
 
 @dataclass(frozen=True)
 class DualNewtonResult:
@@ -132,14 +134,15 @@ def solve_dual_newton(
     lam = np.zeros(b.shape) if multipliers is None else np.array(multipliers, dtype=float)
     g = A.T @ lam * half_inv_w
     x = np.clip(g, lower, upper)
+    value = _dual_value(lam, b, w, g, x)
     gradient = b - A @ x
-    value = lam @ b + x @ (w * (x - 2.0 * g))
+    residual = float(np.abs(gradient).max(initial=0.0))
     diagonal = np.diag_indices(b.size)
     regularization = 1e-12 * max(1.0, float(np.abs(A).max(initial=0.0)) ** 2)
-    residual = float(np.abs(gradient).max(initial=0.0))
-    for iteration in range(max_iter):
-        if residual <= tolerance:
-            return DualNewtonResult(x, lam, True, iteration, residual)
+    steps = 0
+    while residual > tolerance:
+        if steps == max_iter:
+            return DualNewtonResult(x, lam, False, steps, residual)
         free = (g > lower) & (g < upper)
         A_free = A[:, free]  # noqa: N806
         H = (A_free * half_inv_w[free]) @ A_free.T  # noqa: N806
@@ -147,26 +150,26 @@ def solve_dual_newton(
         try:
             step = np.linalg.solve(H, gradient)
         except np.linalg.LinAlgError:
-            break
+            return DualNewtonResult(x, lam, False, steps, residual)
         a_step = A.T @ step
+        h = a_step * half_inv_w  # dg/dt along the step
         slope = float(gradient @ step)
-        # The full Newton step when it raises the dual, else the exact maximiser on the line.
-        g_full = g + a_step * half_inv_w
-        x_full = np.clip(g_full, lower, upper)
-        value_full = (lam + step) @ b + x_full @ (w * (x_full - 2.0 * g_full))
-        if value_full > value + _ARMIJO * slope:
-            lam, g, x, value = lam + step, g_full, x_full, value_full
-            gradient = b - A @ x
-        else:
+        # The full Newton step when it raises the dual enough, else the exact maximiser.
+        t = 1.0
+        if _dual_value(lam + step, b, w, g + h, np.clip(g + h, lower, upper)) <= (
+                value + _ARMIJO * slope):
             t = _exact_step(g, a_step, slope, half_inv_w, lower, upper)
             if not 0.0 < t < np.inf:
-                break
-            lam = lam + t * step
-            g = g + t * a_step * half_inv_w
-            x = np.clip(g, lower, upper)
-            value = lam @ b + x @ (w * (x - 2.0 * g))
-            gradient = b - A @ x
+                return DualNewtonResult(x, lam, False, steps, residual)
+        lam, g = lam + t * step, g + t * h
+        x = np.clip(g, lower, upper)
+        value = _dual_value(lam, b, w, g, x)
+        gradient = b - A @ x
         residual = float(np.abs(gradient).max(initial=0.0))
-    if residual <= tolerance:
-        return DualNewtonResult(x, lam, True, max_iter, residual)
-    return DualNewtonResult(x, lam, False, max_iter, residual)
+        steps += 1
+    return DualNewtonResult(x, lam, True, steps, residual)
+
+
+def _dual_value(lam, b, w, g, x) -> float:
+    """d(λ) = λᵀb + Σᵢ wᵢ xᵢ (xᵢ − 2 gᵢ), with g = Aᵀλ / (2w) and x = clip(g)."""
+    return float(lam @ b + x @ (w * (x - 2.0 * g)))

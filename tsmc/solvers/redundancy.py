@@ -349,6 +349,7 @@ class RedundancyProblem:
         s = self.settings
         p_diag = np.concatenate([np.full(m, 2.0 / m), np.full(k, 2.0 * s.gamma / max(k, 1))])
         self._P = sp.diags(p_diag, format="csc")
+        self._weights = 0.5 * p_diag  # the cost Σ wᵢ xᵢ² of the dual Newton method
         self._q = np.zeros(n)
         rows, cols, vals = [], [], []
         # muscle block on the support (explicit zeros kept): its values change with the state
@@ -485,11 +486,10 @@ class RedundancyProblem:
 
     def _solve_newton(self) -> DualNewtonResult:
         nv, n = self.nv, self.m + self.k
-        w = 0.5 * self._P.diagonal()
         upper = self._b[nv : nv + n]
         lower = -self._b[nv + n : nv + 2 * n]
         result = solve_dual_newton(
-            self._A_eq, self._b[:nv], w, lower, upper,
+            self._A_eq, self._b[:nv], self._weights, lower, upper,
             multipliers=self._multipliers / self._row_scale,
             tolerance=self.settings.tolerance, max_iter=min(self.settings.max_iter, _NEWTON_STEPS),
         )
