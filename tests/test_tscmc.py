@@ -18,6 +18,7 @@ from tsmc.pipelines.tscmc import (
     CmcConfig,
     SampledGoals,
     _dependent_dofs,
+    _LastSample,
     _LevelRows,
     _midpoint_muscle_state,
     _null_basis,
@@ -596,7 +597,7 @@ def test_coordinate_rows_together_match_the_tasks(arm_run: Path) -> None:
     problem = prepare_cmc(arm_run / "arm26_reach_states.sto", plant,
                           config=CmcConfig(actuation="torque"))
     rows = _LevelRows(plant, problem.levels[0])
-    assert rows.spline is not None and rows.rows.size == len(problem.levels[0]) == 2
+    assert isinstance(rows.source, _LastSample) and rows.rows.size == len(problem.levels[0]) == 2
     plant.set_state(np.array([0.3, 1.0]), np.array([-0.4, 0.9]))
     _check_level_rows(plant, problem.levels, 0.33)
 

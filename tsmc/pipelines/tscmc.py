@@ -406,7 +406,8 @@ class _LastSample:
         self._time: float | None = None
         self._value: tuple[NDArray[np.float64], ...] = ()
 
-    def __call__(self, t: float) -> tuple[NDArray[np.float64], ...]:
+    def arrays(self, t: float) -> tuple[NDArray[np.float64], ...]:
+        """``(x, v, a)`` of all coordinates at time t [s] (read-only use)."""
         if t != self._time:
             self._time, self._value = t, tuple(self._spline(t))
         return self._value
@@ -419,9 +420,20 @@ class _SplineGoal:
         self.spline, self.column = spline, column
 
     def __call__(self, t: float) -> Goal:
-        x, v, a = self.spline(t)
+        x, v, a = self.spline.arrays(t)
         c = self.column
         return Goal(x[c : c + 1].copy(), v[c : c + 1].copy(), a[c : c + 1].copy())
+
+
+def _goal_columns(goal) -> tuple[SampledGoals | _LastSample, NDArray, NDArray] | None:
+    """``(source, x columns, v and a columns)`` of a goal read from the arrays of a
+    :class:`SampledGoals` or :class:`_LastSample`, else ``None``."""
+    if isinstance(goal, _SplineGoal):
+        column = np.array([goal.column])
+        return goal.spline, column, column
+    if isinstance(goal, _SampledGoal):
+        return (goal.table, *goal.table.columns(goal.index))
+    return None
 
 
 def _task_from_spec(plant: Plant, spec, where: str) -> Task:
@@ -1159,15 +1171,16 @@ class _LevelRows:
 
     The tasks of a level are stacked, each task's rows (J, b and the desired acceleration
     of Eq. 35) scaled by √weight: a weighted least-squares term when the level is
-    over-determined. Two kinds of task are evaluated together:
+    over-determined. Tasks whose goals are columns of one source (the coordinates spline of
+    joint-space CMC, or a goals file's table) read that source once per interval, and two
+    kinds of them are evaluated as arrays:
 
     * coordinate tasks: their Jacobian rows are constant (√weight at their DoF), their bias
-      is zero, and when their goals are columns of one coordinates spline (joint-space CMC)
-      that spline is read once for all of them;
-    * position tasks on sites with all three axes whose goals come from one goals table
-      (a goals file's markers): Jacobians and J̇ q̇ by
-      :meth:`~tsmc.plant.Plant.site_position_jacobians`, errors and accelerations as
-      arrays.
+      is zero;
+    * position tasks on sites with all three axes: Jacobians and J̇ q̇ by
+      :meth:`~tsmc.plant.Plant.site_position_jacobians`.
+
+    The other tasks are evaluated one by one.
     """
 
     def __init__(self, plant: Plant, level: Sequence[_Tracked]) -> None:
@@ -1175,61 +1188,49 @@ class _LevelRows:
         self.name = "+".join(tr.task.name for tr in level)
         offsets = np.cumsum([0, *(tr.task.dim for tr in level)])
         self.n = int(offsets[-1])
-        batch = [i for i, tr in enumerate(level) if isinstance(tr.task, CoordinateTask)]
-        tables = [tr.goal.table for tr in level if isinstance(tr.goal, _SampledGoal)]
-        self.table = tables[0] if tables else None
+        columns = [_goal_columns(tr.goal) for tr in level]
+        self.source = next((c[0] for c in columns if c is not None), None)
+        shared = [c is not None and c[0] is self.source for c in columns]
+        batch = [i for i, tr in enumerate(level)
+                 if shared[i] and isinstance(tr.task, CoordinateTask)]
         sites = [i for i, tr in enumerate(level)
-                 if isinstance(tr.task, PositionTask) and tr.task.frame.site_id >= 0
-                 and tuple(tr.task.axes) == (0, 1, 2) and isinstance(tr.goal, _SampledGoal)
-                 and tr.goal.table is self.table]
+                 if shared[i] and isinstance(tr.task, PositionTask)
+                 and tr.task.frame.site_id >= 0 and tuple(tr.task.axes) == (0, 1, 2)]
         batched = set(batch) | set(sites)
         self.others = [(level[i], int(offsets[i]), int(offsets[i + 1]))
                        for i in range(len(level)) if i not in batched]
-        chosen = [level[i] for i in batch]
-        self.rows = offsets[batch].astype(np.int64)
+
+        def gather(members, width):
+            chosen = [level[i] for i in members]
+            rows = (offsets[members][:, None] + np.arange(width)).reshape(-1).astype(np.int64)
+            x = np.concatenate([columns[i][1] for i in members]) if members else rows
+            v = np.concatenate([columns[i][2] for i in members]) if members else rows
+            gains = [np.repeat([getattr(tr, g) for tr in chosen], width)
+                     for g in ("weight", "kp", "kd")]
+            return chosen, rows, x, v, np.sqrt(gains[0]), gains[1], gains[2]
+
+        chosen, self.rows, self.x_cols, self.v_cols, self.scale, self.kp, self.kd = gather(
+            batch, 1)
         self.qpos = np.array([tr.task.qpos_adr for tr in chosen], dtype=np.int64)
-        self.scale = np.sqrt([tr.weight for tr in chosen])
-        self.kp = np.array([tr.kp for tr in chosen])
-        self.kd = np.array([tr.kd for tr in chosen])
         self.dofs = np.array([tr.task.dof_adr for tr in chosen], dtype=np.int64)
         self.J = np.zeros((self.n, plant.nv))  # coordinate rows set once
         self.J[self.rows, self.dofs] = self.scale
-        goals = [tr.goal for tr in chosen]
-        shared = bool(goals) and all(isinstance(g, _SplineGoal) for g in goals) and len(
-            {id(g.spline) for g in goals}) == 1
-        self.spline = goals[0].spline if shared else None
-        self.columns = np.array([g.column for g in goals], dtype=np.int64) if shared else None
-        self.goals = goals
-        on_sites = [level[i] for i in sites]
+        (on_sites, self.site_rows, self.site_x, self.site_v, self.site_scale, self.site_kp,
+         self.site_kd) = gather(sites, 3)
         self.site_ids = np.array([tr.task.frame.site_id for tr in on_sites], dtype=np.int64)
-        self.site_rows = (offsets[sites][:, None] + np.arange(3)).reshape(-1).astype(np.int64)
-        columns = [self.table.columns(tr.goal.index) for tr in on_sites]
-        self.site_x = np.concatenate([c[0] for c in columns]) if columns else np.zeros(0, int)
-        self.site_v = np.concatenate([c[1] for c in columns]) if columns else np.zeros(0, int)
-        self.site_scale = np.repeat(np.sqrt([tr.weight for tr in on_sites]), 3)
-        self.site_kp = np.repeat([tr.kp for tr in on_sites], 3)
-        self.site_kd = np.repeat([tr.kd for tr in on_sites], 3)
-
-    def _coordinate_goals(self, t: float):
-        if self.spline is not None:
-            x, v, a = self.spline(t)
-            c = self.columns
-            return x[c], v[c], a[c]
-        goals = [g(t) for g in self.goals]
-        return tuple(np.array([0.0 if getattr(g, f) is None else np.asarray(getattr(g, f))
-                               .reshape(-1)[0] for g in goals]) for f in ("x", "v", "a"))
 
     def term(self, plant: Plant, t: float) -> tuple[TaskTerm, NDArray[np.float64]]:
         """``(TaskTerm, error (n,))`` at the plant's state and time t."""
         jac, bias, acc, error = self.J.copy(), np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
         qvel = plant.data.qvel
+        if self.rows.size or self.site_ids.size:
+            x, v, a = self.source.arrays(t)
         if self.rows.size:
-            x_d, v_d, a_d = self._coordinate_goals(t)
-            e = x_d - plant.data.qpos[self.qpos]
+            e = x[self.x_cols] - plant.data.qpos[self.qpos]
             error[self.rows] = e
-            acc[self.rows] = self.scale * (a_d + self.kp * e + self.kd * (v_d - qvel[self.dofs]))
+            acc[self.rows] = self.scale * (a[self.v_cols] + self.kp * e
+                                           + self.kd * (v[self.v_cols] - qvel[self.dofs]))
         if self.site_ids.size:
-            x, v, a = self.table.arrays(t)
             j, jdq = plant.site_position_jacobians(self.site_ids)
             e = x[self.site_x] - plant.data.site_xpos[self.site_ids].reshape(-1)
             rows, scale = self.site_rows, self.site_scale
