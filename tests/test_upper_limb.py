@@ -138,6 +138,7 @@ def test_upper_limb_muscle_driven_reach(cmc_example, data_dir, tmp_path, capsys)
     equals the goal minus the index point recomputed from the written states."""
     from tsmc.io.goals import read_goals
     from tsmc.model_loading import load_model_any
+    from tsmc.osim.assemble import default_qpos
 
     argv = ["-o", str(tmp_path), "--duration", "0.5", "--data", str(data_dir), "--plot"]
     assert cmc_example.main(argv) == 0
@@ -149,7 +150,7 @@ def test_upper_limb_muscle_driven_reach(cmc_example, data_dir, tmp_path, capsys)
     assert figures["index_error_rms"] <= 5e-3 and figures["index_error_max"] <= 5e-3
     assert figures["held_error_rms_max"] <= np.radians(1.0)
     assert figures["so_failures"] == 0 and figures["constraint_violation_max"] <= 1e-6
-    assert 0.0 < figures["activation_mean"] < 0.5 and figures["reserve_max_Nm"] < 100.0
+    assert 0.0 < figures["activation_mean"] < 0.5 and figures["reserve_max_Nm"] < 10.0
     assert_figures(tmp_path, ["upper_limb_cmc.png"])
 
     from tsmc.io.storage import read_storage
@@ -164,6 +165,10 @@ def test_upper_limb_muscle_driven_reach(cmc_example, data_dir, tmp_path, capsys)
     hand = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, cmc_example.HAND_BODY)
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
     columns = [c for c in errors.columns if c.startswith("index")]
+    # the goals start at the default pose's index point: the run starts at that pose,
+    # not on another branch of the shoulder reaching the same point
+    start = np.array([states[f"{n}/value"].iloc[0] for n in names])
+    np.testing.assert_allclose(start, default_qpos(model), atol=1e-6)
     for k in (0, len(states) // 2, len(states) - 1):
         data.qpos[:] = [states[f"{n}/value"].iloc[k] for n in names]
         mujoco.mj_kinematics(model, data)

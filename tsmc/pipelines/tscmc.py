@@ -94,7 +94,7 @@ met whatever the weights).
 Coordinate goals are splined after a low-pass filter (:data:`DEFAULT_KINEMATICS_LOWPASS_HZ`)
 and task goals are interpolated linearly (quaternions renormalised). The initial state
 matches the goals at t0: coordinates directly (dependent DoFs assembled), tasks by a damped
-Gauss–Newton from the reference pose.
+Gauss–Newton from the model's default pose.
 
 Failures: when Eq. (43) fails even after widening the reserve bounds, the interval is
 counted in ``so_failures`` with its time, the activations are kept and the reserves take
@@ -139,6 +139,7 @@ from tsmc.io.storage import (
     storage_column_name,
     write_storage,
 )
+from tsmc.osim.assemble import default_qpos
 from tsmc.plant import ConstraintModel, Plant, project
 from tsmc.plant._mujoco import object_names
 from tsmc.plant.activation import ActivationDynamics
@@ -818,14 +819,17 @@ def _initial_task_state(plant: Plant, levels, t: float, dep: NDArray[np.int64],
                         ind: NDArray[np.int64]) -> tuple[NDArray, NDArray]:
     """Pose and velocity matching the task goals at t.
 
-    Damped Gauss–Newton on the stacked task errors from the reference pose (moved inside
-    the joint ranges), assembled on the constraints at every iteration; then the
-    least-squares velocity q̇ = Z (J Z)⁺ v_d in the constraint null space.
+    Damped Gauss–Newton on the stacked task errors from the model's default pose (its
+    ``default`` keyframe, OpenSim's defaults in a converted model; else the reference pose),
+    moved inside the joint ranges, assembled on the constraints at every iteration; then the
+    least-squares velocity q̇ = Z (J Z)⁺ v_d in the constraint null space. Starting from the
+    default pose keeps the solution on its branch: from MoBL's reference pose (a singular
+    shoulder) the hand reaches the same goals with the shoulder elevated −178°.
     """
     model = plant.model
     tracked = [tr for level in levels for tr in level]
     goals = [tr.goal(t) for tr in tracked]
-    q = model.qpos0.copy()
+    q = default_qpos(model)
     limited = [j for j in range(model.njnt) if model.jnt_limited[j]
                and int(model.jnt_type[j]) in (_HINGE, _SLIDE)]
     adr = np.array([model.jnt_qposadr[j] for j in limited], dtype=int)
