@@ -51,6 +51,10 @@ def _name_ids(m, kind, names):
     return ids
 
 
+def _body_name(m, b):
+    return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or ""
+
+
 def _opensim_coordinate_dynamics(z, pose):
     """OpenSim's tree mass matrix and gravity forces over coordinate rates.
 
@@ -129,7 +133,12 @@ def test_against_oracle(data_dir, key):
     assert e_rot <= 1e-3
     assert e_loop <= 1e-8
     assert e_M <= 1e-3 and e_g <= 1e-3
-    assert m.body_mass.sum() == pytest.approx(float(z["total_mass"]), rel=1e-15)
+    carriers = [b for b in range(m.nbody) if _body_name(m, b).endswith("-carrier")]
+    print(f"{len(carriers)} moving-point carriers, {m.body_mass[carriers].sum():.1e} kg in all")
+    assert np.delete(m.body_mass, carriers).sum() == pytest.approx(
+        float(z["total_mass"]), rel=1e-15
+    )
+    assert m.body_mass[carriers].sum() <= 1e-8
     np.testing.assert_allclose(m.body_mass[bodies], z["body_mass"], rtol=0, atol=0)
     assert 1 / 100 <= cond_ratio <= 100 and min(np.array(cond_mj) / np.array(cond_os)) >= 1 / 100
 
@@ -231,10 +240,7 @@ def test_path_lengths_against_oracle(data_dir, key):
     assert exact_max <= 5e-4  # only the knee quartic (≤ 0.24 mm) separates them
     assert np.all(np.isfinite(errors))
     assert np.median(errors) <= 1e-3 and np.median(arm_errors) <= 2e-3
-    if not any(p.wraps for p in report.paths):  # issue 4 targets met without wrapping
-        assert np.percentile(errors, 95) <= 5e-3 and np.percentile(arm_errors, 95) <= 10e-3
-    else:  # MoBL: 5.6 mm (OpenSim's own wrap artefacts and approximations) and 8.75 mm
-        assert np.percentile(errors, 95) <= 5.75e-3 and np.percentile(arm_errors, 95) <= 10e-3
+    assert np.percentile(errors, 95) <= 5e-3 and np.percentile(arm_errors, 95) <= 10e-3
 
 
 def test_fitted_paths_match_opensim_within_their_reported_error(data_dir, opensim):

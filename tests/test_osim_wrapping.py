@@ -283,7 +283,8 @@ def test_wrap_geoms_leave_mass_and_inertia_exact(data_dir):
         np.testing.assert_array_equal(getattr(m, field), getattr(bare, field))
     bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, str(n)) for n in z["body_names"]]
     np.testing.assert_array_equal(m.body_mass[bodies], z["body_mass"])
-    assert m.body_mass.sum() == pytest.approx(float(z["total_mass"]), rel=1e-15)
+    assert m.body_mass[bodies].sum() == pytest.approx(float(z["total_mass"]), rel=1e-15)
+    assert np.delete(m.body_mass, bodies).sum() <= 1e-8  # moving-point carriers
     d, d_bare = mujoco.MjData(m), mujoco.MjData(bare)
     d.qpos[:] = d_bare.qpos[:] = m.key_qpos[0]
     mujoco.mj_forward(m, d)
@@ -293,11 +294,10 @@ def test_wrap_geoms_leave_mass_and_inertia_exact(data_dir):
 
 def test_mobl_path_lengths_with_wrapping(data_dir):
     """MoBL (84 wrap objects): lengths and moment arms against the oracle; the figures are
-    printed. The moment arms meet the issue's targets; the lengths' 95th percentile reaches
-    5.6 mm, not 5 (OpenSim's own wrap artefacts on SUP, ECRL, EDCM and the latissimus
-    paths, forced wraps beyond half a turn that MuJoCo does not make, several objects on
-    one segment represented by one geom, and fixed sites for moving points). Each such
-    segment is reported with its error against the objects' combined wrap."""
+    printed and meet the issue's targets. What remains above 5 mm: OpenSim's own wrap
+    artefacts on SUP, ECRL and EDCM, forced wraps beyond half a turn that MuJoCo does not
+    make and several objects on one segment represented by one geom; each such segment is
+    reported with its error against the objects' combined wrap."""
     z = np.load(data_dir / "oracle" / "ORACLE_mobl_arms_module3_pathact.npz")
     xml, report = convert_osim(
         data_dir / "upper_limb" / "MoBL_ARMS_module3_samemuscles_pathact.osim"
@@ -341,7 +341,7 @@ def test_mobl_path_lengths_with_wrapping(data_dir):
     assert not any("passes closer" in x for x in dropped) and len(shared) == 12
     assert all(0.0 <= rms <= worst < 1e3 for worst, rms in figures)
     assert np.median(errors) <= 1e-3 and np.median(arms) <= 2e-3
-    assert np.percentile(errors, 95) <= 5.75e-3 and np.percentile(arms, 95) <= 10e-3
+    assert np.percentile(errors, 95) <= 5e-3 and np.percentile(arms, 95) <= 10e-3
 
 
 def test_fitted_cylinder_length_formula_matches_mujoco():
@@ -449,6 +449,115 @@ def test_moving_point_on_a_wrapping_path_refitted_on_the_tendon(opensim, tmp_pat
     assert np.ptp(theirs) > 0.05
     assert error.max() <= 2.0 * reported
     assert np.sqrt(np.mean(error**2)) <= np.sqrt(np.mean(before**2)) + 1e-6
+
+
+def _far_moving_point(case: str) -> str:
+    """A moving point on b1 travelling ±8 cm with the knee, further than any fixed site can
+    follow: affine in q2 (``"affine"``) or SimmSplines in x and y, z constant
+    (``"spline"``)."""
+    q = np.linspace(-2.0, 2.0, 9)
+
+    def spline(values):
+        return (
+            f"<SimmSpline><x>{' '.join(map(str, q))}</x>"
+            f"<y>{' '.join(map(str, values))}</y></SimmSpline>"
+        )
+
+    if case == "affine":
+        functions = [
+            f"<LinearFunction><coefficients>{a} {b}</coefficients></LinearFunction>"
+            for a, b in ((0.03, 0.03), (0.025, -0.3), (-0.02, 0.004))
+        ]
+    else:
+        functions = [
+            spline(0.03 + 0.03 * q + 0.01 * q**2),
+            spline(-0.3 + 0.025 * q + 0.005 * np.sin(2 * q)),
+            "<Constant><value>0.004</value></Constant>",
+        ]
+    coordinate = "/jointset/knee/q2"
+    axes = "".join(
+        f"<socket_{axis}_coordinate>{coordinate}</socket_{axis}_coordinate>"
+        f"<{axis}_location>{function}</{axis}_location>"
+        for axis, function in zip("xyz", functions, strict=True)
+    )
+    return _path_with_moving_point(axes)
+
+
+def _reduced_inertia(m, values):
+    d = mujoco.MjData(m)
+    qpos = qpos_from_coordinates(m, values)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(m, d)
+    G = coupling_matrix(m, qpos)
+    return G.T @ full_inertia(m, d) @ G
+
+
+@pytest.mark.parametrize("case", ["affine", "spline"])
+def test_far_moving_point_rides_a_carrier_body(opensim, tmp_path, case):
+    """A moving point whose fitted fixed site would miss OpenSim's length by more than 5 mm
+    rides a carrier body moved by dependent slides: one along the point's line for affine
+    functions (length and moment arm exact), one per moving axis for splines (within the
+    slides' reported quartic errors). The carrier changes neither the mass matrix reduced
+    to the coordinates nor its conditioning."""
+    path = tmp_path / "far.osim"
+    path.write_text(two_link_osim("", force=_far_moving_point(case)))
+    xml, report = convert_osim(path)
+    m = mujoco.MjModel.from_xml_string(xml)
+    (line,) = report.exact_moving
+    fixed_error = float(line.split("up to ")[1].split(" mm")[0]) * 1e-3
+    slides = ["m-P2_slide"] if case == "affine" else ["m-P2_x", "m-P2_y"]
+    carrier = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "m-P2-carrier")
+    joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
+    assert [j for j in joints if j.startswith("m-P2")] == slides
+    assert set(slides) <= set(report.dependent_joints)
+    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "m-P2")
+    assert m.site_bodyid[site] == carrier and m.body_mass[carrier] <= 1e-8
+    fits = [f for f in report.fits if f.joint in slides]
+    assert all(f.fit.exact for f in fits) == (case == "affine")
+    tolerance = 1e-9 + sum(f.fit.max_error for f in fits)
+
+    rng = np.random.default_rng(5)
+    values = [(rng.uniform(-0.5, 0.5), rng.uniform(-2.0, 2.0)) for _ in range(30)]
+    ours, theirs = _lengths(opensim, path, m, values)
+    h = 1e-6
+    theirs_plus = _lengths(opensim, path, m, [(q1, q2 + h) for q1, q2 in values])[1]
+    theirs_minus = _lengths(opensim, path, m, [(q1, q2 - h) for q1, q2 in values])[1]
+    arm_theirs = -(theirs_plus - theirs_minus) / (2 * h)
+    d = mujoco.MjData(m)
+    knee = list(independent_dofs(m)).index(int(m.jnt_dofadr[joints.index("q2")]))
+    arm_ours = []
+    for q1, q2 in values:
+        qpos = qpos_from_coordinates(m, {"q1": q1, "q2": q2})
+        d.qpos[:] = qpos
+        mujoco.mj_fwdPosition(m, d)
+        arm_ours.append(-(tendon_jacobian(m, d)[0] @ coupling_matrix(m, qpos)[:, knee]))
+    arm_error = np.abs(np.array(arm_ours) - arm_theirs)
+    length_error = np.abs(ours - theirs)
+
+    plain_path = tmp_path / "plain.osim"  # the same bodies and joints, a plain path
+    plain_path.write_text(two_link_osim(CASES["cylinder all"][0]))
+    plain = mujoco.MjModel.from_xml_string(convert_osim(plain_path)[0])
+    at = {"q1": 0.3, "q2": -1.1}
+    M, M_plain = _reduced_inertia(m, at), _reduced_inertia(plain, at)
+    conds = []  # at the default pose, whose least eigenvalue the slides take as armature
+    for model in (m, plain):
+        data = mujoco.MjData(model)
+        data.qpos[:] = model.key_qpos[0]
+        mujoco.mj_forward(model, data)
+        conds.append(np.linalg.cond(full_inertia(model, data)))
+    print(
+        f"\n{case} moving point on a carrier: |L - L_opensim| max {length_error.max():.2e} m "
+        f"(slides' fit error {tolerance:.2e} m; a fixed site {fixed_error * 1e3:.3g} mm), "
+        f"moment arm max {arm_error.max():.2e} m; reduced M rel "
+        f"{np.abs(M - M_plain).max() / np.abs(M_plain).max():.1e}; cond(M) {conds[0]:.3g} "
+        f"(without the carrier {conds[1]:.3g})"
+    )
+    assert fixed_error > 5e-3 and np.ptp(theirs) > 0.05
+    assert length_error.max() <= tolerance
+    assert arm_error.max() <= (1e-6 if case == "affine" else 2e-2)
+    assert np.median(arm_error) <= (1e-6 if case == "affine" else 5e-3)
+    assert np.abs(M - M_plain).max() <= 1e-3 * np.abs(M_plain).max()  # the validation bound
+    assert conds[0] <= 1.01 * conds[1]
 
 
 _ELLIPSOID_AXES = (0.05, 0.025, 0.035)

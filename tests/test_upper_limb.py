@@ -98,11 +98,11 @@ def test_upper_limb_initial_velocity_is_consistent(example, data_dir):
 
     xml, _ = convert_osim(data_dir / example.MODEL_FILE)
     model = mujoco.MjModel.from_xml_string(xml)
-    assert (model.nv, model.neq) == (20, 13)
+    assert (model.nv, model.neq) == (28, 21)  # 8 of each for the moving-point carriers
     plant = Plant(model)
     plant.set_state(model.key_qpos[0], np.zeros(model.nv))
     assert np.max(np.abs(plant.phi)) <= 1e-12
-    assert np.linalg.matrix_rank(plant.J_c) == 13  # 20 − 13 = 7 independent DoF
+    assert np.linalg.matrix_rank(plant.J_c) == 21  # 28 − 21 = 7 independent DoF
     hand = PositionTask(plant, body=example.HAND_BODY, point=example.INDEX_OFFSET)
     held = [CoordinateTask(plant, joint=j) for j in example.HELD_COORDINATES]
     v_hand = np.array([0.0, 0.0, 0.44])

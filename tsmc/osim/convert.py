@@ -27,7 +27,8 @@ the time constant, as MuJoCo requires) with the ``implicitfast`` integrator.
 Paths: every force with a GeometryPath becomes a spatial tendon named as the force, through
 sites ``<force>-P<k>`` (conditional and moving points become fitted fixed sites or a
 fitted wrapping cylinder ``<force>-W<k>``, see :mod:`tsmc.osim.path_sites`; on paths with
-wrap objects the moving points' sites are refitted on the compiled wrapping tendons; wrap
+wrap objects the moving points' sites are refitted on the compiled wrapping tendons; a
+path whose moving points a fixed site cannot follow, see below, has them exact; wrap
 objects become massless wrapping geoms named as the objects with side sites
 ``<geom>-side`` (an ellipsoid: a sphere or cylinder fitted per path,
 ``<ellipsoid>-<force>``), threaded
@@ -35,6 +36,25 @@ tori sites ``<force>-<torus>``, see :mod:`tsmc.osim.wrapping`;
 wrap decisions use 60 random poses drawn with seed 1). Actuators (muscles, path,
 coordinate actuators) are named as in OpenSim and mapped as in :mod:`tsmc.osim.muscles`;
 muscle ``lengthrange`` comes from a sampled search of the coordinate box.
+
+**Exact moving points.** When the fitted fixed sites of a path with moving (and no
+conditional) points miss OpenSim's straight-path length by more than 5 mm somewhere over
+the coordinates they follow (:data:`EXACT_MOVING_ABOVE`, the 95th-percentile bound of the
+length goal), each moving point becomes the site ``<force>-P<k>`` of a carrier body
+``<force>-P<k>-carrier`` (listed in the custom text ``tsmc_carrier_bodies``) on the
+point's body, moved by dependent slide joints whose
+equalities are the point's location functions: one slide ``<force>-P<k>_slide`` along the
+line the point runs on when its functions are affine in one coordinate (exact; the MoBL
+model's latissimus and pectoralis points), otherwise one slide per moving axis
+``<force>-P<k>_x|y|z`` (quartic fit, reported). Tendon length and moment arms then follow
+OpenSim's point exactly, through the coupling ``G`` like any dependent joint. A carrier
+has MuJoCo's least mass (:data:`CARRIER_MASS`, 1e-9 kg; it cannot be zero), so it adds
+nothing measurable to the mass, the mass matrix or gravity; its slide has as armature the least
+eigenvalue λ of the model's mass matrix at the default pose (:func:`_least_inertia`), so
+the mass matrix stays as well conditioned as the model's own, while the coordinate driving
+the slide gains only ``λ (∂s/∂q)²`` of inertia (MoBL: λ = 1.8e-6, below 1e-8 kg m²).
+Other paths keep fitted sites: each exact point costs a degree of freedom and an equality
+row.
 
 Ground is the world body; gravity comes from ``<gravity>``; contacts are disabled. The
 keyframe ``default`` holds the OpenSim default coordinate values with dependent joints
@@ -54,7 +74,12 @@ import numpy as np
 
 from tsmc.errors import FileFormatError
 from tsmc.io._atomic import atomic_text
-from tsmc.osim.assemble import SCALE_PREFIX, complete_qpos, qpos_from_coordinates
+from tsmc.osim.assemble import (
+    SCALE_PREFIX,
+    complete_qpos,
+    coordinate_scale,
+    qpos_from_coordinates,
+)
 from tsmc.osim.bodies import physical_inertia
 from tsmc.osim.constraints import Coupler, PointConstraint, WeldConstraint
 from tsmc.osim.frames import GROUND, Transform
@@ -72,11 +97,13 @@ from tsmc.osim.muscles import (
     read_actuators,
 )
 from tsmc.osim.path_sites import (
+    SitePlan,
     axis_frame,
     plan_sites,
     refit_wrapped_moving_sites,
     sampled_poses,
 )
+from tsmc.osim.paths import GeometryPath, PathPoint
 from tsmc.osim.wrapping import (
     PosedWrap,
     best_segment,
@@ -88,13 +115,18 @@ from tsmc.osim.wrapping import (
     torus_site,
     wrap_geom,
 )
+from tsmc.plant._mujoco import full_inertia
 
 EQUALITY_SOLREF = (0.002, 1.0)
 EQUALITY_SOLIMP = (0.9999, 0.9999, 0.001)
 TIMESTEP = 0.001
 DEPENDENT_GROUP = 3
+EXACT_MOVING_ABOVE = 5e-3  # [m] fixed sites' length error beyond which moving points are exact
+CARRIER_MASS = 1e-9  # [kg] MuJoCo's least mass of a moving body, as good as none
+CARRIER_INERTIA = 1e-12  # [kg m^2]
 DEPENDENT_TEXT = "tsmc_dependent_joints"
 COUPLED_TEXT = "tsmc_coupled_coordinates"
+CARRIERS_TEXT = "tsmc_carrier_bodies"
 
 
 @dataclass(frozen=True)
@@ -154,6 +186,7 @@ class ConversionReport:
             coordinates).
         scales: ``{coordinate: a}`` where the MuJoCo joint value is ``a · q``.
         fits: Every joint equality with its fit error.
+        exact_moving: Report lines of paths whose moving points ride carrier bodies.
         approximations: Other changes (e.g. non-physical inertias made valid).
         markers: Marker names (sites).
         paths: Spatial tendons, one per force with a GeometryPath.
@@ -181,6 +214,7 @@ class ConversionReport:
     dependent_joints: tuple[str, ...]
     scales: dict[str, float]
     fits: tuple[FitRecord, ...]
+    exact_moving: tuple[str, ...]
     approximations: tuple[str, ...]
     markers: tuple[str, ...]
     paths: tuple[PathRecord, ...]
@@ -242,6 +276,7 @@ class ConversionReport:
                     else (f"{f.fit.max_error:.3g} rad")
                 )
                 lines.append(f"    {f.joint} = poly({f.driver})  [{f.source}]  {shown}")
+        lines.extend(f"  exact: {line}" for line in self.exact_moving)
         lines.extend(f"  approximated: {a}" for a in self.approximations)
         for name, a in self.scales.items():
             lines.append(f"  joint '{name}' carries {a:.6g} × the coordinate (custom numeric)")
@@ -302,6 +337,8 @@ class _Builder:
         self.motion: dict[str, str] = {}
         self.wrapped_moving: dict[str, tuple[tuple[str, int], ...]] = {}
         self.site_elems: dict[str, ET.Element] = {}
+        self.exact_moving: list[str] = []
+        self.carriers: list[str] = []
 
     # ---- skeleton --------------------------------------------------------------------------
     def build(self) -> ET.Element:
@@ -355,12 +392,19 @@ class _Builder:
         if len(self.equality):
             self.root.append(self.equality)
         custom = ET.SubElement(self.root, "custom")
-        ET.SubElement(custom, "text", name=DEPENDENT_TEXT, data=" ".join(self.dependent) or "-")
+        self.dependent_text = ET.SubElement(custom, "text", name=DEPENDENT_TEXT)
+        self.carriers_text = ET.SubElement(custom, "text", name=CARRIERS_TEXT)
+        self.list_derived()
         for name, a in self.scales.items():
             ET.SubElement(custom, "numeric", name=f"{SCALE_PREFIX}{name}", data=_fmt(a))
         coupled = " ".join(sorted(self.coupled_motion)) or "-"
         ET.SubElement(custom, "text", name=COUPLED_TEXT, data=coupled)
         return self.root
+
+    def list_derived(self) -> None:
+        """The custom texts naming every dependent joint and carrier body made so far."""
+        self.dependent_text.set("data", " ".join(self.dependent) or "-")
+        self.carriers_text.set("data", " ".join(self.carriers) or "-")
 
     def _body(self, parent_elem, body, joint, decomp: Decomposition) -> ET.Element:
         elem = ET.SubElement(parent_elem, "body", name=body.name)
@@ -470,6 +514,7 @@ class _Builder:
         made: dict[str, str | None] = {}  # geom name -> side site name
         tendon = ET.SubElement(self.root, "tendon")
         moving = any(p.kind == "moving" for path in self.model.paths for p in path.points)
+        self.carrier_armature = _least_inertia(compiled, self.keyframe(compiled)) if moving else 0.0
         carrier_poses = (
             sampled_poses(compiled, self.model.coordinates, n_poses=60, seed=1) if moving else None
         )
@@ -481,16 +526,29 @@ class _Builder:
                 wrapped=bool(path.wraps),
                 poses=carrier_poses,
             )
-            site_names = [
-                self._site(self.body_elems, body, Transform(np.eye(3), p_body), f"{path.name}-P{k}")
-                for k, (body, p_body) in enumerate(plan.sites, start=1)
-            ]
+            exact = _exact_moving(path, plan)
+            site_names = []
+            for k, (i, (body, p_body)) in enumerate(zip(plan.kept, plan.sites, strict=True)):
+                name = f"{path.name}-P{k + 1}"
+                if exact and path.points[i].kind == "moving":
+                    site_names.append(self._carried_site(path.points[i], name))
+                else:
+                    site_names.append(
+                        self._site(self.body_elems, body, Transform(np.eye(3), p_body), name)
+                    )
             moving = tuple(
                 (site_names[k], i)
                 for k, i in enumerate(plan.kept)
                 if path.points[i].kind == "moving"
             )
-            if path.wraps and moving:
+            if exact:
+                self.exact_moving.append(
+                    f"path '{path.name}': moving points {', '.join(s for s, _ in moving)} on "
+                    f"carrier bodies with dependent slide joints (fixed sites would miss the "
+                    f"length by up to {plan.max_error * 1e3:.3g} mm over "
+                    f"{', '.join(plan.fitted_over)})"
+                )
+            elif path.wraps and moving:
                 self.wrapped_moving[path.name] = moving
             fitted = {}
             if plan.wrap is not None:
@@ -506,7 +564,8 @@ class _Builder:
                 )
                 made[name] = None
                 fitted[w.segment] = [("geom", name)]
-            on_segment = self._wrap_segments(path, plan, wraps, poses, compiled, made, fitted)
+            world = _site_world(path, plan, poses, exact) if path.wraps else None
+            on_segment = self._wrap_segments(path, plan, wraps, poses, world, made, fitted)
             spatial = ET.SubElement(tendon, "spatial", name=path.name)
             for k, name in enumerate(site_names):
                 ET.SubElement(spatial, "site", site=name)
@@ -523,30 +582,24 @@ class _Builder:
                     path.name,
                     path.force_type,
                     len(plan.sites),
-                    plan.fitted_over,
-                    plan.max_error,
+                    () if exact else plan.fitted_over,
+                    0.0 if exact else plan.max_error,
                     path.wraps,
                 )
             )
-            if plan.note:
+            if plan.note and not exact:
                 self.approximations.append(f"path '{path.name}': {plan.note}")
 
-    def _wrap_segments(self, path, plan, wraps, poses, compiled, made, chosen) -> dict:
+    def _wrap_segments(self, path, plan, wraps, poses, world, made, chosen) -> dict:
         """``{segment k (sites k, k+1): [(kind, name), …]}``: ``chosen`` (fitted cylinders)
         and the path's wrap objects, in path order; ``kind`` is ``"geom"`` (a wrapping geom)
         or ``"site"`` (a threaded torus's site, which splits the segment: a geom sharing the
-        segment goes on the part passing closer to it)."""
+        segment goes on the part passing closer to it). ``world``: the sites at the sampled
+        ``poses`` (:func:`_site_world`)."""
         if not path.wraps:
             return chosen
-        p_bodies, p_rots = poses
-        world = np.stack(
-            [
-                p_bodies[:, _body_index(compiled, body)]
-                + np.einsum("sij,j->si", p_rots[:, _body_index(compiled, body)], p_body)
-                for body, p_body in plan.sites
-            ],
-            axis=1,
-        )  # (S, n_sites, 3)
+        compiled = poses.model
+        p_bodies, p_rots = poses.xpos, poses.xmat
         options = []
         split_at = {}  # segment -> world positions (S, 3) of a torus site splitting it
         for wrap_name, (first, last) in zip(path.wraps, path.wrap_ranges, strict=True):
@@ -665,15 +718,16 @@ class _Builder:
                 chosen[best].insert(0, ("geom", geom.name))
         for best, (kept, *others) in absorbed.items():
             if others:
-                self._note_shared_segment(path, wraps, poses, compiled, kept, others, best, world)
+                self._note_shared_segment(path, wraps, poses, kept, others, best, world)
         return chosen
 
-    def _note_shared_segment(self, path, wraps, poses, compiled, kept, others, k, world) -> None:
+    def _note_shared_segment(self, path, wraps, poses, kept, others, k, world) -> None:
         """Report the wrap objects ``others`` left off segment ``k`` (sites k, k+1; ``world``
         (S, n_sites, 3) at the sampled ``poses``), whose geom ``kept`` stands in for all of
         them, with its length error against their combined wrap
         (:func:`shared_segment_error`)."""
-        p_bodies, p_rots = poses
+        compiled = poses.model
+        p_bodies, p_rots = poses.xpos, poses.xmat
         names = {kept.wrap.name, *(w.name for w in others)}
         posed = [
             PosedWrap(
@@ -770,6 +824,68 @@ class _Builder:
                 " mm against exact moving points)"
             )
 
+    def _carried_site(self, point: PathPoint, name: str) -> str:
+        """Site ``name`` of the moving ``point`` on a carrier body whose dependent slide
+        joints follow the point's location functions (module doc); returns the site name."""
+        carrier = ET.SubElement(self.body_elems[point.body], "body", name=f"{name}-carrier")
+        self.carriers.append(carrier.get("name"))
+        _set_pose(carrier, point.X_body_frame)
+        ET.SubElement(
+            carrier,
+            "inertial",
+            pos="0 0 0",
+            mass=_fmt(CARRIER_MASS),
+            diaginertia=_fmt([CARRIER_INERTIA] * 3),
+        )
+        affine = [f.affine() for _, f in point.functions]
+        moving = [k for k, a in enumerate(affine) if a is None or a[0] != 0.0]
+        drivers = {point.functions[k][0] for k in moving}
+        label = point.name or name
+        if len(drivers) == 1 and all(affine[k] is not None for k in moving):
+            slopes = np.array([a[0] for a in affine])
+            speed = float(np.linalg.norm(slopes))
+            location = np.array([a[1] for a in affine])
+            slides = [
+                (
+                    f"{name}_slide",
+                    slopes / speed,
+                    drivers.pop(),
+                    lambda q, v=speed: v * q,
+                    (speed, 0.0),
+                    f"moving point {label} along its line",
+                )
+            ]
+        else:
+            location = np.array([0.0 if k in moving else affine[k][1] for k in range(3)])
+            slides = [
+                (
+                    f"{name}_{'xyz'[k]}",
+                    np.eye(3)[k],
+                    point.functions[k][0],
+                    point.functions[k][1],
+                    affine[k],
+                    f"moving point {label} {'xyz'[k]} {point.functions[k][1].describe()}",
+                )
+                for k in moving
+            ]
+        if not any(child is self.equality for child in self.root):
+            self.root.append(self.equality)
+        for joint, axis, coordinate, value_of_q, line, source in slides:
+            ET.SubElement(
+                carrier,
+                "joint",
+                name=joint,
+                type="slide",
+                axis=_fmt(axis),
+                armature=_fmt(self.carrier_armature),
+                group=str(DEPENDENT_GROUP),
+                limited="false",
+            )
+            self.motion[joint] = "m"
+            self.dependent.append(joint)
+            self._tie(joint, coordinate, value_of_q, source, line)
+        return self._site({name: carrier}, name, Transform(np.eye(3), location), name)
+
     def _site(self, body_elems, body: str, X: Transform, name: str) -> str:
         site = ET.SubElement(body_elems[body], "site", name=_unique(name, self.site_names))
         self.site_elems[site.get("name")] = site
@@ -807,9 +923,20 @@ def _body_index(model: mujoco.MjModel, body: str) -> int:
     return 0 if body == GROUND else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
 
 
+@dataclass(frozen=True)
+class _Poses:
+    """Sampled poses of a compiled model: body positions ``xpos`` (S, nbody, 3), rotations
+    ``xmat`` (S, nbody, 3, 3) and the coordinate values (dependent ones assembled)."""
+
+    model: mujoco.MjModel
+    xpos: np.ndarray
+    xmat: np.ndarray
+    values: list[dict[str, float]]
+
+
 def _sample_poses(model: mujoco.MjModel, coordinates, n_poses: int = 60, seed: int = 1):
-    """Body positions (S, nbody, 3) and rotations (S, nbody, 3, 3) at the default pose and
-    ``n_poses`` random poses of the independent coordinates within their ranges."""
+    """:class:`_Poses` at the default pose and ``n_poses`` random poses of the independent
+    coordinates within their ranges."""
     data = mujoco.MjData(model)
     rng = np.random.default_rng(seed)
     values = {c.name: c.default for c in coordinates}
@@ -818,13 +945,61 @@ def _sample_poses(model: mujoco.MjModel, coordinates, n_poses: int = 60, seed: i
         samples.append(
             {c.name: c.range[0] + rng.random() * (c.range[1] - c.range[0]) for c in coordinates}
         )
-    xpos, xmat = [], []
+    xpos, xmat, assembled = [], [], []
     for sample in samples:
         data.qpos[:] = qpos_from_coordinates(model, sample)
         mujoco.mj_kinematics(model, data)
         xpos.append(data.xpos.copy())
         xmat.append(data.xmat.reshape(-1, 3, 3).copy())
-    return np.array(xpos), np.array(xmat)
+        assembled.append(
+            {
+                c.name: float(data.qpos[model.jnt_qposadr[_joint_id(model, c.name)]])
+                / coordinate_scale(model, c.name)
+                for c in coordinates
+            }
+        )
+    return _Poses(model, np.array(xpos), np.array(xmat), assembled)
+
+
+def _least_inertia(model: mujoco.MjModel, qpos: np.ndarray) -> float:
+    """Least eigenvalue of the mass matrix at ``qpos``."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_forward(model, data)
+    return float(np.linalg.eigvalsh(full_inertia(model, data))[0])
+
+
+def _joint_id(model: mujoco.MjModel, name: str) -> int:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+
+
+def _exact_moving(path: GeometryPath, plan: SitePlan) -> bool:
+    """Whether ``path``'s moving points ride carrier bodies (module doc): it has moving and
+    no conditional points, and its fitted fixed sites miss by more than
+    :data:`EXACT_MOVING_ABOVE`."""
+    kinds = {p.kind for p in path.points}
+    return (
+        "moving" in kinds
+        and "conditional" not in kinds
+        and plan.wrap is None
+        and plan.max_error > EXACT_MOVING_ABOVE
+    )
+
+
+def _site_world(path: GeometryPath, plan: SitePlan, poses: _Poses, exact: bool) -> np.ndarray:
+    """The path's sites in the world at the sampled ``poses``, (S, n_sites, 3): its moving
+    points where they are ``exact``, the planned fixed sites otherwise."""
+    columns = []
+    for i, (body, p_body) in zip(plan.kept, plan.sites, strict=True):
+        point = path.points[i]
+        if exact and point.kind == "moving":
+            body = point.body
+            local = np.array([point.p_body(v) for v in poses.values])
+        else:
+            local = np.broadcast_to(p_body, (len(poses.values), 3))
+        b = _body_index(poses.model, body)
+        columns.append(poses.xpos[:, b] + np.einsum("sij,sj->si", poses.xmat[:, b], local))
+    return np.stack(columns, axis=1)
 
 
 def _compile(root: ET.Element, path: str | Path) -> mujoco.MjModel:
@@ -853,12 +1028,13 @@ def convert_osim(path: str | Path, *, lenient: bool = False) -> tuple[str, Conve
     model = read_model(path, lenient=lenient)
     builder = _Builder(model)
     root = builder.build()
-    compiled = _compile(root, path)
-    qpos = builder.keyframe(compiled)
-    builder.add_paths(compiled)
+    builder.add_paths(_compile(root, path))
+    builder.list_derived()
     if builder.wrapped_moving:
         builder.refit_wrapped_moving(_compile(root, path))
-    builder.add_actuators(_compile(root, path))
+    compiled = _compile(root, path)
+    builder.add_actuators(compiled)
+    qpos = builder.keyframe(compiled)
     keyframe = ET.SubElement(root, "keyframe")
     ET.SubElement(keyframe, "key", name="default", qpos=_fmt(qpos))
     _compile(root, path)
@@ -876,6 +1052,7 @@ def convert_osim(path: str | Path, *, lenient: bool = False) -> tuple[str, Conve
         dependent_joints=tuple(builder.dependent),
         scales=dict(builder.scales),
         fits=tuple(builder.fits),
+        exact_moving=tuple(builder.exact_moving),
         approximations=tuple(builder.approximations),
         markers=tuple(m.name for m in model.markers),
         paths=tuple(builder.paths),
