@@ -38,11 +38,9 @@ ORACLE_MODELS = {
 }
 # Path accuracy of the converter today (wrap objects not yet converted): loose bounds that
 # hold now [m]: (length median, length p95, moment-arm median, moment-arm p95).
-PATH_BOUNDS = {
-    "gait2354_subject01_simbody": (1e-3, 10e-3, 1e-3, 6e-3),
-    "gait10dof18musc_subject01": (1e-3, 8e-3, 1e-3, 12e-3),
-    "mobl_arms_module3_pathact": (5e-3, 35e-3, 2e-3, 25e-3),
-}
+# path length median and 95th percentile, moment arm median and 95th percentile [m]: the
+# validation goals, for every model with paths
+PATH_BOUNDS = (1e-3, 5e-3, 2e-3, 10e-3)
 
 TINY_MJCF = """
 <mujoco model="tiny">
@@ -137,6 +135,8 @@ def test_cli_outputs_match_opensim(data_dir, tmp_path, capsys, key):
 
     bodies, _ = read_storage(out / "poses_body_kinematics.sto")
     names = [str(b) for b in z["body_names"]]
+    # OpenSim's bodies only (MoBL's moving-point carriers are left out)
+    assert {c.rsplit("_", 1)[0] for c in bodies.columns} == set(names)
     p_body = np.stack([bodies[[f"{b}_{a}" for a in "XYZ"]].to_numpy() for b in names], axis=1)
     angles = np.stack([bodies[[f"{b}_{a}" for a in ("Ox", "Oy", "Oz")]].to_numpy()
                        for b in names], axis=1)
@@ -176,7 +176,7 @@ def test_cli_outputs_match_opensim(data_dir, tmp_path, capsys, key):
         f"{r_95 * 1e3:.3f} mm"
     )
     print(figures)
-    bounds = PATH_BOUNDS[key]
+    bounds = PATH_BOUNDS
     assert l_med <= bounds[0] and l_95 <= bounds[1]
     assert r_med <= bounds[2] and r_95 <= bounds[3]
 

@@ -26,6 +26,8 @@ models these are exactly the MarkerSet's markers (path points and constraint fra
 referenced sites). Tendons are all tendons of the model (converted models: one spatial
 tendon per OpenSim path, named as the force).
 
+Body kinematics cover every body but the converter's moving-point carriers (custom text
+``tsmc_carrier_bodies``, :mod:`tsmc.osim.convert`), which are not OpenSim bodies.
 Body orientations are written as OpenSim's BodyKinematics writes them: body-fixed
 (intrinsic) X-Y-Z angles ``(θx, θy, θz)`` with ``R_ground_body = Rx(θx) Ry(θy) Rz(θz)``,
 in degrees with ``inDegrees=yes``. Positions are those of the body frame *origins*
@@ -71,7 +73,7 @@ from tsmc.io.storage import (
 from tsmc.io.trc import MarkerTrajectory, TrcHeader, write_trc
 from tsmc.model_summary import summarize_model
 from tsmc.osim.assemble import SCALE_PREFIX, Coupling, default_qpos, independent_dofs
-from tsmc.osim.convert import COUPLED_TEXT
+from tsmc.osim.convert import CARRIERS_TEXT, COUPLED_TEXT
 from tsmc.plant._mujoco import constraint_jacobian, custom_text, tendon_jacobian
 
 _HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
@@ -109,7 +111,7 @@ class AnalysisResult:
         coordinates: The independent coordinates, in DOF order (moment-arm columns).
         markers: Marker site names.
         marker_positions: (T, M, 3) in ground [m].
-        bodies: Body names (world excluded), in MuJoCo order.
+        bodies: Body names (world and moving-point carriers excluded), in MuJoCo order.
         body_positions: (T, B, 3) body origins in ground [m].
         body_rotations: (T, B, 3, 3) ``R_ground_body`` (columns: body axes in ground).
         tendons: Tendon (path) names.
@@ -496,10 +498,13 @@ def analyze(
         for n in summarize_model(model).markers
     ]
     markers = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in site_ids)
-    bodies = tuple(
-        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+    carriers = set(custom_text(model, CARRIERS_TEXT).split())
+    named = {
+        b: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
         for b in range(1, model.nbody)
-    )
+    }
+    body_ids = [b for b, name in named.items() if name not in carriers]
+    bodies = tuple(named[b] for b in body_ids)
     tendons = tuple(
         mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TENDON, t) or f"tendon{t}"
         for t in range(model.ntendon)
@@ -508,8 +513,8 @@ def analyze(
     data = mujoco.MjData(model)
     qpos_out = np.empty((T, model.nq))
     p_marker = np.empty((T, len(site_ids), 3))
-    p_body = np.empty((T, model.nbody - 1, 3))
-    R_body = np.empty((T, model.nbody - 1, 3, 3))
+    p_body = np.empty((T, len(body_ids), 3))
+    R_body = np.empty((T, len(body_ids), 3, 3))
     lengths = np.empty((T, model.ntendon))
     arms = np.empty((T, model.ntendon, len(ind_names)))
     loop_residual = 0.0
@@ -526,8 +531,8 @@ def analyze(
             data.qpos[:] = qpos_out[t]
             mujoco.mj_kinematics(model, data)
             p_marker[t] = data.site_xpos[site_ids]
-            p_body[t] = data.xpos[1:]
-            R_body[t] = data.xmat[1:].reshape(-1, 3, 3)
+            p_body[t] = data.xpos[body_ids]
+            R_body[t] = data.xmat[body_ids].reshape(-1, 3, 3)
             if G is not None:
                 mujoco.mj_comPos(model, data)
                 mujoco.mj_tendon(model, data)
