@@ -21,7 +21,9 @@ from tsmc.osim.assemble import (
     qpos_from_coordinates,
 )
 from tsmc.osim.convert import convert_osim
+from tsmc.plant import Plant
 from tsmc.plant._mujoco import full_inertia, tendon_jacobian
+from tsmc.plant.stepping import project_state, rk4_step
 
 ORACLE_MODELS = {
     "gait2354_subject01_simbody": "gait2354/subject01_simbody.osim",
@@ -185,6 +187,27 @@ def test_gait2354_passive_simulation_keeps_constraints(data_dir):
     )
     assert np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
     assert violation <= 1e-5
+
+
+def test_mobl_hard_constrained_passive_simulation_with_carriers(data_dir):
+    """MoBL with its 47 muscles (8 moving points on carriers) released with random consistent
+    velocities: 2 s of the hard-constrained RK4 stepping and projection that TSCMC uses,
+    every projection converging to 1e-12, nothing diverging."""
+    xml, _ = convert_osim(data_dir / "upper_limb" / "MoBL_ARMS_module3_samemuscles.osim")
+    m = mujoco.MjModel.from_xml_string(xml)
+    plant = Plant(m)
+    q = m.key_qpos[0].copy()
+    G = coupling_matrix(m, q)
+    v = G @ np.random.default_rng(1).normal(0.0, 1.0, G.shape[1])
+    drift = 0.0
+    for _ in range(2000):
+        q, v = rk4_step(plant, q, v, np.zeros(m.nv), 1e-3)
+        q, v, before, _ = project_state(plant, q, v)  # raises when it does not converge
+        drift = max(drift, before)
+    violation = np.abs(q - complete_qpos(m, q)).max()
+    print(f"\nMoBL hard-constrained passive 2 s: drift per step {drift:.2e}, end {violation:.1e}")
+    assert np.all(np.isfinite(q)) and np.all(np.isfinite(v))
+    assert violation <= 1e-10 and drift <= 1e-2
 
 
 @pytest.mark.parametrize(

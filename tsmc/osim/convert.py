@@ -49,10 +49,14 @@ model's latissimus and pectoralis points), otherwise one slide per moving axis
 ``<force>-P<k>_x|y|z`` (quartic fit, reported). Tendon length and moment arms then follow
 OpenSim's point exactly, through the coupling ``G`` like any dependent joint. A carrier
 has MuJoCo's least mass (:data:`CARRIER_MASS`, 1e-9 kg; it cannot be zero), so it adds
-nothing measurable to the mass, the mass matrix or gravity; its slide has as armature the least
-eigenvalue λ of the model's mass matrix at the default pose (:func:`_least_inertia`), so
-the mass matrix stays as well conditioned as the model's own, while the coordinate driving
-the slide gains only ``λ (∂s/∂q)²`` of inertia (MoBL: λ = 1.8e-6, below 1e-8 kg m²).
+nothing measurable to the mass, the mass matrix or gravity. Its slide s gets an armature
+``α = 1e-6 · M_qq / max (∂s/∂q)²`` (:data:`CARRIER_SHARE`; ``M_qq`` the mass matrix
+entry of the driving coordinate q at the default pose), so that q gains at most 1e-6 of
+its own inertia per slide; α is raised to the least eigenvalue of the mass matrix when
+below it, so the mass matrix stays as well conditioned as the model's own. An armature as
+small as that eigenvalue would leave the constraint projections of the hard-constraint
+stepping barely converging on MoBL (1.8e-6 kg against the 1e-3 … 2e-2 kg these slides
+get).
 Other paths keep fitted sites: each exact point costs a degree of freedom and an equality
 row.
 
@@ -124,6 +128,7 @@ DEPENDENT_GROUP = 3
 EXACT_MOVING_ABOVE = 5e-3  # [m] fixed sites' length error beyond which moving points are exact
 CARRIER_MASS = 1e-9  # [kg] MuJoCo's least mass of a moving body, as good as none
 CARRIER_INERTIA = 1e-12  # [kg m^2]
+CARRIER_SHARE = 1e-6  # largest share of its driver's inertia a carrier's slide adds
 DEPENDENT_TEXT = "tsmc_dependent_joints"
 COUPLED_TEXT = "tsmc_coupled_coordinates"
 CARRIERS_TEXT = "tsmc_carrier_bodies"
@@ -514,7 +519,8 @@ class _Builder:
         made: dict[str, str | None] = {}  # geom name -> side site name
         tendon = ET.SubElement(self.root, "tendon")
         moving = any(p.kind == "moving" for path in self.model.paths for p in path.points)
-        self.carrier_armature = _least_inertia(compiled, self.keyframe(compiled)) if moving else 0.0
+        if moving:
+            self.inertia = _DefaultInertia.of(compiled, self.keyframe(compiled))
         carrier_poses = (
             sampled_poses(compiled, self.model.coordinates, n_poses=60, seed=1) if moving else None
         )
@@ -877,7 +883,7 @@ class _Builder:
                 name=joint,
                 type="slide",
                 axis=_fmt(axis),
-                armature=_fmt(self.carrier_armature),
+                armature=_fmt(self._slide_armature(coordinate, value_of_q)),
                 group=str(DEPENDENT_GROUP),
                 limited="false",
             )
@@ -885,6 +891,17 @@ class _Builder:
             self.dependent.append(joint)
             self._tie(joint, coordinate, value_of_q, source, line)
         return self._site({name: carrier}, name, Transform(np.eye(3), location), name)
+
+    def _slide_armature(self, coordinate: str, value_of_q) -> float:
+        """Armature of a carrier's slide s = ``value_of_q(q)`` driven by ``coordinate``
+        (module doc)."""
+        coord = self.coords[coordinate]
+        q = np.linspace(*sorted(coord.range), 201)
+        s = np.asarray(value_of_q(q), dtype=np.float64)
+        a = self.scales.get(coordinate, 1.0)  # the joint holds a · q
+        slope = float(np.max(np.abs(np.gradient(s, q)))) / abs(a) if np.ptp(q) > 0 else 0.0
+        share = CARRIER_SHARE * self.inertia.diagonal[coordinate] / max(slope, 1e-12) ** 2
+        return max(self.inertia.least, share)
 
     def _site(self, body_elems, body: str, X: Transform, name: str) -> str:
         site = ET.SubElement(body_elems[body], "site", name=_unique(name, self.site_names))
@@ -961,12 +978,27 @@ def _sample_poses(model: mujoco.MjModel, coordinates, n_poses: int = 60, seed: i
     return _Poses(model, np.array(xpos), np.array(xmat), assembled)
 
 
-def _least_inertia(model: mujoco.MjModel, qpos: np.ndarray) -> float:
-    """Least eigenvalue of the mass matrix at ``qpos``."""
-    data = mujoco.MjData(model)
-    data.qpos[:] = qpos
-    mujoco.mj_forward(model, data)
-    return float(np.linalg.eigvalsh(full_inertia(model, data))[0])
+@dataclass(frozen=True)
+class _DefaultInertia:
+    """The mass matrix at the default pose: its least eigenvalue and, per hinge or slide
+    joint name, its diagonal entry."""
+
+    least: float
+    diagonal: dict[str, float]
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, qpos: np.ndarray) -> _DefaultInertia:
+        data = mujoco.MjData(model)
+        data.qpos[:] = qpos
+        mujoco.mj_forward(model, data)
+        M = full_inertia(model, data)  # noqa: N806
+        diagonal = {
+            mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j): float(
+                M[model.jnt_dofadr[j], model.jnt_dofadr[j]]
+            )
+            for j in range(model.njnt)
+        }
+        return cls(float(np.linalg.eigvalsh(M)[0]), diagonal)
 
 
 def _joint_id(model: mujoco.MjModel, name: str) -> int:
