@@ -23,6 +23,10 @@ at their default values):
   only over part of the range, reproducing the switch. It is taken when its RMS error is
   smaller.
 
+When the fitted sites of a path's moving points miss ``L(q)`` by more than 5 mm, the
+converter moves the points exactly on carrier bodies instead (:mod:`tsmc.osim.convert`,
+exact moving points).
+
 Where a conditional point switches, OpenSim's length steps (by 20–23 mm for the gait
 models' psoas and iliacus); no continuous path can follow a step, so the largest error is at
 least half of it. The report gives the step.

@@ -8,9 +8,11 @@ named as the force. Three point types are read:
   ``range``;
 - ``MovingPathPoint``: its x, y, z in the parent frame are functions of coordinates.
 
-MuJoCo's spatial tendons only have fixed sites, so the last two are replaced by fixed sites
-chosen in :mod:`tsmc.osim.path_sites`. Wrap objects (``PathWrap``) are listed with their
-point ranges (converted in :mod:`tsmc.osim.wrapping`).
+MuJoCo's spatial tendons only have sites, fixed on their bodies, so the last two are
+replaced by fixed sites chosen in :mod:`tsmc.osim.path_sites`, or, for moving points those
+cannot follow, by sites on carrier bodies that dependent slides move exactly
+(:mod:`tsmc.osim.convert`). Wrap objects (``PathWrap``) are listed with their point ranges
+(converted in :mod:`tsmc.osim.wrapping`).
 """
 
 from __future__ import annotations
