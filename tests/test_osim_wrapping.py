@@ -1104,3 +1104,55 @@ def test_cylinder_side_and_tangent_points_match_mujoco():
     agree = same & (np.abs(ours - theirs) <= 1e-9)
     assert agree.sum() >= 0.98 * compared  # the rest: MuJoCo's winding rule picks the other side
     np.testing.assert_allclose(points[agree & mj_wraps], touching[agree & mj_wraps], atol=1e-9)
+
+
+def test_supinator_errors_are_opensim_wrapping_more_than_a_turn(data_dir, opensim):
+    """The supinator's pairs above 5 mm at the MoBL oracle's poses are exactly those where
+    OpenSim's wrap over the 8 mm 'SUP' cylinder covers more than one turn (its arc around the
+    axis, from the wrap length and the tangent points' axial distance): no shortest path does
+    that, and OpenSim's length there exceeds the converted tendon's by 40-60 mm. Elsewhere
+    the converted tendon follows OpenSim within 3 mm."""
+    z = np.load(data_dir / "oracle" / "ORACLE_mobl_arms_module3_pathact.npz")
+    path = data_dir / "upper_limb" / "MoBL_ARMS_module3_samemuscles_pathact.osim"
+    m = mujoco.MjModel.from_xml_string(convert_osim(path)[0])
+    d = mujoco.MjData(m)
+    model = opensim.Model(str(path))
+    state = model.initSystem()
+    geometry = opensim.PathActuator.safeDownCast(model.getForceSet().get("SUP")).getGeometryPath()
+    coordinates = model.getCoordinateSet()
+    names = [str(n) for n in z["coord_names"]]
+    tendon = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TENDON, "SUP")
+    geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "SUP")
+    radius = float(m.geom_size[geom, 0])
+    turns, errors = [], []
+    for q in z["q"]:
+        for name, value in zip(names, q, strict=True):
+            coordinates.get(name).setValue(state, float(value), False)
+        model.realizePosition(state)
+        current = geometry.getCurrentPath(state)
+        ends, arc = [], 0.0
+        for j in range(current.getSize()):
+            point = current.get(j)
+            if point.getWrapObject() is not None:
+                p = point.getLocationInGround(state)
+                ends.append(np.array([p.get(0), p.get(1), p.get(2)]))
+                arc = max(arc, opensim.PathWrapPoint.safeDownCast(point).getWrapLength(state))
+        d.qpos[:] = qpos_from_coordinates(m, dict(zip(names, q, strict=True)))
+        mujoco.mj_fwdPosition(m, d)
+        around = 0.0
+        if len(ends) == 2:
+            axial = abs((ends[1] - ends[0]) @ d.geom_xmat[geom].reshape(3, 3)[:, 2])
+            around = np.sqrt(max(arc**2 - axial**2, 0.0)) / (2 * np.pi * radius)
+        turns.append(around)
+        errors.append(d.ten_length[tendon] - geometry.getLength(state))
+    turns, errors = np.array(turns), np.array(errors)
+    beyond = turns > 1.0
+    print(
+        f"\nSUP: OpenSim wraps more than one turn at {beyond.sum()} of {turns.size} poses (up "
+        f"to {turns.max():.2f} turns; converted tendon {-errors[beyond].max() * 1e3:.1f} to "
+        f"{-errors[beyond].min() * 1e3:.1f} mm shorter there), elsewhere |error| ≤ "
+        f"{np.abs(errors[~beyond]).max() * 1e3:.2f} mm"
+    )
+    assert beyond.sum() >= 10
+    np.testing.assert_array_equal(np.abs(errors) > 5e-3, beyond)
+    assert np.all(-errors[beyond] > 0.04) and np.abs(errors[~beyond]).max() <= 3e-3
