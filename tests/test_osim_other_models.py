@@ -182,7 +182,7 @@ class _OpenSimSide:
             x = opensim.Vector([float(q[k]) for k in drivers])
             scale = float(coupler.getPropertyByName("scale_factor").toString())
             for i, k in enumerate(drivers):
-                slope = coupler.getFunction().calcDerivative(opensim.StdVectorInt([i]), x)
+                slope = coupler.getFunction().calcDerivative([i], x)
                 G[row, self.independent.index(k)] = scale * slope
         return G
 
