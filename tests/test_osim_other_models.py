@@ -196,6 +196,18 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).max() / np.abs(b).max())
 
 
+def _static_errors(side: _OpenSimSide, z, pose: int) -> tuple[float, float, float]:
+    """At oracle ``pose`` (the side is left there): largest length error [m] and relative
+    errors of M and g against the oracle file ``z``."""
+    side.set(z["q"][pose])
+    M, g = side.dynamics()
+    return (
+        float(np.abs(side.lengths() - z["muscle_length"][pose]).max()),
+        _relative(M, z["mass_matrix"][pose]),
+        _relative(g, z["gravity_coord"][pose]),
+    )
+
+
 def test_opensim_side_matches_the_oracle_file(data_dir, opensim):
     """The computation above reproduces ORACLE_gait2354_subject01_simbody (no couplers) at
     the oracle's own poses: lengths, M and g to 1e-12, −∂L/∂q to 1e-9 m of the oracle's
@@ -209,11 +221,7 @@ def test_opensim_side_matches_the_oracle_file(data_dir, opensim):
     poses = range(0, z["q"].shape[0], 5)
     for pose in poses:
         q = z["q"][pose]
-        side.set(q)
-        e_L = max(e_L, np.abs(side.lengths() - z["muscle_length"][pose]).max())
-        M, g = side.dynamics()
-        e_M = max(e_M, _relative(M, z["mass_matrix"][pose]))
-        e_g = max(e_g, _relative(g, z["gravity_coord"][pose]))
+        e_L, e_M, e_g = np.maximum((e_L, e_M, e_g), _static_errors(side, z, pose))
         G, arms, moved = side.manifold_derivatives(q)
         assert moved == 0.0
         e_G = max(e_G, np.abs(G - np.eye(len(q))).max())
@@ -240,11 +248,7 @@ def test_opensim_manifold_derivatives_match_couplers_and_oracle(data_dir, opensi
     e_L = e_M = e_g = e_coupler = e_oracle = e_arm = moved_max = 0.0
     for pose in range(5):
         q = z["q"][pose]
-        side.set(q)
-        e_L = max(e_L, np.abs(side.lengths() - z["muscle_length"][pose]).max())
-        M, g = side.dynamics()
-        e_M = max(e_M, _relative(M, z["mass_matrix"][pose]))
-        e_g = max(e_g, _relative(g, z["gravity_coord"][pose]))
+        e_L, e_M, e_g = np.maximum((e_L, e_M, e_g), _static_errors(side, z, pose))
         G, arms, moved = side.manifold_derivatives(q)
         moved_max = max(moved_max, moved)
         e_coupler = max(e_coupler, np.abs(G - side.coupler_matrix(q)).max())
