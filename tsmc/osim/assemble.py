@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError, UnknownNameError
+from tsmc.osim.frames import GROUND
 
 SCALE_PREFIX = "tsmc_scale_"
 DEFAULT_KEYFRAME = "default"
@@ -202,6 +203,11 @@ def default_qpos(model: mujoco.MjModel) -> NDArray[np.float64]:
     """
     key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, DEFAULT_KEYFRAME)
     return np.array(model.key_qpos[key] if key >= 0 else model.qpos0, dtype=np.float64)
+
+
+def body_id(model: mujoco.MjModel, body: str) -> int:
+    """MuJoCo body id of an OpenSim body name (``ground`` is the world, 0)."""
+    return 0 if body == GROUND else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
 
 
 def qpos_from_coordinates(

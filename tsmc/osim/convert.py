@@ -78,12 +78,7 @@ import numpy as np
 
 from tsmc.errors import FileFormatError
 from tsmc.io._atomic import atomic_text
-from tsmc.osim.assemble import (
-    SCALE_PREFIX,
-    complete_qpos,
-    coordinate_scale,
-    qpos_from_coordinates,
-)
+from tsmc.osim.assemble import SCALE_PREFIX, body_id, complete_qpos
 from tsmc.osim.bodies import physical_inertia
 from tsmc.osim.constraints import Coupler, PointConstraint, WeldConstraint
 from tsmc.osim.frames import GROUND, Transform
@@ -515,15 +510,18 @@ class _Builder:
             return
         wraps = read_wrap_objects(self.doc, tuple(b.name for b in self.model.bodies))
         wrapped = any(p.wraps for p in self.model.paths)
-        poses = _sample_poses(compiled, self.model.coordinates) if wrapped else None
-        made: dict[str, str | None] = {}  # geom name -> side site name
-        tendon = ET.SubElement(self.root, "tendon")
         moving = any(p.kind == "moving" for path in self.model.paths for p in path.points)
+        datas, values = (
+            sampled_poses(compiled, self.model.coordinates, n_poses=60, seed=1, with_default=True)
+            if wrapped or moving
+            else ([], [])
+        )
+        poses = _Poses.of(compiled, datas, values) if wrapped else None
+        carrier_poses = (datas[1:], values[1:]) if moving else None  # the random poses
         if moving:
             self.inertia = _DefaultInertia.of(compiled, self.keyframe(compiled))
-        carrier_poses = (
-            sampled_poses(compiled, self.model.coordinates, n_poses=60, seed=1) if moving else None
-        )
+        made: dict[str, str | None] = {}  # geom name -> side site name
+        tendon = ET.SubElement(self.root, "tendon")
         for path in self.model.paths:
             plan = plan_sites(
                 path,
@@ -624,7 +622,7 @@ class _Builder:
                 for k in range(len(plan.kept) - 1)
                 if first <= plan.kept[k] and plan.kept[k + 1] <= last
             ] or list(range(len(plan.kept) - 1))
-            w = _body_index(compiled, wrap.body)
+            w = body_id(compiled, wrap.body)
             to_wrap = Transform(p_rots[0, w], p_bodies[0, w]).inverse()
             k0 = candidates[0]
             geom = wrap_geom(wrap, to_wrap.apply(world[0, k0]), to_wrap.apply(world[0, k0 + 1]))
@@ -679,7 +677,7 @@ class _Builder:
             wrap = geom.wrap
             after = False
             if best in split_at and len(chosen[best]) == 1:
-                w = _body_index(compiled, wrap.body)
+                w = body_id(compiled, wrap.body)
                 parts = best_segment(
                     geom,
                     (p_bodies[:, w], p_rots[:, w]),
@@ -738,13 +736,13 @@ class _Builder:
         posed = [
             PosedWrap(
                 wraps[name],
-                p_bodies[:, _body_index(compiled, wraps[name].body)],
-                p_rots[:, _body_index(compiled, wraps[name].body)],
+                p_bodies[:, body_id(compiled, wraps[name].body)],
+                p_rots[:, body_id(compiled, wraps[name].body)],
             )
             for name in path.wraps
             if name in names
         ]
-        w = _body_index(compiled, kept.wrap.body)
+        w = body_id(compiled, kept.wrap.body)
         worst, rms = shared_segment_error(
             kept, posed, world[:, k], world[:, k + 1], (p_bodies[:, w], p_rots[:, w])
         )
@@ -936,46 +934,23 @@ class _Builder:
         return complete_qpos(spec_model, qpos)
 
 
-def _body_index(model: mujoco.MjModel, body: str) -> int:
-    return 0 if body == GROUND else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
-
-
 @dataclass(frozen=True)
 class _Poses:
-    """Sampled poses of a compiled model: body positions ``xpos`` (S, nbody, 3), rotations
-    ``xmat`` (S, nbody, 3, 3) and the coordinate values (dependent ones assembled)."""
+    """Sampled poses of a compiled model (the default pose and 60 random ones drawn with seed
+    1, :func:`~tsmc.osim.path_sites.sampled_poses`): body positions ``xpos`` (S, nbody, 3),
+    rotations ``xmat`` (S, nbody, 3, 3) and the coordinate values (dependent ones
+    assembled)."""
 
     model: mujoco.MjModel
     xpos: np.ndarray
     xmat: np.ndarray
     values: list[dict[str, float]]
 
-
-def _sample_poses(model: mujoco.MjModel, coordinates, n_poses: int = 60, seed: int = 1):
-    """:class:`_Poses` at the default pose and ``n_poses`` random poses of the independent
-    coordinates within their ranges."""
-    data = mujoco.MjData(model)
-    rng = np.random.default_rng(seed)
-    values = {c.name: c.default for c in coordinates}
-    samples = [dict(values)]
-    for _ in range(n_poses):
-        samples.append(
-            {c.name: c.range[0] + rng.random() * (c.range[1] - c.range[0]) for c in coordinates}
-        )
-    xpos, xmat, assembled = [], [], []
-    for sample in samples:
-        data.qpos[:] = qpos_from_coordinates(model, sample)
-        mujoco.mj_kinematics(model, data)
-        xpos.append(data.xpos.copy())
-        xmat.append(data.xmat.reshape(-1, 3, 3).copy())
-        assembled.append(
-            {
-                c.name: float(data.qpos[model.jnt_qposadr[_joint_id(model, c.name)]])
-                / coordinate_scale(model, c.name)
-                for c in coordinates
-            }
-        )
-    return _Poses(model, np.array(xpos), np.array(xmat), assembled)
+    @classmethod
+    def of(cls, model: mujoco.MjModel, datas, values) -> _Poses:
+        xpos = np.array([d.xpos for d in datas])
+        xmat = np.array([d.xmat.reshape(-1, 3, 3) for d in datas])
+        return cls(model, xpos, xmat, list(values))
 
 
 @dataclass(frozen=True)
@@ -999,10 +974,6 @@ class _DefaultInertia:
             for j in range(model.njnt)
         }
         return cls(float(np.linalg.eigvalsh(M)[0]), diagonal)
-
-
-def _joint_id(model: mujoco.MjModel, name: str) -> int:
-    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
 
 
 def _exact_moving(path: GeometryPath, plan: SitePlan) -> bool:
@@ -1029,7 +1000,7 @@ def _site_world(path: GeometryPath, plan: SitePlan, poses: _Poses, exact: bool) 
             local = np.array([point.p_body(v) for v in poses.values])
         else:
             local = np.broadcast_to(p_body, (len(poses.values), 3))
-        b = _body_index(poses.model, body)
+        b = body_id(poses.model, body)
         columns.append(poses.xpos[:, b] + np.einsum("sij,sj->si", poses.xmat[:, b], local))
     return np.stack(columns, axis=1)
 

@@ -49,7 +49,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
-from tsmc.osim.assemble import coordinate_scale, qpos_from_coordinates
+from tsmc.osim.assemble import body_id, coordinate_scale, qpos_from_coordinates
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
 from tsmc.osim.paths import GeometryPath, PathPoint
@@ -109,29 +109,43 @@ def _samples(involved, coords, n_samples: int) -> NDArray[np.float64]:
     return lo + rng.random((4 * n_samples, len(involved))) * (hi - lo)
 
 
-def _body_id(model: mujoco.MjModel, body: str) -> int:
-    return 0 if body == GROUND else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+def _assembled(
+    model: mujoco.MjModel, values: dict[str, float]
+) -> tuple[NDArray[np.float64], dict[str, float]]:
+    """``qpos`` of coordinate ``values`` and the values with the dependent coordinates taking
+    their assembled values."""
+    qpos = qpos_from_coordinates(model, values)
+    assembled = {}
+    for name in values:
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        assembled[name] = float(qpos[model.jnt_qposadr[jid]]) / coordinate_scale(model, name)
+    return qpos, assembled
 
 
 def sampled_poses(
-    model: mujoco.MjModel, coordinates: tuple[Coordinate, ...], *, n_poses: int, seed: int
+    model: mujoco.MjModel,
+    coordinates: tuple[Coordinate, ...],
+    *,
+    n_poses: int,
+    seed: int,
+    with_default: bool = False,
 ) -> tuple[list[mujoco.MjData], list[dict[str, float]]]:
     """``n_poses`` random poses of all coordinates within their ranges (drawn with ``seed``,
-    dependent coordinates assembled), as kinematics-computed MjData and coordinate values."""
+    dependent coordinates assembled), after the default pose when ``with_default``, as
+    kinematics-computed MjData and coordinate values."""
     rng = np.random.default_rng(seed)
+    requested = [{c.name: c.default for c in coordinates}] if with_default else []
+    requested += [
+        {c.name: c.range[0] + rng.random() * (c.range[1] - c.range[0]) for c in coordinates}
+        for _ in range(n_poses)
+    ]
     datas, values_list = [], []
-    for _ in range(n_poses):
-        values = {
-            c.name: c.range[0] + rng.random() * (c.range[1] - c.range[0]) for c in coordinates
-        }
+    for values in requested:
         data = mujoco.MjData(model)
-        data.qpos[:] = qpos_from_coordinates(model, values)
-        for c in coordinates:  # dependent coordinates take their assembled values
-            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, c.name)
-            values[c.name] = data.qpos[model.jnt_qposadr[jid]] / coordinate_scale(model, c.name)
+        data.qpos[:], assembled = _assembled(model, values)
         mujoco.mj_kinematics(model, data)
         datas.append(data)
-        values_list.append(values)
+        values_list.append(assembled)
     return datas, values_list
 
 
@@ -174,7 +188,7 @@ def carrying_body(
     Returns:
         The carrying body, the point on it and the RMS distance.
     """
-    own = _body_id(model, point.body)
+    own = body_id(model, point.body)
     y = np.array(
         [
             d.xpos[own] + d.xmat[own].reshape(3, 3) @ point.p_body(v)
@@ -235,8 +249,8 @@ def plan_sites(
         poses = sampled_poses(model, coordinates, n_poses=60, seed=1)
     carriers = {i: carrying_body(points[i], model, *poses) for i in moving}
     site_body = {i: carriers[i].body if i in carriers else p.body for i, p in enumerate(points)}
-    body_ids = {b: _body_id(model, b) for b in site_body.values()}
-    body_ids.update({p.body: _body_id(model, p.body) for p in points})
+    body_ids = {b: body_id(model, b) for b in site_body.values()}
+    body_ids.update({p.body: body_id(model, p.body) for p in points})
     grid = _samples(involved, coords, n_samples)
     S = grid.shape[0]
     xpos = {b: np.zeros((S, 3)) for b in body_ids}
@@ -248,10 +262,7 @@ def plan_sites(
     for s, row in enumerate(grid):
         values = {c.name: c.default for c in coordinates}
         values.update(zip(involved, row, strict=True))
-        qpos = qpos_from_coordinates(model, values)
-        for name in values:  # dependent coordinates take their assembled values
-            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-            values[name] = qpos[model.jnt_qposadr[jid]] / coordinate_scale(model, name)
+        qpos, values = _assembled(model, values)
         data.qpos[:] = qpos
         mujoco.mj_kinematics(model, data)
         for body, bid in body_ids.items():
@@ -645,7 +656,7 @@ def refit_wrapped_moving_sites(
     sids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name) for name, _ in moving]
     bodies = model.site_bodyid[sids]
     datas, values = sampled_poses(model, coordinates, n_poses=n_poses, seed=seed)
-    owners = [_body_id(model, path.points[i].body) for _, i in moving]
+    owners = [body_id(model, path.points[i].body) for _, i in moving]
     exact = np.array(  # (S, n_moving, 3) world positions of the moving points
         [
             [
