@@ -389,8 +389,7 @@ class _Builder:
         self.body_elems = body_elems
         self._couplers_and_locks()
         self._loop_constraints(body_elems)
-        if len(self.equality):
-            self.root.append(self.equality)
+        self.root.append(self.equality)  # carriers may add to it later
         custom = ET.SubElement(self.root, "custom")
         self.dependent_text = ET.SubElement(custom, "text", name=DEPENDENT_TEXT)
         self.carriers_text = ET.SubElement(custom, "text", name=CARRIERS_TEXT)
@@ -872,8 +871,6 @@ class _Builder:
                 )
                 for k in moving
             ]
-        if not any(child is self.equality for child in self.root):
-            self.root.append(self.equality)
         for joint, axis, coordinate, value_of_q, line, source in slides:
             ET.SubElement(
                 carrier,
