@@ -38,7 +38,11 @@ def _raw_table(path: Path) -> tuple[list[str], dict[str, str], np.ndarray]:
     lines = path.read_text().split("\n")
     end = [i for i, s in enumerate(lines) if s.strip() == "endheader"][0]
     keys = dict(s.strip().split("=", 1) for s in lines[:end] if "=" in s)
-    labels = lines[end + 1].rstrip("\t").split("\t")
+    for line in lines[1:end]:  # OpenSim 1.x form: "datarows N", "datacolumns N"
+        word, _, value = line.strip().partition(" ")
+        if word in ("datarows", "datacolumns") and value:
+            keys[{"datarows": "nRows", "datacolumns": "nColumns"}[word]] = value
+    labels = [label.strip() for label in lines[end + 1].rstrip().split("\t")]
     return labels, keys, np.loadtxt(path, skiprows=end + 2, ndmin=2)
 
 
@@ -53,9 +57,11 @@ def test_every_reference_storage_file_parses(data_dir):
         frame, header = read_storage(path)
         labels, keys, raw = _raw_table(path)
         assert header.format == "sto"
-        assert header.version == int(keys["version"])
-        assert header.in_degrees == (keys["inDegrees"] == "yes")
-        assert frame.shape == (int(keys["nRows"]), int(keys["nColumns"]) - 1)
+        assert header.version == int(keys.get("version", 1))
+        assert header.in_degrees == (keys.get("inDegrees", "no") == "yes")
+        assert frame.shape == (raw.shape[0], raw.shape[1] - 1)
+        if "nRows" in keys:  # OpenSim 4's own tables (version=3) leave the counts out
+            assert frame.shape == (int(keys["nRows"]), int(keys["nColumns"]) - 1)
         assert frame.index.name == "time"
         assert ["time", *frame.columns] == labels
         # bit-for-bit against numpy's own text parser, every cell
