@@ -4,8 +4,8 @@ The constrained equations of motion M q̈ + f + J_cᵀ λ = τ, J_c q̈ = b (Eqs
 projected into the constraint null space by one of three models:
 
 * ``'none'`` (unconstrained): N_c = I, b_c = 0, the constraints are ignored.
-* ``'A'`` (De Sapio, Eqs. 15–16): Λ_c = (J_c M⁻¹ J_cᵀ)⁺, J̄_cᵀ = Λ_c J_c M⁻¹,
-  N_cᵀ = I − J_cᵀ J̄_cᵀ, b_c = −J_cᵀ Λ_c b, and M q̈ + N_cᵀ f + b_c = N_cᵀ τ;
+* ``'A'`` (De Sapio, Eqs. 15–16): Λ_c = (J_c M⁻¹ J_cᵀ)⁺ (:func:`constraint_inertia`),
+  J̄_cᵀ = Λ_c J_c M⁻¹, N_cᵀ = I − J_cᵀ J̄_cᵀ, b_c = −J_cᵀ Λ_c b, and M q̈ + N_cᵀ f + b_c = N_cᵀ τ;
   λ = J̄_cᵀ (τ − f) − Λ_c b.
 * ``'B'`` (Aghili, Eqs. 17–20): N'_c = I − J_c⁺ J_c (orthogonal), M' = M + N'_c M − (N'_c M)ᵀ,
   f⊥ = N'_c f, b'_c = −M J_c⁺ b, and M' q̈ + f⊥ + b'_c = N'_c τ;
@@ -39,6 +39,7 @@ __all__ = [
     "PINV_RTOL",
     "ConstraintModel",
     "ConstraintProjection",
+    "constraint_inertia",
     "pinv",
     "project",
 ]
@@ -101,6 +102,28 @@ def pinv(
         return (kept / w[first:]) @ kept.T, n - first
     a_pinv, rank, _ = _svd_pinv(a, rtol=rtol, scale=scale)
     return a_pinv, rank
+
+
+def constraint_inertia(
+    A_c: NDArray[np.float64], *, rtol: float = PINV_RTOL  # noqa: N803
+) -> tuple[NDArray[np.float64], int]:
+    """Λ_c, a symmetric generalized inverse of A_c = J_c M⁻¹ J_cᵀ (Eq. 15), and its rank.
+
+    Λ_c = D (D A_c D)⁺ D with D = diag(A_c)^(-1/2) (Jacobi equilibration; rows with a zero
+    diagonal keep scale 1). Scaling the constraint rows does not change the constraint set,
+    so every use of Λ_c is unchanged: A_c Λ_c A_c = A_c and Λ_c A_c Λ_c = Λ_c, and
+    W Λ_c r with W = M⁻¹ J_cᵀ is the least M-norm Δ with J_c Δ = r for every consistent r;
+    Λ_c = A_c⁻¹ when A_c is regular. The cut-off of :func:`pinv` then judges the rank of the
+    constraint geometry instead of the spread of the inertias: rows through a body of 1e-9 kg
+    beside rows through the trunk make cond(A_c) exceed 1/``rtol`` while D A_c D stays well
+    conditioned, and the plain cut-off would drop a constraint direction that is there.
+    """
+    diagonal = np.diagonal(A_c)
+    d = np.ones(diagonal.shape)
+    positive = diagonal > 0.0
+    d[positive] = 1.0 / np.sqrt(diagonal[positive])
+    scaled_inverse, rank = pinv(A_c * d[:, None] * d[None, :], rtol=rtol, hermitian=True)
+    return scaled_inverse * d[:, None] * d[None, :], rank
 
 
 def _pivoted_cholesky_pinv(
@@ -336,7 +359,7 @@ def project(
     if model is ConstraintModel.A:
         Mi_JcT = plant.solve_M(J_c.T)  # (nv, c) M⁻¹ J_cᵀ
         A_c = J_c @ Mi_JcT
-        Lambda_c, rank = pinv(A_c, rtol=rtol, hermitian=True)
+        Lambda_c, rank = constraint_inertia(A_c, rtol=rtol)
         Jbar_c_T = Lambda_c @ Mi_JcT.T  # (c, nv) Λ_c J_c M⁻¹ (M symmetric)
         N_c_T = eye - J_c.T @ Jbar_c_T
         b_c = -J_c.T @ (Lambda_c @ b)

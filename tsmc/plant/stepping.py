@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.errors import SolverError
-from tsmc.plant.constraints import pinv
+from tsmc.plant.constraints import constraint_inertia
 from tsmc.plant.plant import Plant
 
 __all__ = ["advance", "hard_accelerations", "project_state", "rk4_step"]
@@ -153,7 +153,7 @@ def project_state(
 
 def _mass_weighted_correction(plant: Plant, residual: NDArray[np.float64]) -> NDArray[np.float64]:
     """Δ (nv,) of least M-norm with J_c Δ = residual: W Λ_c residual with W = M⁻¹ J_cᵀ and
-    Λ_c = (J_c W)⁺ (Model-A's, Eq. 15)."""
+    Λ_c = (J_c W)⁺ (Model-A's, Eq. 15; :func:`constraint_inertia`)."""
     W = plant.solve_M(plant.J_c.T)  # noqa: N806
-    Lambda_c, _ = pinv(plant.J_c @ W, hermitian=True)  # noqa: N806
+    Lambda_c, _ = constraint_inertia(plant.J_c @ W)  # noqa: N806
     return W @ (Lambda_c @ residual)
