@@ -18,7 +18,7 @@ from itsc_models import (
 
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.plant import ConstraintModel, Plant, pinv, project
-from tsmc.plant.constraints import _pivoted_cholesky_pinv
+from tsmc.plant.constraints import _pivoted_cholesky_pinv, constraint_inertia
 from tsmc.plant.stepping import hard_accelerations
 
 MODELS = CONSTRAINED_MODELS
@@ -233,3 +233,36 @@ def test_constraint_model_parsing():
     plant.set_state(plant.model.qpos0, np.zeros(plant.nv))
     with pytest.raises(InputError, match="alpha=-1"):
         project(plant, "A", alpha=-1.0)
+
+
+def test_constraint_inertia_keeps_constraints_of_very_different_inertias():
+    """A row through a body 1e12 times lighter than the rest: cond(J M⁻¹ Jᵀ) > 1e10 is above
+    the plain pseudo-inverse's 1/rtol, which drops the heavy rows; the equilibrated inverse
+    keeps them all and equals the inverse; on a redundant set it is a symmetric reflexive
+    generalized inverse whose correction is the least M-norm one, as the SVD's."""
+    rng = np.random.default_rng(3)
+    masses = np.array([1.0, 2.0, 1e-12, 3.0, 1.5])
+    J = rng.normal(size=(3, 5))
+    J[2] = [0.0, 0.0, 1.0, 0.0, 0.0]  # a row on the light coordinate alone
+    J[1, 2] = 0.0
+    J[0, 2] = 0.0
+    A = (J / masses) @ J.T
+    assert np.linalg.cond(A) > 1e10
+    _, plain_rank = pinv(A, hermitian=True)
+    Lambda, rank = constraint_inertia(A)
+    assert plain_rank < 3 and rank == 3
+    np.testing.assert_allclose(Lambda @ A, np.eye(3), atol=1e-6)
+    redundant = np.vstack([J, J[0] + J[1]])  # four rows of rank 3
+    A4 = (redundant / masses) @ redundant.T
+    G, rank4 = constraint_inertia(A4)
+    assert rank4 == 3
+    np.testing.assert_allclose(G, G.T, atol=0)
+    scale = np.abs(A4).max()
+    np.testing.assert_allclose(A4 @ G @ A4, A4, atol=1e-7 * scale)
+    residual = redundant @ rng.normal(size=5)  # consistent: in the range of the rows
+    delta = (redundant.T / masses[:, None]) @ (G @ residual)
+    np.testing.assert_allclose(redundant @ delta, residual, atol=1e-8 * np.abs(residual).max())
+    # least M-norm solution of redundant @ x = residual, independently: x = M^-1/2 (J M^-1/2)^+ r
+    root = 1.0 / np.sqrt(masses)
+    least = root * (np.linalg.pinv(redundant * root, rcond=1e-14) @ residual)
+    np.testing.assert_allclose(delta, least, rtol=1e-6, atol=1e-9 * np.abs(least).max())
