@@ -5,7 +5,7 @@ MoBL_ARMS_module3_samemuscles_pathact.osim`` of the reference data) is converted
 with :func:`tsmc.osim.convert_osim`: 20 joints, 13 coordinate couplers become joint
 (polycoef) equalities, so 7 independent DoF (elevation plane, elevation, shoulder rotation,
 elbow flexion, forearm rotation, wrist deviation and flexion; the joint ``flexion`` holds
-0.5 × the OpenSim coordinate, see :mod:`tsmc.osim.assemble`). Gravity acts along −y; the
+0.5 × the OpenSim coordinate, see :mod:`tsmc.model.coupling`). Gravity acts along −y; the
 muscles play no part (the simulation is torque driven).
 
 Task. A position task on the index point of the hand (body ``hand``, offset

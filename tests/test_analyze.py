@@ -2,7 +2,7 @@
 
 Checked against OpenSim 4.6 (the oracle in ``../shared/data/oracle``), against finite
 differences of our own path lengths, against the dict-based assembly of
-:mod:`tsmc.osim.assemble`, and end to end: markers synthesised from OpenSim's IK result
+:mod:`tsmc.model.coupling`, and end to end: markers synthesised from OpenSim's IK result
 against the measured markers. Figures are printed (run with ``-s``).
 """
 
@@ -21,15 +21,11 @@ from tsmc.errors import FileFormatError, InputError, UnknownNameError
 from tsmc.io.setups import read_ik_setup
 from tsmc.io.storage import read_storage, write_storage
 from tsmc.io.trc import read_trc
+from tsmc.model.coordinates import rotational_coordinates
+from tsmc.model.coupling import complete_qpos, coupling_matrix, qpos_from_coordinates
 from tsmc.model_loading import cache_dir, load_model_any
-from tsmc.osim.assemble import complete_qpos, coupling_matrix, qpos_from_coordinates
 from tsmc.pipelines import analyze as analyze_module
-from tsmc.pipelines.analyze import (
-    AnalyzeConfig,
-    analyze,
-    analyze_file,
-    rotational_coordinates,
-)
+from tsmc.pipelines.analyze import AnalyzeConfig, analyze, analyze_file
 
 ORACLE_MODELS = {
     "gait2354_subject01_simbody": "gait2354/subject01_simbody.osim",

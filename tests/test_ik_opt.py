@@ -1,6 +1,6 @@
 """Optimisation IK (tsmc.solvers.ik_opt) and marker error metrics (tsmc.reports.markers).
 
-Derivations are checked against independent ones: the coupling (tsmc.osim.assemble, the
+Derivations are checked against independent ones: the coupling (tsmc.model.coupling, the
 solver's q(u) and G) against the polynomials evaluated directly and finite differences,
 the site Jacobians against mj_jacSite, the residual Jacobian against
 finite differences, the solutions against scipy.optimize.least_squares (bounded and not)
@@ -18,8 +18,7 @@ import pytest
 from scipy.optimize import least_squares
 
 from tsmc.errors import InputError, UnknownNameError
-from tsmc.model_loading import load_model_any
-from tsmc.osim.assemble import (
+from tsmc.model.coupling import (
     Coupling,
     complete_qpos,
     coordinate_scale,
@@ -27,6 +26,7 @@ from tsmc.osim.assemble import (
     default_qpos,
     independent_dofs,
 )
+from tsmc.model_loading import load_model_any
 from tsmc.plant import Plant
 from tsmc.reports.markers import marker_error_table, marker_errors
 from tsmc.solvers.ik_opt import (
@@ -460,7 +460,7 @@ def test_opt_matches_opensim_ik_on_walk1(walk1):
 def test_marker_metrics_match_opensim_file_on_its_own_motion(walk1):
     """Our metrics of OpenSim's motion, on our converted model, equal OpenSim's file."""
     from tsmc.io.storage import read_storage
-    from tsmc.osim.assemble import qpos_from_coordinates
+    from tsmc.model.coupling import qpos_from_coordinates
     from tsmc.pipelines.analyze import read_coordinates
 
     gait, out, run = walk1

@@ -13,15 +13,16 @@ from scipy.spatial.transform import Rotation
 from tsmc.cli import convert as cli_convert
 
 from tsmc.errors import FileFormatError, TsmcError
-from tsmc.osim.assemble import (
+from tsmc.model.coupling import (
     complete_qpos,
     coupling_matrix,
     independent_dofs,
     joint_equalities,
     qpos_from_coordinates,
 )
+from tsmc.model.keys import DEPENDENT_TEXT
 from tsmc.osim.bodies import MIN_MOMENT, physical_inertia
-from tsmc.osim.convert import DEPENDENT_TEXT, convert_osim
+from tsmc.osim.convert import convert_osim
 
 # ---- inline OpenSim 4 model with every supported joint type ---------------------------------
 

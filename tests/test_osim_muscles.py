@@ -11,7 +11,7 @@ import pytest
 from test_osim_wrapping import two_link_osim
 
 from tsmc.errors import FileFormatError
-from tsmc.osim.assemble import (
+from tsmc.model.coupling import (
     complete_qpos,
     coupling_matrix,
     independent_dofs,

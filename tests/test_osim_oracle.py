@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from opensim_poses import opensim_poses
 
-from tsmc.osim.assemble import (
+from tsmc.model.coupling import (
     complete_qpos,
     coupling_matrix,
     independent_dofs,

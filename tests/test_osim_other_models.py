@@ -22,7 +22,7 @@ import pytest
 from opensim_poses import opensim_poses
 from test_osim_oracle import OTHER_MODELS, _body_name, _name_ids
 
-from tsmc.osim.assemble import coupling_matrix, independent_dofs, qpos_from_coordinates
+from tsmc.model.coupling import coupling_matrix, independent_dofs, qpos_from_coordinates
 from tsmc.osim.convert import convert_osim
 from tsmc.plant._mujoco import full_inertia, tendon_jacobian
 

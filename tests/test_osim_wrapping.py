@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tsmc.errors import FileFormatError
-from tsmc.osim.assemble import coupling_matrix, independent_dofs, qpos_from_coordinates
+from tsmc.model.coupling import coupling_matrix, independent_dofs, qpos_from_coordinates
 from tsmc.osim.convert import convert_osim
 from tsmc.osim.frames import GROUND, Transform
 from tsmc.osim.model import read_model

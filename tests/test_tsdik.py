@@ -355,7 +355,7 @@ def gait(data_dir):
 
 
 def _reference_qpos(model, row):
-    from tsmc.osim.assemble import qpos_from_coordinates
+    from tsmc.model.coupling import qpos_from_coordinates
 
     values = {k: (v if k in TRANSLATIONS else np.radians(v)) for k, v in row.items()}
     return qpos_from_coordinates(model, values)

@@ -137,8 +137,8 @@ def test_upper_limb_muscle_driven_reach(cmc_example, data_dir, tmp_path, capsys)
     """The Eq. (44) reach driven by the 47 MoBL muscles; the index error written by the run
     equals the goal minus the index point recomputed from the written states."""
     from tsmc.io.goals import read_goals
+    from tsmc.model.coupling import default_qpos
     from tsmc.model_loading import load_model_any
-    from tsmc.osim.assemble import default_qpos
 
     argv = ["-o", str(tmp_path), "--duration", "0.5", "--data", str(data_dir), "--plot"]
     assert cmc_example.main(argv) == 0

@@ -65,8 +65,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tsmc.control import OrientationTask, SpatialTask, solve_priority, task_terms  # noqa: E402
+from tsmc.model.coupling import complete_qpos, coupling_matrix, independent_dofs  # noqa: E402
 from tsmc.osim import convert_osim  # noqa: E402
-from tsmc.osim.assemble import complete_qpos, coupling_matrix, independent_dofs  # noqa: E402
 from tsmc.plant import Plant, project  # noqa: E402
 
 GAIT_MODEL = Path("gait2354") / "subject01_simbody.osim"

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry import noncollinear
-from tsmc.osim.assemble import independent_dofs
+from tsmc.model.coupling import independent_dofs
 from tsmc.plant._mujoco import object_names
 
 __all__ = [

@@ -78,7 +78,15 @@ import numpy as np
 
 from tsmc.errors import FileFormatError
 from tsmc.io._atomic import atomic_text
-from tsmc.osim.assemble import SCALE_PREFIX, body_id, complete_qpos
+from tsmc.model.coupling import complete_qpos
+from tsmc.model.keys import (
+    CARRIERS_TEXT,
+    COUPLED_TEXT,
+    DEPENDENT_GROUP,
+    DEPENDENT_TEXT,
+    SCALE_PREFIX,
+    body_id,
+)
 from tsmc.osim.bodies import physical_inertia
 from tsmc.osim.constraints import Coupler, PointConstraint, WeldConstraint
 from tsmc.osim.frames import GROUND, Transform
@@ -119,14 +127,10 @@ from tsmc.plant._mujoco import full_inertia
 EQUALITY_SOLREF = (0.002, 1.0)
 EQUALITY_SOLIMP = (0.9999, 0.9999, 0.001)
 TIMESTEP = 0.001
-DEPENDENT_GROUP = 3
 EXACT_MOVING_ABOVE = 5e-3  # [m] fixed sites' length error beyond which moving points are exact
 CARRIER_MASS = 1e-9  # [kg] MuJoCo's least mass of a moving body, as good as none
 CARRIER_INERTIA = 1e-12  # [kg m^2]
 CARRIER_SHARE = 1e-6  # largest share of its driver's inertia a carrier's slide adds
-DEPENDENT_TEXT = "tsmc_dependent_joints"
-COUPLED_TEXT = "tsmc_coupled_coordinates"
-CARRIERS_TEXT = "tsmc_carrier_bodies"
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from tsmc.model.keys import GROUND
 from tsmc.osim.document import OsimDocument, named_children
-
-GROUND = "ground"
 
 
 def rotation_about(axis: NDArray[np.float64], angle: float) -> NDArray[np.float64]:

@@ -50,7 +50,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
-from tsmc.osim.assemble import complete_qpos, coordinate_scale, coupling_matrix, independent_dofs
+from tsmc.model.coupling import (
+    complete_qpos,
+    coordinate_scale,
+    coupling_matrix,
+    independent_dofs,
+)
 from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate

@@ -49,7 +49,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
-from tsmc.osim.assemble import body_id, coordinate_scale, qpos_from_coordinates
+from tsmc.model.coupling import coordinate_scale, qpos_from_coordinates
+from tsmc.model.keys import body_id
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
 from tsmc.osim.paths import GeometryPath, PathPoint

@@ -3,12 +3,12 @@
 For each row of a coordinates table (OpenSim coordinate names, SI units):
 
 1. the independent coordinates (joints no joint equality sets) take the row's values,
-   times their joint scale ``a`` (:func:`tsmc.osim.assemble.coordinate_scale`);
+   times their joint scale ``a`` (:func:`tsmc.model.coupling.coordinate_scale`);
    coordinates the table lacks keep the model's default pose (keyframe ``default`` when
    the model has one, else ``qpos0``) when ``allow_missing`` is set, otherwise it is an
    error;
 2. every joint set by a joint equality is evaluated from its polynomial
-   (:func:`tsmc.osim.assemble.complete_qpos`), exactly, without stepping;
+   (:func:`tsmc.model.coupling.complete_qpos`), exactly, without stepping;
 3. when the model has active ``connect``/``weld`` equalities (closed loops), the
    independent coordinates are projected onto the loop manifold by Gauss–Newton with
    minimum-norm corrections ``Δq_ind = −(J_φ G)⁺ φ`` (``φ`` the loop residuals, ``J_φ``
@@ -27,7 +27,7 @@ referenced sites). Tendons are all tendons of the model (converted models: one s
 tendon per OpenSim path, named as the force).
 
 Body kinematics cover every body but the converter's moving-point carriers (custom text
-``tsmc_carrier_bodies``, :mod:`tsmc.osim.convert`), which are not OpenSim bodies.
+:data:`tsmc.model.keys.CARRIERS_TEXT`), which are not OpenSim bodies.
 Body orientations are written as OpenSim's BodyKinematics writes them: body-fixed
 (intrinsic) X-Y-Z angles ``(θx, θy, θz)`` with ``R_ground_body = Rx(θx) Ry(θy) Rz(θz)``,
 in degrees with ``inDegrees=yes``. Positions are those of the body frame *origins*
@@ -35,9 +35,9 @@ in degrees with ``inDegrees=yes``. Positions are those of the body frame *origin
 
 Units of the coordinates file: with ``inDegrees=yes`` only coordinates of OpenSim's
 motion type *Rotational* are in degrees (OpenSim leaves *Coupled* ones in radians); see
-:func:`rotational_coordinates` for how that type is told from a converted model and where
-it cannot be (a coordinate whose only unit-slope axis is a spline, e.g. MoBL's
-``deviation``, is taken as rotational).
+:func:`tsmc.model.coordinates.rotational_coordinates` for how that type is told from a
+converted model and where it cannot be (a coordinate whose only unit-slope axis is a
+spline, e.g. MoBL's ``deviation``, is taken as rotational).
 
 Only hinge and slide joints are supported (one joint per OpenSim coordinate, as the
 converter makes them). Assembly and coupling matrices are evaluated for all rows at once;
@@ -71,13 +71,12 @@ from tsmc.io.storage import (
     write_storage,
 )
 from tsmc.io.trc import MarkerTrajectory, TrcHeader, write_trc
+from tsmc.model.coordinates import coordinate_joints, rotational_coordinates
+from tsmc.model.coupling import Coupling, default_qpos, independent_dofs
+from tsmc.model.keys import CARRIERS_TEXT, custom_text
 from tsmc.model_summary import summarize_model
-from tsmc.osim.assemble import SCALE_PREFIX, Coupling, default_qpos, independent_dofs
-from tsmc.osim.convert import CARRIERS_TEXT, COUPLED_TEXT
-from tsmc.plant._mujoco import constraint_jacobian, custom_text, tendon_jacobian
+from tsmc.plant._mujoco import constraint_jacobian, tendon_jacobian
 
-_HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
-_SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
 _LOOP_TYPES = (int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtEq.mjEQ_WELD))
 _EQUALITY_ROW = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
 _AXES = ("X", "Y", "Z")
@@ -261,52 +260,14 @@ class AnalysisResult:
 # ----------------------------------------------------------------------------- inputs
 
 
-def coordinate_joints(model: mujoco.MjModel) -> dict[str, int]:
-    """``{joint name: joint id}`` of every joint (all must be hinges or slides).
-
-    Raises:
-        InputError: A ball or free joint (analyze works on one joint per coordinate).
-    """
-    joints = {}
-    for j in range(model.njnt):
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
-        if int(model.jnt_type[j]) not in (_HINGE, _SLIDE):
-            kind = mujoco.mjtJoint(int(model.jnt_type[j])).name.removeprefix("mjJNT_").lower()
-            raise InputError(
-                f"joint '{name}' is a {kind} joint; analyze needs one hinge or slide joint "
-                "per coordinate (as tsmc convert makes them)"
-            )
-        joints[name] = j
-    return joints
-
-
-def rotational_coordinates(model: mujoco.MjModel) -> tuple[str, ...]:
-    """Coordinates whose columns are in degrees when a file says ``inDegrees=yes``.
-
-    As OpenSim: only coordinates of motion type *Rotational*, i.e. hinge joints that the
-    converter did not list as *Coupled* (custom text ``tsmc_coupled_coordinates``; e.g.
-    MoBL's wrist ``flexion`` and ``deviation``). OpenSim writes Coupled coordinates
-    unconverted (radians) even in a file that says ``inDegrees=yes``. A hinge that carries
-    ``a · q`` (custom numeric ``tsmc_scale_<coordinate>``) is Coupled too, for MJCF files
-    without the list.
-    """
-    coupled = set(custom_text(model, COUPLED_TEXT).split()) - {"-"}
-    return tuple(
-        name
-        for name, j in coordinate_joints(model).items()
-        if int(model.jnt_type[j]) == _HINGE
-        and name not in coupled
-        and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, SCALE_PREFIX + name) < 0
-    )
-
-
 def read_coordinates(
     path: str | Path, model: mujoco.MjModel, *, format: str | None = None
 ) -> tuple[pd.DataFrame, StorageHeader]:
     """Read a coordinates file (``.mot``/``.sto``/``.csv``) in SI units for ``model``.
 
     Rotational columns are the model's hinge joints (also as OpenSim 4 paths
-    ``/jointset/<joint>/<coordinate>/value``) of :func:`rotational_coordinates`; they are
+    ``/jointset/<joint>/<coordinate>/value``) of
+    :func:`tsmc.model.coordinates.rotational_coordinates`; they are
     converted to radians when the file says ``inDegrees=yes``.
 
     Raises:
@@ -575,7 +536,5 @@ __all__ = [
     "AnalyzeConfig",
     "analyze",
     "analyze_file",
-    "coordinate_joints",
     "read_coordinates",
-    "rotational_coordinates",
 ]

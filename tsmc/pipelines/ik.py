@@ -70,9 +70,10 @@ from tsmc.io.setups import IkSetup, read_ik_setup
 from tsmc.io.storage import FORMATS, write_storage
 from tsmc.io.trc import MarkerTrajectory, read_trc
 from tsmc.markers import MarkerMatch, group_markers, match_markers, model_marker_sites
+from tsmc.model.coordinates import rotational_coordinates
+from tsmc.model.coupling import coordinate_scale, default_qpos, joint_equalities
+from tsmc.model.keys import DEPENDENT_GROUP, DEPENDENT_TEXT, custom_text
 from tsmc.model_loading import load_model_any
-from tsmc.osim.assemble import coordinate_scale, default_qpos, joint_equalities
-from tsmc.pipelines.analyze import rotational_coordinates
 from tsmc.pipelines.tsdik import (
     TsdikConfig,
     coordinate_specs,
@@ -81,7 +82,6 @@ from tsmc.pipelines.tsdik import (
     task_plans,
     task_spec,
 )
-from tsmc.plant._mujoco import custom_text
 from tsmc.reports.markers import MarkerErrors, marker_error_table, marker_errors
 from tsmc.solvers.ik_opt import (
     CoordinateTerm,
@@ -128,8 +128,6 @@ GOALS_DIGITS = 14
 resolution; formats about 40 % faster than the exact shortest text of the other outputs)."""
 
 _TIME_TOLERANCE = 1e-6  # [s] frame times within this of t0/t1 are inside the range
-_DEPENDENT_TEXT = "tsmc_dependent_joints"  # converter: derived joints and coupled coordinates
-_DERIVED_GROUP = 3  # converter: derived (non-coordinate) joints are in joint group 3
 _WORST_FRAMES = 5
 
 Progress = Callable[[int, int], None]
@@ -254,14 +252,14 @@ def output_coordinates(model: mujoco.MjModel) -> tuple[str, ...]:
     ``tsmc_dependent_joints``; the derived ones are in joint group 3 and are left out.
     Ball and free joints have no OpenSim coordinate and are left out too.
     """
-    listed = set(custom_text(model, _DEPENDENT_TEXT).split())
+    listed = set(custom_text(model, DEPENDENT_TEXT).split())
     scalar = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
     names = []
     for j in range(model.njnt):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
         if not name or int(model.jnt_type[j]) not in scalar:
             continue
-        if name in listed and int(model.jnt_group[j]) == _DERIVED_GROUP:
+        if name in listed and int(model.jnt_group[j]) == DEPENDENT_GROUP:
             continue
         names.append(name)
     return tuple(names)

@@ -139,7 +139,7 @@ from tsmc.io.storage import (
     storage_column_name,
     write_storage,
 )
-from tsmc.osim.assemble import default_qpos
+from tsmc.model.coupling import default_qpos
 from tsmc.plant import ConstraintModel, Plant, project
 from tsmc.plant._mujoco import object_names
 from tsmc.plant.activation import ActivationDynamics

@@ -122,7 +122,7 @@ from tsmc.markers import (
     match_markers,
     plan_tasks,
 )
-from tsmc.osim.assemble import independent_dofs
+from tsmc.model.coupling import independent_dofs
 from tsmc.plant import ConstraintModel, Plant, pinv, project
 from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
 from tsmc.solvers.ik_opt import CoordinateTerm, build_problem, solve_trajectory

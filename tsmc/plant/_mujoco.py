@@ -202,12 +202,3 @@ def quat_error(quat_target: NDArray[np.float64], quat: NDArray[np.float64]) -> N
     out = np.empty(3)
     mujoco.mju_quat2Vel(out, rel, 1.0)
     return out
-
-
-def custom_text(m: mujoco.MjModel, name: str) -> str:
-    """The model's ``<custom><text name=...>`` value ('' when absent)."""
-    index = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXT, name)
-    if index < 0:
-        return ""
-    start = int(m.text_adr[index])
-    return bytes(m.text_data[start : start + int(m.text_size[index])]).split(b"\0")[0].decode()

@@ -46,6 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
 from tsmc.errors import FileFormatError, InputError, SolverError, checked_array
+from tsmc.model.coupling import polynomial_curvature, polynomial_rise, polynomial_slope
 from tsmc.plant import _mujoco
 
 __all__ = ["Frame", "Plant"]
@@ -490,7 +491,8 @@ class Plant:
         b: NDArray[np.float64],
     ) -> None:
         """Rows of the joint equalities q₁ − q₁⁰ = Σₖ cₖ (q₂ − q₂⁰)ᵏ (k = 0..4): φ,
-        J = [1 on q₁, −p′(x) on q₂] and b = −J̇ q̇ = p″(x) q̇₂²."""
+        J = [1 on q₁, −p′(x) on q₂] and b = −J̇ q̇ = p″(x) q̇₂² (p, p′ and p″ from
+        :func:`tsmc.model.coupling.polynomial_rise` and its siblings)."""
         q, qd = self._d.qpos.tolist(), self._d.qvel.tolist()
         coefficients = self._m.eq_data[layout.eqs, :5].tolist()
         for (row, first, q1_0, dof, second, q2_0, dof2), c in zip(
@@ -501,9 +503,9 @@ class Plant:
                 phi[row] = value
                 continue
             x = q[second] - q2_0
-            phi[row] = value - x * (c[1] + x * (c[2] + x * (c[3] + x * c[4])))
-            J[row, dof2] -= c[1] + x * (2 * c[2] + x * (3 * c[3] + x * 4 * c[4]))
-            b[row] = (2 * c[2] + x * (6 * c[3] + x * 12 * c[4])) * qd[dof2] ** 2
+            phi[row] = value - polynomial_rise(c, x)
+            J[row, dof2] -= polynomial_slope(c, x)
+            b[row] = polynomial_curvature(c, x) * qd[dof2] ** 2
 
     # ------------------------------------------------------------------ names and frames
 

@@ -12,7 +12,7 @@ coordinate tasks). This is the objective of OpenSim's IK tool.
 **Constraints exactly.** Joint (polycoef) equalities are eliminated: ``q(u)`` sets every
 dependent joint from its driver, and the chain rule goes through the coupling matrix
 ``G = ∂q̇/∂u̇``, so the marker Jacobian is ``J_p G`` (both from one
-:class:`tsmc.osim.assemble.Coupling`, resolved once per problem). Closed
+:class:`tsmc.model.coupling.Coupling`, resolved once per problem). Closed
 loops (``connect``/``weld`` equalities) cannot be eliminated: each step solves the
 linearised problem subject to ``J_c G Δu = −φ`` (KKT system), and every accepted iterate
 is projected back onto φ(q) = 0 by minimum-norm Gauss–Newton steps. Joint limits of
@@ -70,7 +70,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import cho_factor, cho_solve, lapack
 
 from tsmc.errors import InputError, SolverError
-from tsmc.osim.assemble import Coupling, coordinate_scale, default_qpos, joint_equalities
+from tsmc.model.coupling import Coupling, coordinate_scale, default_qpos, joint_equalities
 from tsmc.plant import Plant, _mujoco
 
 __all__ = [
@@ -709,7 +709,7 @@ def solve_trajectory(
         problem: From :func:`build_problem`.
         targets: ``(T, K, 3)`` [m] marker positions (NaN: missing).
         qpos_start: Start of the first frame (default:
-            :func:`tsmc.osim.assemble.default_qpos`).
+            :func:`tsmc.model.coupling.default_qpos`).
         config: Solver settings.
         progress: Optional ``progress(done, total)`` called after each frame.
 

@@ -1,28 +1,49 @@
-"""Exact assembly of converted models: dependent joints from their joint equalities.
+"""Dependent coordinates: joints set by joint equalities, evaluated and differentiated.
 
-A MuJoCo joint equality reads ``y - y0 = Σ_k c_k (x - x0)^k`` (k = 0…4), with ``y`` the
-value of ``joint1``, ``x`` that of ``joint2`` (absent: ``y = y0 + c_0``) and ``y0``, ``x0``
-their ``qpos0``. Evaluating the equalities in dependency order sets every dependent joint
-exactly, without stepping; differentiating them gives the coupling matrix
+A MuJoCo joint equality reads ``y - y0 = P(x - x0)`` with ``P(x) = Σ_k c_k x^k`` (k = 0…4),
+``y`` the value of ``joint1``, ``x`` that of ``joint2`` (absent: ``y = y0 + c_0``) and
+``y0``, ``x0`` their ``qpos0``. Evaluating the equalities in dependency order sets every
+dependent joint exactly, without stepping; differentiating them gives the coupling matrix
 ``G = ∂q/∂q_ind`` that reduces the tree mass matrix to the independent coordinates
-(``Gᵀ M G``).
+(``Gᵀ M G``). :func:`polynomial_rise`, :func:`polynomial_slope` and
+:func:`polynomial_curvature` are the one evaluation of ``P``, ``P′`` and ``P″`` (Horner
+form), shared with the constraint rows of :class:`tsmc.plant.Plant`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError, UnknownNameError
-from tsmc.osim.frames import GROUND
+from tsmc.model.keys import DEFAULT_KEYFRAME, SCALE_PREFIX
 
-SCALE_PREFIX = "tsmc_scale_"
-DEFAULT_KEYFRAME = "default"
-"""Name of the keyframe holding a model's default pose (the converter: OpenSim's defaults)."""
+X = TypeVar("X", float, NDArray[np.float64])
+
+
+def polynomial_rise(c: Sequence[float], x: X) -> X:
+    """``P(x) − c_0 = x (c_1 + x (c_2 + x (c_3 + x c_4)))`` of a joint equality.
+
+    Args:
+        c: The coefficients ``c_0…c_4`` (``eq_data[:5]``).
+        x: ``x − x0`` of the driving joint [rad or m]; a float or an array.
+    """
+    return x * (c[1] + x * (c[2] + x * (c[3] + x * c[4])))
+
+
+def polynomial_slope(c: Sequence[float], x: X) -> X:
+    """``P′(x) = c_1 + x (2 c_2 + x (3 c_3 + 4 x c_4))``, as :func:`polynomial_rise`."""
+    return c[1] + x * (2 * c[2] + x * (3 * c[3] + x * 4 * c[4]))
+
+
+def polynomial_curvature(c: Sequence[float], x: X) -> X:
+    """``P″(x) = 2 c_2 + x (6 c_3 + 12 x c_4)``, as :func:`polynomial_rise`."""
+    return 2 * c[2] + x * (6 * c[3] + x * 12 * c[4])
 
 
 @dataclass(frozen=True)
@@ -73,9 +94,9 @@ class Coupling:
     """The joint equalities of ``model`` resolved once, for repeated evaluation.
 
     ``complete(qpos)`` evaluates every equality in dependency order (``q(u)``) and
-    ``matrix(qpos)`` differentiates them (``G = ∂q̇/∂q̇_ind``). Resolving the equalities,
-    DoFs and names costs about 0.2 ms for gait2354, so code that evaluates ``q(u)`` or
-    ``G`` many times (a solver's iterations, a projection) builds one ``Coupling``;
+    ``matrix(qpos)`` differentiates them (``G = ∂q̇/∂q̇_ind``). Code that evaluates
+    ``q(u)`` or ``G`` many times (a solver's iterations, a projection) builds one
+    ``Coupling``, so the equalities, DoFs and names are resolved once;
     :func:`complete_qpos` and :func:`coupling_matrix` build one per call. The equalities,
     ``qpos0`` and the scales are read at construction.
 
@@ -97,16 +118,14 @@ class Coupling:
             ],
             dtype=np.float64,
         )
-        # (qpos adr, dof of joint1; qpos adr, dof of joint2 or -1; c_0…c_4; slope coefs)
-        self._rows: list[tuple[int, int, int, int, list[float], list[float]]] = []
+        # (qpos adr, dof of joint1; qpos adr, dof of joint2 or -1; c_0…c_4)
+        self._rows: list[tuple[int, int, int, int, list[float]]] = []
         for e in joint_equalities(model):
             c = [float(v) for v in e.coefficients]
-            slope = [c[1], 2.0 * c[2], 3.0 * c[3], 4.0 * c[4]]
             a2 = -1 if e.joint2 < 0 else int(model.jnt_qposadr[e.joint2])
             d2 = -1 if e.joint2 < 0 else int(model.jnt_dofadr[e.joint2])
             self._rows.append(
-                (int(model.jnt_qposadr[e.joint1]), int(model.jnt_dofadr[e.joint1]), a2, d2,
-                 c, slope)
+                (int(model.jnt_qposadr[e.joint1]), int(model.jnt_dofadr[e.joint1]), a2, d2, c)
             )
         self._qpos0: list[float] = model.qpos0.tolist()
         self._G_base = np.zeros((model.nv, self.independent.size))
@@ -115,8 +134,8 @@ class Coupling:
     def complete(self, qpos: ArrayLike) -> NDArray[np.float64]:
         """``qpos`` (…, nq) with every joint set by a joint equality recomputed from it.
 
-        ``y = y0 + c_0 + x (c_1 + x (c_2 + x (c_3 + x c_4)))`` with ``x = q_2 − x0`` (the
-        module docstring), drivers first; a batch (one configuration per row) at once.
+        ``y = y0 + (c_0 + polynomial_rise(c, x))`` with ``x = q_2 − x0`` (the module
+        docstring), drivers first; a batch (one configuration per row) at once.
         Returns a new array.
         """
         out = np.array(qpos, dtype=np.float64, copy=True)
@@ -130,17 +149,18 @@ class Coupling:
     def _evaluate(self, q: list[float] | NDArray[np.float64]) -> None:
         """Set the dependent entries of ``q`` (nq, …) in place, drivers first."""
         q0 = self._qpos0
-        for a1, _, a2, _, c, _ in self._rows:
+        for a1, _, a2, _, c in self._rows:
             if a2 < 0:
                 q[a1] = q0[a1] + c[0]
                 continue
             x = q[a2] - q0[a2]
-            q[a1] = q0[a1] + (c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * c[4]))))
+            q[a1] = q0[a1] + (c[0] + polynomial_rise(c, x))
 
     def matrix(self, qpos: ArrayLike) -> NDArray[np.float64]:
         """``G = ∂q̇/∂q̇_ind`` (…, nv, n_ind) at ``qpos`` (…, nq); see :func:`coupling_matrix`.
 
-        A dependent row is ``dy/dx`` times its driver's row, drivers first.
+        A dependent row is ``dy/dx = P′(x)`` (:func:`polynomial_slope`) times its driver's
+        row, drivers first.
         """
         qpos = np.asarray(qpos, dtype=np.float64)
         if qpos.ndim == 1:
@@ -150,11 +170,11 @@ class Coupling:
             G = np.array(np.broadcast_to(self._G_base, (*qpos.shape[:-1], *self._G_base.shape)))
             rows, q = np.moveaxis(G, (-2, -1), (0, 1)), np.moveaxis(qpos, -1, 0)  # views
         q0 = self._qpos0
-        for _, d1, a2, d2, _, s in self._rows:
+        for _, d1, a2, d2, c in self._rows:
             if a2 < 0:  # a constant: its row stays zero
                 continue
             x = q[a2] - q0[a2]
-            rows[d1] = (s[0] + x * (s[1] + x * (s[2] + x * s[3]))) * rows[d2]
+            rows[d1] = polynomial_slope(c, x) * rows[d2]
         return G
 
 
@@ -203,11 +223,6 @@ def default_qpos(model: mujoco.MjModel) -> NDArray[np.float64]:
     """
     key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, DEFAULT_KEYFRAME)
     return np.array(model.key_qpos[key] if key >= 0 else model.qpos0, dtype=np.float64)
-
-
-def body_id(model: mujoco.MjModel, body: str) -> int:
-    """MuJoCo body id of an OpenSim body name (``ground`` is the world, 0)."""
-    return 0 if body == GROUND else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
 
 
 def qpos_from_coordinates(
