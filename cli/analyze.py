@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from tsmc.model_loading import load_model_any
+from tsmc.model.loading import load_model_any
 from tsmc.pipelines.analyze import AnalyzeConfig, analyze_file
 
 from ._common import add_format_option, add_subcommand

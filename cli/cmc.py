@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tsmc.model_loading import load_model_any
+from tsmc.model.loading import load_model_any
 from tsmc.pipelines.tscmc import (
     ACTUATIONS,
     DEFAULT_KINEMATICS_LOWPASS_HZ,

@@ -4,13 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from tsmc.model_summary import (
-    DEFAULT_MODEL,
-    format_summary,
-    load_default_model,
-    load_model,
-    summarize_model,
-)
+from tsmc.model.loading import DEFAULT_MODEL, load_default_model, load_model
+from tsmc.model.summary import summarize_model
+from tsmc.model.summary_text import format_summary
 
 from ._common import add_json_option, add_subcommand, write_json
 

@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 
 from tsmc.io.storage import write_storage
-from tsmc.model_summary import load_default_model
+from tsmc.model.loading import load_default_model
 from tsmc.plant._mujoco import object_names
 
 DURATION = 1.0  # [s]

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals
-from tsmc.model_summary import load_default_model
+from tsmc.model.loading import load_default_model
 
 START_POSTURE = (0.3, 1.2)  # (shoulder elevation, elbow flexion) [rad]
 END_POSTURE = (1.0, 1.0)

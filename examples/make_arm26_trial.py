@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from tsmc.io.trc import MarkerTrajectory, TrcHeader, write_trc
-from tsmc.model_summary import load_model
+from tsmc.model.loading import load_model
 from tsmc.pipelines.analyze import analyze
 
 ROOT = Path(__file__).resolve().parents[1]

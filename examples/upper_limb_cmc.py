@@ -7,7 +7,7 @@ coordinate tasks; k_p = 200, k_d = 20) is written as a task goals file, planned 
 data, and driven by ``tsmc cmc``'s loop (:func:`tsmc.pipelines.tscmc.run_cmc`): the
 prioritized constrained controller gives τ, Eq. (43) shares it among the 47 muscles of
 ``upper_limb/MoBL_ARMS_module3_samemuscles.osim`` (converted and cached by
-:func:`tsmc.model_loading.load_model_any`) and reserves on the 7 independent coordinates
+:func:`tsmc.model.loading.load_model_any`) and reserves on the 7 independent coordinates
 (defaults: βᵐᵃˣ = 100 N m, γ = 1e4), and the muscles move the arm through MuJoCo's
 activation dynamics, with the shoulder girdle held by its 13 couplers throughout.
 
@@ -49,7 +49,7 @@ from upper_limb_reach import (
 
 from tsmc.control import CoordinateTask, PositionTask
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals
-from tsmc.model_loading import load_model_any
+from tsmc.model.loading import load_model_any
 from tsmc.pipelines.tscmc import CmcConfig, CmcResult, run_cmc
 from tsmc.plant import Plant
 

@@ -23,7 +23,7 @@ from tsmc.io.storage import read_storage, write_storage
 from tsmc.io.trc import read_trc
 from tsmc.model.coordinates import rotational_coordinates
 from tsmc.model.coupling import complete_qpos, coupling_matrix, qpos_from_coordinates
-from tsmc.model_loading import cache_dir, load_model_any
+from tsmc.model.loading import load_model_any
 from tsmc.pipelines import analyze as analyze_module
 from tsmc.pipelines.analyze import AnalyzeConfig, analyze, analyze_file
 
@@ -465,30 +465,3 @@ def test_ball_joints_are_refused(tmp_path):
                     '<geom size="0.1"/></body></worldbody></mujoco>')
     with pytest.raises(InputError, match="'b' is a ball joint"):
         analyze(load_model_any(path), pd.DataFrame({"b": [0.0]}, index=[0.0]))
-
-
-# ----------------------------------------------------------------------------- loading
-
-
-def test_osim_models_are_converted_once_and_cached(data_dir, tmp_path, monkeypatch):
-    monkeypatch.setenv("TSMC_CACHE_DIR", str(tmp_path / "cache"))
-    source = data_dir / "constrained" / "closed_kinematic_chain.osim"
-    first = load_model_any(source)
-    entries = list((tmp_path / "cache").glob("*.mjb"))
-    assert cache_dir() == tmp_path / "cache" and len(entries) == 1
-    second = load_model_any(source)  # from the binary entry: the same compiled model
-    assert (first.nq, first.nbody, first.neq) == (second.nq, second.nbody, second.neq)
-    np.testing.assert_array_equal(first.body_pos, second.body_pos)
-    np.testing.assert_array_equal(first.eq_data, second.eq_data)
-    names = [mujoco.mj_id2name(first, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(first.njnt)]
-    assert names == [mujoco.mj_id2name(second, mujoco.mjtObj.mjOBJ_JOINT, j)
-                     for j in range(second.njnt)]
-    entries[0].write_text("<mujoco><broken")  # a damaged entry is replaced
-    third = load_model_any(source)
-    assert third.nq == first.nq and b"<broken" not in entries[0].read_bytes()
-    copy = tmp_path / "Copy.OSIM"
-    copy.write_bytes(source.read_bytes() + b"\n")  # other bytes: another entry
-    load_model_any(copy)
-    assert len(list((tmp_path / "cache").glob("*.mjb"))) == 2
-    with pytest.raises(FileFormatError, match="no such file"):
-        load_model_any(tmp_path / "absent.osim")

@@ -164,7 +164,7 @@ def test_bad_loads(tmp_path: Path) -> None:
 
 def test_ground_reactions_on_gait_pelvis(data_dir: Path) -> None:
     """The pelvis translations of gait2354 carry the summed ground reaction forces."""
-    from tsmc.model_loading import load_model_any
+    from tsmc.model.loading import load_model_any
 
     model = load_model_any(data_dir / "gait2354" / "subject01_simbody_adjusted.osim")
     plant = Plant(model)

@@ -248,7 +248,7 @@ def test_opensim_loads_the_motion_and_agrees_on_markers(tmp_path, data_dir, open
                  str(gait / "subject01_Setup_IK.xml"), "--method", "opt", "-o",
                  str(tmp_path), "--quiet"]) == 0
     mot = tmp_path / "subject01_walk1_ik.mot"
-    from tsmc.model_loading import load_model_any
+    from tsmc.model.loading import load_model_any
 
     model = load_model_any(osim)
     written = [c for c in read_storage(mot)[0].columns]

@@ -26,7 +26,7 @@ from tsmc.model.coupling import (
     default_qpos,
     independent_dofs,
 )
-from tsmc.model_loading import load_model_any
+from tsmc.model.loading import load_model_any
 from tsmc.plant import Plant
 from tsmc.reports.markers import marker_error_table, marker_errors
 from tsmc.solvers.ik_opt import (

@@ -1,4 +1,4 @@
-"""``tsmc inspect`` and :mod:`tsmc.model_summary` on the bundled model and inline MJCF."""
+"""``tsmc inspect`` and the :mod:`tsmc.model` summary on the bundled model and inline MJCF."""
 
 from __future__ import annotations
 
@@ -8,13 +8,9 @@ import mujoco
 import pytest
 from tsmc.cli.main import main
 
-from tsmc.errors import FileFormatError
-from tsmc.model_summary import (
-    format_summary,
-    load_default_model,
-    load_model,
-    summarize_model,
-)
+from tsmc.model.loading import load_default_model, load_model
+from tsmc.model.summary import summarize_model
+from tsmc.model.summary_text import format_summary
 
 # A chain with a coupled joint (b = 0.5 a), a joint held constant, an inactive coupling,
 # a loop closed by a connect constraint, an inactive site weld, a fixed tendon, a motor and
@@ -282,15 +278,6 @@ def test_opensim_model_gets_a_hint(capsys, tmp_path):
     assert main(["inspect", str(path)]) == 2
     line = _one_error_line(capsys)
     assert str(path) in line and "OpenSim model: convert it to MJCF first" in line
-
-
-def test_load_model_raises_file_format_error(tmp_path):
-    path = tmp_path / "schema.xml"
-    path.write_text("<mujoco>\n<worldbody>\n<bogus/>\n</worldbody>\n</mujoco>\n")
-    with pytest.raises(FileFormatError) as info:
-        load_model(path)
-    assert info.value.path == str(path) and info.value.line == 3
-    assert "\n" not in str(info.value)
 
 
 def test_help_shows_examples(capsys):

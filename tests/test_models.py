@@ -11,7 +11,7 @@ from examples_loader import load_example
 from scipy.optimize import minimize
 
 from tsmc.io.storage import read_storage
-from tsmc.model_summary import default_model_path
+from tsmc.model.loading import default_model_path
 from tsmc.plant._mujoco import actuator_moment
 
 # Published arm26 parameters (OpenSim teaching model): F0 [N], l0 [m], tendon slack ls [m].

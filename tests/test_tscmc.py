@@ -419,7 +419,7 @@ def test_gait_joint_mode_torque_with_grf(data_dir: Path, tmp_path: Path) -> None
 
 def test_gait_joint_mode_muscles(data_dir: Path, tmp_path: Path) -> None:
     """Muscle-driven joint-space CMC on gait2354 (needs the converter's muscle actuators)."""
-    from tsmc.model_loading import load_model_any
+    from tsmc.model.loading import load_model_any
 
     g = _gait(data_dir)
     model = load_model_any(g / "subject01_simbody_adjusted.osim")
@@ -453,7 +453,7 @@ def test_gait_joint_mode_muscles(data_dir: Path, tmp_path: Path) -> None:
 def test_gait_joint_mode_muscles_tracks_its_goals(data_dir: Path) -> None:
     """OpenSim's CMC window, muscle-driven: within 1° and 1 mm RMS with reserve feedback;
     holding the planned reserves instead leaves errors of several degrees (printed)."""
-    from tsmc.model_loading import load_model_any
+    from tsmc.model.loading import load_model_any
 
     g = _gait(data_dir)
     plant = Plant(load_model_any(g / "subject01_simbody_adjusted.osim"))
@@ -507,7 +507,7 @@ def test_tscmc_on_the_goals_of_tsmc_ik(data_dir: Path, tmp_path: Path) -> None:
 def test_residuals_as_opensim_actuators_against_mj_applyft(data_dir: Path) -> None:
     """The OpenSim-convention residuals: actuator values whose point forces and ground
     torques, applied by MuJoCo's mj_applyFT, give back the root generalized forces."""
-    from tsmc.model_loading import load_model_any
+    from tsmc.model.loading import load_model_any
 
     g = _gait(data_dir)
     model = load_model_any(g / "subject01_simbody_adjusted.osim")

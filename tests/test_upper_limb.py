@@ -138,7 +138,7 @@ def test_upper_limb_muscle_driven_reach(cmc_example, data_dir, tmp_path, capsys)
     equals the goal minus the index point recomputed from the written states."""
     from tsmc.io.goals import read_goals
     from tsmc.model.coupling import default_qpos
-    from tsmc.model_loading import load_model_any
+    from tsmc.model.loading import load_model_any
 
     argv = ["-o", str(tmp_path), "--duration", "0.5", "--data", str(data_dir), "--plot"]
     assert cmc_example.main(argv) == 0

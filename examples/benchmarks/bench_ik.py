@@ -10,7 +10,7 @@ with ``subject01_Setup_IK.xml`` (31 weighted markers, 4 coordinate tasks) on
   motion and the marker errors); ``run()`` alone is printed too;
 * tsmc: :func:`tsmc.pipelines.ik.ik` from reading the inputs to writing every output
   (``wall_s`` of the summary; the ``.osim`` conversion is cached by
-  :func:`tsmc.model_loading.load_model_any`, and a first untimed run fills the cache, so
+  :func:`tsmc.model.loading.load_model_any`, and a first untimed run fills the cache, so
   tsmc's model reading is loading the cached compiled model, about 1 ms), and its
   ``solve`` phase alone. tsmc writes more than OpenSim: the goals file (291 columns for
   the walk) and the report too.

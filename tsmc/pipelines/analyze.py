@@ -21,7 +21,7 @@ For each row of a coordinates table (OpenSim coordinate names, SI units):
    loop constraints are not differentiated (``G`` holds the joint equalities only).
 
 Which sites are markers: every site that no tendon, actuator or equality refers to
-(:attr:`tsmc.model_summary.ModelSummary.markers`), body by body. For converted OpenSim
+(:attr:`tsmc.model.summary.ModelSummary.markers`), body by body. For converted OpenSim
 models these are exactly the MarkerSet's markers (path points and constraint frames are
 referenced sites). Tendons are all tendons of the model (converted models: one spatial
 tendon per OpenSim path, named as the force).
@@ -74,7 +74,7 @@ from tsmc.io.trc import MarkerTrajectory, TrcHeader, write_trc
 from tsmc.model.coordinates import coordinate_joints, rotational_coordinates
 from tsmc.model.coupling import Coupling, default_qpos, independent_dofs
 from tsmc.model.keys import CARRIERS_TEXT, custom_text
-from tsmc.model_summary import summarize_model
+from tsmc.model.summary import summarize_model
 from tsmc.plant._mujoco import constraint_jacobian, tendon_jacobian
 
 _LOOP_TYPES = (int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtEq.mjEQ_WELD))

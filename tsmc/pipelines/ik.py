@@ -73,7 +73,7 @@ from tsmc.markers import MarkerMatch, group_markers, match_markers, model_marker
 from tsmc.model.coordinates import rotational_coordinates
 from tsmc.model.coupling import coordinate_scale, default_qpos, joint_equalities
 from tsmc.model.keys import DEPENDENT_GROUP, DEPENDENT_TEXT, custom_text
-from tsmc.model_loading import load_model_any
+from tsmc.model.loading import load_model_any
 from tsmc.pipelines.tsdik import (
     TsdikConfig,
     coordinate_specs,
@@ -392,7 +392,7 @@ def run_ik(
 
     Args:
         trial: The ``.trc`` file.
-        model_path: MJCF or ``.osim`` model (:func:`tsmc.model_loading.load_model_any`).
+        model_path: MJCF or ``.osim`` model (:func:`tsmc.model.loading.load_model_any`).
         setup: Optional OpenSim IK setup (weights, coordinate tasks, time range).
         config: Settings; ``config.t0``/``t1`` override the setup's time range.
         progress: Optional ``progress(done, total)`` over the frames.

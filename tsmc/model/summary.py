@@ -1,11 +1,10 @@
 """What an MJCF model contains: bodies, joints, markers, tendons, muscles and constraints.
 
-:func:`load_model` reads an MJCF file with MuJoCo and turns its failures into
-:class:`tsmc.errors.FileFormatError`; :func:`summarize_model` collects the facts a
-biomechanist checks before a simulation (masses, joint ranges, which coordinates are
-dependent through equality constraints, muscle parameters) into a frozen
-:class:`ModelSummary`, which :func:`format_summary` prints and
-:meth:`ModelSummary.to_dict` turns into JSON-ready data.
+:func:`summarize_model` collects the facts a biomechanist checks before a simulation
+(masses, joint ranges, which coordinates are dependent through equality constraints, muscle
+parameters) into a frozen :class:`ModelSummary`, which
+:func:`tsmc.model.summary_text.format_summary` prints and :meth:`ModelSummary.to_dict`
+turns into JSON-ready data.
 
 Sites that no tendon, actuator or equality constraint refers to are reported as markers.
 """
@@ -13,23 +12,12 @@ Sites that no tendon, actuator or equality constraint refers to are reported as 
 from __future__ import annotations
 
 import dataclasses
-import importlib.resources
-import math
-import re
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import mujoco
-
-from tsmc.errors import FileFormatError
-
-DEFAULT_MODEL = "arm26.xml"
-"""File name of the bundled model used when no model is given (in :mod:`tsmc.models`)."""
-
-_LINE = re.compile(r"[Ll]ine(?: number=| )(\d+)")
 
 _OBJ = mujoco.mjtObj
 _GAIN_MUSCLE = int(mujoco.mjtGain.mjGAIN_MUSCLE)
@@ -48,50 +36,6 @@ _TRN_TARGET = {
     int(mujoco.mjtTrn.mjTRN_SLIDERCRANK): _OBJ.mjOBJ_SITE,
     int(mujoco.mjtTrn.mjTRN_BODY): _OBJ.mjOBJ_BODY,
 }
-
-
-# ----------------------------------------------------------------------------- loading
-
-
-def load_model(path: str | Path) -> mujoco.MjModel:
-    """Compile the MJCF file ``path``.
-
-    Raises:
-        FileFormatError: the file is missing or MuJoCo rejects it; the one-line message
-            names the file, the line when MuJoCo reports one, and MuJoCo's reason.
-    """
-    path = Path(path)
-    if not path.exists():
-        raise FileFormatError(path, "no such file")
-    if not path.is_file():
-        raise FileFormatError(path, "not a file")
-    try:
-        return mujoco.MjModel.from_xml_path(str(path))
-    except (ValueError, mujoco.FatalError) as exc:
-        text = str(exc)
-        found = _LINE.search(text)
-        reason = " ".join(part.strip() for part in text.splitlines() if part.strip())
-        if "OpenSimDocument" in text:
-            reason += " (this is an OpenSim model: convert it to MJCF first)"
-        raise FileFormatError(
-            path,
-            f"MuJoCo cannot load this MJCF model: {reason}",
-            line=int(found.group(1)) if found else None,
-        ) from None
-
-
-@contextmanager
-def default_model_path() -> Iterator[Path]:
-    """Context manager giving a file-system path of the bundled model ``arm26.xml``."""
-    resource = importlib.resources.files("tsmc.models").joinpath(DEFAULT_MODEL)
-    with importlib.resources.as_file(resource) as path:
-        yield Path(path)
-
-
-def load_default_model() -> mujoco.MjModel:
-    """Compile the bundled model ``tsmc/models/arm26.xml``."""
-    with default_model_path() as path:
-        return load_model(path)
 
 
 # ----------------------------------------------------------------------------- results
@@ -557,164 +501,3 @@ def _equality(model: mujoco.MjModel, index: int) -> EqualityInfo:
         polycoef=_floats(data[:5]) if eq_type in (_EQ_JOINT, _EQ_TENDON) else None,
         anchor=_floats(data[:3]) if body_connect else None,  # type: ignore[arg-type]
     )
-
-
-# ----------------------------------------------------------------------------- text
-
-
-def format_summary(summary: ModelSummary) -> str:
-    """Human-readable multi-line report of ``summary`` (angles in degrees)."""
-    lines = [
-        f"model {summary.name}" + (f" ({summary.source})" if summary.source else ""),
-        f"  nq {summary.nq}  nv {summary.nv}  nu {summary.nu}  neq {summary.neq}"
-        f"  bodies {len(summary.bodies)}  total mass {summary.total_mass:.4g} kg",
-        "  gravity ({}) m/s^2  timestep {:g} s  integrator {}".format(
-            " ".join(f"{g:g}" for g in summary.gravity), summary.timestep, summary.integrator
-        ),
-        "",
-        f"bodies ({len(summary.bodies)})",
-    ]
-    lines += _table(
-        ("name", "parent", "mass [kg]", "path sites", "markers"),
-        [
-            (b.name, b.parent, f"{b.mass:.4g}", str(b.path_sites), ", ".join(b.markers) or "-")
-            for b in summary.bodies
-        ],
-    )
-    lines += ["", f"joints ({len(summary.joints)})"]
-    lines += _table(
-        ("name", "type", "body", "qpos", "dof", "range", "coupling"),
-        [
-            (
-                j.name,
-                j.type,
-                j.body,
-                str(j.qpos_adr),
-                str(j.dof_adr),
-                _joint_range(j),
-                _coupling(j),
-            )
-            for j in summary.joints
-        ],
-    )
-    lines += ["", f"tendons ({len(summary.tendons)})"]
-    lines += _table(
-        ("name", "type", "length range [m]", "limit [m]", "actuators"),
-        [
-            (
-                t.name,
-                t.type,
-                _pair(t.length_range, "{:.4f}"),
-                _pair(t.range, "{:.4f}"),
-                ", ".join(t.actuators) or "-",
-            )
-            for t in summary.tendons
-        ],
-    )
-    lines += ["", f"muscles ({len(summary.muscles)})"]
-    lines += _table(
-        (
-            "name",
-            "target",
-            "F0 [N]",
-            "L0 [m]",
-            "slack [m]",
-            "length range [m]",
-            "range [L0]",
-            "vmax [L0/s]",
-            "fpmax",
-            "fvmax",
-            "tau act/deact [ms]",
-        ),
-        [
-            (
-                m.name,
-                m.target,
-                f"{m.max_isometric_force:.2f}",
-                _optional(m.optimal_length, "{:.4f}"),
-                _optional(m.tendon_slack_length, "{:.4f}"),
-                _pair(m.length_range, "{:.4f}"),
-                _pair(m.range, "{:.3f}"),
-                f"{m.vmax:g}",
-                f"{m.fpmax:g}",
-                f"{m.fvmax:g}",
-                f"{1e3 * m.tau_activation:g}/{1e3 * m.tau_deactivation:g}",
-            )
-            for m in summary.muscles
-        ],
-    )
-    lines += ["", f"other actuators ({len(summary.actuators)})"]
-    lines += _table(
-        ("name", "transmission", "target", "gear", "dyn/gain/bias", "ctrl range", "force range"),
-        [
-            (
-                a.name,
-                a.transmission,
-                a.target,
-                f"{a.gear:g}",
-                f"{a.dyntype}/{a.gaintype}/{a.biastype}",
-                _pair(a.ctrl_range, "{:g}"),
-                _pair(a.force_range, "{:g}"),
-            )
-            for a in summary.actuators
-        ],
-    )
-    lines += ["", f"equality constraints ({len(summary.equalities)})"]
-    lines += _table(
-        ("name", "type", "couples", "active", "solref", "solimp", "data"),
-        [
-            (
-                e.name,
-                e.type,
-                f"{e.object_type} {e.object1} - {e.object2 or '(constant)'}",
-                "yes" if e.active else "no",
-                " ".join(f"{v:g}" for v in e.solref),
-                " ".join(f"{v:g}" for v in e.solimp),
-                _equality_data(e),
-            )
-            for e in summary.equalities
-        ],
-    )
-    return "\n".join(lines)
-
-
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
-    if not rows:
-        return ["  (none)"]
-    widths = [max(len(row[c]) for row in (header, *rows)) for c in range(len(header))]
-    lines = []
-    for row in (header, *rows):
-        cells = (cell.ljust(width) for cell, width in zip(row, widths, strict=True))
-        lines.append(("  " + "  ".join(cells)).rstrip())
-    return lines
-
-
-def _optional(value: float | None, fmt: str) -> str:
-    return "-" if value is None else fmt.format(value)
-
-
-def _pair(values: tuple[float, float] | None, fmt: str) -> str:
-    return "-" if values is None else f"[{fmt.format(values[0])}, {fmt.format(values[1])}]"
-
-
-def _joint_range(joint: JointInfo) -> str:
-    if joint.range is None:
-        return "unlimited"
-    if joint.type == "slide":
-        return _pair(joint.range, "{:.4g}") + " m"
-    return _pair((math.degrees(joint.range[0]), math.degrees(joint.range[1])), "{:.1f}") + " deg"
-
-
-def _coupling(joint: JointInfo) -> str:
-    if not joint.dependent:
-        return "independent"
-    of = f"f({joint.depends_on})" if joint.depends_on else "constant"
-    return f"dependent = {of} via {joint.equality}"
-
-
-def _equality_data(equality: EqualityInfo) -> str:
-    if equality.polycoef is not None:
-        return "polycoef " + " ".join(f"{v:g}" for v in equality.polycoef)
-    if equality.anchor is not None:
-        return "anchor " + " ".join(f"{v:g}" for v in equality.anchor)
-    return "-"

@@ -1,0 +1,161 @@
+"""Load a model given as MJCF or as an OpenSim ``.osim`` file (converted on the fly).
+
+Every subcommand's ``--model`` goes through :func:`load_model_any`. :func:`load_model`
+compiles an MJCF file and turns MuJoCo's failures into
+:class:`tsmc.errors.FileFormatError`. An ``.osim`` file is converted with
+:func:`tsmc.osim.convert.convert_osim` and the compiled model is cached by content hash in
+the user cache folder, ``$TSMC_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/tsmc``, else
+``~/.cache/tsmc``, as MuJoCo's binary model file (``<key>.mjb``, an exact copy of the
+compiled ``mjModel``), which loads faster than compiling the converted MJCF again. The
+cache key is the SHA-256 of the ``.osim`` bytes, the ``lenient`` flag, the MuJoCo version
+(MJB files are tied to it) and the source text of the converter (the files of the
+``tsmc/osim`` package and the :mod:`tsmc.model` modules it writes with, read once per
+process), so a changed model or a changed converter never reuses an old conversion. A cache
+folder that cannot be written only disables caching; a damaged entry is converted again and
+replaced.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import importlib.resources
+import os
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from tsmc.errors import FileFormatError
+from tsmc.io._atomic import atomic_binary
+
+OSIM_SUFFIX = ".osim"
+DEFAULT_MODEL = "arm26.xml"
+"""File name of the bundled model used when no model is given (in :mod:`tsmc.models`)."""
+
+_LINE = re.compile(r"[Ll]ine(?: number=| )(\d+)")
+_PACKAGE = Path(__file__).resolve().parent.parent  # tsmc/
+_CONVERTER_MODEL_MODULES = ("keys.py", "coupling.py")  # tsmc.model modules the converter uses
+
+
+def load_model(path: str | Path) -> mujoco.MjModel:
+    """Compile the MJCF file ``path``.
+
+    Raises:
+        FileFormatError: the file is missing or MuJoCo rejects it; the one-line message
+            names the file, the line when MuJoCo reports one, and MuJoCo's reason.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileFormatError(path, "no such file")
+    if not path.is_file():
+        raise FileFormatError(path, "not a file")
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except (ValueError, mujoco.FatalError) as exc:
+        text = str(exc)
+        found = _LINE.search(text)
+        reason = " ".join(part.strip() for part in text.splitlines() if part.strip())
+        if "OpenSimDocument" in text:
+            reason += " (this is an OpenSim model: convert it to MJCF first)"
+        raise FileFormatError(
+            path,
+            f"MuJoCo cannot load this MJCF model: {reason}",
+            line=int(found.group(1)) if found else None,
+        ) from None
+
+
+@contextmanager
+def default_model_path() -> Iterator[Path]:
+    """Context manager giving a file-system path of the bundled model ``arm26.xml``."""
+    resource = importlib.resources.files("tsmc.models").joinpath(DEFAULT_MODEL)
+    with importlib.resources.as_file(resource) as path:
+        yield Path(path)
+
+
+def load_default_model() -> mujoco.MjModel:
+    """Compile the bundled model ``tsmc/models/arm26.xml``."""
+    with default_model_path() as path:
+        return load_model(path)
+
+
+def cache_dir() -> Path:
+    """Folder of cached conversions (see the module docstring)."""
+    explicit = os.environ.get("TSMC_CACHE_DIR")
+    if explicit:
+        return Path(explicit)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".cache"
+    return base / "tsmc"
+
+
+@functools.cache
+def _converter_fingerprint() -> bytes:
+    """SHA-256 over the name and bytes of each converter source file (the module docstring)."""
+    sources = sorted((_PACKAGE / "osim").glob("*.py"))
+    sources += [_PACKAGE / "model" / name for name in _CONVERTER_MODEL_MODULES]
+    digest = hashlib.sha256()
+    for source in sources:
+        digest.update(source.name.encode())
+        digest.update(source.read_bytes())
+    return digest.digest()
+
+
+def _cache_key(raw: bytes, lenient: bool) -> str:
+    digest = hashlib.sha256()
+    digest.update(raw)
+    digest.update(b"lenient" if lenient else b"strict")
+    digest.update(mujoco.__version__.encode())
+    digest.update(_converter_fingerprint())
+    return digest.hexdigest()
+
+
+def load_model_any(path: str | Path, *, lenient: bool = False) -> mujoco.MjModel:
+    """Compile ``path``: MJCF directly, ``.osim`` (any case) through the converter.
+
+    This is the one place where a model given as ``.osim`` is converted: the converter
+    (:func:`tsmc.osim.convert.convert_osim`) is imported here when a conversion is needed,
+    so loading an MJCF model never imports it.
+
+    Args:
+        path: An MJCF file or an OpenSim model.
+        lenient: For ``.osim``: drop unsupported constraints instead of failing.
+
+    Raises:
+        FileFormatError: The file is missing or unreadable, MuJoCo rejects the MJCF, or the
+            ``.osim`` cannot be converted.
+    """
+    path = Path(path)
+    if path.suffix.lower() != OSIM_SUFFIX:
+        return load_model(path)
+    if not path.is_file():
+        raise FileFormatError(path, "no such file" if not path.exists() else "not a file")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise FileFormatError(path, f"cannot read the file: {exc.strerror or exc}") from None
+    cached = cache_dir() / f"{_cache_key(raw, lenient)}.mjb"
+    if cached.is_file():
+        try:
+            return mujoco.MjModel.from_binary_path(str(cached))
+        except (ValueError, mujoco.FatalError, OSError):
+            pass  # a damaged cache entry: convert again and replace it
+    from tsmc.osim.convert import convert_osim  # the one place a .osim model is converted
+
+    xml, _ = convert_osim(path, lenient=lenient)
+    model = mujoco.MjModel.from_xml_string(xml)
+    with contextlib.suppress(OSError, ValueError):  # caching is an optimisation: a cache
+        _save_binary(model, cached)  # folder that cannot be written is not an error
+    return model
+
+
+def _save_binary(model: mujoco.MjModel, path: Path) -> None:
+    """Write ``model`` as an MJB file atomically."""
+    buffer = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buffer)
+    with atomic_binary(path) as handle:
+        handle.write(buffer.tobytes())
