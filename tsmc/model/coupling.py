@@ -23,10 +23,10 @@ from numpy.typing import ArrayLike, NDArray
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.model.keys import DEFAULT_KEYFRAME, SCALE_PREFIX
 
-X = TypeVar("X", float, NDArray[np.float64])
+_X = TypeVar("_X", float, NDArray[np.float64])
 
 
-def polynomial_rise(c: Sequence[float], x: X) -> X:
+def polynomial_rise(c: Sequence[float], x: _X) -> _X:
     """``P(x) − c_0 = x (c_1 + x (c_2 + x (c_3 + x c_4)))`` of a joint equality.
 
     Args:
@@ -36,12 +36,12 @@ def polynomial_rise(c: Sequence[float], x: X) -> X:
     return x * (c[1] + x * (c[2] + x * (c[3] + x * c[4])))
 
 
-def polynomial_slope(c: Sequence[float], x: X) -> X:
+def polynomial_slope(c: Sequence[float], x: _X) -> _X:
     """``P′(x) = c_1 + x (2 c_2 + x (3 c_3 + 4 x c_4))``, as :func:`polynomial_rise`."""
     return c[1] + x * (2 * c[2] + x * (3 * c[3] + x * 4 * c[4]))
 
 
-def polynomial_curvature(c: Sequence[float], x: X) -> X:
+def polynomial_curvature(c: Sequence[float], x: _X) -> _X:
     """``P″(x) = 2 c_2 + x (6 c_3 + 12 x c_4)``, as :func:`polynomial_rise`."""
     return 2 * c[2] + x * (6 * c[3] + x * 12 * c[4])
 
