@@ -12,26 +12,21 @@ from tsmc.osim.convert import convert_osim
 from tsmc.osim.frames import GROUND, Transform
 from tsmc.osim.model import read_model
 from tsmc.osim.path_sites import (
-    axis_frame,
     carrying_body,
-    cylinder_path_length,
     plan_sites,
     sampled_poses,
     tendon_site_gradients,
 )
-from tsmc.osim.wrapping import (
-    PosedWrap,
-    WrapGeom,
-    WrapObject,
+from tsmc.osim.wrap_fitting import fit_cylinder, fit_sphere
+from tsmc.osim.wrap_geometry import (
+    axis_frame,
     cross_section_radius,
+    cylinder_path_length,
     ellipsoid_path_length,
-    fit_cylinder,
-    fit_sphere,
-    geom_path_length,
-    multi_wrap_path_length,
-    read_wrap_objects,
     sphere_path_length,
 )
+from tsmc.osim.wrap_objects import WrapGeom, WrapObject, geom_path_length, read_wrap_objects
+from tsmc.osim.wrap_reference import PosedWrap, multi_wrap_path_length
 from tsmc.plant._mujoco import full_inertia, tendon_jacobian
 
 _JOINT = (
@@ -125,7 +120,7 @@ CASES = {  # wrap, knee sweep, tolerance [m]
         5e-5,
     ),
     # OpenSim's quadrant on a sphere only picks the side of a wrap that meets the sphere:
-    # without a side site MuJoCo takes the shorter side there (see tsmc.osim.wrapping)
+    # without a side site MuJoCo takes the shorter side there (see tsmc.osim.wrap_objects)
     "sphere +x": (_wrap("WrapSphere", "<radius>0.03</radius>", "+x"), (-2.0, 2.0), 0.025),
 }
 

@@ -32,7 +32,7 @@ path whose moving points a fixed site cannot follow, see below, has them exact; 
 objects become massless wrapping geoms named as the objects with side sites
 ``<geom>-side`` (an ellipsoid: a sphere or cylinder fitted per path,
 ``<ellipsoid>-<force>``), threaded
-tori sites ``<force>-<torus>``, see :mod:`tsmc.osim.wrapping`;
+tori sites ``<force>-<torus>``, see :mod:`tsmc.osim.wrap_objects`;
 wrap decisions use 60 random poses drawn with seed 1). Actuators (muscles, path,
 coordinate actuators) are named as in OpenSim and mapped as in :mod:`tsmc.osim.muscles`;
 muscle ``lengthrange`` comes from a sampled search of the coordinate box.
@@ -97,23 +97,22 @@ from tsmc.osim.muscles import (
 )
 from tsmc.osim.path_sites import (
     SitePlan,
-    axis_frame,
     plan_sites,
     refit_wrapped_moving_sites,
     sampled_poses,
 )
 from tsmc.osim.paths import GeometryPath, PathPoint
-from tsmc.osim.wrapping import (
-    PosedWrap,
+from tsmc.osim.wrap_fitting import ellipsoid_geom, shared_segment_error
+from tsmc.osim.wrap_geometry import axis_frame
+from tsmc.osim.wrap_objects import (
     best_segment,
-    ellipsoid_geom,
     geom_element,
     read_wrap_objects,
-    shared_segment_error,
     through_hole,
     torus_site,
     wrap_geom,
 )
+from tsmc.osim.wrap_reference import PosedWrap
 from tsmc.plant._mujoco import full_inertia
 
 EQUALITY_SOLREF = (0.002, 1.0)
@@ -504,7 +503,7 @@ class _Builder:
 
     def add_paths(self, compiled: mujoco.MjModel) -> None:
         """Spatial tendons named as the forces, through sites from :func:`plan_sites`, with
-        wrapping geoms from :mod:`tsmc.osim.wrapping` on the segments they wrap."""
+        wrapping geoms from :mod:`tsmc.osim.wrap_objects` on the segments they wrap."""
         if not self.model.paths:
             return
         wraps = read_wrap_objects(self.doc, tuple(b.name for b in self.model.bodies))

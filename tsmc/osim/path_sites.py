@@ -53,6 +53,7 @@ from tsmc.osim.assemble import body_id, coordinate_scale, qpos_from_coordinates
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
 from tsmc.osim.paths import GeometryPath, PathPoint
+from tsmc.osim.wrap_geometry import axis_frame, cylinder_path_length
 
 _PULL = 1e-3
 _WRAPPED_PULL = 1.0  # paths with wrap objects (see the module doc)
@@ -387,136 +388,6 @@ def _largest_jump(points, conditional, grid, involved, true_world, active) -> st
     if worst < 1e-4:
         return ""
     return f"; OpenSim's length steps by {worst * 1e3:.3g} mm where a point switches"
-
-
-def cylinder_path_length(
-    a: NDArray[np.float64],
-    b: NDArray[np.float64],
-    centre: NDArray[np.float64],
-    frame: NDArray[np.float64],
-    radius: float | NDArray[np.float64],
-    *,
-    side: NDArray[np.float64] | None = None,
-    wrap: NDArray[np.bool_] | None = None,
-    gradients: bool = False,
-    tangents: bool = False,
-):
-    """Length (S,) [m] of the shortest path from ``a`` to ``b`` (S, 3) around an infinite
-    cylinder, as MuJoCo wraps: straight unless the segment's projection crosses the circle
-    with both ends outside it, then tangent + arc + tangent on the shorter side, unrolled
-    with the axial offset. ``centre`` (S, 3) is on the axis, ``frame`` (S, 3, 3) has
-    columns u, v, axis; ``radius`` [m] (one, or (S,) for one cylinder per row).
-
-    With ``side`` (S, 3), a direction (its part across the axis counts): the path goes round
-    the side whose arc midpoint lies towards it (the shorter such side), and a segment
-    passing the circle on the other side is wrapped too (a forced wrap), of any extent, as
-    OpenSim wraps a cylinder constrained to a quadrant. MuJoCo with a side site agrees but
-    for the forced wraps it does not make (beyond about half a turn) and a few where it
-    goes round the other side (it chooses by the winding of the path through the side
-    site). ``wrap`` (S,) overrides which rows wrap (those with both ends outside the
-    circle), the side still chosen as above.
-
-    With ``gradients``: ``(L, ∂L/∂a (S, 3), ∂L/∂b (S, 3))``. Unrolled, the wrapped length
-    is ``L = √(P² + Δz²)`` with the planar length P and the axial offset ``Δz = z_b - z_a``;
-    ``∂P/∂a`` is the unit vector in the cross-section from a's tangent point (on the side
-    the path turns, ``φ_a ± acos(r/d_a)``) to a, so ``∂L/∂a = (P ∂P/∂a - Δz e_z) / L``
-    (b alike, ``+Δz e_z``); along the segment when straight. With ``tangents``: ``(L,
-    tangent points (S, 2, 3) of a and b, crosses (S,))``, the tangent points' axial
-    positions in proportion to the planar lengths (the ends themselves when straight), and
-    whether the segment itself crosses the circle (a forced wrap does not); with both,
-    ``(L, ∂L/∂a, ∂L/∂b, tangent points, crosses)``."""
-    ra, rb = a - centre, b - centre
-    pa = np.einsum("si,sij->sj", ra, frame)
-    pb = np.einsum("si,sij->sj", rb, frame)
-    straight = np.linalg.norm(b - a, axis=1)
-    da, db = np.linalg.norm(pa[:, :2], axis=1), np.linalg.norm(pb[:, :2], axis=1)
-    seg = pb[:, :2] - pa[:, :2]
-    t = np.clip(
-        -np.einsum("si,si->s", pa[:, :2], seg) / np.maximum((seg**2).sum(1), 1e-300), 0.0, 1.0
-    )
-    nearest = pa[:, :2] + t[:, None] * seg
-    outside = (da > radius) & (db > radius)
-    crosses = (np.linalg.norm(nearest, axis=1) < radius) & outside
-    ca = np.arccos(np.clip(radius / np.maximum(da, radius), -1.0, 1.0))
-    cb = np.arccos(np.clip(radius / np.maximum(db, radius), -1.0, 1.0))
-    phi_a, phi_b = np.arctan2(pa[:, 1], pa[:, 0]), np.arctan2(pb[:, 1], pb[:, 0])
-    # the shorter side: turning towards b, over the angle between the ends less the tangents
-    turn = np.where(pa[:, 0] * pb[:, 1] - pa[:, 1] * pb[:, 0] >= 0.0, 1.0, -1.0)
-    cos_theta = np.einsum("si,si->s", pa[:, :2], pb[:, :2]) / np.maximum(da * db, 1e-300)
-    arc = np.maximum(np.arccos(np.clip(cos_theta, -1.0, 1.0)) - ca - cb, 0.0)
-    wraps = crosses
-    if side is not None:
-        sweeps = [  # arc [rad] turning counter-clockwise (+1) and clockwise (-1) from a
-            np.maximum(np.mod(sign * (phi_b - phi_a) - ca - cb + 1e-9, 2.0 * np.pi) - 1e-9, 0.0)
-            for sign in (1.0, -1.0)
-        ]
-        towards = np.einsum("si,sij->sj", side, frame)[:, :2]
-        allowed = []
-        for sign, sweep in zip((1.0, -1.0), sweeps, strict=True):
-            middle = phi_a + sign * (ca + 0.5 * sweep)
-            allowed.append(np.cos(middle) * towards[:, 0] + np.sin(middle) * towards[:, 1] >= 0.0)
-        neither = ~(allowed[0] | allowed[1])
-        ccw = np.where(allowed[0] | neither, sweeps[0], np.inf) <= np.where(
-            allowed[1] | neither, sweeps[1], np.inf
-        )
-        turn = np.where(ccw, 1.0, -1.0)
-        arc = np.where(ccw, sweeps[0], sweeps[1])
-        wraps = crosses | (outside & (np.einsum("si,si->s", nearest, towards) <= 0.0))
-    if wrap is not None:
-        wraps = wrap & outside
-    la = np.sqrt(np.maximum(da**2 - radius**2, 0.0))
-    lb = np.sqrt(np.maximum(db**2 - radius**2, 0.0))
-    planar = la + lb + radius * arc
-    dz = pb[:, 2] - pa[:, 2]
-    wrapped = np.sqrt(planar**2 + dz**2)
-    length = np.where(wraps, wrapped, straight)
-    if not (gradients or tangents):
-        return length
-    out = [length]
-    if gradients:
-
-        def planar_gradient(p, offset, tangent_length, sign):  # from the tangent point to the end
-            phi = np.arctan2(p[:, 1], p[:, 0]) + sign * offset
-            tangent = np.asarray(radius)[..., None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
-            return (p[:, :2] - tangent) / np.maximum(tangent_length, 1e-300)[:, None]
-
-        scale = planar / np.maximum(wrapped, 1e-300)
-        local_a = np.zeros_like(pa)
-        local_b = np.zeros_like(pb)
-        local_a[:, :2] = scale[:, None] * planar_gradient(pa, ca, la, turn)
-        local_b[:, :2] = scale[:, None] * planar_gradient(pb, cb, lb, -turn)
-        local_a[:, 2] = -dz / np.maximum(wrapped, 1e-300)
-        local_b[:, 2] = dz / np.maximum(wrapped, 1e-300)
-        along = (b - a) / np.maximum(straight, 1e-300)[:, None]
-        out.append(np.where(wraps[:, None], np.einsum("sij,sj->si", frame, local_a), -along))
-        out.append(np.where(wraps[:, None], np.einsum("sij,sj->si", frame, local_b), along))
-    if tangents:
-        r = np.broadcast_to(np.asarray(radius, dtype=float), straight.shape)
-        share = np.stack([la, planar - lb], axis=1) / np.maximum(planar, 1e-300)[:, None]
-        angle = np.stack([phi_a + turn * ca, phi_b - turn * cb], axis=1)
-        local = np.stack(
-            [
-                r[:, None] * np.cos(angle),
-                r[:, None] * np.sin(angle),
-                pa[:, 2:3] + share * dz[:, None],
-            ],
-            axis=-1,
-        )  # (S, 2, 3)
-        touching = centre[:, None] + np.einsum("sij,skj->ski", frame, local)
-        ends = np.stack([a, b], axis=1)
-        out.append(np.where(wraps[:, None, None], touching, ends))
-        out.append(crosses)
-    return tuple(out)
-
-
-def axis_frame(axis: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation (..., 3, 3) whose columns are u, v and the unit ``axis`` (..., 3)
-    (right-handed)."""
-    w = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
-    helper = np.eye(3)[np.argmin(np.abs(w), axis=-1)]
-    u = np.cross(helper, w)
-    u /= np.linalg.norm(u, axis=-1, keepdims=True)
-    return np.stack([u, np.cross(w, u), w], axis=-1)
 
 
 def _fit_cylinder(

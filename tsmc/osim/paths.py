@@ -12,7 +12,7 @@ MuJoCo's spatial tendons only have sites, fixed on their bodies, so the last two
 replaced by fixed sites chosen in :mod:`tsmc.osim.path_sites`, or, for moving points those
 cannot follow, by sites on carrier bodies that dependent slides move exactly
 (:mod:`tsmc.osim.convert`). Wrap objects (``PathWrap``) are listed with their point ranges
-(converted in :mod:`tsmc.osim.wrapping`).
+(converted in :mod:`tsmc.osim.wrap_objects`).
 """
 
 from __future__ import annotations
