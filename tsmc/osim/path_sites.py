@@ -24,7 +24,7 @@ at their default values):
   smaller.
 
 When the fitted sites of a path's moving points miss ``L(q)`` by more than 5 mm, the
-converter moves the points exactly on carrier bodies instead (:mod:`tsmc.osim.convert`,
+converter moves the points exactly on carrier bodies instead (:mod:`tsmc.osim.path_builder`,
 exact moving points).
 
 Where a conditional point switches, OpenSim's length steps (by 20–23 mm for the gait

@@ -11,7 +11,7 @@ named as the force. Three point types are read:
 MuJoCo's spatial tendons only have sites, fixed on their bodies, so the last two are
 replaced by fixed sites chosen in :mod:`tsmc.osim.path_sites`, or, for moving points those
 cannot follow, by sites on carrier bodies that dependent slides move exactly
-(:mod:`tsmc.osim.convert`). Wrap objects (``PathWrap``) are listed with their point ranges
+(:mod:`tsmc.osim.path_builder`). Wrap objects (``PathWrap``) are listed with their point ranges
 (converted in :mod:`tsmc.osim.wrap_objects`).
 """
 
