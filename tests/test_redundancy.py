@@ -10,11 +10,10 @@ import numpy as np
 import pytest
 import scipy.optimize
 
+from tsmc.defaults import DEFAULT_BETA_MAX, DEFAULT_GAMMA
 from tsmc.errors import InputError
 from tsmc.plant.muscles import moment_arm_support, muscle_ids, muscle_state
 from tsmc.solvers.redundancy import (
-    DEFAULT_BETA_MAX,
-    DEFAULT_GAMMA,
     RedundancyError,
     RedundancySettings,
     beta_max_for_optimal_force,

@@ -24,10 +24,8 @@ from typing import Any
 
 import mujoco
 
+from tsmc.defaults import DEFAULT_MODEL
 from tsmc.errors import FileFormatError
-
-DEFAULT_MODEL = "arm26.xml"
-"""File name of the bundled model used when no model is given (in :mod:`tsmc.models`)."""
 
 _LINE = re.compile(r"[Ll]ine(?: number=| )(\d+)")
 

@@ -62,6 +62,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from tsmc.defaults import METHODS
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import OrientationSpline, PositionSpline
 from tsmc.io._atomic import atomic_text
@@ -93,7 +94,6 @@ from tsmc.solvers.ik_opt import (
 
 __all__ = [
     "GOALS_DIGITS",
-    "METHODS",
     "SUMMARY_KEYS",
     "IkConfig",
     "IkRun",
@@ -105,9 +105,6 @@ __all__ = [
     "run_ik",
     "write_outputs",
 ]
-
-METHODS = ("tsdik", "opt")
-"""IK methods, the default first."""
 
 SUMMARY_KEYS = (
     "method",

@@ -48,6 +48,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from tsmc.defaults import DEFAULT_ROTATIONAL
 from tsmc.errors import FileFormatError, InputError, TsmcError, UnknownNameError
 from tsmc.io.storage import (
     COORDINATE_KINDS,
@@ -60,11 +61,6 @@ from tsmc.io.trc import read_trc
 
 PRIMARY_KINDS = frozenset({"value", "activation"})
 """Kinds a plain column name stands for when matched against an OpenSim 4 path."""
-
-DEFAULT_ROTATIONAL = r"^(?!.*(_t[xyz]$|_[vp][xyz]$|force|torque|moment))"
-"""Default ``rotational`` rule, searched in a column's name (case-insensitive): every
-coordinate-kind column except translations ``*_tx/_ty/_tz``, force-plate vectors and
-points ``*_vx``, ``*_px``, ... and names containing force, torque or moment."""
 
 _TRC_SUFFIXES = (".trc",)
 

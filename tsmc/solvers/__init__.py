@@ -1,8 +1,6 @@
 """Optimisation problems of tsmc, each built once and then solved: muscle redundancy (Eq. 43)."""
 
 from tsmc.solvers.redundancy import (
-    DEFAULT_BETA_MAX,
-    DEFAULT_GAMMA,
     MuscleSolution,
     RedundancyError,
     RedundancyProblem,
@@ -13,8 +11,6 @@ from tsmc.solvers.redundancy import (
 )
 
 __all__ = [
-    "DEFAULT_BETA_MAX",
-    "DEFAULT_GAMMA",
     "MuscleSolution",
     "RedundancyError",
     "RedundancyProblem",

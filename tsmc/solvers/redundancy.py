@@ -70,12 +70,11 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
+from tsmc.defaults import DEFAULT_BETA_MAX, DEFAULT_GAMMA
 from tsmc.errors import InputError, SolverError, checked_array
 from tsmc.solvers.dual_newton import DualNewtonResult, solve_dual_newton
 
 __all__ = [
-    "DEFAULT_BETA_MAX",
-    "DEFAULT_GAMMA",
     "MuscleSolution",
     "RedundancyError",
     "RedundancyProblem",
@@ -84,12 +83,6 @@ __all__ = [
     "build_redundancy_problem",
     "solve",
 ]
-
-DEFAULT_GAMMA = 1.0e4
-"""Default reserve penalty γ of Eq. (43) (see the module docstring)."""
-
-DEFAULT_BETA_MAX = 100.0
-"""Default reserve bound βᵐᵃˣ [N m or N] of Eq. (43)."""
 
 Backend = Literal["newton", "clarabel", "cvxpy"]
 

@@ -1,0 +1,32 @@
+"""Choices and default values of settings shared by the library and the ``tsmc`` parser.
+
+The command line shows these in ``--help`` and as argument choices, so they live in a
+module without imports: building the parser never loads a pipeline.
+"""
+
+from __future__ import annotations
+
+METHODS = ("tsdik", "opt")
+"""IK methods of :class:`tsmc.pipelines.ik.IkConfig`, the default first."""
+
+ACTUATIONS = ("muscles", "torque")
+"""Actuations of :class:`tsmc.pipelines.tscmc.CmcConfig`: muscles (Eq. 43) or ideal torques."""
+
+DEFAULT_KINEMATICS_LOWPASS_HZ = 15.0
+"""Low-pass cutoff [Hz] of coordinate goals, whose accelerations come from a cubic spline:
+without a filter, measurement noise would dominate them."""
+
+DEFAULT_GAMMA = 1.0e4
+"""Default reserve penalty γ of Eq. (43) (see :mod:`tsmc.solvers.redundancy`)."""
+
+DEFAULT_BETA_MAX = 100.0
+"""Default reserve bound βᵐᵃˣ [N m or N] of Eq. (43)."""
+
+DEFAULT_ROTATIONAL = r"^(?!.*(_t[xyz]$|_[vp][xyz]$|force|torque|moment))"
+"""Default ``rotational`` rule of :class:`tsmc.reports.compare.CompareConfig`, searched in a
+column's name (case-insensitive): every coordinate-kind column except translations
+``*_tx/_ty/_tz``, force-plate vectors and points ``*_vx``, ``*_px``, ... and names
+containing force, torque or moment."""
+
+DEFAULT_MODEL = "arm26.xml"
+"""File name of the bundled model used when no model is given (in :mod:`tsmc.models`)."""
