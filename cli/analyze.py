@@ -7,9 +7,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from tsmc.model_loading import load_model_any
-from tsmc.pipelines.analyze import AnalyzeConfig, analyze_file
-
 from ._common import add_format_option, add_subcommand
 
 _HELP = (
@@ -60,6 +57,9 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Analyze ``args.coordinates`` on ``args.model`` and write the files."""
+    from tsmc.model_loading import load_model_any
+    from tsmc.pipelines.analyze import AnalyzeConfig, analyze_file
+
     model = load_model_any(args.model, lenient=args.lenient)
     config = AnalyzeConfig(allow_missing=args.allow_missing)
     result = analyze_file(model, args.coordinates, config=config)

@@ -5,15 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tsmc.model_loading import load_model_any
-from tsmc.pipelines.tscmc import (
+from tsmc.defaults import (
     ACTUATIONS,
+    DEFAULT_BETA_MAX,
+    DEFAULT_GAMMA,
     DEFAULT_KINEMATICS_LOWPASS_HZ,
-    CmcConfig,
-    run_cmc,
 )
-from tsmc.plant import Plant
-from tsmc.solvers.redundancy import DEFAULT_BETA_MAX, DEFAULT_GAMMA
 
 from ._common import add_format_option, add_json_option, add_subcommand, write_json
 
@@ -98,6 +95,10 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Load the model, run CMC, print the summary."""
+    from tsmc.model_loading import load_model_any
+    from tsmc.pipelines.tscmc import CmcConfig, run_cmc
+    from tsmc.plant import Plant
+
     config = CmcConfig(
         actuation=args.actuation,
         constraint_model=args.constraint_model,

@@ -5,17 +5,15 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from typing import TYPE_CHECKING
 
+from tsmc.defaults import DEFAULT_ROTATIONAL
 from tsmc.errors import InputError
-from tsmc.reports.compare import (
-    DEFAULT_ROTATIONAL,
-    CompareConfig,
-    ComparisonResult,
-    compare_files,
-    write_difference,
-)
 
 from ._common import add_format_option, add_json_option, add_subcommand, write_json
+
+if TYPE_CHECKING:
+    from tsmc.reports.compare import ComparisonResult
 
 _HELP = (
     "compare two storage files (.sto/.mot/.csv) or two TRC files column by column: "
@@ -76,6 +74,8 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compare ``args.a`` with ``args.b``; print a table (or JSON) and write the outputs."""
+    from tsmc.reports.compare import CompareConfig, compare_files, write_difference
+
     config = CompareConfig(
         columns=args.columns,
         mapping=tuple(_parse_map(item) for item in args.map),

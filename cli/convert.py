@@ -6,7 +6,6 @@ import argparse
 from pathlib import Path
 
 from tsmc.errors import InputError
-from tsmc.osim.convert import write_mjcf
 
 from ._common import add_subcommand
 
@@ -50,6 +49,8 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Convert ``args.model`` and write the MJCF file."""
+    from tsmc.osim.convert import write_mjcf
+
     source = Path(args.model)
     output = Path(args.output) if args.output else source.with_suffix(".xml")
     if output.resolve() == source.resolve():

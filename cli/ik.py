@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tsmc.pipelines.ik import METHODS, IkConfig, brief, ik
+from tsmc.defaults import METHODS
 
 from ._common import add_format_option, add_json_option, add_subcommand, write_json
 
@@ -71,6 +71,8 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the IK and write the outputs."""
+    from tsmc.pipelines.ik import IkConfig, brief, ik
+
     config = IkConfig(method=args.method, t0=args.t0, t1=args.t1,
                       constraint_model=args.constraint_model, filter_hz=args.filter,
                       format=args.format or "sto")

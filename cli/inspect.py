@@ -4,13 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from tsmc.model_summary import (
-    DEFAULT_MODEL,
-    format_summary,
-    load_default_model,
-    load_model,
-    summarize_model,
-)
+from tsmc.defaults import DEFAULT_MODEL
 
 from ._common import add_json_option, add_subcommand, write_json
 
@@ -41,6 +35,8 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary; with ``--json`` also write it as JSON (``-``: JSON only, to stdout)."""
+    from tsmc.model_summary import format_summary, load_default_model, load_model, summarize_model
+
     if args.model is None:
         model = load_default_model()
         source = f"bundled {DEFAULT_MODEL}"

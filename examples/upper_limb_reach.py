@@ -2,7 +2,7 @@
 
 The MoBL-ARMS upper-limb model (Saul et al. 2015, ``upper_limb/
 MoBL_ARMS_module3_samemuscles_pathact.osim`` of the reference data) is converted in-process
-with :func:`tsmc.osim.convert_osim`: 20 joints, 13 coordinate couplers become joint
+with :func:`tsmc.osim.convert.convert_osim`: 20 joints, 13 coordinate couplers become joint
 (polycoef) equalities, so 7 independent DoF (elevation plane, elevation, shoulder rotation,
 elbow flexion, forearm rotation, wrist deviation and flexion; the joint ``flexion`` holds
 0.5 × the OpenSim coordinate, see :mod:`tsmc.osim.assemble`). Gravity acts along −y; the
@@ -79,7 +79,7 @@ from numpy.typing import NDArray
 
 from tsmc.control import CoordinateTask, Goal, PositionTask
 from tsmc.errors import SolverError
-from tsmc.osim import convert_osim
+from tsmc.osim.convert import convert_osim
 from tsmc.pipelines.simulate import (
     SimulationConfig,
     SimulationResult,

@@ -341,7 +341,7 @@ TRANSLATIONS = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 def gait(data_dir):
     from tsmc.io.setups import read_ik_setup
     from tsmc.io.storage import read_storage
-    from tsmc.osim import convert_osim
+    from tsmc.osim.convert import convert_osim
 
     folder = data_dir / "gait2354"
     xml, _ = convert_osim(folder / "subject01_simbody.osim")

@@ -93,7 +93,7 @@ def test_upper_limb_plot_without_matplotlib_fails_before_converting(
 
 def test_upper_limb_initial_velocity_is_consistent(example, data_dir):
     from tsmc.control import CoordinateTask, PositionTask
-    from tsmc.osim import convert_osim
+    from tsmc.osim.convert import convert_osim
     from tsmc.plant import Plant
 
     xml, _ = convert_osim(data_dir / example.MODEL_FILE)

@@ -1,7 +1,7 @@
 """Load a model given as MJCF or as an OpenSim ``.osim`` file (converted on the fly).
 
 Every subcommand's ``--model`` goes through :func:`load_model_any`. An ``.osim`` file is
-converted with :func:`tsmc.osim.convert_osim` and the compiled model is cached by content
+converted with :func:`tsmc.osim.convert.convert_osim` and the compiled model is cached by content
 hash in the user cache folder, ``$TSMC_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/tsmc``,
 else ``~/.cache/tsmc``, as MuJoCo's binary model file (``<key>.mjb``, an exact copy of the
 compiled ``mjModel``): loading it takes about 0.6 ms for gait2354, compiling the converted
@@ -26,7 +26,6 @@ import numpy as np
 from tsmc.errors import FileFormatError
 from tsmc.io._atomic import atomic_binary
 from tsmc.model_summary import load_model
-from tsmc.osim import convert_osim
 
 OSIM_SUFFIX = ".osim"
 
@@ -87,6 +86,8 @@ def load_model_any(path: str | Path, *, lenient: bool = False) -> mujoco.MjModel
             return mujoco.MjModel.from_binary_path(str(cached))
         except (ValueError, mujoco.FatalError, OSError):
             pass  # a damaged cache entry: convert again and replace it
+    from tsmc.osim.convert import convert_osim
+
     xml, _ = convert_osim(path, lenient=lenient)
     model = mujoco.MjModel.from_xml_string(xml)
     with contextlib.suppress(OSError, ValueError):  # caching is an optimisation: a cache

@@ -1,7 +1,7 @@
 """Benchmark: one evaluation of the prioritized constrained controller (Algorithm 1).
 
 The model is the converted gait2354 (``gait2354/subject01_simbody.osim`` of the reference
-data, converted in-process by :func:`tsmc.osim.convert_osim`: 27 DoF, the 4 knee
+data, converted in-process by :func:`tsmc.osim.convert.convert_osim`: 27 DoF, the 4 knee
 translations tied to the knee angles by joint (polycoef) equalities, so 23 independent
 DoF) when the reference data are found (``--data``, else ``$TSMC_SHARED_DATA``, else
 ``../shared/data`` beside the repository); otherwise, saying so, an inline 59-DoF
@@ -65,8 +65,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tsmc.control import OrientationTask, SpatialTask, solve_priority, task_terms  # noqa: E402
-from tsmc.osim import convert_osim  # noqa: E402
 from tsmc.osim.assemble import complete_qpos, coupling_matrix, independent_dofs  # noqa: E402
+from tsmc.osim.convert import convert_osim  # noqa: E402
 from tsmc.plant import Plant, project  # noqa: E402
 
 GAIT_MODEL = Path("gait2354") / "subject01_simbody.osim"

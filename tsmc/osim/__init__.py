@@ -1,5 +1,2 @@
-"""OpenSim model (.osim) to MJCF conversion."""
-
-from tsmc.osim.convert import ConversionReport, FitRecord, PathRecord, convert_osim, write_mjcf
-
-__all__ = ["ConversionReport", "FitRecord", "PathRecord", "convert_osim", "write_mjcf"]
+"""OpenSim model (.osim) to MJCF conversion: :func:`tsmc.osim.convert.convert_osim` and
+:func:`tsmc.osim.convert.write_mjcf`."""
