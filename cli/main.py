@@ -1,7 +1,12 @@
 """``tsmc`` entry point: parse arguments, call one library function, map errors to exit codes.
 
-Exit codes: 0 success, 2 user error (:class:`tsmc.errors.TsmcError` or bad arguments),
-1 internal failure (traceback with ``--debug``).
+Exit codes (:data:`EXIT_CODES`): 0 success, 1 internal failure (traceback with ``--debug``),
+2 input error (:class:`tsmc.errors.TsmcError` other than a numerical failure, or bad
+arguments), 3 numerical failure on valid input (:class:`tsmc.errors.NumericalError`),
+130 interrupted.
+
+Building the parser imports only the subcommand modules, which load their pipelines inside
+their ``run`` functions, so ``tsmc --help`` does not import the numerical libraries.
 """
 
 from __future__ import annotations
@@ -11,13 +16,19 @@ import sys
 import traceback
 from collections.abc import Sequence
 
-from threadpoolctl import threadpool_limits
-
-from tsmc.errors import TsmcError
+from tsmc.errors import NumericalError, TsmcError
 
 from . import analyze, cmc, compare, convert, ik, inspect
 
 SUBCOMMANDS = (analyze, cmc, compare, convert, ik, inspect)
+
+EXIT_CODES = (
+    (0, "success"),
+    (1, "internal failure (rerun with --debug for the traceback)"),
+    (2, "input error: bad arguments, a missing or malformed file, an unknown name"),
+    (3, "numerical failure on valid input (e.g. a solve or projection that failed)"),
+    (130, "interrupted"),
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -31,10 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="tsmc",
         description="Task-space simulation of constrained musculoskeletal systems (MuJoCo).",
+        epilog="exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of failures")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
     for module in SUBCOMMANDS:
         module.register(sub)
     return parser
@@ -47,11 +59,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help or a usage error
         return int(exc.code or 0)
+    if args.command is None:
+        sys.stderr.write(parser.format_usage())
+        print("tsmc: error: no command given; run 'tsmc --help'", file=sys.stderr)
+        return 2
+    from threadpoolctl import threadpool_limits
+
     try:
         # tsmc's matrices are small (tens of rows): a multi-threaded BLAS only adds
         # synchronisation cost (2-3x slower on 2 cores), so every command runs on one thread.
         with threadpool_limits(limits=1):
             return int(args.run(args) or 0)
+    except NumericalError as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"tsmc: numerical failure: {exc}", file=sys.stderr)
+        return 3
     except TsmcError as exc:
         if args.debug:
             traceback.print_exc()

@@ -5,6 +5,9 @@ from __future__ import annotations
 import pytest
 from tsmc.cli import main as cli_main
 
+from tsmc.errors import NumericalError, SolverError, TsmcError
+from tsmc.solvers.redundancy import RedundancyError
+
 
 def _subcommands() -> list[str]:
     parser = cli_main.build_parser()
@@ -26,7 +29,23 @@ def test_usage_errors_exit_2_with_one_line(capsys):
     assert cli_main.main(["no-such-command"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("tsmc: error:") and err.count("\n") == 1
-    assert cli_main.main([]) == 2
+
+
+@pytest.mark.parametrize("argv", [[], ["--debug"]])
+def test_no_command_prints_usage_and_hint_exit_2(argv, capsys):
+    assert cli_main.main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    usage, hint = captured.err.splitlines()
+    assert usage.startswith("usage: tsmc ") and "COMMAND" in usage
+    assert hint == "tsmc: error: no command given; run 'tsmc --help'"
+
+
+def test_help_lists_the_exit_codes(capsys):
+    assert cli_main.main(["--help"]) == 0
+    epilog = capsys.readouterr().out.split("exit codes:", 1)[1]
+    codes = [int(line.split()[0]) for line in epilog.strip().splitlines()]
+    assert codes == [code for code, _ in cli_main.EXIT_CODES] == [0, 1, 2, 3, 130]
 
 
 def test_user_error_is_one_line_exit_2(tmp_path, capsys):
@@ -36,9 +55,11 @@ def test_user_error_is_one_line_exit_2(tmp_path, capsys):
     assert err.startswith("tsmc: error:") and str(missing) in err and err.count("\n") == 1
 
 
-def test_internal_failure_exits_1_and_debug_shows_traceback(monkeypatch, capsys):
+def _every_command_raises(monkeypatch, error: BaseException) -> None:
+    """Make every subcommand's ``run`` raise ``error``."""
+
     def broken(args):
-        raise RuntimeError("boom")
+        raise error
 
     parser = cli_main.build_parser()
 
@@ -51,6 +72,33 @@ def test_internal_failure_exits_1_and_debug_shows_traceback(monkeypatch, capsys)
         return parser
 
     monkeypatch.setattr(cli_main, "build_parser", build_parser)
+
+
+def test_numerical_errors_are_tsmc_errors_but_not_input_errors():
+    assert issubclass(SolverError, NumericalError) and issubclass(RedundancyError, SolverError)
+    assert issubclass(NumericalError, TsmcError)
+
+
+@pytest.mark.parametrize(
+    "error", [SolverError("projection stalled"), RedundancyError("primal_infeasible", 0.1, 2)]
+)
+def test_numerical_failure_exits_3_with_one_line(monkeypatch, capsys, error):
+    _every_command_raises(monkeypatch, error)
+    assert cli_main.main(["inspect"]) == 3
+    err = capsys.readouterr().err
+    assert err == f"tsmc: numerical failure: {error}\n"
+    assert cli_main.main(["--debug", "inspect"]) == 3
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_interrupt_exits_130(monkeypatch, capsys):
+    _every_command_raises(monkeypatch, KeyboardInterrupt())
+    assert cli_main.main(["inspect"]) == 130
+    assert capsys.readouterr().err == "tsmc: interrupted\n"
+
+
+def test_internal_failure_exits_1_and_debug_shows_traceback(monkeypatch, capsys):
+    _every_command_raises(monkeypatch, RuntimeError("boom"))
     assert cli_main.main(["inspect"]) == 1
     err = capsys.readouterr().err
     assert "internal error: RuntimeError: boom" in err and "Traceback" not in err

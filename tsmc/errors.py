@@ -1,20 +1,28 @@
 """Errors raised by tsmc.
 
-Every error a user can cause derives from :class:`TsmcError`; the command line maps it to
-exit code 2 with a one-line message. Anything else is an internal failure (exit code 1).
+Every error tsmc raises on purpose derives from :class:`TsmcError`, in two families:
+
+- input errors, which the user can fix (files, names, options): :class:`FileFormatError`,
+  :class:`UnknownNameError`, :class:`InputError`; the command line exits with code 2;
+- numerical failures on valid input: :class:`NumericalError` and its subclasses
+  (:class:`SolverError`); the command line exits with code 3.
+
+Anything else is an internal failure (exit code 1).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import ArrayLike, NDArray
 
 
 class TsmcError(Exception):
-    """Root of every error caused by input (files, names, options)."""
+    """Root of every error tsmc raises: input errors and :class:`NumericalError`."""
 
 
 class FileFormatError(TsmcError):
@@ -60,7 +68,11 @@ class InputError(TsmcError):
     """Inputs that are each well formed but do not fit together (e.g. disjoint time ranges)."""
 
 
-class SolverError(TsmcError):
+class NumericalError(TsmcError):
+    """Root of the numerical failures on valid input (not an input error)."""
+
+
+class SolverError(NumericalError):
     """A numerical solve failed and no explicit fallback applies."""
 
 
@@ -70,6 +82,8 @@ def checked_array(value: ArrayLike, shape: tuple[int, ...], what: str) -> NDArra
     Raises:
         InputError: Another shape, or a NaN or infinite entry (the message names ``what``).
     """
+    import numpy as np  # here, so that importing the error types does not load numpy
+
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != shape:
         raise InputError(f"{what} must have shape {shape}, got {arr.shape}")
