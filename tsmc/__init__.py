@@ -2,17 +2,76 @@
 
 Implements Stanev & Moustakas, "Simulation of Constrained Musculoskeletal Systems in Task
 Space" (IEEE TBME 2017) and reads and writes the files of OpenSim pipelines.
+
+The public API below is the library behind the ``tsmc`` command: each verb (``ik``,
+``cmc``, ``analyze``, ``compare``, ``convert``, ``inspect``) is the function its
+subcommand calls (``convert`` writes the MJCF file; ``convert_osim`` returns its text),
+next to ``load_model`` (MJCF or ``.osim``), the settings and result dataclasses and the
+error types of :mod:`tsmc.errors`. Names other than the errors are loaded on first access
+(PEP 562 ``__getattr__``), so ``import tsmc`` loads no numerical library.
 """
 
-from tsmc.errors import FileFormatError, InputError, SolverError, TsmcError, UnknownNameError
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from tsmc.errors import (
+    FileFormatError,
+    InputError,
+    NumericalError,
+    SolverError,
+    TsmcError,
+    UnknownNameError,
+)
 
 __version__ = "0.1.0"
 
+# public name -> "module:attribute" it is loaded from
+_LAZY = {
+    "load_model": "tsmc.model_loading:load_model_any",
+    "ik": "tsmc.pipelines.ik:ik",
+    "IkConfig": "tsmc.pipelines.ik:IkConfig",
+    "IkRun": "tsmc.pipelines.ik:IkRun",
+    "cmc": "tsmc.pipelines.tscmc:run_cmc",
+    "CmcConfig": "tsmc.pipelines.tscmc:CmcConfig",
+    "CmcRun": "tsmc.pipelines.tscmc:CmcRun",
+    "analyze": "tsmc.pipelines.analyze:analyze_file",
+    "AnalyzeConfig": "tsmc.pipelines.analyze:AnalyzeConfig",
+    "AnalysisResult": "tsmc.pipelines.analyze:AnalysisResult",
+    "compare": "tsmc.reports.compare:compare_files",
+    "CompareConfig": "tsmc.reports.compare:CompareConfig",
+    "ComparisonResult": "tsmc.reports.compare:ComparisonResult",
+    "convert": "tsmc.osim.convert:write_mjcf",
+    "convert_osim": "tsmc.osim.convert:convert_osim",
+    "ConversionReport": "tsmc.osim.convert:ConversionReport",
+    "inspect": "tsmc.model_summary:summarize_model",
+    "ModelSummary": "tsmc.model_summary:ModelSummary",
+}
+
 __all__ = [
+    *_LAZY,
     "FileFormatError",
     "InputError",
+    "NumericalError",
     "SolverError",
     "TsmcError",
     "UnknownNameError",
     "__version__",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Load the public name ``name`` from its module in ``_LAZY`` (once; then cached)."""
+    try:
+        target = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'tsmc' has no attribute '{name}'") from None
+    module_name, _, attribute = target.partition(":")
+    value = getattr(importlib.import_module(module_name), attribute)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
