@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from tsmc.model.loading import DEFAULT_MODEL, load_default_model, load_model
-from tsmc.model.summary import summarize_model
-from tsmc.model.summary_text import format_summary
+from tsmc.defaults import DEFAULT_MODEL
 
 from ._common import add_json_option, add_subcommand, write_json
 
@@ -37,6 +35,10 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary; with ``--json`` also write it as JSON (``-``: JSON only, to stdout)."""
+    from tsmc.model.loading import load_default_model, load_model
+    from tsmc.model.summary import summarize_model
+    from tsmc.model.summary_text import format_summary
+
     if args.model is None:
         model = load_default_model()
         source = f"bundled {DEFAULT_MODEL}"

@@ -30,12 +30,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from tsmc.defaults import DEFAULT_MODEL
 from tsmc.errors import FileFormatError
 from tsmc.io._atomic import atomic_binary
 
 OSIM_SUFFIX = ".osim"
-DEFAULT_MODEL = "arm26.xml"
-"""File name of the bundled model used when no model is given (in :mod:`tsmc.models`)."""
 
 _LINE = re.compile(r"[Ll]ine(?: number=| )(\d+)")
 _PACKAGE = Path(__file__).resolve().parent.parent  # tsmc/
