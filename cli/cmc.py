@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from tsmc.model_loading import load_model_any
-from tsmc.pipelines.tscmc import (
+from tsmc.pipelines.cmc import (
     ACTUATIONS,
     DEFAULT_KINEMATICS_LOWPASS_HZ,
     CmcConfig,

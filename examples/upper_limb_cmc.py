@@ -4,7 +4,7 @@ The task of :mod:`upper_limb_reach` (Eq. 44: the index point of the hand traces 
 four-leaf rose of amplitude A = 0.07 m in the sagittal plane for 2 s; elevation plane,
 forearm rotation and the two wrist angles held at their initial values by lower-priority
 coordinate tasks; k_p = 200, k_d = 20) is written as a task goals file, planned without
-data, and driven by ``tsmc cmc``'s loop (:func:`tsmc.pipelines.tscmc.run_cmc`): the
+data, and driven by ``tsmc cmc``'s loop (:func:`tsmc.pipelines.cmc.run_cmc`): the
 prioritized constrained controller gives τ, Eq. (43) shares it among the 47 muscles of
 ``upper_limb/MoBL_ARMS_module3_samemuscles.osim`` (converted and cached by
 :func:`tsmc.model_loading.load_model_any`) and reserves on the 7 independent coordinates
@@ -17,8 +17,8 @@ Printed JSON keys (last stdout line):
   (goal ≤ 5e-3 RMS);
 * ``held_error_rms_max``: largest RMS error of the held coordinates [rad];
 * ``reserve_max_Nm``: largest reserve over the run; ``reserve_feedback_max_Nm``: the
-  largest part of it that completes the muscles within an interval (see
-  :mod:`tsmc.pipelines.tscmc`, Reserve feedback);
+  largest part of it that completes the muscles within an interval
+  (:class:`tsmc.pipelines.cmc.loop.ReserveFeedback`);
 * ``activation_mean``, ``so_failures``, ``constraint_violation_max`` [rad];
 * ``wall_s`` (goals read to outputs written) and ``realtime_factor`` (simulated / wall).
 
@@ -50,7 +50,7 @@ from upper_limb_reach import (
 from tsmc.control import CoordinateTask, PositionTask
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals
 from tsmc.model_loading import load_model_any
-from tsmc.pipelines.tscmc import CmcConfig, CmcResult, run_cmc
+from tsmc.pipelines.cmc import CmcConfig, CmcResult, run_cmc
 from tsmc.plant import Plant
 
 MODEL_FILE = Path("upper_limb") / "MoBL_ARMS_module3_samemuscles.osim"

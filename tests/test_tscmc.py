@@ -12,24 +12,16 @@ import scipy.linalg
 from tsmc.cli.main import main
 
 from tsmc.control import tracking_acceleration
+from tsmc.control.goals import CachedSpline, SampledGoals, hermite5_weights
+from tsmc.control.levels import LevelRows
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, read_goals, write_goals
 from tsmc.io.storage import read_storage
-from tsmc.pipelines.tscmc import (
-    CmcConfig,
-    SampledGoals,
-    _dependent_dofs,
-    _LastSample,
-    _LevelRows,
-    _midpoint_muscle_state,
-    _null_basis,
-    _ReserveFeedback,
-    hermite5_weights,
-    prepare_cmc,
-    simulate_cmc,
-)
+from tsmc.pipelines.cmc import CmcConfig, prepare_cmc, simulate_cmc
+from tsmc.pipelines.cmc.loop import ReserveFeedback, midpoint_muscle_state
 from tsmc.plant import Plant
 from tsmc.plant.activation import ActivationDynamics
 from tsmc.plant.muscles import muscle_generalized_force, muscle_ids, muscle_state
+from tsmc.plant.reduction import dependent_dofs, null_basis
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "models" / "arm26.xml"
@@ -231,19 +223,19 @@ def test_reserve_feedback_completes_the_plan_within_bounds() -> None:
     S = np.zeros((nv, rows.size))  # noqa: N806
     S[rows, np.arange(rows.size)] = 1.0
     planned, beta = rng.normal(size=n), rng.normal(size=rows.size)
-    feedback = _ReserveFeedback(Z, planned, beta, np.full(rows.size, 100.0), rows, S)
+    feedback = ReserveFeedback(Z, planned, beta, np.full(rows.size, 100.0), rows, S)
     muscles = rng.normal(size=nv)
     total = Z.T @ (muscles + S @ feedback.reserves(muscles))
     np.testing.assert_allclose(total[rows], planned[rows] + beta, atol=1e-12)
     assert abs(total[2] - (Z.T @ muscles)[2]) < 1e-12
-    tight = _ReserveFeedback(Z, planned, beta, np.abs(beta) + 1e-3, rows, S)
+    tight = ReserveFeedback(Z, planned, beta, np.abs(beta) + 1e-3, rows, S)
     shortfall = (planned - Z.T @ (muscles * 50.0))[rows]
     np.testing.assert_allclose(tight.reserves(muscles * 50.0),
                                np.clip(beta + shortfall, -np.abs(beta) - 1e-3,
                                        np.abs(beta) + 1e-3))
 
 
-def test_midpoint_muscle_state_is_half_an_interval_ahead() -> None:
+def testmidpoint_muscle_state_is_half_an_interval_ahead() -> None:
     """Tendon lengths and velocities at the predicted midpoint: L + L̇ Δ/2 + O(Δ²) and
     L̇ + L̈ Δ/2 + O(Δ²), L̈ by finite differences of the tendon velocity along q̈."""
     plant = Plant.from_path(ARM)
@@ -253,7 +245,7 @@ def test_midpoint_muscle_state_is_half_an_interval_ahead() -> None:
     length = plant.data.actuator_length[ids].copy()
     speed = plant.data.actuator_velocity[ids].copy()
     for interval in (1e-2, 5e-3):
-        state = _midpoint_muscle_state(plant, ids, q, v, qdd, interval)
+        state = midpoint_muscle_state(plant, ids, q, v, qdd, interval)
         expected = muscle_state(plant.model, plant.data, ids=ids)  # back at (q, v)
         np.testing.assert_allclose(plant.data.actuator_length[ids], length)
         half = interval / 2
@@ -290,10 +282,10 @@ _COUPLED = """
 def test_reduction_to_independent_dofs() -> None:
     plant = Plant.from_xml_string(_COUPLED)
     plant.set_state(np.array([0.3, 0.0, 0.7]), np.zeros(3))
-    dep = _dependent_dofs(plant)
+    dep = dependent_dofs(plant)
     assert dep.tolist() == [1]  # the slide driven by the knee angle
     ind = np.setdiff1d(np.arange(3), dep)
-    Z = _null_basis(np.array(plant.J_c), dep, ind)  # noqa: N806
+    Z = null_basis(np.array(plant.J_c), dep, ind)  # noqa: N806
     np.testing.assert_allclose(plant.J_c @ Z, 0.0, atol=1e-14)
     np.testing.assert_array_equal(Z[ind], np.eye(2))
     # same null space as the SVD's
@@ -575,7 +567,7 @@ def test_level_accelerations_are_the_tracking_law(tmp_path: Path) -> None:
 def _check_level_rows(plant: Plant, levels, t: float) -> None:
     """Each level's stacked rows against its tasks evaluated one by one (rows × √weight)."""
     for level in levels:
-        term, error = _LevelRows(plant, level).term(plant, t)
+        term, error = LevelRows(plant, level).term(plant, t)
         scale = [np.sqrt(tr.weight) for tr in level]
         expected = np.concatenate([s * tracking_acceleration(plant, tr.task, tr.goal(t),
                                                              kp=tr.kp, kd=tr.kd)
@@ -596,8 +588,8 @@ def test_coordinate_rows_together_match_the_tasks(arm_run: Path) -> None:
     plant = Plant.from_path(ARM)
     problem = prepare_cmc(arm_run / "arm26_reach_states.sto", plant,
                           config=CmcConfig(actuation="torque"))
-    rows = _LevelRows(plant, problem.levels[0])
-    assert isinstance(rows.source, _LastSample) and rows.rows.size == len(problem.levels[0]) == 2
+    rows = LevelRows(plant, problem.levels[0])
+    assert isinstance(rows.source, CachedSpline) and rows.rows.size == len(problem.levels[0]) == 2
     plant.set_state(np.array([0.3, 1.0]), np.array([-0.4, 0.9]))
     _check_level_rows(plant, problem.levels, 0.33)
 
@@ -612,7 +604,7 @@ def test_level_rows_are_scaled_by_root_weight(tmp_path: Path) -> None:
     plant = Plant.from_path(ARM)
     problem = prepare_cmc(goals, plant, config=CmcConfig(actuation="torque", t1=0.1))
     plant.set_state(problem.q0, problem.v0)
-    term, _ = _LevelRows(plant, problem.levels[0]).term(plant, 0.05)
+    term, _ = LevelRows(plant, problem.levels[0]).term(plant, 0.05)
     jac = problem.levels[0][1].task.jacobian(plant)
     np.testing.assert_allclose(term.jacobian[:2], 2.0 * jac, rtol=1e-12)
     np.testing.assert_allclose(term.jacobian[2:], jac, rtol=1e-12)
@@ -635,7 +627,7 @@ def test_site_rows_together_match_the_tasks(tmp_path: Path) -> None:
     plant = Plant.from_path(ARM)
     problem = prepare_cmc(goals, plant, config=CmcConfig(actuation="torque", t1=0.2))
     (level,) = problem.levels
-    rows = _LevelRows(plant, level)
+    rows = LevelRows(plant, level)
     assert rows.site_ids.size == 3 and rows.rows.size == 1 and not rows.others
     plant.set_state(np.array([0.5, 0.9]), np.array([1.3, -0.6]))
     _check_level_rows(plant, problem.levels, 0.137)

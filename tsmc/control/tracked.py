@@ -1,0 +1,216 @@
+"""Tracked tasks: a task with its goal trajectory, PD gains and weight, built from inputs.
+
+A run's tasks are grouped by priority level (tuples of :class:`TrackedTask`, highest
+priority first). Two inputs give them:
+
+* a task goals file (:class:`tsmc.io.goals.GoalSet`): position, orientation, spatial and
+  coordinate tasks with their priorities, gains and weights (:func:`task_levels`); the
+  goals are a :class:`~tsmc.control.goals.SampledGoals` of the file's samples;
+* a coordinates file (``.mot``/``.sto``) with, optionally, an OpenSim CMC task set
+  (:func:`coordinate_levels`): one coordinate task per coordinate in one level; the task
+  set chooses the tracked coordinates (``on`` and ``active``), their gains (``kp``,
+  ``kv``) and weights. The goals are a :class:`~tsmc.control.goals.CachedSpline` of the
+  coordinates, low-pass filtered first when asked: their accelerations come from the
+  spline's second derivative, which measurement noise would dominate.
+
+Tasks of one level are stacked with their rows scaled by √weight
+(:class:`tsmc.control.levels.LevelRows`): a weighted least-squares term; a level the DoFs
+can meet exactly is met whatever the weights.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from tsmc.control.goals import CachedSpline, SampledGoal, SampledGoals, SplineGoal
+from tsmc.control.tasks import CoordinateTask, OrientationTask, PositionTask, SpatialTask, Task
+from tsmc.control.tracking import Goal
+from tsmc.errors import InputError, UnknownNameError
+from tsmc.geometry.splines import PositionSpline
+from tsmc.io.goals import GoalSet, TaskSpec
+from tsmc.io.setups import CmcJointTask
+from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
+from tsmc.plant import Plant
+from tsmc.plant._mujoco import object_names
+from tsmc.plant.dofs import HINGE, SLIDE
+
+__all__ = [
+    "DEFAULT_JOINT_GAINS",
+    "TrackedTask",
+    "coordinate_levels",
+    "task_from_spec",
+    "task_levels",
+]
+
+DEFAULT_JOINT_GAINS = (100.0, 20.0)
+"""(kp [1/s²], kd [1/s]) of coordinate goals without a CMC task set (CMC's usual gains)."""
+
+
+@dataclass(frozen=True, eq=False)
+class TrackedTask:
+    """A task with its goal function and gains.
+
+    Attributes:
+        task: The task.
+        kind: ``'position'``, ``'orientation'``, ``'spatial'`` or ``'coordinate'``.
+        goal: Goal at time t [s].
+        kp: Position gain of Eq. (35) [1/s²].
+        kd: Velocity gain [1/s].
+        translational: A coordinate task on a slide joint (error in m).
+        weight: Rows scaled by √weight inside the priority level.
+    """
+
+    task: Task
+    kind: str
+    goal: Callable[[float], Goal]
+    kp: float
+    kd: float
+    translational: bool = False
+    weight: float = 1.0
+
+
+def task_from_spec(plant: Plant, spec: TaskSpec, where: str) -> Task:
+    """The task of a goals file's task ``spec`` (``where`` names it in errors).
+
+    Raises:
+        UnknownNameError: The target is not in the model.
+    """
+    kind, target = spec.type, spec.target
+    try:
+        if kind == "coordinate":
+            return CoordinateTask(plant, joint=target, name=spec.name)
+        frame = {"body": target} if spec.frame == "body" else {"site": target}
+        if kind == "orientation":
+            return OrientationTask(plant, axes=spec.axes, name=spec.name, **frame)
+        point = spec.point if spec.frame == "body" else None
+        cls = PositionTask if kind == "position" else SpatialTask
+        return cls(plant, point=point, axes=spec.axes, name=spec.name, **frame)
+    except UnknownNameError as exc:
+        raise UnknownNameError(exc.kind, exc.name, exc.valid, where=where) from None
+
+
+def task_levels(plant: Plant, goals: GoalSet, where: str,
+                gains: tuple[float | None, float | None]
+                ) -> tuple[tuple[TrackedTask, ...], ...]:
+    """The tasks of a goals file by priority level.
+
+    Args:
+        plant: The model's plant.
+        goals: The goals file's contents.
+        where: The file, for error messages.
+        gains: ``(kp, kd)`` replacing every task's gains; ``None``: the file's.
+
+    Raises:
+        UnknownNameError: A target is not in the model.
+    """
+    table = SampledGoals(goals.time, [(tg.x, tg.v, tg.a, tg.spec.type in ("orientation",
+                                                                       "spatial"))
+                                      for tg in goals.tasks])
+    index = {id(tg): i for i, tg in enumerate(goals.tasks)}
+    levels = []
+    for level in goals.levels():
+        tracked = []
+        for tg in level:
+            spec = tg.spec
+            task = task_from_spec(plant, spec, f"{where}, task '{spec.name}'")
+            slide = isinstance(task, CoordinateTask) and int(
+                plant.model.jnt_type[plant.joint_id(task.joint)]) == SLIDE
+            tracked.append(TrackedTask(
+                task=task, kind=spec.type,
+                goal=SampledGoal(table, index[id(tg)]),
+                kp=spec.kp if gains[0] is None else gains[0],
+                kd=spec.kd if gains[1] is None else gains[1], translational=slide,
+                weight=spec.weight,
+            ))
+        levels.append(tuple(tracked))
+    return tuple(levels)
+
+
+def coordinate_levels(
+    plant: Plant,
+    path: Path,
+    tasks: Sequence[CmcJointTask] | None,
+    gains: tuple[float | None, float | None],
+    lowpass_hz: float | None,
+) -> tuple[tuple[tuple[TrackedTask, ...], ...], NDArray[np.float64]]:
+    """One coordinate task per coordinate column (or per task of a CMC task set).
+
+    Args:
+        plant: The model's plant.
+        path: Coordinates file (``.mot``/``.sto``; hinge columns in degrees or radians as
+            its header says).
+        tasks: CMC task set, or ``None``: every coordinate column with
+            :data:`DEFAULT_JOINT_GAINS` and weight 1.
+        gains: ``(kp, kd)`` replacing the gains of every task; ``None``: the task set's
+            (or the defaults).
+        lowpass_hz: Low-pass cutoff of the coordinates [Hz]; ``None`` or ≤ 0: not
+            filtered.
+
+    Returns:
+        ``((level,), times)``: one level of coordinate tasks and the ``(T,)`` sample
+        times [s].
+
+    Raises:
+        UnknownNameError: A column or task names no scalar coordinate of the model, or a
+            task's coordinate has no column.
+        InputError: No coordinate columns, fewer than 2 or unordered times, or no task of
+            the set on and active, or a weight ≤ 0.
+    """
+    model = plant.model
+    joints = object_names(model, mujoco.mjtObj.mjOBJ_JOINT)
+    scalar = [n for j, n in enumerate(joints) if int(model.jnt_type[j]) in (HINGE, SLIDE)]
+    hinges = {n for j, n in enumerate(joints) if int(model.jnt_type[j]) == HINGE}
+    data, _ = read_storage(path, rotational=lambda c: storage_column_name(c) in hinges)
+    columns: dict[str, int] = {}
+    for i, label in enumerate(data.columns):
+        if storage_column_kind(label) not in ("", "value"):
+            continue
+        name = storage_column_name(label)
+        if name not in scalar:
+            raise UnknownNameError("coordinate", name, scalar, where=f"{path} (goal column)")
+        columns[name] = i
+    if not columns:
+        raise InputError(f"{path}: no coordinate columns to track")
+    times = data.index.to_numpy(dtype=np.float64)
+    if times.size < 2 or np.any(np.diff(times) <= 0.0):
+        raise InputError(f"{path}: coordinate goals need 2 or more strictly increasing times")
+    if tasks is None:
+        kp, kd = DEFAULT_JOINT_GAINS
+        chosen = [(name, kp if gains[0] is None else gains[0],
+                   kd if gains[1] is None else gains[1], 1.0) for name in columns]
+    else:
+        chosen = []
+        for task in tasks:
+            if not (task.on and task.active):
+                continue
+            if task.coordinate not in scalar:
+                raise UnknownNameError("coordinate", task.coordinate, scalar,
+                                       where=f"CMC task '{task.name}'")
+            if task.coordinate not in columns:
+                raise UnknownNameError("goal column", task.coordinate, list(columns),
+                                       where=f"{path} (CMC task '{task.name}')")
+            if not task.weight > 0.0:
+                raise InputError(f"CMC task '{task.name}': weight must be > 0, got "
+                                 f"{task.weight}")
+            chosen.append((task.coordinate, task.kp if gains[0] is None else gains[0],
+                           task.kv if gains[1] is None else gains[1], task.weight))
+        if not chosen:
+            raise InputError("the CMC task set has no task that is on and active")
+    names = [name for name, _, _, _ in chosen]
+    values = data.iloc[:, [columns[n] for n in names]].to_numpy(dtype=np.float64)
+    spline = CachedSpline(PositionSpline(
+        times, values,
+        cutoff_hz=lowpass_hz if lowpass_hz is not None and lowpass_hz > 0 else None))
+    level = tuple(
+        TrackedTask(CoordinateTask(plant, joint=name, name=name), "coordinate",
+                    SplineGoal(spline, i), kp, kd,
+                    int(model.jnt_type[joints.index(name)]) == SLIDE, weight)
+        for i, (name, kp, kd, weight) in enumerate(chosen)
+    )
+    return (level,), times

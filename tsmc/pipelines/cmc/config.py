@@ -1,0 +1,94 @@
+"""Settings of a CMC run (:class:`CmcConfig`) and the constants of the loop."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from tsmc.errors import InputError, UnknownNameError
+from tsmc.plant import ConstraintModel
+from tsmc.solvers.redundancy import DEFAULT_BETA_MAX, DEFAULT_GAMMA
+
+__all__ = ["ACTUATIONS", "DEFAULT_KINEMATICS_LOWPASS_HZ", "PROJECTION_TOLERANCE", "CmcConfig"]
+
+ACTUATIONS = ("muscles", "torque")
+PROJECTION_TOLERANCE = 1e-10
+"""Accepted |φ| [m, rad] of the assembled initial state and after each step."""
+DEFAULT_KINEMATICS_LOWPASS_HZ = 15.0
+"""Low-pass cutoff [Hz] of coordinate goals, whose accelerations come from a cubic spline:
+measurement noise would dominate them. A lower cutoff starts to cut the motion itself.
+OpenSim's CMC interpolates its goals with quintic splines (GCVSpline with error variance 0,
+which fits the samples exactly) and filters them only when asked."""
+
+
+@dataclass(frozen=True)
+class CmcConfig:
+    """Settings of a CMC run (shared by the library and ``tsmc cmc``).
+
+    Attributes:
+        actuation: ``'muscles'`` (Eq. 43) or ``'torque'`` (ideal generalized forces).
+        constraint_model: Controller's constraint model ``'A'``, ``'B'`` or ``'none'``
+            (the simulated motion always honours the constraints).
+        t0: Start [s] (default: first goal time).
+        t1: End [s] (default: last goal time); rounded down to whole intervals.
+        control_interval: Δ [s] (> 0).
+        steps_per_interval: Integration steps per interval (≥ 1); h = Δ / steps. ``None``
+            (default): the fewest steps with h ≤ 5 ms and, with muscles, h no longer than
+            the shortest activation time constant (t_act / 2 at zero activation), so that
+            MuJoCo's Euler step of the activation never overshoots its excitation
+            (:func:`tsmc.pipelines.cmc.loop.default_steps`).
+        gamma: Reserve penalty γ of Eq. (43).
+        reserve_max: Default βᵐᵃˣ of the reserves [N m or N].
+        residual_max: Default βᵐᵃˣ of the residuals [N or N m].
+        kp: Position gain of Eq. (35) [1/s²] for every goal when given, replacing the gains
+            of a goals file or a CMC task set; ``None``: those gains, and
+            :data:`tsmc.control.tracked.DEFAULT_JOINT_GAINS` for coordinates without a task
+            set.
+        kd: Velocity gain [1/s], likewise.
+        kinematics_lowpass_hz: Low-pass cutoff of coordinate goals [Hz] (joint mode);
+            ``None`` or ≤ 0: not filtered.
+        loads_lowpass_hz: Low-pass cutoff of the external loads [Hz].
+        tau0: Null-space forces of Eq. (31): ``'zero'`` or ``'compensate'``.
+        reserve_feedback: *muscles*: the reserves also supply, at every integration
+            stage, what the muscles fall short of their planned generalized force
+            (:class:`tsmc.pipelines.cmc.loop.ReserveFeedback`); ``False``: β held over the
+            interval.
+    """
+
+    actuation: str = "muscles"
+    constraint_model: str = "A"
+    t0: float | None = None
+    t1: float | None = None
+    control_interval: float = 0.01
+    steps_per_interval: int | None = None
+    gamma: float = DEFAULT_GAMMA
+    reserve_max: float = DEFAULT_BETA_MAX
+    residual_max: float = DEFAULT_BETA_MAX
+    kp: float | None = None
+    kd: float | None = None
+    kinematics_lowpass_hz: float | None = DEFAULT_KINEMATICS_LOWPASS_HZ
+    loads_lowpass_hz: float | None = None
+    tau0: Literal["zero", "compensate"] = "zero"
+    reserve_feedback: bool = True
+
+    def __post_init__(self) -> None:
+        if self.actuation not in ACTUATIONS:
+            raise UnknownNameError("actuation", self.actuation, ACTUATIONS)
+        ConstraintModel.parse(self.constraint_model, where="--constraint-model")
+        for name in ("control_interval", "reserve_max", "residual_max"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise InputError(f"{name} must be a positive number, got {value}")
+        for name in ("gamma", "kp", "kd"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value >= 0.0):
+                raise InputError(f"{name} must be a number >= 0, got {value}")
+        if self.steps_per_interval is not None and self.steps_per_interval < 1:
+            raise InputError(f"steps_per_interval must be >= 1, got {self.steps_per_interval}")
+        for name in ("t0", "t1"):
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise InputError(f"{name} must be finite, got {value}")
+        if self.tau0 not in ("zero", "compensate"):
+            raise UnknownNameError("tau0", self.tau0, ("zero", "compensate"))

@@ -1,0 +1,371 @@
+"""The TSCMC and joint-space CMC control loop: :func:`simulate_cmc`.
+
+Every control interval Δ (default 10 ms) starting at t_k, on a
+:class:`~tsmc.pipelines.cmc.problem.CmcProblem`:
+
+1. the plant is set to (q_k, q̇_k) with the external loads of the interval in f (Eq. 8),
+   and the tracking law, Eq. (35), gives every task its desired acceleration
+   (:class:`~tsmc.control.levels.LevelRows`);
+2. the prioritized constrained controller (Algorithm 1, Eqs. 31–33; tasks of equal
+   priority stacked into one level, :func:`~tsmc.control.priority.solve_priority`) gives
+   the required generalized forces τ on every DoF, the root (pelvis) included;
+3. *muscles*: the redundancy problem, Eq. (43), splits τ into muscle activations a* and
+   reserve/residual forces β (:mod:`tsmc.solvers.redundancy`, built once, warm-started),
+   written in independent coordinates, Zᵀ (R_m f + S β) = Zᵀ τ
+   (:mod:`tsmc.plant.reduction`); each activation is bounded by the range the activation
+   dynamics can reach from its current value by t_k + Δ
+   (:meth:`~tsmc.plant.activation.ActivationDynamics.reachable`: with [0, 1] instead the
+   plan asks for activations that are not delivered and the model drifts from its goals),
+   and the muscles' gains, biases and moment arms are taken at the state predicted for the
+   interval's midpoint (:func:`midpoint_muscle_state`);
+   *torque*: τ is applied as ideal generalized forces;
+4. the excitations that take the activations to a* by t_k + Δ are found by inverting
+   MuJoCo's activation dynamics (:mod:`tsmc.plant.activation`);
+5. the plant is stepped ``steps_per_interval`` times with the hard-constrained RK4 stepper
+   (:mod:`tsmc.plant.stepping`): muscle forces R_m(q) (gain(L, V) ∘ a + bias(L)) are
+   re-evaluated at every stage with the step's activation (MuJoCo's convention,
+   :class:`StageForces`); the reserves add, at every stage, what the muscles fall short of
+   their plan (:class:`ReserveFeedback`; ``reserve_feedback=False`` holds β* instead); τ
+   (torque actuation) and the generalized force of the external loads are held over the
+   interval; the activation advances by MuJoCo's Euler step after each step.
+
+Reserve feedback. Over an interval the muscles do not deliver the generalized force that
+Eq. (43) planned at t_k: their activations move from a(t_k) towards a* with the activation
+dynamics (deactivation takes tens of ms), and with MuJoCo's rigid tendons the whole path
+velocity reaches the fibres, so the force–velocity curve changes the force as soon as the
+joints accelerate. Holding β* then lets the tracking errors grow although every solve
+meets Zᵀ τ exactly. Per stage the shortfall Zᵀ (R_m f_planned − R_m f(a(t), x(t))) on each
+reserve DoF is therefore added to β* (clipped to βᵐᵃˣ, or to the widened bound): muscles
+stay the prime movers and the reserves take only the within-interval shortfall, which the
+report gives (``reserve_feedback_max_Nm``: largest interval mean of applied − planned).
+The recorded reserves are the interval means of those applied.
+
+Held loads. Measured loads are data, sampled once per interval like the goals: their
+generalized force Jᵀ(q) [M; F] is taken from the data at the interval's midpoint
+t_k + Δ/2 (the midpoint rule of the time-varying load), with the point and Jacobian at the
+state of t_k, and held over the interval. Re-evaluated at every stage, a ground reaction
+whose point stays fixed in the ground acts as a spring on the light foot segments, and
+with held actuation the stance foot diverges.
+
+Failures: when Eq. (43) fails even after widening the reserve bounds, the interval is
+counted in ``so_failures`` with its time, the activations are kept and the reserves take
+Zᵀ τ − R f (projected onto the reserve DoFs): never silently.
+
+The measurements behind these choices are in ``examples/benchmarks/README.md``
+(TSCMC design measurements).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from tsmc.control.levels import LevelRows, error_layout
+from tsmc.control.priority import solve_priority
+from tsmc.pipelines.cmc.actuators import residuals_as_actuators
+from tsmc.pipelines.cmc.config import PROJECTION_TOLERANCE
+from tsmc.pipelines.cmc.problem import CmcProblem
+from tsmc.pipelines.cmc.result import CmcResult
+from tsmc.plant import ConstraintModel, Plant, project
+from tsmc.plant._mujoco import object_names
+from tsmc.plant.activation import ActivationDynamics
+from tsmc.plant.dofs import qpos_labels
+from tsmc.plant.muscles import (
+    MuscleState,
+    moment_arm_support,
+    muscle_generalized_force,
+    muscle_state,
+)
+from tsmc.plant.reduction import constraint_columns, null_basis
+from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
+from tsmc.solvers.redundancy import (
+    RedundancyError,
+    RedundancySettings,
+    build_redundancy_problem,
+    solve,
+)
+
+__all__ = [
+    "ReserveFeedback",
+    "StageForces",
+    "default_steps",
+    "midpoint_muscle_state",
+    "simulate_cmc",
+]
+
+
+def simulate_cmc(problem: CmcProblem) -> CmcResult:
+    """Simulate a prepared problem over its K control intervals: per interval the tracking
+    law and prioritized controller (τ), with muscles Eq. (43) (a*, β*) and the excitations
+    reaching a*, then ``steps_per_interval`` hard-constrained RK4 steps.
+
+    Args:
+        problem: From :func:`~tsmc.pipelines.cmc.problem.prepare_cmc` (its plant's state
+            is overwritten).
+
+    Returns:
+        The run sampled at the K + 1 control times t0 + k Δ.
+
+    Raises:
+        SolverError: The state cannot be projected onto the constraints.
+        InputError: A time outside the data of the external loads.
+    """
+    cfg = problem.config
+    plant = problem.plant
+    model = plant.model
+    nq, nv = plant.nq, plant.nv
+    c_model = ConstraintModel.parse(cfg.constraint_model)
+    acts = problem.actuators
+    loads = problem.loads
+    muscles_on = cfg.actuation == "muscles"
+    ids = problem.muscles if muscles_on else np.zeros(0, dtype=np.int64)
+    m = int(ids.size)
+    dyn = ActivationDynamics.from_model(model, ids) if muscles_on else None
+    n_steps = cfg.steps_per_interval or default_steps(cfg.control_interval, dyn)
+    h = cfg.control_interval / n_steps
+    K = problem.intervals  # noqa: N806
+    T = K + 1  # noqa: N806
+    times = problem.t0 + cfg.control_interval * np.arange(T)
+    ind, dep = problem.independent, problem.dependent
+    reduced = {int(d): i for i, d in enumerate(ind)}
+    reserve_rows = np.array([reduced[int(d)] for d in acts.dofs], dtype=np.int64)
+    S = np.zeros((nv, acts.dofs.size))  # noqa: N806
+    independent_basis = np.eye(nv)[:, ind]  # Z without constraints
+    S[acts.dofs, np.arange(acts.dofs.size)] = 1.0
+
+    plant.set_state(problem.q0, problem.v0)
+    if muscles_on:
+        support = moment_arm_support(model, plant.data, ids=ids)
+        if dep.size:
+            # Zᵀ R_m: an independent DoF also collects the moment arms about the dependent
+            # DoFs when a constraint row involves it
+            coupling = np.zeros((nv, ind.size), dtype=bool)
+            coupling[ind, np.arange(ind.size)] = True
+            coupling[dep] = constraint_columns(plant)[ind][None, :]
+            support = (coupling.T.astype(float) @ support.astype(float)) > 0.0
+        qp = build_redundancy_problem(
+            ind.size, m, reserve_dofs=reserve_rows, beta_max=acts.beta_max, support=support,
+            settings=RedundancySettings(gamma=cfg.gamma))
+
+    labels, parts = error_layout(problem.levels)
+    level_rows = [LevelRows(plant, level) for level in problem.levels]
+    rec_q, rec_u = np.zeros((T, nq)), np.zeros((T, nv))
+    rec_act, rec_exc, rec_fm = np.zeros((T, m)), np.zeros((T, m)), np.zeros((T, m))
+    rec_beta, rec_tau = np.zeros((T, acts.dofs.size)), np.zeros((T, nv))
+    rec_plan = np.zeros_like(rec_beta)
+    rec_err = np.zeros((T, len(labels)))
+    violation = np.zeros(T)
+    widenings = np.zeros(T, dtype=np.int64)
+    interior_point_solves = 0
+    failures: list[float] = []
+    drift_max = 0.0
+    timing = dict.fromkeys(("controller", "redundancy", "activation", "integration"), 0.0)
+
+    q, v = problem.q0.copy(), problem.v0.copy()
+    act = np.zeros(m)
+    plant.set_state(q, v)
+    violation[0] = float(np.max(np.abs(plant.phi), initial=0.0))
+
+    for k in range(T):
+        t = float(times[k])
+        clock = _time.perf_counter()
+        plant.set_state(q, v)
+        t_loads = t + 0.5 * cfg.control_interval if k < K else t  # the interval's midpoint
+        ext = None if loads is None else loads.generalized_force(plant, t_loads)
+        if ext is not None:
+            plant.update(qfrc_external=ext)
+        terms, errors = zip(*(rows.term(plant, t) for rows in level_rows), strict=True)
+        projection = project(plant, c_model)
+        result = solve_priority(projection, list(terms), tau0=cfg.tau0)
+        tau = result.tau
+        rec_q[k], rec_u[k], rec_tau[k] = q, v, tau
+        rec_err[k] = np.concatenate(errors)
+        timing["controller"] += _time.perf_counter() - clock
+
+        if muscles_on:
+            clock = _time.perf_counter()
+            state = midpoint_muscle_state(plant, ids, q, v, result.qdd, cfg.control_interval)
+            Z = null_basis(np.array(plant.J_c), dep, ind) if dep.size else None  # noqa: N806
+            tau_r = tau[ind] if Z is None else Z.T @ tau
+            R_r = state.R_m[ind] if Z is None else Z.T @ state.R_m  # noqa: N806
+            reachable = dyn.reachable(act, h=h, steps=n_steps) if k else None
+            if reachable is not None:  # the first interval starts in its own solution
+                qp.set_activation_bounds(*np.clip(reachable, 0.0, 1.0))
+            try:
+                solution = solve(qp, tau=tau_r, R_m=R_r, gain=state.gain, bias=state.bias)
+                target, beta = solution.activations, solution.reserves
+                widenings[k] = solution.widenings
+                interior_point_solves += solution.solver == "clarabel"
+            except RedundancyError:
+                failures.append(t)
+                target = act.copy() if k else np.zeros(m)
+                remainder = tau_r - R_r @ state.forces(target)
+                beta = remainder[reserve_rows]
+            if k == 0:
+                act = target.copy()  # start in the activations of the first solution
+            timing["redundancy"] += _time.perf_counter() - clock
+            clock = _time.perf_counter()
+            excitation = dyn.invert(act, target, h=h, steps=n_steps, tolerance=1e-10,
+                                    reachable=reachable).excitation
+            timing["activation"] += _time.perf_counter() - clock
+            rec_act[k], rec_exc[k] = act, excitation
+            muscle_generalized_force(plant, ids, act)  # the forces at (q_k, q̇_k)
+            rec_fm[k] = -plant.data.actuator_force[ids]
+            rec_beta[k] = rec_plan[k] = beta
+        else:
+            beta = tau[acts.dofs]
+            rec_beta[k] = rec_plan[k] = beta
+        if k == K:
+            break
+
+        clock = _time.perf_counter()
+        ext_force = np.zeros(nv) if ext is None else ext
+        stage = None
+        if muscles_on and cfg.reserve_feedback:
+            planned = tau_r.copy()  # the muscles' share of Zᵀ τ (Eq. 43's equality)
+            planned[reserve_rows] -= beta
+            bound = np.maximum(acts.beta_max, np.abs(beta))  # widened bounds stay widened
+            stage = StageForces(ids, ext_force, feedback=ReserveFeedback(
+                independent_basis if Z is None else Z, planned, beta, bound, reserve_rows, S))
+        elif muscles_on:
+            stage = StageForces(ids, S @ beta + ext_force)
+        held = tau + ext_force
+        for step in range(n_steps):
+            t_step = t + step * h
+            if stage is not None:
+                stage.hold(act)
+            plant.set_state(q, v)
+            a0 = hard_accelerations(plant, held if stage is None else stage(plant))
+            q, v = rk4_step(plant, q, v, held if stage is None else stage, h, a0=a0)
+            q, v, before, after = project_state(
+                plant, q, v, tolerance=PROJECTION_TOLERANCE,
+                velocity_tolerance=PROJECTION_TOLERANCE / h, t=t_step + h)
+            drift_max = max(drift_max, before)
+            violation[k + 1] = max(violation[k + 1], after)
+            if muscles_on:
+                act = dyn.step(act, excitation, h)
+        timing["integration"] += _time.perf_counter() - clock
+        if stage is not None and stage.applied:
+            rec_beta[k] = np.mean(stage.applied, axis=0)
+
+    coordinate_labels = qpos_labels(model)
+    as_actuators = residuals_as_actuators(model, acts, rec_q, rec_beta)
+    muscle_names = tuple(object_names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)[i] for i in ids)
+    metadata = {
+        "tsmc_mode": problem.mode,
+        "actuation": cfg.actuation,
+        "constraint_model": c_model.value,
+        "control_interval": repr(cfg.control_interval),
+        "steps_per_interval": str(n_steps),
+        "gamma": repr(cfg.gamma),
+        "reserve_feedback": str(bool(muscles_on and cfg.reserve_feedback)).lower(),
+        "goals": problem.source,
+    }
+    return CmcResult(
+        mode=problem.mode, actuation=cfg.actuation, time=times, qpos_labels=coordinate_labels,
+        dof_labels=problem.dof_labels, q=rec_q, u=rec_u, muscle_names=muscle_names,
+        activation=rec_act, excitation=rec_exc, muscle_force=rec_fm, actuators=acts,
+        actuator_force=rec_beta, reserve_plan=rec_plan, residual_actuators=as_actuators,
+        tau=rec_tau, task_labels=labels,
+        task_errors=rec_err,
+        task_parts=parts, constraint_violation=violation, constraint_drift_max=drift_max,
+        so_failures=tuple(failures), widenings=widenings,
+        interior_point_solves=interior_point_solves, timings=timing, metadata=metadata,
+    )
+
+
+@dataclass(frozen=True)
+class ReserveFeedback:
+    """Reserves completing the muscles' planned generalized force at every stage.
+
+    Attributes:
+        Z: ``(nv, n)`` independent-coordinate basis of the interval (Z = I on the
+            independent columns without constraints).
+        planned: ``(n,)`` Zᵀ R_m f(a*) planned by Eq. (43) [N m, N].
+        beta: ``(k,)`` planned reserves β*.
+        bound: ``(k,)`` |β| bounds.
+        rows: ``(k,)`` reserve DoFs as rows of the n independent coordinates.
+        S: ``(nv, k)`` reserve DoFs as columns of the nv DoFs.
+    """
+
+    Z: NDArray[np.float64]
+    planned: NDArray[np.float64]
+    beta: NDArray[np.float64]
+    bound: NDArray[np.float64]
+    rows: NDArray[np.int64]
+    S: NDArray[np.float64]  # noqa: N815
+
+    def reserves(self, muscle_force: NDArray[np.float64]) -> NDArray[np.float64]:
+        """β* plus the muscles' shortfall Zᵀ (R_m f_planned − R_m f(a, x)) on each reserve."""
+        shortfall = (self.planned - self.Z.T @ muscle_force)[self.rows]
+        return np.clip(self.beta + shortfall, -self.bound, self.bound)
+
+
+class StageForces:
+    """τ(plant) of the muscles plus held (or fed-back) generalized forces, at each RK4 stage.
+
+    Muscle forces use the activation held over the step (MuJoCo's convention: the force of
+    a step uses the activation at its start) at the stage's state; the external loads are
+    held over the control interval, and the reserves too unless ``feedback`` is given.
+    :attr:`applied` collects the reserves of each step's first stage.
+    """
+
+    def __init__(self, muscles: NDArray[np.int64], held: NDArray[np.float64], *,
+                 feedback: ReserveFeedback | None = None) -> None:
+        self._muscles = muscles
+        self._held = held
+        self._feedback = feedback
+        self._activation = np.zeros(muscles.size)
+        self._first = False
+        self.applied: list[NDArray[np.float64]] = []
+
+    def hold(self, activation: NDArray[np.float64]) -> None:
+        """Activation of the next step."""
+        self._activation = activation.copy()
+        self._first = True
+
+    def __call__(self, plant: Plant) -> NDArray[np.float64]:
+        force = self._held + muscle_generalized_force(plant, self._muscles, self._activation)
+        if self._feedback is None:
+            return force
+        beta = self._feedback.reserves(force - self._held)
+        if self._first:
+            self.applied.append(beta)
+            self._first = False
+        return force + self._feedback.S @ beta
+
+
+def midpoint_muscle_state(plant: Plant, ids: NDArray[np.int64], q: NDArray[np.float64],
+                          v: NDArray[np.float64], qdd: NDArray[np.float64],
+                          interval: float) -> MuscleState:
+    """Muscle state (:func:`~tsmc.plant.muscles.muscle_state`) at the interval's midpoint,
+    predicted from q̈.
+
+    (q, q̇) advanced by Δ/2 with the controller's q̈ held, q + q̇ Δ/2 + q̈ Δ²/8 and
+    q̇ + q̈ Δ/2: the gains, biases and moment arms of Eq. (43) are those the muscles meet on
+    average over the interval, which lowers the shortfall that :class:`ReserveFeedback`
+    makes up. The plant is left at (q, v).
+    """
+    half = 0.5 * interval
+    q_mid = np.array(q, dtype=np.float64)
+    mujoco.mj_integratePos(plant.model, q_mid, v + 0.5 * half * qdd, half)
+    plant.set_state(q_mid, v + half * qdd)
+    state = muscle_state(plant.model, plant.data, ids=ids)
+    plant.set_state(q, v)
+    return state
+
+
+_MAX_STEP = 5e-3  # [s] largest default integration step
+
+
+def default_steps(interval: float, dyn: ActivationDynamics | None) -> int:
+    """Steps per control interval of :attr:`CmcConfig.steps_per_interval` ``None``."""
+    longest = _MAX_STEP
+    if dyn is not None and dyn.m:
+        longest = min(longest, 0.5 * float(np.min(dyn.t_act)))
+    return max(1, math.ceil(interval / longest - 1e-9))
