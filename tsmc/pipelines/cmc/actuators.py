@@ -12,9 +12,9 @@ them (:func:`set_actuators`). βᵐᵃˣ comes from the optimal force by
 In the loop a residual is a generalized force on its root DoF (a force through the root
 joint's origin, a moment about the joint's own Euler axis). The outputs give instead the
 values of the set's own actuators that apply the same root generalized forces (forces at
-their points, e.g. 7 cm behind gait2354's pelvis origin, along their directions; torques about their
-ground axes: a 6 × 6 solve per recorded pose, :func:`residuals_as_actuators` with
-:meth:`Actuators.residual_wrench_basis`), so they compare one to one with OpenSim's
+their points, e.g. 7 cm behind gait2354's pelvis origin, along their directions; torques
+about their ground axes: a 6 × 6 solve per recorded pose, :func:`residuals_as_actuators`
+with :meth:`Actuators.residual_wrench_basis`), so they compare one to one with OpenSim's
 ``_Actuation_force.sto``. Under ``torque`` actuation τ acts on every DoF; the actuators
 only label its components.
 """
