@@ -96,7 +96,7 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Load the model, run CMC, print the summary."""
     from tsmc.model.loading import load_model_any
-    from tsmc.pipelines.tscmc import CmcConfig, run_cmc
+    from tsmc.pipelines.cmc import CmcConfig, run_cmc
     from tsmc.plant import Plant
 
     config = CmcConfig(

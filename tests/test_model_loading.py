@@ -50,7 +50,7 @@ def test_runtime_never_imports_the_converter():
     """Pipelines and an MJCF load leave ``tsmc.osim`` unimported (a fresh interpreter)."""
     code = (
         "import sys\n"
-        "import tsmc.pipelines.analyze, tsmc.pipelines.ik, tsmc.pipelines.tscmc\n"
+        "import tsmc.pipelines.analyze, tsmc.pipelines.ik, tsmc.pipelines.cmc\n"
         "import tsmc.pipelines.tsdik, tsmc.pipelines.simulate\n"
         "from tsmc.model.loading import default_model_path, load_model_any\n"
         "with default_model_path() as path:\n"

@@ -10,11 +10,13 @@ METHODS = ("tsdik", "opt")
 """IK methods of :class:`tsmc.pipelines.ik.IkConfig`, the default first."""
 
 ACTUATIONS = ("muscles", "torque")
-"""Actuations of :class:`tsmc.pipelines.tscmc.CmcConfig`: muscles (Eq. 43) or ideal torques."""
+"""Actuations of :class:`tsmc.pipelines.cmc.CmcConfig`: muscles (Eq. 43) or ideal torques."""
 
 DEFAULT_KINEMATICS_LOWPASS_HZ = 15.0
 """Low-pass cutoff [Hz] of coordinate goals, whose accelerations come from a cubic spline:
-without a filter, measurement noise would dominate them."""
+without a filter, measurement noise would dominate them; a lower cutoff starts to cut the
+motion itself. OpenSim's CMC interpolates its goals with quintic splines (GCVSpline with
+error variance 0, which fits the samples exactly) and filters them only when asked."""
 
 DEFAULT_GAMMA = 1.0e4
 """Default reserve penalty γ of Eq. (43) (see :mod:`tsmc.solvers.redundancy`)."""

@@ -76,6 +76,8 @@ from numpy.typing import ArrayLike, NDArray
 from tsmc.control import ControllerResult, Goal, Task, solve_tasks, tracking_acceleration
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.io.storage import write_storage
+from tsmc.model.coordinates import dof_labels as velocity_labels
+from tsmc.model.coordinates import qpos_labels as coordinate_labels
 from tsmc.plant import PINV_RTOL, ConstraintModel, Plant, project
 from tsmc.plant._mujoco import object_names
 from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
@@ -319,25 +321,6 @@ class SimulationResult:
         return tuple(written)
 
 
-def _labels(model: mujoco.MjModel) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """Names of the qpos entries and of the DoFs, from the joint names."""
-    qpos: list[str] = []
-    dofs: list[str] = []
-    for j, joint_name in enumerate(object_names(model, mujoco.mjtObj.mjOBJ_JOINT)):
-        name = joint_name or f"joint{j}"
-        kind = int(model.jnt_type[j])
-        if kind == int(mujoco.mjtJoint.mjJNT_FREE):
-            qpos += [f"{name}_{c}" for c in ("px", "py", "pz", "qw", "qx", "qy", "qz")]
-            dofs += [f"{name}_{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")]
-        elif kind == int(mujoco.mjtJoint.mjJNT_BALL):
-            qpos += [f"{name}_{c}" for c in ("qw", "qx", "qy", "qz")]
-            dofs += [f"{name}_{c}" for c in ("wx", "wy", "wz")]
-        else:
-            qpos.append(name)
-            dofs.append(name)
-    return tuple(qpos), tuple(dofs)
-
-
 def _goal(tracked: TrackedTask, t: float) -> Goal:
     goal = tracked.goal(t)
     if isinstance(goal, Goal):
@@ -412,7 +395,7 @@ def simulate(
     q, v, drift0, violation0 = project_state(plant, q, v, t=0.0, **project_kw)
     nc = plant.nc
     nb = model.nbody - 1
-    qpos_labels, dof_labels = _labels(model)
+    qpos_labels, dof_labels = coordinate_labels(model), velocity_labels(model)
 
     def zeros(*shape: int) -> NDArray[np.float64]:
         return np.zeros((T, *shape))
