@@ -11,7 +11,7 @@ and MoBL), each into its own folder of ``DIR``, with a fresh model cache inside 
 * storage and marker tables (``.sto``, ``.mot``, ``.trc``, ``.csv``): the same labels, and
   every number within ``--tol`` (default 1e-10) in ``|a - b| <= tol * max(1, |a|)``;
 * JSON: the same keys, numbers as above, except keys that hold wall times or memory
-  (``*seconds*``, ``*time_s*``, ``*_ms``, ``*rss*``, ``*wall*``);
+  (``*seconds*``, ``*time_s*``, ``*timings*``, ``*_ms``, ``*rss*``, ``*wall*``);
 * MJCF and other text: line by line, numbers as above; report lines that give wall times
   (``... s``/``ms`` after a number on a line about time) are skipped.
 
