@@ -35,7 +35,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?|nan|inf", re.IGNORECASE)
-TIMING_KEY = re.compile(r"seconds|time_s|_ms$|rss|wall|elapsed|duration", re.IGNORECASE)
+TIMING_KEY = re.compile(r"seconds|time_s|timings|_ms$|rss|wall|elapsed|duration",
+                        re.IGNORECASE)
 TIMING_LINE = re.compile(r"\d\s*(?:s|ms)\b.*|wall|took|elapsed|per frame|real time",
                          re.IGNORECASE)
 
