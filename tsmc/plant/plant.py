@@ -12,26 +12,12 @@ At a state (q, q̇) the plant provides, dense and consistent with each other,
   b = −J̇_c q̇ (Eq. 11) and the violation φ(q) (Eq. 9);
 * poses, Jacobians and J̇q̇ of frames (body points and sites) for tasks.
 
-Constraint rows are built here from the model's equality definitions, not read from
-MuJoCo's ``efc_J``, so that (i) b, which MuJoCo does not compute, is the exact derivative of
-the same rows, (ii) the Lagrange multipliers have a physical meaning (see
-:attr:`Plant.constraint_labels`), and (iii) the rows exist even when MuJoCo's own (soft)
-equality solver is disabled. Their row space equals MuJoCo's equality rows of ``efc_J``
-(tested). Per equality type, in MuJoCo's row order:
-
-* ``connect``: 3 rows, φ = p₁ − p₂ (the anchor points on the first and second object, ground
-  frame [m]), J = J_p(body₁, p₁) − J_p(body₂, p₂). λ is the force [N] that the first object
-  exerts on the second at the anchor, in the ground frame.
-* ``weld``: 3 position rows as for ``connect`` (MuJoCo's anchors), then 3 orientation rows:
-  φ = log(R₁ R_rel R₂ᵀ) (rotation vector in the ground frame [rad]; R_rel is the weld's
-  ``relpose``), J = J_ω(body₁) − J_ω(body₂). MuJoCo's ``torquescale`` only weights its soft
-  solver and is ignored, except that ``torquescale = 0`` (orientation not constrained) drops
-  the orientation rows. λ is [force [N]; torque [N m]] exerted by the first on the second.
-* ``joint``: 1 row, φ = q₁ − q₁⁰ − P(q₂ − q₂⁰) with P the polynomial of ``polycoef`` (or
-  φ = q₁ − q₁⁰ − c₀ without a second joint), J = e₁ − P′ e₂, b = P″ q̇₂². λ is a
-  generalized force [N m or N].
-
-``tendon``, ``flex`` and other equality types are rejected when the plant is built.
+Constraint rows are built from the model's equality definitions
+(:mod:`tsmc.plant.equalities`), not read from MuJoCo's ``efc_J``, so that (i) b, which MuJoCo
+does not compute, is the exact derivative of the same rows, (ii) the Lagrange multipliers
+have a physical meaning (see :attr:`Plant.constraint_labels`), and (iii) the rows exist even
+when MuJoCo's own (soft) equality solver is disabled. Their row space equals MuJoCo's
+equality rows of ``efc_J`` (tested).
 """
 
 from __future__ import annotations
@@ -46,19 +32,17 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
 from tsmc.errors import FileFormatError, InputError, SolverError, checked_array
-from tsmc.model.coupling import polynomial_curvature, polynomial_rise, polynomial_slope
 from tsmc.plant import _mujoco
+from tsmc.plant.equalities import (
+    ActiveLayout,
+    active_layout,
+    constraint_rows,
+    resolve_equality,
+)
 
 __all__ = ["Frame", "Plant"]
 
 _OBJ = mujoco.mjtObj
-_EQ = mujoco.mjtEq
-_SUPPORTED_EQUALITIES = {
-    int(_EQ.mjEQ_CONNECT): "connect",
-    int(_EQ.mjEQ_WELD): "weld",
-    int(_EQ.mjEQ_JOINT): "joint",
-}
-_SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
 def _compile_error(path: Path | None, exc: ValueError) -> FileFormatError:
@@ -86,34 +70,6 @@ class Frame:
     point: tuple[float, float, float]
 
 
-class _JointLayout:
-    """The joint-equality rows of one set of active equalities, as plain numbers: per row
-    ``(row, equality, q₁ address, q₁⁰, q₁ DoF, q₂ address, q₂⁰, q₂ DoF)`` (q₂ address −1 for
-    a constant). A handful of rows is evaluated faster in Python scalars than in numpy."""
-
-    def __init__(self, joints: list[tuple[_Equality, int]], qpos0: NDArray[np.float64]) -> None:
-        self.eqs = np.array([e.index for e, _ in joints], dtype=np.int64)
-        self.items = tuple(
-            (row, int(e.qpos[0]), float(qpos0[e.qpos[0]]), int(e.dof[0]),
-             int(e.qpos[1]) if e.dof[1] >= 0 else -1,
-             float(qpos0[e.qpos[1]]) if e.dof[1] >= 0 else 0.0, int(e.dof[1]))
-            for e, row in joints)
-
-
-@dataclass(frozen=True)
-class _Equality:
-    """One active-able equality constraint, as resolved from the model."""
-
-    index: int
-    kind: str  # "connect" | "weld" | "joint"
-    name: str
-    rows: int
-    body: tuple[int, int]  # connect/weld: bodies of object 1 and 2
-    site: tuple[int, int]  # connect/weld with site semantic, else (-1, -1)
-    dof: tuple[int, int]  # joint: dof addresses of joint 1 and 2 (-1 if none)
-    qpos: tuple[int, int]  # joint: qpos addresses of joint 1 and 2 (-1 if none)
-
-
 class Plant:
     """One owner of a MuJoCo model and data, giving the quantities of Eqs. (8)–(11).
 
@@ -138,8 +94,8 @@ class Plant:
             raise InputError("the MjData given to Plant was not made for its MjModel")
         self._m = model
         self._d = mujoco.MjData(model) if data is None else data
-        self._equalities = tuple(self._resolve_equality(i) for i in range(model.neq))
-        self._active_layouts: dict[bytes, tuple] = {}  # by the eq_active flags
+        self._equalities = tuple(resolve_equality(model, i) for i in range(model.neq))
+        self._active_layouts: dict[bytes, ActiveLayout] = {}  # by the eq_active flags
         nv = model.nv
         self._M = np.zeros((nv, nv))
         self._chol = np.zeros((nv, nv))  # lower Cholesky factor L of M = L Lᵀ
@@ -182,40 +138,6 @@ class Plant:
         except ValueError as exc:
             raise _compile_error(path, exc) from exc
         return cls(model)
-
-    def _resolve_equality(self, i: int) -> _Equality:
-        m = self._m
-        eq_type = int(m.eq_type[i])
-        name = mujoco.mj_id2name(m, _OBJ.mjOBJ_EQUALITY, i) or f"equality{i}"
-        if eq_type not in _SUPPORTED_EQUALITIES:
-            kind = mujoco.mjtEq(eq_type).name.removeprefix("mjEQ_").lower()
-            raise InputError(
-                f"equality '{name}' is of type '{kind}', which the controller does not "
-                f"support; supported: {', '.join(_SUPPORTED_EQUALITIES.values())}"
-            )
-        kind = _SUPPORTED_EQUALITIES[eq_type]
-        obj = (int(m.eq_obj1id[i]), int(m.eq_obj2id[i]))
-        if kind == "joint":
-            for j in obj:
-                if j >= 0 and int(m.jnt_type[j]) not in _SCALAR_JOINTS:
-                    raise InputError(
-                        f"joint equality '{name}' couples joint "
-                        f"'{mujoco.mj_id2name(m, _OBJ.mjOBJ_JOINT, j)}', which is not a "
-                        "hinge or slide; valid: hinge, slide"
-                    )
-            dof = tuple(int(m.jnt_dofadr[j]) if j >= 0 else -1 for j in obj)
-            qpos = tuple(int(m.jnt_qposadr[j]) if j >= 0 else -1 for j in obj)
-            return _Equality(i, kind, name, 1, (-1, -1), (-1, -1), dof, qpos)
-        if int(m.eq_objtype[i]) == int(_OBJ.mjOBJ_SITE):
-            site = obj
-            body = (int(m.site_bodyid[obj[0]]), int(m.site_bodyid[obj[1]]))
-        else:
-            site = (-1, -1)
-            body = obj
-        rows = 3
-        if kind == "weld" and float(m.eq_data[i, 10]) != 0.0:
-            rows = 6
-        return _Equality(i, kind, name, rows, body, site, (-1, -1), (-1, -1))
 
     # ------------------------------------------------------------------ state
 
@@ -399,113 +321,13 @@ class Plant:
         return self._labels
 
     def _build_constraints(self) -> None:
-        m, d = self._m, self._d
-        nv = self.nv
-        active_key = d.eq_active.tobytes()
+        active_key = self._d.eq_active.tobytes()
         layout = self._active_layouts.get(active_key)
         if layout is None:
-            layout = self._active_layouts[active_key] = self._active_layout()
-        frames, joints, nc, labels = layout
-        J = np.zeros((nc, nv))  # noqa: N806
-        b = np.zeros(nc)
-        phi = np.zeros(nc)
-        if frames:
-            qd = d.qvel
-            jac_a = np.zeros((3, nv))
-            jac_b = np.zeros((3, nv))
-            rot_a = np.zeros((3, nv))
-            rot_b = np.zeros((3, nv))
-        for e, row in frames:
-            data = m.eq_data[e.index]
-            p = [self._anchor(e, k, data) for k in (0, 1)]
-            phi[row : row + 3] = p[0] - p[1]
-            want_rot = e.rows == 6
-            mujoco.mj_jac(m, d, jac_a, rot_a if want_rot else None, p[0], e.body[0])
-            mujoco.mj_jac(m, d, jac_b, rot_b if want_rot else None, p[1], e.body[1])
-            J[row : row + 3] = jac_a - jac_b
-            if want_rot:
-                J[row + 3 : row + 6] = rot_a - rot_b
-            mujoco.mj_jacDot(m, d, jac_a, rot_a if want_rot else None, p[0], e.body[0])
-            mujoco.mj_jacDot(m, d, jac_b, rot_b if want_rot else None, p[1], e.body[1])
-            b[row : row + 3] = -(jac_a - jac_b) @ qd
-            if want_rot:
-                b[row + 3 : row + 6] = -(rot_a - rot_b) @ qd
-                phi[row + 3 : row + 6] = self._weld_rotation_error(e, data)
-        if joints is not None:
-            self._joint_rows(joints, J, phi, b)
-        self._Jc, self._b, self._phi, self._labels = J, b, phi, labels
-
-    def _active_layout(self):
-        """Rows of the active equalities: ``(connect/weld equalities with their first row,
-        the joint layout or None, number of rows, row labels)``."""
-        frames: list[tuple[_Equality, int]] = []
-        joints: list[tuple[_Equality, int]] = []
-        labels: list[str] = []
-        row = 0
-        for e in self._equalities:
-            if not self._d.eq_active[e.index]:
-                continue
-            if e.kind == "joint":
-                joints.append((e, row))
-                labels.append(f"{e.name}:f")
-            else:
-                frames.append((e, row))
-                labels += [f"{e.name}:f{a}" for a in "xyz"]
-                if e.rows == 6:
-                    labels += [f"{e.name}:m{a}" for a in "xyz"]
-            row += e.rows
-        layout = _JointLayout(joints, self._m.qpos0) if joints else None
-        return tuple(frames), layout, row, tuple(labels)
-
-    def _anchor(self, e: _Equality, k: int, data: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Ground position [m] of the anchor of object k (0 or 1) of a connect or weld."""
-        d = self._d
-        if e.site[k] >= 0:
-            return d.site_xpos[e.site[k]].copy()
-        # connect: anchor k is data[3k:3k+3]; weld: object 1 uses data[3:6], object 2 data[0:3]
-        start = 3 * k if e.kind == "connect" else 3 * (1 - k)
-        body = e.body[k]
-        return d.xpos[body] + d.xmat[body].reshape(3, 3) @ data[start : start + 3]
-
-    def _weld_rotation_error(self, e: _Equality, data: NDArray[np.float64]) -> NDArray[np.float64]:
-        m, d = self._m, self._d
-        quats = []
-        for k in (0, 1):
-            q = np.empty(4)
-            if e.site[k] >= 0:
-                mujoco.mju_mulQuat(q, d.xquat[e.body[k]], m.site_quat[e.site[k]])
-            else:
-                q[:] = d.xquat[e.body[k]]
-            quats.append(q)
-        target = quats[0]
-        if e.site[0] < 0:
-            target = np.empty(4)
-            mujoco.mju_mulQuat(target, quats[0], data[6:10])
-        return _mujoco.quat_error(target, quats[1])
-
-    def _joint_rows(
-        self,
-        layout: _JointLayout,
-        J: NDArray[np.float64],  # noqa: N803
-        phi: NDArray[np.float64],
-        b: NDArray[np.float64],
-    ) -> None:
-        """Rows of the joint equalities q₁ − q₁⁰ = Σₖ cₖ (q₂ − q₂⁰)ᵏ (k = 0..4): φ,
-        J = [1 on q₁, −p′(x) on q₂] and b = −J̇ q̇ = p″(x) q̇₂² (p, p′ and p″ from
-        :func:`tsmc.model.coupling.polynomial_rise` and its siblings)."""
-        q, qd = self._d.qpos.tolist(), self._d.qvel.tolist()
-        coefficients = self._m.eq_data[layout.eqs, :5].tolist()
-        for (row, first, q1_0, dof, second, q2_0, dof2), c in zip(
-                layout.items, coefficients, strict=True):
-            J[row, dof] = 1.0
-            value = q[first] - q1_0 - c[0]
-            if second < 0:
-                phi[row] = value
-                continue
-            x = q[second] - q2_0
-            phi[row] = value - polynomial_rise(c, x)
-            J[row, dof2] -= polynomial_slope(c, x)
-            b[row] = polynomial_curvature(c, x) * qd[dof2] ** 2
+            layout = self._active_layouts[active_key] = active_layout(
+                self._equalities, self._d.eq_active, self._m.qpos0)
+        self._Jc, self._b, self._phi = constraint_rows(self._m, self._d, layout)
+        self._labels = layout[3]
 
     # ------------------------------------------------------------------ names and frames
 
