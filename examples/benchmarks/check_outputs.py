@@ -13,7 +13,9 @@ and MoBL), each into its own folder of ``DIR``, with a fresh model cache inside 
 * JSON: the same keys, numbers as above, except keys that hold wall times or memory
   (``*seconds*``, ``*time_s*``, ``*timings*``, ``*_ms``, ``*rss*``, ``*wall*``);
 * MJCF and other text: line by line, numbers as above; report lines that give wall times
-  (``... s``/``ms`` after a number on a line about time) are skipped.
+  (``... s``/``ms`` after a number on a line about time) are skipped;
+
+and each run folder's own path, where outputs name it, reads the same on both sides.
 
 It prints one line per differing file and ends with ``N files, M differ``; exit code 1 when
 any differs or a file is missing on one side.
@@ -159,12 +161,13 @@ def _json_difference(a, b, tol: float, where: str = "") -> str | None:
     return None if a == b else f"{where}: {a!r} against {b!r}"
 
 
-def difference(a: Path, b: Path, tol: float) -> str | None:
-    """Why the files differ, or ``None``."""
+def difference(a: Path, b: Path, tol: float, roots: tuple[Path, Path]) -> str | None:
+    """Why the files differ, or ``None``; each run folder's own path reads ``<root>``."""
+    text_a = a.read_text().replace(str(roots[0]), "<root>")
+    text_b = b.read_text().replace(str(roots[1]), "<root>")
     if a.suffix == ".json":
-        return _json_difference(json.loads(a.read_text()), json.loads(b.read_text()), tol)
-    skip_timing = a.suffix in (".md", ".txt")
-    return _text_difference(a.read_text(), b.read_text(), tol, skip_timing)
+        return _json_difference(json.loads(text_a), json.loads(text_b), tol)
+    return _text_difference(text_a, text_b, tol, skip_timing=a.suffix in (".md", ".txt"))
 
 
 def diff(a_root: Path, b_root: Path, tol: float) -> int:
@@ -178,7 +181,7 @@ def diff(a_root: Path, b_root: Path, tol: float) -> int:
         print(f"{missing}: only in {a_root if missing in a_files else b_root}")
         differing += 1
     for name in sorted(a_files & b_files):
-        found = difference(a_root / name, b_root / name, tol)
+        found = difference(a_root / name, b_root / name, tol, (a_root, b_root))
         if found:
             print(f"{name}: {found}")
             differing += 1
