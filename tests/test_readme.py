@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+import re
 import shlex
 from pathlib import Path
 
@@ -25,3 +28,24 @@ def test_readme_main_job_runs(tmp_path, monkeypatch, capsys):
                 for a in command[1:]]
         assert main(argv) == 0, command
     assert "summary: 8 matched" in capsys.readouterr().out
+
+
+def test_readme_architecture_names_modules_that_exist():
+    """Every module the Architecture section names (``tsmc/x/y.py``, ``pipelines/cmc/z.py``
+    or a dotted ``tsmc.x.y``) is in the tree."""
+    text = (REPO_ROOT / "README.md").read_text()
+    section = text.split("## Architecture", 1)[1].split("\n## ", 1)[0]
+    paths = set(re.findall(r"`((?:tsmc/|pipelines/|cli/)[\w/]+\.py)`", section))
+    dotted = set(re.findall(r"`(tsmc(?:\.\w+)+)`", section))
+    assert len(paths) > 10 and len(dotted) > 15
+    for path in paths:
+        where = REPO_ROOT / (f"tsmc/{path}" if path.startswith("pipelines/") else path)
+        assert where.is_file(), path
+    for name in dotted:
+        module = name
+        while module and importlib.util.find_spec(module) is None:
+            module = module.rpartition(".")[0]  # a function or class of a module
+        assert module, name
+        if module != name:
+            attribute = name[len(module) + 1:]
+            assert hasattr(importlib.import_module(module), attribute.split(".")[0]), name
