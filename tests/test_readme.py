@@ -30,6 +30,13 @@ def test_readme_main_job_runs(tmp_path, monkeypatch, capsys):
     assert "summary: 8 matched" in capsys.readouterr().out
 
 
+def _is_module(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:  # a parent is a module, not a package
+        return False
+
+
 def test_readme_architecture_names_modules_that_exist():
     """Every module the Architecture section names (``tsmc/x/y.py``, ``pipelines/cmc/z.py``
     or a dotted ``tsmc.x.y``) is in the tree."""
@@ -43,7 +50,7 @@ def test_readme_architecture_names_modules_that_exist():
         assert where.is_file(), path
     for name in dotted:
         module = name
-        while module and importlib.util.find_spec(module) is None:
+        while module and not _is_module(module):
             module = module.rpartition(".")[0]  # a function or class of a module
         assert module, name
         if module != name:
