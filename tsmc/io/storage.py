@@ -64,6 +64,7 @@ from numpy.typing import NDArray
 
 from tsmc.errors import FileFormatError, InputError, UnknownNameError
 from tsmc.io._atomic import atomic_text
+from tsmc.io.labels import check_labels
 
 Rotational = Iterable[str] | Callable[[str], bool] | None
 """Which columns are angles: ``None`` (none), column names, or a predicate on a name."""
@@ -546,21 +547,9 @@ def _check_header_text(text: str, what: str) -> None:
 
 
 def _check_labels(columns: Sequence[object]) -> list[str]:
-    labels: list[str] = []
-    for column in columns:
-        if not isinstance(column, str) or not column or column != column.strip() or any(
-            c in column for c in "\t\r\n"
-        ):
-            raise InputError(
-                f"column label {column!r} cannot be written: labels are non-empty strings "
-                "without tabs, line breaks or surrounding whitespace"
-            )
-        if column == "time":
-            raise InputError("a data column is named 'time'; the index holds the time")
-        labels.append(column)
-    if len(set(labels)) != len(labels):
-        dupes = sorted({c for c in labels if labels.count(c) > 1})
-        raise InputError(f"duplicate column labels: {', '.join(dupes)}")
+    labels = check_labels(columns, what="column label")
+    if "time" in labels:
+        raise InputError("a data column is named 'time'; the index holds the time")
     return labels
 
 

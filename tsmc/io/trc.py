@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from tsmc.errors import FileFormatError, InputError, UnknownNameError
 from tsmc.io._atomic import atomic_text
+from tsmc.io.labels import check_labels
 
 #: Length of one unit in metres, for every unit a TRC file may declare.
 METRES_PER_UNIT: dict[str, float] = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
@@ -136,19 +137,7 @@ class MarkerTrajectory:
             raise InputError("time must be finite and strictly increasing")
         if np.any(np.isinf(positions)):
             raise InputError("positions must be finite or NaN (missing)")
-        for label in labels:
-            if not isinstance(label, str) or not label or label != label.strip() or any(
-                c in label for c in "\t\r\n"
-            ):
-                raise InputError(
-                    f"marker name {label!r} is not valid: it must be a non-empty string "
-                    "without tabs, line breaks or surrounding whitespace"
-                )
-        seen: set[str] = set()
-        for label in labels:
-            if label in seen:
-                raise InputError(f"marker name '{label}' appears more than once")
-            seen.add(label)
+        check_labels(labels, what="marker name")
         if self.units not in METRES_PER_UNIT:
             raise UnknownNameError("unit", str(self.units), METRES_PER_UNIT)
         object.__setattr__(self, "time", time)
