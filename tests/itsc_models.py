@@ -1,4 +1,4 @@
-"""Tiny inline MJCF models and independent reference computations for the ITSC tests.
+"""Tiny inline MJCF models shared by the tests, and independent reference computations.
 
 The reference dynamics here deliberately share nothing with tsmc's projections: the hard
 constrained forward dynamics solve the KKT system with ``numpy.linalg.lstsq``.
@@ -160,6 +160,46 @@ TWO_LINK_ABSOLUTE = """
     <connect name="pin2_top" body1="a" body2="b" anchor="1 0 0.1"/>
     <connect name="pin2_bottom" body1="a" body2="b" anchor="1 0 -0.1"/>
   </equality>
+</mujoco>
+"""
+
+# A floating base (three slides, three hinges) with a link and a tip, carrying marker sites
+# B1-B3, L1-L3 and T1; the link's "slave" hinge follows its "hinge" by a quadratic
+# (joint/polycoef equality), and two path sites on a spatial tendon are not markers.
+MARKED_TREE = """
+<mujoco>
+  <option gravity="0 0 -9.81"/>
+  <worldbody>
+    <body name="base" pos="0 0 1">
+      <joint name="tx" type="slide" axis="1 0 0"/>
+      <joint name="ty" type="slide" axis="0 1 0"/>
+      <joint name="tz" type="slide" axis="0 0 1"/>
+      <joint name="rx" type="hinge" axis="1 0 0"/>
+      <joint name="ry" type="hinge" axis="0 1 0"/>
+      <joint name="rz" type="hinge" axis="0 0 1"/>
+      <geom type="box" size="0.1 0.1 0.1" mass="2"/>
+      <site name="B1" pos="0.1 0 0"/>
+      <site name="B2" pos="0 0.1 0"/>
+      <site name="B3" pos="0 0 0.1"/>
+      <site name="path1" pos="0.05 0.05 0"/>
+      <body name="link" pos="0 0 -0.1">
+        <joint name="hinge" type="hinge" axis="0 1 0"/>
+        <joint name="slave" type="hinge" axis="1 0 0"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.03" mass="1"/>
+        <site name="L1" pos="0.03 0 -0.1"/>
+        <site name="L2" pos="0 0.03 -0.3"/>
+        <site name="L3" pos="-0.03 0 -0.35"/>
+        <site name="path2" pos="0 0 -0.2"/>
+        <body name="tip" pos="0 0 -0.4">
+          <joint name="tip_hinge" type="hinge" axis="1 0 0"/>
+          <geom type="sphere" size="0.03" mass="0.2"/>
+          <site name="T1" pos="0 0.05 -0.03"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <tendon><spatial name="path"><site site="path1"/><site site="path2"/></spatial></tendon>
+  <equality><joint joint1="slave" joint2="hinge" polycoef="0 0.3 0.1 0 0"/></equality>
 </mujoco>
 """
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from itsc_models import MARKED_TREE
 
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.markers import (
@@ -16,44 +17,10 @@ from tsmc.markers import (
     plan_tasks,
 )
 
-MJCF = """
-<mujoco>
-  <worldbody>
-    <body name="base">
-      <joint name="tx" type="slide" axis="1 0 0"/>
-      <joint name="ty" type="slide" axis="0 1 0"/>
-      <joint name="tz" type="slide" axis="0 0 1"/>
-      <joint name="rx" type="hinge" axis="1 0 0"/>
-      <joint name="ry" type="hinge" axis="0 1 0"/>
-      <joint name="rz" type="hinge" axis="0 0 1"/>
-      <geom type="box" size="0.1 0.1 0.1" mass="2"/>
-      <site name="B1" pos="0.1 0 0"/>
-      <site name="B2" pos="0 0.1 0"/>
-      <site name="B3" pos="0 0 0.1"/>
-      <site name="path1" pos="0.05 0.05 0"/>
-      <body name="link" pos="0 0 -0.1">
-        <joint name="hinge" type="hinge" axis="0 1 0"/>
-        <geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.03" mass="1"/>
-        <site name="L1" pos="0.03 0 -0.1"/>
-        <site name="L2" pos="0 0.03 -0.3"/>
-        <site name="L3" pos="-0.03 0 -0.35"/>
-        <site name="path2" pos="0 0 -0.2"/>
-        <body name="tip" pos="0 0 -0.4">
-          <joint name="tip_hinge" type="hinge" axis="1 0 0"/>
-          <geom type="sphere" size="0.03" mass="0.2"/>
-          <site name="T1" pos="0 0 -0.03"/>
-        </body>
-      </body>
-    </body>
-  </worldbody>
-  <tendon><spatial name="path"><site site="path1"/><site site="path2"/></spatial></tendon>
-</mujoco>
-"""
-
 
 @pytest.fixture(scope="module")
 def model():
-    return mujoco.MjModel.from_xml_string(MJCF)
+    return mujoco.MjModel.from_xml_string(MARKED_TREE)
 
 
 def test_model_marker_sites_leave_out_path_sites(model):
@@ -111,7 +78,7 @@ def test_tasks_follow_the_tree(model):
 
 
 def test_collinear_markers_get_position_tasks(model):
-    xml = MJCF.replace('pos="0 0.03 -0.3"', 'pos="0 0 -0.3"').replace(
+    xml = MARKED_TREE.replace('pos="0 0.03 -0.3"', 'pos="0 0 -0.3"').replace(
         'pos="-0.03 0 -0.35"', 'pos="0 0 -0.35"').replace('pos="0.03 0 -0.1"', 'pos="0 0 -0.1"')
     m = mujoco.MjModel.from_xml_string(xml)
     plans = plan_tasks(m, group_markers(m, match_markers(m, ("L1", "L2", "L3"))))

@@ -7,6 +7,7 @@ import re
 import mujoco
 import numpy as np
 import pytest
+from itsc_models import MARKED_TREE
 
 from tsmc.errors import InputError
 from tsmc.io.trc import MarkerTrajectory, TrcHeader
@@ -20,46 +21,13 @@ from tsmc.pipelines.tsdik import (
     task_spec,
 )
 
-MJCF = """
-<mujoco>
-  <option gravity="0 0 -9.81"/>
-  <worldbody>
-    <body name="base" pos="0 0 1">
-      <joint name="tx" type="slide" axis="1 0 0"/>
-      <joint name="ty" type="slide" axis="0 1 0"/>
-      <joint name="tz" type="slide" axis="0 0 1"/>
-      <joint name="rx" type="hinge" axis="1 0 0"/>
-      <joint name="ry" type="hinge" axis="0 1 0"/>
-      <joint name="rz" type="hinge" axis="0 0 1"/>
-      <geom type="box" size="0.1 0.1 0.1" mass="2"/>
-      <site name="B1" pos="0.1 0 0"/>
-      <site name="B2" pos="0 0.1 0"/>
-      <site name="B3" pos="0 0 0.1"/>
-      <body name="link" pos="0 0 -0.1">
-        <joint name="hinge" type="hinge" axis="0 1 0"/>
-        <joint name="slave" type="hinge" axis="1 0 0"/>
-        <geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.03" mass="1"/>
-        <site name="L1" pos="0.03 0 -0.1"/>
-        <site name="L2" pos="0 0.03 -0.3"/>
-        <site name="L3" pos="-0.03 0 -0.35"/>
-        <body name="tip" pos="0 0 -0.4">
-          <joint name="tip_hinge" type="hinge" axis="1 0 0"/>
-          <geom type="sphere" size="0.03" mass="0.2"/>
-          <site name="T1" pos="0 0.05 -0.03"/>
-        </body>
-      </body>
-    </body>
-  </worldbody>
-  <equality><joint joint1="slave" joint2="hinge" polycoef="0 0.3 0.1 0 0"/></equality>
-</mujoco>
-"""
 LABELS = ("B1", "B2", "B3", "L1", "L2", "L3", "T1", "extra")
 RATE = 100.0
 
 
 @pytest.fixture(scope="module")
 def model():
-    return mujoco.MjModel.from_xml_string(MJCF)
+    return mujoco.MjModel.from_xml_string(MARKED_TREE)
 
 
 def _coordinates(t):
