@@ -27,20 +27,11 @@ single-threaded, see below):
 * ``solve_priority``: Algorithm 1 itself (Eqs. 31–33, τ_c and λ);
 * ``controller``: project + task_terms + solve_priority, i.e. one controller evaluation.
 
-Where the time goes (gait2354, this 2-core host shared with other jobs, so ±20 %): of one
-controller evaluation of ≈ 0.7–0.8 ms, the projection takes ≈ 80 µs (SVD of J_c, M', its LU
-factorisation), the 12 task evaluations ≈ 150 µs (two MuJoCo calls, ``mj_jac`` and
-``mj_jacDot``, ≈ 5 µs per task, the rest array handling) and Algorithm 1 ≈ 450 µs: ≈ 240 µs
-in the level loop (≈ 30 µs per level that needs a pseudo-inverse, ≈ 7 µs per level skipped
-because its projected Λ⁻¹ vanishes), ≈ 60 µs stacking the tasks and the one solve J M'⁻¹ for
-all rows, ≈ 25 µs the reference magnitudes of the Λ⁻¹, ≈ 50 µs building the 12 per-task
-results, the rest q̈, τ_c, λ and N_{g*}ᵀ. Every operation is on matrices of at most
-48 × 28, so the cost is the fixed overhead of NumPy/LAPACK calls (1–10 µs each), not
-arithmetic.
+The breakdown of one evaluation on gait2354 is recorded in ``examples/benchmarks/README.md``.
 
 BLAS threads are limited to one (``OPENBLAS_NUM_THREADS=1`` unless already set): for these
-small matrices thread start-up costs more than it gains, and on a shared 2-core host it
-makes the timings meaningless.
+small matrices thread start-up costs more than it gains, and threads competing for shared
+cores make the timings noisy.
 
 Run: ``python examples/benchmarks/bench_controller.py [--data DIR | --inline] [--profile]``;
 the last stdout line is one JSON object.

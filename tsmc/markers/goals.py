@@ -23,13 +23,12 @@ Two orientation fits (``fit``):
   the whole trial. Transforms are taken from the reference frame rather than chained
   frame to frame, which is the same composition without the accumulated drift.
 
-Measured on gait2354 walk1 0.4–1.6 s with the paper's task structure (OpenSim IK's pose at
-t₀ as q₀): marker RMS mean / max 34.1 / 46.2 mm relative, 36.2 / 51.1 mm absolute. The
-model's marker layout differs from the subject's (R.Acromium is ~78 mm off in every
-frame), which the absolute fit spreads over the body's orientation, whereas the relative
-fit keeps the optimisation IK's compromise at t₀ and only adds the markers' motion. The
-relative fit is TSDIK's default; it falls back to the absolute one for a body with fewer than
-3 markers at the reference frame.
+Where the model's marker layout differs from the subject's (a marker placed centimetres
+away from the model's site in every frame), the absolute fit spreads that offset over the
+body's orientation, whereas the relative fit keeps the optimisation IK's compromise at t₀
+and only adds the markers' motion (the two are compared on gait data in
+``examples/benchmarks/README.md``). The relative fit is TSDIK's default; it falls back to
+the absolute one for a body with fewer than 3 markers at the reference frame.
 
 Missing markers and filtering: each marker is first splined on its own
 (:class:`~tsmc.geometry.PositionSpline` with ``max_gap`` and the optional zero-lag
@@ -157,7 +156,7 @@ def goal_splines(
         time: ``(T,)`` frame times [s].
         samples: ``(T, N, 3)`` [m] from :func:`marker_samples`.
         max_gap: Longest bridged orientation gap [s].
-        fit: ``'absolute'`` or ``'relative'`` (module docstring).
+        fit: ``'absolute'`` or ``'relative'`` (see :mod:`tsmc.markers.goals`).
         reference_frame: Frame index of t₀ for the relative fit.
         initial_poses: Body name → ``(R_ground_body (3, 3), p_ground_body (3,) [m])`` in
             the initial state; required for the relative fit.

@@ -14,28 +14,12 @@ Honouring the constraints
 -------------------------
 The paper's controller assumes hard (ideal) constraints, whereas MuJoCo's equality
 constraints are soft (a spring-damper set by ``solref``/``solimp``; MuJoCo clamps the time
-constant to at least 2 h). Measured on the bundled models under gravity, released from
-rest (two_link_absolute bent at two_link's q = (π/4, −π/2), closed_chain tilted by 0.6 rad),
-2 s with h = 1 ms, max |φ| over time:
-
-===========================================  ===============  ===============  ============
-strategy                                     two_link_abs.    closed_chain     vs pin model
-===========================================  ===============  ===============  ============
-``mj_step``, default solref/solimp           1.9e-3 m         2.9e-4 m         2.0e-2 m
-``mj_step``, solref 0.002, solimp 0.9999     1.1e-4 m         6.6e-5 m         2.7e-3 m
-``mj_step`` RK4, solref 0.002/solimp 0.9999  2.8e-7 m         --               6.2e-7 m
-stiff ``mj_step`` + projection (below)       1.0e-13 m        1.4e-15 m        8.2e-2 m
-hard q̈, semi-implicit Euler + projection    9.9e-14 m        1.6e-15 m        8.2e-2 m
-hard q̈, RK4 + projection (used here)        1.0e-12 m        1.0e-12 m        5.5e-10 m
-===========================================  ===============  ===============  ============
-
-("vs pin model": largest body-position difference between two_link_absolute and two_link
-integrated with MuJoCo's RK4; the released double pendulum is chaotic, so first-order
-methods drift apart quickly. The violation of the last row is the projection tolerance:
-RK4 drifts by up to 1.9e-12 m per step.) Soft constraints alone miss the ≤ 1e-6 target; a
-projection meets it for any integrator, but only a high-order integrator of the hard
-dynamics keeps an absolute-coordinate model on the same motion as its
-generalized-coordinate twin. Hence:
+constant to at least 2 h), so ``mj_step`` leaves violations far above the ≤ 1e-6 target.
+A projection onto φ(q) = 0 meets the target for any integrator, but only a high-order
+integrator of the hard dynamics keeps an absolute-coordinate model on the same motion as
+its generalized-coordinate twin (a released double pendulum is chaotic, so first-order
+methods drift apart quickly); the strategies compared are recorded in
+``examples/benchmarks/README.md``. Hence:
 
 * **Dynamics**: q̈ = M⁻¹ (N_cᵀ τ − N_cᵀ f − b_c) with Model-A's projection (Eqs. 15–16),
   the exact solution of M q̈ + f + J_cᵀ λ = τ, J_c q̈ = b for any τ (the motion does not
@@ -48,13 +32,13 @@ generalized-coordinate twin. Hence:
   corrections Δq = −M⁻¹ J_cᵀ (J_c M⁻¹ J_cᵀ)⁺ φ until max |φ| ≤ ``projection_tolerance``,
   then, when max |J_c q̇| exceeds ``projection_tolerance / timestep``,
   q̇ ← q̇ − M⁻¹ J_cᵀ (J_c M⁻¹ J_cᵀ)⁺ J_c q̇ (the velocity an ideal constraint impulse
-  leaves). The RK4 drift per step is ~1e-12 (~5e-9 when the closed chain passes its
-  singular configuration), so the projection changes the state very little;
+  leaves). RK4 drifts off the manifold only by its truncation error per step, so the
+  projection changes the state very little;
   ``constraint_drift`` records the violation before it, ``constraint_violation`` after.
 
 τ is held over each step, like a digital controller at 1/h. Against a moving goal
-this delays the commanded acceleration by about h/2: on the closed-chain experiment
-(π/2 sin 2πt, k_p = 200, k_d = 20, h = 1 ms) the steady tracking error is ~1e-3 rad.
+this delays the commanded acceleration by about h/2, so the steady tracking error grows
+with h.
 
 Results are a frozen :class:`SimulationResult`; :meth:`SimulationResult.write` writes them
 as OpenSim storage files.
@@ -371,8 +355,8 @@ def simulate(
 ) -> SimulationResult:
     """Simulate the plant driven by the prioritized task-space controller.
 
-    See the module docstring for the step. The initial state is first projected onto the
-    constraint manifold (assembly).
+    The step is described in :mod:`tsmc.pipelines.simulate`. The initial state is first
+    projected onto the constraint manifold (assembly).
 
     Args:
         plant: The plant (its ``data`` is overwritten).

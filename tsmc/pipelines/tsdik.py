@@ -23,10 +23,8 @@ Feedforward. Real markers cannot all be met (soft tissue, marker placement): the
 the model's motion plus a residual r(t) that no configuration removes. The velocities and
 accelerations of the marker splines include ṙ and r̈, and the least-squares level turns
 them into joint accelerations (Jᵀ W r = 0 along the best fit, but Jᵀ W ṙ = −J̇ᵀ W r and
-Jᵀ W r̈ ≠ 0 as the segments turn), which biases the joints by roughly (kd J̇ r + J̈ r) / kp:
-on walk1 the left knee ran 2.66° RMS from OpenSim's IK at kp 200, kd 20 (1.92° at kp
-400, kd 40; τ held as computed at the step start, 2.25° at kp 200 with the midpoint τ of
-Steps) while the marker RMS was fine. With ``feedforward='fit'`` (default) the goal
+Jᵀ W r̈ ≠ 0 as the segments turn), which biases the joints by roughly (kd J̇ r + J̈ r) / kp
+while the marker RMS stays small. With ``feedforward='fit'`` (default) the goal
 velocities and accelerations of the marker position tasks are those of the model's
 weighted least-squares fit of the markers (the optimisation IK of every frame, with the
 same weights and coordinate tasks, :mod:`tsmc.solvers.ik_opt`, splined like the
@@ -35,48 +33,29 @@ the tracking law still pulls towards them and its equilibrium is the least-squar
 ``feedforward='markers'`` keeps the marker splines' derivatives (the paper's, and always
 used with ``body_tasks=True``, whose Kabsch goals are per-body fits already). Where a
 marker is missing in a long gap its fit is unknown and its task is dropped anyway. The fit
-costs one optimisation IK of the range (about 30 ms for walk1).
+costs one optimisation IK of the range (:func:`_fitted_feedforward`).
 
-Measured on gait2354 walk1 0.4–1.6 s (OpenSim IK's pose at t₀ as q₀, the setup's weights
-and coordinate tasks, one step per frame, kp 200, kd 20, τ extrapolated to the step
-midpoints): per-frame marker RMS mean / max 21.90 / 25.72 mm and a largest joint-angle RMS
-difference from OpenSim's IK of 0.62° (ankle_angle_l) with the default structure and the
-fit's feedforward (OpenSim IK: 21.9 / 25.7 mm); 22.34 / 26.45 mm and 2.25° (knee_angle_l)
-with the markers' feedforward; kp 400, kd 40 with the fit's: 21.84 / 25.69 mm, 0.59°. The
-paper's structure (measured with the markers' feedforward and τ held as computed at the
-step start): 36.2 / 51.1 mm (absolute orientation fit; 34.1 / 46.2 mm relative).
-Priorities along the tree stop the distal markers (feet, shanks) from correcting proximal
-joints, and orientation goals of bodies with fewer than 3 DoF relative to their parent
-(shank, foot) cannot be met, so their errors reach the feet through the chain. Joints that
+With the paper's structure, priorities along the tree stop the distal markers (feet,
+shanks) from correcting proximal joints, and orientation goals of bodies with fewer than
+3 DoF relative to their parent (shank, foot) cannot be met, so their errors reach the feet
+through the chain. Joints that
 move no tracked body (the toes) are held at q₀ by a lowest-priority coordinate task:
-without it the null-space motion is free and the toes spun by > 1000° over the trial.
+without it their motion lies in the null space of every task and nothing bounds it.
 
 Steps. Every frame interval of the trial is split into ``ceil(Δt / timestep)`` equal
 steps (5 % slack for rounded TRC times), so the frames are step times. All goals are
 evaluated on all step times at once before the loop. The controller runs once per step and
 its τ is held over the step (RK4 of the constrained dynamics under that τ). Held as computed
 at the step's start (``held_forces='start'``, a zero-order hold), the motion lags the goals
-by a term proportional to h (measured on a synthetic trial: 2.6e-2 rad at h = 10 ms,
-6.3e-3 rad at 2.5 ms). By default (``held_forces='midpoint'``) the τ held over step k is
+by a term proportional to h. By default (``held_forces='midpoint'``) the τ held over step k is
 the controller's extrapolated to the step's midpoint, ``τ_k + (τ_k − τ_{k−1}) / 2`` (the
 mean over the step of a linearly varying τ; not applied at the first step and where the set
-of defined tasks changes, where τ may jump): the lag becomes O(h²) (1.2e-3 rad at 10 ms,
-7.8e-5 rad at 2.5 ms) at no cost. The factor is ½ rather than the ratio of successive
+of defined tasks changes, where τ may jump): the lag becomes O(h²) with the same one
+controller evaluation per step. The factor is ½ rather than the ratio of successive
 steps because TRC times are rounded (0.016 and 0.017 s for 60 Hz): the ratio makes τ
-jitter at the frame rate (walk1: 22.01 mm, 0.96° instead of 21.90 mm, 0.62°).
-
-Trade-off, walk1 (kp 200, kd 20, the fit's feedforward), mean RMS and largest joint-angle
-RMS difference from OpenSim's IK for h = 1/60, 1/120, 1/240 s (72, 144, 336 steps; TSDIK
-wall about 0.2–0.4, 0.5–0.9, 1.4–1.8 s on a loaded 2-core host, OpenSim's IK 0.7–1.4 s):
-midpoint 21.90, 21.94, 21.93 mm and 0.62, 0.12, 0.06°; start 22.10, 21.99, 21.95 mm and
-1.02, 0.51, 0.29°. On ``subject01_walk1_simulated.trc`` (synthetic markers, 0–2.5 s, on
-``gait2354_simbody_scaled_5.osim`` which they were made with; the optimisation IK fits them
-to 0.06 mm): midpoint 0.89 / 1.70 mm mean / max at 1/60 s, 0.18 / 0.40 mm at 1/120 s;
-start 1.92 / 3.01 mm at 1/60 s (0.93 mm at 1/120 s, 0.47 mm at 1/240 s: the lag, not the
-markers, left the 1.9 mm). Higher gains shrink the start lag (kp 400, kd 40: 1.01 mm) but
-not the midpoint's remaining error (1.04 mm). With the markers' feedforward the bias above
-dominates and the step hardly matters. The default step is one 60 Hz frame: within the
-acceptance (2 mm, 2°) at the lowest cost.
+jitter at the frame rate. The default step (:data:`DEFAULT_TIMESTEP`) is one 60 Hz frame,
+the cheapest step whose errors stay within the acceptance (2 mm, 2°) on the gait trials of
+the step-size trade-off in ``examples/benchmarks/README.md``.
 
 Initial state. q₀ is given (an optimisation IK of the first frame); q̇₀ minimises the
 weighted Σ ‖J q̇ − v_d‖² over all tasks at t₀ subject to J_c q̇ = 0, so the tracking
@@ -141,14 +120,15 @@ __all__ = [
 ]
 
 DEFAULT_TIMESTEP = 1.0 / 60.0
-"""Default largest step [s]: one frame of a 60 Hz trial (trade-off in the module doc)."""
+"""Default largest step [s]: one frame of a 60 Hz trial (steps: :mod:`tsmc.pipelines.tsdik`)."""
 
 FEEDFORWARDS = ("fit", "markers")
-"""Sources of the goal velocities and accelerations of marker position tasks (module doc)."""
+"""Sources of the goal velocities and accelerations of marker position tasks
+(:attr:`TsdikConfig.feedforward`)."""
 
 HELD_FORCES = ("midpoint", "start")
 """The generalized forces held over a step: the controller's, extrapolated to the step's
-midpoint, or as computed at its start (module doc, Steps)."""
+midpoint, or as computed at its start (:attr:`TsdikConfig.held_forces`)."""
 
 _TIME_TOLERANCE = 1e-9
 _STEP_SLACK = 0.05
@@ -173,7 +153,7 @@ class TsdikConfig:
         orientation_fit: ``'absolute'`` or ``'relative'`` (:mod:`tsmc.markers.goals`) for
             orientation and spatial tasks.
         body_tasks: Orientation/spatial tasks for bodies with ≥ 3 markers (the paper);
-            ``False``: a position task per marker, weighted by √w (module doc).
+            ``False``: a position task per marker, weighted by √w.
         tree_priorities: Priorities follow the kinematic tree (the paper); ``False``: all
             marker tasks in one level (weighted least squares), overrides aside.
         coordinates: Coordinate tasks, joint name → ``(value [rad or m], weight)``, e.g.
@@ -182,11 +162,12 @@ class TsdikConfig:
         projection_tolerance: Largest accepted constraint violation |φ| after each step.
         feedforward: Goal velocities and accelerations of the marker position tasks:
             ``'fit'``, those of the model's least-squares fit of the markers; ``'markers'``,
-            those of the marker splines (module docstring, Feedforward). The paper's body
+            those of the marker splines (:func:`_fitted_feedforward`). The paper's body
             tasks (``body_tasks=True``) always use the markers'.
         held_forces: The generalized forces held over a step: ``'midpoint'``, the
             controller's τ extrapolated to the step's midpoint (O(h²) lag); ``'start'``, τ
-            as computed at the step's start (zero-order hold, O(h) lag). Module doc, Steps.
+            as computed at the step's start (zero-order hold, O(h) lag); steps in
+            :mod:`tsmc.pipelines.tsdik`.
     """
 
     kp: float = 200.0
@@ -345,7 +326,7 @@ def _untracked_joints(model: mujoco.MjModel, plans: tuple[MarkerTaskPlan, ...]) 
 def task_plans(
     model: mujoco.MjModel, groups: Sequence[BodyMarkers], config: TsdikConfig
 ) -> tuple[MarkerTaskPlan, ...]:
-    """The marker tasks TSDIK tracks for the marker groups (module docstring, Tasks).
+    """The marker tasks TSDIK tracks for the marker groups (structures: :class:`TsdikConfig`).
 
     :func:`tsmc.markers.plan_tasks` with ``config.body_tasks`` and ``config.priorities``;
     without ``config.tree_priorities`` every task is in level 0 but those of the bodies
@@ -482,7 +463,7 @@ def _fitted_feedforward(
     config: TsdikConfig,
     notes: list[str],
 ) -> list[_Tracked]:
-    """Marker position tasks with v_d, a_d of the least-squares fit (module doc, Feedforward).
+    """Marker position tasks with v_d, a_d of the least-squares fit (``feedforward='fit'``).
 
     The fit is the optimisation IK (:mod:`tsmc.solvers.ik_opt`) of every frame in range
     with the tasks' weights and ``config.coordinates``, warm-started from ``q0``; its site
@@ -640,7 +621,7 @@ def _step_terms(
     transforms as Qᵀ Λ Q and τ, the null spaces and the rank are unchanged), and the rows
     left out have a zero Jacobian: they hold the part of the task no acceleration can
     change. So the level's pseudo-inverse is nv × nv instead of m × m (117 × 117 for 39
-    markers), which made its cost grow with the cube of the number of markers.
+    markers), whose cost would grow with the cube of the number of markers.
     """
     terms = []
     for index, level in enumerate(levels):
@@ -687,7 +668,7 @@ def run_tsdik(
     weights: Mapping[str, float] | None = None,
     config: TsdikConfig = TsdikConfig(),
 ) -> TsdikResult:
-    """Track a marker trial with TSDIK (module docstring).
+    """Track a marker trial with TSDIK (method: :mod:`tsmc.pipelines.tsdik`).
 
     Args:
         model: The model; marker sites named as the trial's markers.
@@ -772,7 +753,7 @@ def run_tsdik(
         h = float(grid[k + 1] - grid[k])
         tau = result.tau
         if midpoint and same_tasks[k]:
-            # the controller's τ extrapolated to the step's midpoint (module doc, Steps)
+            # the controller's τ extrapolated to the step's midpoint (held_forces='midpoint')
             tau = tau + 0.5 * (tau - tau_previous)
         tau_previous = result.tau
         if c_model is not ConstraintModel.A:

@@ -33,24 +33,18 @@ targets and r changes by ``√w (m − m')``, so the first step of a frame needs
 
 ``S`` approximates the second-order term ``Σ rₖ ∇²rₖ`` that Gauss–Newton drops. Real
 markers leave residuals of centimetres (soft tissue, model mismatch), and without ``S``
-Gauss–Newton converges only linearly (the error shrinks by about 0.27 per iteration on
-the gait2354 walk). ``S`` is the structured secant update of NL2SOL (Dennis, Gay and
+Gauss–Newton converges only linearly (the error shrinks by a constant factor per
+iteration). ``S`` is the structured secant update of NL2SOL (Dennis, Gay and
 Welsch 1981): with the step ``s``, ``y = g₊ − g`` (gradients ``g = Jᵀr``) and
 ``y# = (J₊ − J)ᵀ r₊``, ``S`` is first sized by ``min(1, |sᵀy#| / |sᵀSs|)`` and then gets
 the symmetric rank-two correction that makes ``S s = y#``. It starts at zero for the
-first frame and is carried from frame to frame; on walk1 it cuts the iterations by a
-third. Every step is still accepted only if it lowers E, so an indefinite ``S`` costs
-at most a larger λ.
+first frame and is carried from frame to frame, so later frames start with the curvature
+learnt on earlier ones. Every step is still accepted only if it lowers E, so an indefinite
+``S`` costs at most a larger λ.
 
 **Kinematics.** The problem owns a private ``MjData`` and calls only ``mj_kinematics``
-and ``mj_comPos`` (no inertia, no constraint solver): an evaluation of r and J costs
-about 50 µs for gait2354. On the gait2354 walk (73 frames, 31 markers, 23 coordinates) the
-solve takes 2–3 evaluations and 3–4 steps per frame (188 evaluations, 260 steps; it was 286
-evaluations with a constant-velocity prediction evaluated at the start of each frame and
-tolerance 1e-5 without the final step, for angles within 1e-3° of each other and 6e-4° of a
-solve to 1e-11), about 30 ms; ``tsmc ik --method opt`` from reading the inputs to writing
-the outputs takes 50–100 ms, 12–18× less than OpenSim 4.6's IK on the same host
-(``examples/benchmarks/bench_ik.py``). The marker Jacobians of all sites come from MuJoCo's
+and ``mj_comPos`` (no inertia, no constraint solver), the two stages r and J depend on.
+The marker Jacobians of all sites come from MuJoCo's
 own formula, ``J_p[:, k] = cdof_lin[k] + cdof_ang[k] × (p − c_root)`` for the DoFs ``k``
 that move the site's body (the same quantity ``mj_jacSite`` returns; tested against it and
 against finite differences), evaluated once per body and then per site as a (3, 6) block
@@ -102,7 +96,7 @@ class OptIkConfig:
 
     Attributes:
         tolerance: A frame has converged when the next step has ``max |Δu| <`` this [rad or
-            m]; that step is taken without an evaluation (module docstring).
+            m]; that step is taken without an evaluation (:func:`solve_frame`).
         max_iterations: Iterations per frame (warm-started frames).
         first_iterations: Iterations for the first frame (started from the default pose).
         damping: Initial Levenberg–Marquardt λ, relative to the largest diagonal of JᵀJ.
@@ -175,11 +169,11 @@ class FrameSolution:
     Attributes:
         qpos: ``(nq,)`` assembled configuration.
         cost: E at ``qpos`` [m², weighted]; when the last step was taken without an
-            evaluation (module docstring), the Gauss–Newton model's ``‖r + J Δu‖²``.
+            evaluation (:func:`solve_frame`), the Gauss–Newton model's ``‖r + J Δu‖²``.
         iterations: Iterations taken (each solves for one step).
         converged: Whether the step tolerance (or a stalled decrease) was reached.
         constraint_violation: ``max |φ|`` of the loop equalities [m, rad] (0 without loops).
-        secant: ``(n, n)`` the second-order term ``S`` at the end (module docstring), to
+        secant: ``(n, n)`` the second-order term ``S`` at the end (:func:`solve_frame`), to
             start the next frame with.
         linearisation: The last evaluated iterate, to start the next frame from.
     """
@@ -381,7 +375,7 @@ class OptIkProblem:
     def _frame_terms(self, targets: NDArray[np.float64]) -> _FrameTerms:
         """What :meth:`_evaluate` needs for one frame's targets (K, 3), computed once.
 
-        ``T`` (K', 3, 6) holds ``√w [−[o]×, I]`` per present marker (module docstring of
+        ``T`` (K', 3, 6) holds ``√w [−[o]×, I]`` per present marker (see
         :meth:`_evaluate`); its identity block is set here, the rest per evaluation.
         """
         present = ~np.isnan(targets).any(axis=1)
@@ -577,7 +571,11 @@ def solve_frame(
     config: OptIkConfig = OptIkConfig(),
     secant: NDArray[np.float64] | None = None,
 ) -> FrameSolution:
-    """Solve one frame by Levenberg–Marquardt from ``qpos_start`` (module docstring).
+    """Solve one frame from ``qpos_start``.
+
+    Method (:mod:`tsmc.solvers.ik_opt`): Levenberg–Marquardt on
+    ``(JᵀJ + S + λ I) Δu = −Jᵀr``, the structured secant ``S`` updated after every accepted
+    step, and the last step (``max |Δu| < tolerance``) taken without an evaluation.
 
     Args:
         problem: From :func:`build_problem`.
