@@ -141,7 +141,8 @@ def kabsch(
         collinear_tol: relative collinearity tolerance, see :data:`COLLINEAR_TOLERANCE`.
 
     Returns:
-        The fit for every frame; degenerate frames are flagged, not raised (module doc).
+        The fit for every frame; degenerate frames are flagged, not raised (see
+        :mod:`tsmc.geometry.kabsch`).
 
     Raises:
         InputError: ``p`` and ``q`` do not broadcast to ``(..., N, 3)``, or the weights

@@ -175,7 +175,8 @@ class PositionSpline(_PiecewiseSpline):
         t: ``(T,)`` strictly increasing sample times [s].
         x: ``(T,)`` or ``(T, d)`` samples (e.g. ``(T, 3)`` marker positions [m]); a row
             with a non-finite component is a missing sample.
-        max_gap: longest span [s] between valid samples interpolated across (module doc).
+        max_gap: longest span [s] between valid samples interpolated across (see
+            :mod:`tsmc.geometry.splines`).
         cutoff_hz: optional zero-lag low-pass cutoff [Hz] (:func:`tsmc.io.loads.lowpass`):
             each piece is first gap-filled by its spline at the sample times, then
             filtered, then splined again. Pieces with too few samples for the filter
@@ -248,7 +249,8 @@ class OrientationSpline(_PiecewiseSpline):
         t: ``(T,)`` strictly increasing sample times [s].
         quats: ``(T, 4)`` wxyz quaternions ``q_ground_body`` (any sign, any non-zero norm;
             normalised); a row with a non-finite component is a missing sample.
-        max_gap: longest span [s] between valid samples interpolated across (module doc).
+        max_gap: longest span [s] between valid samples interpolated across (see
+            :mod:`tsmc.geometry.splines`).
 
     Attributes:
         gaps: the runs of missing samples (:class:`Gap`).

@@ -235,7 +235,7 @@ class ExternalLoads:
         forces: one series per ``<ExternalForce>``, in file order (disabled ones included).
         datafile: the storage file the data came from.
         lowpass_cutoff_hz: ``<lowpass_cutoff_frequency_for_load_kinematics>`` [Hz], ``None``
-            when absent or negative (OpenSim's -1). Not applied (see the module docstring).
+            when absent or negative (OpenSim's -1). Not applied (see :mod:`tsmc.io.loads`).
         name: the ``ExternalLoads`` element's ``name`` attribute.
     """
 
@@ -330,8 +330,8 @@ def read_external_loads(
         The forces with their samples (T = rows of the data file).
 
     Raises:
-        FileFormatError: malformed XML or data, missing elements or columns (see the
-            module docstring), a data file that cannot be read.
+        FileFormatError: malformed XML or data, missing elements or columns (see
+            :mod:`tsmc.io.loads`), a data file that cannot be read.
         InputError: ``lowpass_hz`` cannot be applied to these samples.
     """
     path = Path(path)

@@ -497,7 +497,7 @@ def read_storage(
         rotational: which columns are angles: ``None``, column names (a name also selects
             the ``value``/``speed``/``acceleration`` path columns of that coordinate), or a
             predicate ``f(label) -> bool``.
-        to_radians: convert rotational columns of a file in degrees (see above).
+        to_radians: convert rotational columns of a file in degrees (see Units).
         format: ``'sto'``, ``'csv'`` or ``None`` (from the extension, see
             :func:`resolve_format`).
 
@@ -506,7 +506,7 @@ def read_storage(
         columns in file order (T, C); ``header`` as :class:`StorageHeader`.
 
     Raises:
-        FileFormatError: the file does not follow the format (see the module docstring).
+        FileFormatError: the file does not follow the format (see :mod:`tsmc.io.storage`).
         UnknownNameError: ``format`` is not valid.
         InputError: ``rotational`` is a single string.
     """
@@ -606,8 +606,8 @@ def write_storage(
         comments: free header lines (no ``=`` in them).
         version: 1 (legacy) or 2.
         digits: Significant digits of every number (1–17), or ``None`` for the shortest
-            text that reads back to the same float64 (exact). Up to 14 digits format about
-            40 % faster than the exact text (a relative error up to ``5 · 10^-digits``).
+            text that reads back to the same float64 (exact). With up to 14 digits the numbers
+            format faster than as exact text (a relative error up to ``5 · 10^-digits``).
 
     Returns:
         The path written.

@@ -237,7 +237,7 @@ def plan_tasks(
     priorities: Mapping[str, int] | None = None,
     body_tasks: bool = True,
 ) -> tuple[MarkerTaskPlan, ...]:
-    """Tasks of the marker groups (module docstring), sorted by priority.
+    """Tasks of the marker groups (rules: :mod:`tsmc.markers.grouping`), sorted by priority.
 
     Args:
         model: The model.

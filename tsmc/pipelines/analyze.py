@@ -41,8 +41,7 @@ it cannot be (a coordinate whose only unit-slope axis is a spline, e.g. MoBL's
 
 Only hinge and slide joints are supported (one joint per OpenSim coordinate, as the
 converter makes them). Assembly and coupling matrices are evaluated for all rows at once;
-MuJoCo's kinematics and tendon stages run once per row (about 0.15–0.2 ms per row for
-gait2354 and MoBL).
+MuJoCo's kinematics and tendon stages run once per row.
 """
 
 from __future__ import annotations
@@ -103,7 +102,7 @@ class AnalyzeConfig:
 
 @dataclass(frozen=True, eq=False)
 class AnalysisResult:
-    """Kinematics and path geometry of a motion (see the module docstring).
+    """Kinematics and path geometry of a motion (see :mod:`tsmc.pipelines.analyze`).
 
     Attributes:
         time: (T,) [s].

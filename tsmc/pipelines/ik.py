@@ -13,7 +13,7 @@ Methods:
   from an ``opt`` solve of the first frame, with the setup's marker weights and coordinate
   tasks (in the level of the marker tasks, rows scaled by √weight); the goal velocities and
   accelerations of the marker tasks are those of the weighted least-squares fit of the
-  markers (see the module's Feedforward).
+  markers (:attr:`tsmc.pipelines.tsdik.TsdikConfig.feedforward`).
 
 Both methods write the goals of the same tasks (:func:`tsmc.pipelines.tsdik.task_plans`,
 :func:`~tsmc.pipelines.tsdik.task_spec`, :func:`~tsmc.pipelines.tsdik.coordinate_specs`):
@@ -125,7 +125,8 @@ SUMMARY_KEYS = (
 
 GOALS_DIGITS = 14
 """Significant digits of the goals file (relative error ≤ 5e-14, far below the markers'
-resolution; formats about 40 % faster than the exact shortest text of the other outputs)."""
+resolution; a fixed number of digits formats faster than the exact shortest text of the
+other outputs)."""
 
 _TIME_TOLERANCE = 1e-6  # [s] frame times within this of t0/t1 are inside the range
 _DEPENDENT_TEXT = "tsmc_dependent_joints"  # converter: derived joints and coupled coordinates
@@ -390,7 +391,7 @@ def run_ik(
     config: IkConfig = IkConfig(),
     progress: Progress | None = None,
 ) -> IkRun:
-    """Solve the IK of ``trial`` on the model (module docstring); nothing is written.
+    """Solve the IK of ``trial`` on the model (see :mod:`tsmc.pipelines.ik`); nothing is written.
 
     Args:
         trial: The ``.trc`` file.
@@ -400,7 +401,8 @@ def run_ik(
         progress: Optional ``progress(done, total)`` over the frames.
 
     Raises:
-        TsmcError: Bad input (module docstring), unreadable files, a failed solve.
+        TsmcError: Bad input (listed in :mod:`tsmc.pipelines.ik`), unreadable files, a
+            failed solve.
     """
     tick = _time.perf_counter()
     trial, model_path = Path(trial), Path(model_path)

@@ -61,7 +61,7 @@ class ExcitationSolution:
 
 @dataclass(frozen=True, eq=False)
 class ActivationDynamics:
-    """Activation dynamics of a set of MuJoCo muscles (see the module docstring).
+    """Activation dynamics of a set of MuJoCo muscles (see :mod:`tsmc.plant.activation`).
 
     Attributes:
         ids: ``(m,)`` actuator ids.

@@ -245,8 +245,9 @@ def muscle_generalized_force(
 
     The same generalized force as ``muscle_state(...).generalized_force(a)`` (tested), but
     from MuJoCo's own actuation stage (``mj_fwdActuation`` with every control and other
-    activation zero), some fifty times faster: it runs at every integration stage. The
-    plant must be at its current state (:meth:`Plant.set_state`).
+    activation zero), which forms neither R_m nor the force map and so is much cheaper: it
+    runs at every integration stage. The plant must be at its current state
+    (:meth:`Plant.set_state`).
     """
     model, data = plant.model, plant.data
     data.ctrl[:] = 0.0

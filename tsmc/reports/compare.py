@@ -75,7 +75,7 @@ class CompareConfig:
 
     Attributes:
         columns: regular expression (case-insensitive); only columns whose full name or
-            short name (see the module docstring) contains a match are compared and listed
+            short name (see :mod:`tsmc.reports.compare`) contains a match are compared and listed
             (a pair when either of its columns does). ``None``: all.
         mapping: explicit ``(column of A, column of B)`` pairs, matched before any other.
         rotational: regular expression deciding which coordinate columns are rotational
@@ -284,7 +284,7 @@ def compare_frames(
     label_a: str = "A",
     label_b: str = "B",
 ) -> ComparisonResult:
-    """Compare two time series tables indexed by time (see the module docstring).
+    """Compare two time series tables indexed by time (see :mod:`tsmc.reports.compare`).
 
     Args:
         frame_a: reference A, shape (T_a, C_a), index = time [s].
@@ -378,7 +378,7 @@ def match_columns(
     label_a: str = "A",
     label_b: str = "B",
 ) -> tuple[list[tuple[str, str]], list[str], list[str]]:
-    """Pair the columns of A with those of B (rules in the module docstring).
+    """Pair the columns of A with those of B (rules: :mod:`tsmc.reports.compare`).
 
     Args:
         columns_a, columns_b: column names of each input (time excluded).

@@ -69,7 +69,7 @@ def marker_errors(
     model_positions: ArrayLike,
     measured_positions: ArrayLike,
 ) -> MarkerErrors:
-    """Marker errors per frame (module docstring).
+    """Marker errors per frame (definitions: :mod:`tsmc.reports.markers`).
 
     Args:
         time: ``(T,)`` [s].

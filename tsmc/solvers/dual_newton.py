@@ -114,7 +114,7 @@ def solve_dual_newton(
     tolerance: float = 1e-10,
     max_iter: int = 50,
 ) -> DualNewtonResult:
-    """Minimise Σ wᵢ xᵢ² subject to A x = b, l ≤ x ≤ u (see the module docstring).
+    """Minimise Σ wᵢ xᵢ² subject to A x = b, l ≤ x ≤ u (method: :mod:`tsmc.solvers.dual_newton`).
 
     Args:
         A: ``(r, n)`` equality rows, best scaled to O(1) coefficients.

@@ -86,7 +86,7 @@ __all__ = [
 ]
 
 DEFAULT_GAMMA = 1.0e4
-"""Default reserve penalty γ of Eq. (43) (see the module docstring)."""
+"""Default reserve penalty γ of Eq. (43) (see :mod:`tsmc.solvers.redundancy`)."""
 
 DEFAULT_BETA_MAX = 100.0
 """Default reserve bound βᵐᵃˣ [N m or N] of Eq. (43)."""
@@ -96,7 +96,7 @@ Backend = Literal["newton", "clarabel", "cvxpy"]
 _SUCCESS = {"solved", "almost_solved"}
 
 _NEWTON_STEPS = 30
-"""Dual Newton steps before a solve is handed to Clarabel (warm solves take 3-10)."""
+"""Dual Newton steps before a solve is handed to Clarabel (a warm solve needs far fewer)."""
 
 
 @dataclass(frozen=True)
