@@ -472,6 +472,20 @@ def test_property_generated_text_parses_identically(tmp_path_factory, generated)
                                   check_index_type=False)
 
 
+def _mutated(text: str, edits) -> str:
+    """``text`` after each ``(op, where, char)`` edit: delete, insert or replace one
+    character at the fraction ``where`` of the current length."""
+    for op, where, char in edits:
+        k = int(where * len(text))
+        if op == "delete":
+            text = text[:k] + text[k + 1:]
+        elif op == "insert":
+            text = text[:k] + char + text[k:]
+        else:
+            text = text[:k] + char + text[k + 1:]
+    return text
+
+
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     edits=st.lists(
@@ -482,15 +496,7 @@ def test_property_generated_text_parses_identically(tmp_path_factory, generated)
     suffix=st.sampled_from([".sto", ".csv"]),
 )
 def test_property_mutations_parse_or_raise_tsmc_error(tmp_path_factory, edits, suffix):
-    text = LEGACY if suffix == ".sto" else "time,a,b\n0.1,1,2\n0.2,3,4\n"
-    for op, where, char in edits:
-        k = int(where * len(text))
-        if op == "delete":
-            text = text[:k] + text[k + 1:]
-        elif op == "insert":
-            text = text[:k] + char + text[k:]
-        else:
-            text = text[:k] + char + text[k + 1:]
+    text = _mutated(LEGACY if suffix == ".sto" else "time,a,b\n0.1,1,2\n0.2,3,4\n", edits)
     path = tmp_path_factory.mktemp("mut") / f"m{suffix}"
     path.write_bytes(text.encode())
     try:
@@ -616,13 +622,5 @@ def test_fast_path_agrees_on_unusual_cells(tmp_path_factory, suffix, cell):
 def test_fast_path_agrees_with_the_cell_by_cell_parser(tmp_path_factory, edits, suffix):
     data = "0.125\t12\tnan\n0.25\t-inf\t4e2\n0.375\t506\t.6\n"
     data = data.replace("\t", ",") if suffix == ".csv" else data + "\n"
-    for op, where, char in edits:  # mutate only the data rows
-        k = int(where * len(data))
-        if op == "delete":
-            data = data[:k] + data[k + 1:]
-        elif op == "insert":
-            data = data[:k] + char + data[k:]
-        else:
-            data = data[:k] + char + data[k + 1:]
-    path = _fast_case(tmp_path_factory, suffix, data)
+    path = _fast_case(tmp_path_factory, suffix, _mutated(data, edits))  # only the data rows
     assert _outcome(path, fast=True) == _outcome(path, fast=False)
