@@ -13,15 +13,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tsmc.errors import FileFormatError, InputError, TsmcError, UnknownNameError
-from tsmc.io import storage
+from tsmc.io import storage_parser
 from tsmc.io.storage import (
-    StorageHeader,
     read_storage,
     resolve_format,
     storage_column_kind,
     storage_column_name,
     write_storage,
 )
+from tsmc.io.storage_parser import StorageHeader
 
 LEGACY = (
     "controls\nversion=1\nnRows=3\nnColumns=3\ninDegrees=no\nendheader\n"
@@ -565,7 +565,7 @@ def _outcome(path: Path, *, fast: bool) -> tuple:
     """What read_storage gives for ``path``: values as bytes (NaN bits included) or the error."""
     with pytest.MonkeyPatch.context() as patch:
         if not fast:
-            patch.setattr(storage, "_fast_rows", lambda rows, n_labels: None)
+            patch.setattr(storage_parser, "_fast_rows", lambda rows, n_labels: None)
         try:
             frame, header = read_storage(path)
         except TsmcError as exc:
@@ -577,14 +577,14 @@ def _outcome(path: Path, *, fast: bool) -> tuple:
 
 def test_real_files_take_the_fast_path_with_the_same_result(data_dir):
     for path in _storage_files(data_dir):
-        text = storage._read_text(path)
+        text = storage_parser.read_text(path)
         lines = text.split("\n")
         end = next(i for i, s in enumerate(lines) if s.strip() == "endheader")
-        labels = storage._split_labels(lines[end + 1])
+        labels = storage_parser._split_labels(lines[end + 1])
         rows = [(end + 3 + k, s.split()) for k, s in enumerate(lines[end + 2:])]
-        fast = storage._fast_rows(rows, len(labels))
+        fast = storage_parser._fast_rows(rows, len(labels))
         assert fast is not None, path
-        times, values = storage._checked_rows(rows, labels, path)
+        times, values = storage_parser._checked_rows(rows, labels, path)
         assert fast[0].tobytes() == np.array(times).tobytes(), path
         assert fast[1].shape == (len(times), len(labels) - 1), path
         assert fast[1].tobytes() == np.array(values).reshape(fast[1].shape).tobytes(), path

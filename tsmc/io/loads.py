@@ -39,7 +39,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import signal
 
 from tsmc.errors import FileFormatError, InputError
-from tsmc.io.storage import StorageHeader, read_storage
+from tsmc.io.storage import read_storage
+from tsmc.io.storage_parser import StorageHeader
 from tsmc.io.xml import XmlDocument
 
 UNIFORM_TOLERANCE = 0.1

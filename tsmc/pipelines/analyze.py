@@ -62,13 +62,13 @@ from scipy.spatial.transform import Rotation
 from tsmc.errors import FileFormatError, InputError, SolverError, UnknownNameError
 from tsmc.io.storage import (
     COORDINATE_KINDS,
-    StorageHeader,
     read_storage,
     resolve_format,
     storage_column_kind,
     storage_column_name,
     write_storage,
 )
+from tsmc.io.storage_parser import StorageHeader
 from tsmc.io.trc import MarkerTrajectory, TrcHeader, write_trc
 from tsmc.model_summary import summarize_model
 from tsmc.osim.assemble import SCALE_PREFIX, Coupling, default_qpos, independent_dofs
