@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tsmc.io.trc import MarkerTrajectory, TrcHeader, write_trc
+from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
+from tsmc.io.trc import write_trc
 from tsmc.model_summary import load_model
 from tsmc.pipelines.analyze import analyze
 

@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from tsmc.errors import FileFormatError, InputError, TsmcError, UnknownNameError
 from tsmc.io import trc
-from tsmc.io.trc import METRES_PER_UNIT, MarkerTrajectory, TrcHeader, read_trc, write_trc
+from tsmc.io.marker_trajectory import METRES_PER_UNIT, MarkerTrajectory, TrcHeader
+from tsmc.io.trc import read_trc, write_trc
 
 REAL_TRC = {
     "gait2354/subject01_walk1.trc": (41, 151, "mm"),

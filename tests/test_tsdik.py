@@ -10,7 +10,7 @@ import pytest
 from itsc_models import MARKED_TREE
 
 from tsmc.errors import InputError
-from tsmc.io.trc import MarkerTrajectory, TrcHeader
+from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.markers import group_markers, match_markers, plan_tasks
 from tsmc.pipelines.tsdik import (
     TsdikConfig,

@@ -60,6 +60,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from tsmc.errors import FileFormatError, InputError, SolverError, UnknownNameError
+from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.io.storage import (
     COORDINATE_KINDS,
     read_storage,
@@ -69,7 +70,7 @@ from tsmc.io.storage import (
     write_storage,
 )
 from tsmc.io.storage_parser import StorageHeader
-from tsmc.io.trc import MarkerTrajectory, TrcHeader, write_trc
+from tsmc.io.trc import write_trc
 from tsmc.model_summary import summarize_model
 from tsmc.osim.assemble import SCALE_PREFIX, Coupling, default_qpos, independent_dofs
 from tsmc.osim.convert import CARRIERS_TEXT, COUPLED_TEXT

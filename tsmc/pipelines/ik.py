@@ -66,9 +66,10 @@ from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import OrientationSpline, PositionSpline
 from tsmc.io._atomic import atomic_text
 from tsmc.io.goals import GoalSet, TaskGoals, write_goals
+from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.io.setups import IkSetup, read_ik_setup
 from tsmc.io.storage import FORMATS, write_storage
-from tsmc.io.trc import MarkerTrajectory, read_trc
+from tsmc.io.trc import read_trc
 from tsmc.markers import MarkerMatch, group_markers, match_markers, model_marker_sites
 from tsmc.model_loading import load_model_any
 from tsmc.osim.assemble import coordinate_scale, default_qpos, joint_equalities

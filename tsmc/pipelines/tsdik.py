@@ -90,7 +90,7 @@ from tsmc.control import (
 from tsmc.errors import InputError
 from tsmc.geometry.splines import PositionSpline
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec
-from tsmc.io.trc import MarkerTrajectory
+from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.markers import (
     ORIENTATION_FITS,
     BodyMarkers,
