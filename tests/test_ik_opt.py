@@ -29,13 +29,8 @@ from tsmc.osim.assemble import (
 )
 from tsmc.plant import Plant
 from tsmc.reports.markers import marker_error_table, marker_errors
-from tsmc.solvers.ik_opt import (
-    CoordinateTerm,
-    OptIkConfig,
-    build_problem,
-    solve_frame,
-    solve_trajectory,
-)
+from tsmc.solvers.ik_opt import OptIkConfig, solve_frame, solve_trajectory
+from tsmc.solvers.ik_opt_problem import CoordinateTerm, build_problem
 
 # A floating base (free joint) with a 3-link chain: a hinge, a hinge with a dependent
 # slide (quartic polycoef), a scaled hinge (coordinate_scale 2) and a limited hinge.
@@ -529,13 +524,13 @@ def _counting_evaluations(problem):
     """Record the configurations at which ``problem`` evaluates its kinematics (r and J)
     from now on."""
     calls = []
-    evaluate = problem._evaluate
+    evaluate = problem.evaluate
 
     def counted(qpos, *args):
         calls.append(np.array(qpos, copy=True))
         return evaluate(qpos, *args)
 
-    problem._evaluate = counted
+    problem.evaluate = counted
     return calls
 
 

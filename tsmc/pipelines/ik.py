@@ -84,13 +84,8 @@ from tsmc.pipelines.tsdik import (
 )
 from tsmc.plant._mujoco import custom_text
 from tsmc.reports.markers import MarkerErrors, marker_error_table, marker_errors
-from tsmc.solvers.ik_opt import (
-    CoordinateTerm,
-    OptIkConfig,
-    build_problem,
-    solve_frame,
-    solve_trajectory,
-)
+from tsmc.solvers.ik_opt import OptIkConfig, solve_frame, solve_trajectory
+from tsmc.solvers.ik_opt_problem import CoordinateTerm, build_problem
 
 __all__ = [
     "GOALS_DIGITS",

@@ -104,7 +104,8 @@ from tsmc.markers import (
 from tsmc.osim.assemble import independent_dofs
 from tsmc.plant import ConstraintModel, Plant, pinv, project
 from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
-from tsmc.solvers.ik_opt import CoordinateTerm, build_problem, solve_trajectory
+from tsmc.solvers.ik_opt import solve_trajectory
+from tsmc.solvers.ik_opt_problem import CoordinateTerm, build_problem
 
 __all__ = [
     "DEFAULT_TIMESTEP",
