@@ -29,7 +29,7 @@ back ends solve the same quadratic programme:
   update the numerical values of A and b (same sparsity pattern).
 * ``"cvxpy"``: a cvxpy :class:`cvxpy.Problem` whose data are :class:`cvxpy.Parameter` s,
   disciplined parametrized (DPP), so that it is canonicalised once and re-solved with
-  Clarabel.
+  Clarabel (:class:`tsmc.solvers.redundancy_cvxpy.CvxpyRedundancy`).
 
 The QP is strictly convex, so all three give the same solution, to their tolerances. An
 interior-point method cannot start from a previous solution, so for Clarabel "warm" means
@@ -60,7 +60,6 @@ the dual Newton method).
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -72,6 +71,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError, SolverError, checked_array
 from tsmc.solvers.dual_newton import DualNewtonResult, solve_dual_newton
+from tsmc.solvers.redundancy_cvxpy import CvxpyRedundancy
 
 __all__ = [
     "DEFAULT_BETA_MAX",
@@ -242,9 +242,7 @@ class RedundancyProblem:
         self._bias = np.zeros(m)
         self._tau = np.zeros(nv)
         self._build_clarabel()
-        self._cvx: cp.Problem | None = None
-        self._cvx_vars: tuple[cp.Variable, cp.Variable | None] | None = None
-        self._cvx_params: dict[str, cp.Parameter] = {}
+        self._cvx: CvxpyRedundancy | None = None
         self._clarabel_solver: clarabel.DefaultSolver | None = None
         self._A_eq = np.zeros((nv, m + k))  # the scaled equilibrium rows, dense
         self._multipliers = np.zeros(nv)  # of the unscaled rows, the dual Newton warm start
@@ -303,10 +301,10 @@ class RedundancyProblem:
         self._b[: self.nv] = rhs
         self._row_scale = row_scale
         if self._cvx is not None:
-            self._set_cvx_A_m(values)
-            self._cvx_params["rhs"].value = rhs
+            self._cvx.set_A_m(values)
+            self._cvx.parameters["rhs"].value = rhs
             if self.k:
-                self._cvx_params["S_beta"].value = S_beta
+                self._cvx.parameters["S_beta"].value = S_beta
 
     def set_activation_bounds(self, low: ArrayLike, high: ArrayLike) -> None:
         """Bound each activation: low ≤ a ≤ high (default: a_min ≤ a ≤ 1).
@@ -329,8 +327,8 @@ class RedundancyProblem:
         self._b[self.nv : self.nv + self.m] = high
         self._b[self.nv + n : self.nv + n + self.m] = -low
         if self._cvx is not None:
-            self._cvx_params["a_low"].value = low
-            self._cvx_params["a_high"].value = high
+            self._cvx.parameters["a_low"].value = low
+            self._cvx.parameters["a_high"].value = high
 
     def _set_reserve_scale(self, scale: float) -> None:
         """Reserve box |s| ≤ scale (β bound βᵐᵃˣ · scale)."""
@@ -338,7 +336,7 @@ class RedundancyProblem:
         self._b[self.nv + self.m : self.nv + n] = scale
         self._b[self.nv + n + self.m : self.nv + n + n] = scale
         if self._cvx is not None and k:
-            self._cvx_params["s_max"].value = np.full(k, scale)
+            self._cvx.parameters["s_max"].value = np.full(k, scale)
 
     # ------------------------------------------------------------------ Clarabel form
 
@@ -407,69 +405,32 @@ class RedundancyProblem:
         """The parametrized (DPP) cvxpy problem, same rows as :meth:`qp_matrices`.
 
         Parameters: ``A_m`` (D R_m diag(gain)), ``S_beta`` (D S diag(βᵐᵃˣ)), ``rhs``
-        (D (τ − R_m bias)) and ``s_max`` (reserve box in units of βᵐᵃˣ).
+        (D (τ − R_m bias)) and ``s_max`` (reserve box in units of βᵐᵃˣ)
+        (:class:`~tsmc.solvers.redundancy_cvxpy.CvxpyRedundancy`).
         """
-        if self._cvx is None:
-            self._build_cvxpy()
-        assert self._cvx is not None
-        return self._cvx
+        return self._cvxpy_form().problem
 
     @property
     def cvxpy_parameters(self) -> dict[str, cp.Parameter]:
         """The parameters of :attr:`cvxpy_problem`, by name."""
-        self.cvxpy_problem  # noqa: B018 - builds on first use
-        return dict(self._cvx_params)
+        return dict(self._cvxpy_form().parameters)
 
-    def _build_cvxpy(self) -> None:
-        nv, m, k = self.nv, self.m, self.k
-        s = self.settings
-        a = cp.Variable(m, name="a")
-        if self.support.all():
-            A_m = cp.Parameter((nv, m), name="A_m")  # noqa: N806
-        else:
-            A_m = cp.Parameter(  # noqa: N806
-                (nv, m), name="A_m", sparsity=(self._sup_rows, self._sup_cols)
+    def _cvxpy_form(self) -> CvxpyRedundancy:
+        """The cvxpy form, built on first use with the current data and bounds."""
+        if self._cvx is None:
+            nv, m, k = self.nv, self.m, self.k
+            A_scaled = self._row_scale[:, None] * (self._R * self._gain)  # noqa: N806
+            self._cvx = CvxpyRedundancy(
+                nv=nv, m=m, k=k, gamma=self.settings.gamma,
+                sup_rows=self._sup_rows, sup_cols=self._sup_cols, dense=bool(self.support.all()),
+                a_low=-self._b[nv + m + k : nv + m + k + m],
+                a_high=self._b[nv : nv + m].copy(),
+                s_max=self._b[nv + m : nv + m + k].copy(),
+                S_beta=self._row_scale[:, None] * self._S_beta,
+                A_m_values=A_scaled[self._sup_rows, self._sup_cols],
+                rhs=self._row_scale * (self._tau - self._R @ self._bias),
             )
-        rhs = cp.Parameter(nv, name="rhs")
-        cost = cp.sum_squares(a) / m
-        lhs = A_m @ a
-        a_low = cp.Parameter(m, name="a_low")
-        a_high = cp.Parameter(m, name="a_high")
-        a_high.value = self._b[nv : nv + m].copy()
-        a_low.value = -self._b[nv + m + k : nv + m + k + m]
-        constraints = [a >= a_low, a <= a_high]
-        params = {"A_m": A_m, "rhs": rhs, "a_low": a_low, "a_high": a_high}
-        r: cp.Variable | None = None
-        if k:
-            r = cp.Variable(k, name="s")
-            s_max = cp.Parameter(k, nonneg=True, name="s_max")
-            S_beta = cp.Parameter((nv, k), name="S_beta")  # noqa: N806
-            cost = cost + (s.gamma / k) * cp.sum_squares(r)
-            lhs = lhs + S_beta @ r
-            constraints += [r <= s_max, r >= -s_max]
-            params["s_max"] = s_max
-            params["S_beta"] = S_beta
-            s_max.value = self._b[nv + m : nv + m + k].copy()
-            S_beta.value = self._row_scale[:, None] * self._S_beta
-        constraints.insert(0, lhs == rhs)
-        self._cvx = cp.Problem(cp.Minimize(cost), constraints)
-        self._cvx_vars = (a, r)
-        self._cvx_params = params
-        A_scaled = self._row_scale[:, None] * (self._R * self._gain)  # noqa: N806
-        self._set_cvx_A_m(A_scaled[self._sup_rows, self._sup_cols])
-        rhs.value = self._row_scale * (self._tau - self._R @ self._bias)
-
-    def _set_cvx_A_m(self, values: NDArray[np.float64]) -> None:  # noqa: N802
-        """Muscle-block values on the support, in (_sup_rows, _sup_cols) order."""
-        param = self._cvx_params["A_m"]
-        if self.support.all():
-            dense = np.zeros((self.nv, self.m))
-            dense[self._sup_rows, self._sup_cols] = values
-            param.value = dense
-        else:
-            param.value_sparse = sp.coo_array(
-                (values, (self._sup_rows, self._sup_cols)), shape=(self.nv, self.m)
-            )
+        return self._cvx
 
     # ------------------------------------------------------------------ solving
 
@@ -520,41 +481,8 @@ class RedundancyProblem:
         return _status_name(result.status), np.asarray(result.x), int(result.iterations)
 
     def _solve_cvxpy(self) -> tuple[str, NDArray[np.float64], int]:
-        problem = self.cvxpy_problem
-        tol = self.settings.tolerance
-        try:
-            with warnings.catch_warnings():
-                # cvxpy checks that every parameter has a value by reading ``.value``, which
-                # warns for a sparse parameter; the values are set through value_sparse.
-                warnings.filterwarnings("ignore", "Reading from a sparse CVXPY", RuntimeWarning)
-                # The status below reports inaccurate solves; cvxpy's warning would repeat it.
-                warnings.filterwarnings("ignore", "Solution may be inaccurate", UserWarning)
-                problem.solve(
-                    solver=cp.CLARABEL,
-                    warm_start=True,
-                    max_iter=self.settings.max_iter,
-                    tol_feas=tol,
-                    tol_gap_abs=tol,
-                    tol_gap_rel=tol,
-                    presolve_enable=False,
-                    equilibrate_enable=False,
-                )
-        except cp.error.SolverError:
-            return "numerical_error", np.full(self.m + self.k, np.nan), 0
-        status = {
-            cp.OPTIMAL: "solved",
-            cp.OPTIMAL_INACCURATE: "almost_solved",
-            cp.INFEASIBLE: "primal_infeasible",
-            cp.INFEASIBLE_INACCURATE: "almost_primal_infeasible",
-            cp.USER_LIMIT: "max_iterations",  # no time limit is set
-        }.get(problem.status, str(problem.status))
-        stats = problem.solver_stats
-        iterations = int(stats.num_iters) if stats and stats.num_iters is not None else 0
-        if status not in _SUCCESS:
-            return status, np.full(self.m + self.k, np.nan), iterations
-        a, r = self._cvx_vars  # type: ignore[misc]
-        x = np.concatenate([a.value, r.value if r is not None else np.zeros(0)])
-        return status, x, iterations
+        return self._cvxpy_form().solve(max_iter=self.settings.max_iter,
+                                        tolerance=self.settings.tolerance)
 
 
 def beta_max_for_optimal_force(
