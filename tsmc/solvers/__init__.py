@@ -1,9 +1,9 @@
 """Optimisation problems of tsmc, each built once and then solved: muscle redundancy (Eq. 43)."""
 
+from tsmc.solvers.muscle_solution import MuscleSolution
 from tsmc.solvers.redundancy import (
     DEFAULT_BETA_MAX,
     DEFAULT_GAMMA,
-    MuscleSolution,
     RedundancyError,
     RedundancyProblem,
     RedundancySettings,

@@ -60,7 +60,7 @@ the dual Newton method).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import clarabel
@@ -71,12 +71,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError, SolverError, checked_array
 from tsmc.solvers.dual_newton import DualNewtonResult, solve_dual_newton
+from tsmc.solvers.muscle_solution import MuscleSolution
 from tsmc.solvers.redundancy_cvxpy import CvxpyRedundancy
 
 __all__ = [
     "DEFAULT_BETA_MAX",
     "DEFAULT_GAMMA",
-    "MuscleSolution",
     "RedundancyError",
     "RedundancyProblem",
     "RedundancySettings",
@@ -139,39 +139,6 @@ class RedundancySettings:
             )
         if not self.tolerance > 0.0:
             raise InputError(f"tolerance must be > 0, got {self.tolerance}")
-
-
-@dataclass(frozen=True)
-class MuscleSolution:
-    """Solution of Eq. (43) at one state.
-
-    Attributes:
-        activations: ``(m,)`` muscle activations a in [a_min, 1].
-        muscle_forces: ``(m,)`` tensions f = gain ∘ a + bias [N].
-        reserves: ``(k,)`` reserve/residual generalized forces β [N m or N].
-        residual: ‖τ − R_m f − S β‖₂ [N m or N], the equilibrium residual.
-        status: Status of the accepted solve: ``"solved"`` or ``"almost_solved"``
-            (Clarabel's reduced-accuracy success).
-        solve_time_s: Wall time of the whole call, all attempts included [s].
-        iterations: Iterations of the accepted solve (interior-point or Newton steps).
-        solver: Which solver produced it: ``"newton"`` or ``"clarabel"``.
-        widenings: Fallback re-solves needed (0: the first solve succeeded).
-        beta_max: ``(k,)`` reserve bounds of the accepted solve [N m or N]
-            (βᵐᵃˣ · widen_factor ** widenings).
-        cost: Value of the cost of Eq. (43) at the solution.
-    """
-
-    activations: NDArray[np.float64]
-    muscle_forces: NDArray[np.float64]
-    reserves: NDArray[np.float64]
-    residual: float
-    status: str
-    solve_time_s: float
-    iterations: int
-    solver: str = "clarabel"
-    widenings: int = 0
-    beta_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    cost: float = float("nan")
 
 
 class RedundancyError(SolverError):
