@@ -12,14 +12,9 @@ from itsc_models import MARKED_TREE
 from tsmc.errors import InputError
 from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.markers import group_markers, match_markers, plan_tasks
-from tsmc.pipelines.tsdik import (
-    TsdikConfig,
-    coordinate_specs,
-    frame_rows,
-    run_tsdik,
-    task_plans,
-    task_spec,
-)
+from tsmc.pipelines.tsdik import run_tsdik
+from tsmc.pipelines.tsdik_config import TsdikConfig
+from tsmc.pipelines.tsdik_goals import coordinate_specs, frame_rows, task_plans, task_spec
 
 LABELS = ("B1", "B2", "B3", "L1", "L2", "L3", "T1", "extra")
 RATE = 100.0
@@ -447,7 +442,8 @@ def test_site_batch_rows_equal_the_tasks_own(model):
     (Jacobian, bias, error and Eq. 35 from the task objects), rows scaled by the weights."""
     from tsmc.control import CoordinateTask, PositionTask
     from tsmc.io.goals import TaskSpec
-    from tsmc.pipelines.tsdik import _step_terms, _Tracked
+    from tsmc.pipelines.tsdik import _step_terms
+    from tsmc.pipelines.tsdik_goals import TrackedTask
     from tsmc.plant import Plant
 
     plant = Plant(model)
@@ -467,7 +463,7 @@ def test_site_batch_rows_equal_the_tasks_own(model):
     level = []
     for k, (spec, task) in enumerate(tasks):
         x = (task.value(plant) + rng.normal(0.0, 0.01, task.full_dim))[None]
-        level.append(_Tracked(spec, task, x, rng.normal(0, 0.1, (1, task.dim)),
+        level.append(TrackedTask(spec, task, x, rng.normal(0, 0.1, (1, task.dim)),
                               rng.normal(0, 1, (1, task.dim)), np.ones(1, dtype=bool),
                               scale=float(1.0 + 0.5 * k)))
     errors = {spec.name: np.zeros((1, task.dim)) for spec, task in tasks}
@@ -493,7 +489,8 @@ def test_overdetermined_level_is_reduced_without_changing_the_controller(model):
     and accelerations of Algorithm 1 equal those of the full stacked level."""
     from tsmc.control import PositionTask, TaskTerm, solve_priority
     from tsmc.io.goals import TaskSpec
-    from tsmc.pipelines.tsdik import _step_terms, _Tracked
+    from tsmc.pipelines.tsdik import _step_terms
+    from tsmc.pipelines.tsdik_goals import TrackedTask
     from tsmc.plant import ConstraintModel, Plant, project
 
     plant = Plant(model)
@@ -506,7 +503,7 @@ def test_overdetermined_level_is_reduced_without_changing_the_controller(model):
     for k, name in enumerate(sites):
         goal = plant.data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)]
         x = (goal + rng.normal(0.0, 0.01, 3))[None]
-        level.append(_Tracked(TaskSpec(f"{name}_position", "position", name, frame="site"),
+        level.append(TrackedTask(TaskSpec(f"{name}_position", "position", name, frame="site"),
                               PositionTask(plant, site=name), x, rng.normal(0, 0.1, (1, 3)),
                               rng.normal(0, 1.0, (1, 3)), np.ones(1, dtype=bool),
                               scale=float(1.0 + 0.1 * k)))

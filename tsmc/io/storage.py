@@ -76,8 +76,6 @@ COORDINATE_KINDS = frozenset({"", "value", "speed", "acceleration"})
 _RESERVED_KEYS = ("version", "nRows", "nColumns", "inDegrees", "DataType")
 
 
-
-
 def resolve_format(path: str | Path, format: str | None) -> str:
     """The storage format of ``path``: ``format`` if given, else from the extension.
 

@@ -143,8 +143,6 @@ def _number(value: float) -> str:
     return str(int(value)) if value.is_integer() and abs(value) < 1e15 else repr(value)
 
 
-
-
 def _decode(raw: bytes) -> str:
     """UTF-8 (an optional BOM is dropped); Latin-1 for files that are not UTF-8."""
     try:

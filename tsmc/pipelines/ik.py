@@ -13,16 +13,18 @@ Methods:
   from an ``opt`` solve of the first frame, with the setup's marker weights and coordinate
   tasks (in the level of the marker tasks, rows scaled by √weight); the goal velocities and
   accelerations of the marker tasks are those of the weighted least-squares fit of the
-  markers (:attr:`tsmc.pipelines.tsdik.TsdikConfig.feedforward`).
+  markers (:attr:`tsmc.pipelines.tsdik_config.TsdikConfig.feedforward`).
 
-Both methods write the goals of the same tasks (:func:`tsmc.pipelines.tsdik.task_plans`,
-:func:`~tsmc.pipelines.tsdik.task_spec`, :func:`~tsmc.pipelines.tsdik.coordinate_specs`):
-the task values of the solved motion (positions, orientations and coordinates with their
-velocities and accelerations, by splines of the solution at the frame times), not the
-markers TSDIK tracked. Those goals are what ``tsmc cmc`` can reach: measured markers are
-not (soft-tissue artefact and model mismatch: walk1's R.Acromium is 78 mm from the model's
-in every frame of OpenSim's IK), so TSCMC on them would track the IK's errors rather than
-its own; the markers stay in the trial and their errors in ``_marker_errors.sto``.
+Both methods write the goals of the same tasks
+(:func:`tsmc.pipelines.tsdik_goals.task_plans`,
+:func:`~tsmc.pipelines.tsdik_goals.task_spec`,
+:func:`~tsmc.pipelines.tsdik_goals.coordinate_specs`): the task values of the solved motion
+(positions, orientations and coordinates with their velocities and accelerations, by splines
+of the solution at the frame times), not the markers TSDIK tracked. Those goals are what
+``tsmc cmc`` can reach: measured markers are not (soft-tissue artefact and model mismatch:
+walk1's R.Acromium is 78 mm from the model's in every frame of OpenSim's IK), so TSCMC on
+them would track the IK's errors rather than its own; the markers stay in the trial and
+their errors in ``_marker_errors.sto``.
 
 Setup: marker tasks give the weights (``apply=false`` or weight 0 leave a marker out; a
 setup lists the markers it uses, so markers it does not name are left out), coordinate
@@ -74,14 +76,9 @@ from tsmc.markers import MarkerMatch, group_markers, match_markers, model_marker
 from tsmc.model_loading import load_model_any
 from tsmc.osim.assemble import coordinate_scale, default_qpos, joint_equalities
 from tsmc.pipelines.analyze import rotational_coordinates
-from tsmc.pipelines.tsdik import (
-    TsdikConfig,
-    coordinate_specs,
-    frame_rows,
-    run_tsdik,
-    task_plans,
-    task_spec,
-)
+from tsmc.pipelines.tsdik import run_tsdik
+from tsmc.pipelines.tsdik_config import TsdikConfig
+from tsmc.pipelines.tsdik_goals import coordinate_specs, frame_rows, task_plans, task_spec
 from tsmc.plant._mujoco import custom_text
 from tsmc.reports.markers import MarkerErrors, marker_error_table, marker_errors
 from tsmc.solvers.ik_opt import OptIkConfig, solve_frame, solve_trajectory
@@ -322,8 +319,8 @@ def _kinematic_goals(
 ) -> GoalSet:
     """Goals of the marker and coordinate tasks from the solved kinematics (splines → v, a).
 
-    The tasks are TSDIK's (:func:`tsmc.pipelines.tsdik.task_spec`,
-    :func:`~tsmc.pipelines.tsdik.coordinate_specs`): the marker task plans, then one
+    The tasks are TSDIK's (:func:`tsmc.pipelines.tsdik_goals.task_spec`,
+    :func:`~tsmc.pipelines.tsdik_goals.coordinate_specs`): the marker task plans, then one
     ``<joint>_coordinate`` task per coordinate of ``tsdik_config``.
     """
     bodies = list(dict.fromkeys(p.body for p in plans if p.type != "position"))

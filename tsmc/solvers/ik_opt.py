@@ -91,7 +91,6 @@ class OptIkConfig:
             raise InputError(f"optimisation IK: damping must be >= 0, got {self.damping}")
 
 
-
 @dataclass(frozen=True, eq=False)
 class Linearisation:
     """An evaluated configuration: r and ∂r/∂u there, reusable for other marker targets.
@@ -144,7 +143,6 @@ class FrameSolution:
     linearisation: Linearisation | None = None
 
 
-
 @dataclass(frozen=True, eq=False)
 class OptIkResult:
     """Optimisation IK over a trajectory.
@@ -163,7 +161,6 @@ class OptIkResult:
     iterations: NDArray[np.int64]
     converged: NDArray[np.bool_]
     constraint_violation_max: float
-
 
 
 def _limited_step(
