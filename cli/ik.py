@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tsmc.pipelines.ik import METHODS, IkConfig, brief, ik
+from tsmc.pipelines.ik import METHODS, IkConfig, ik
+from tsmc.pipelines.ik_outputs import brief
 
 from ._common import add_format_option, add_json_option, add_subcommand, write_json
 

@@ -16,7 +16,8 @@ from tsmc.cli.main import main
 from tsmc.io.goals import read_goals
 from tsmc.io.storage import read_storage
 from tsmc.io.trc import read_trc, write_trc
-from tsmc.pipelines.ik import SUMMARY_KEYS, output_coordinates
+from tsmc.pipelines.ik import output_coordinates
+from tsmc.pipelines.ik_outputs import SUMMARY_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "models" / "arm26.xml"

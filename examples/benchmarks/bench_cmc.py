@@ -58,7 +58,8 @@ from tsmc.geometry.splines import PositionSpline  # noqa: E402
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals  # noqa: E402
 from tsmc.io.storage import read_storage  # noqa: E402
 from tsmc.model_loading import load_model_any  # noqa: E402
-from tsmc.pipelines.ik import IkConfig, ik, output_paths  # noqa: E402
+from tsmc.pipelines.ik import IkConfig, ik  # noqa: E402
+from tsmc.pipelines.ik_outputs import output_paths  # noqa: E402
 from tsmc.pipelines.tscmc import CmcConfig, run_cmc  # noqa: E402
 from tsmc.plant import Plant  # noqa: E402
 from tsmc.reports.compare import CompareConfig, compare_files  # noqa: E402

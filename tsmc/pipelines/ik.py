@@ -2,8 +2,9 @@
 
 :func:`run_ik` reads the trial (TRC), the model (MJCF, or ``.osim`` converted on the fly)
 and optionally an OpenSim IK setup, matches the trial's markers to the model's marker
-sites by name, solves with the chosen method and returns an :class:`IkRun`;
-:func:`write_outputs` writes it. :func:`ik` does both and measures the wall time.
+sites by name, solves with the chosen method and returns an
+:class:`~tsmc.pipelines.ik_outputs.IkRun`; :func:`~tsmc.pipelines.ik_outputs.write_outputs`
+writes it. :func:`ik` does both and measures the wall time.
 
 Methods:
 
@@ -31,14 +32,7 @@ setup lists the markers it uses, so markers it does not name are left out), coor
 tasks (``default_value``: the model's default pose, ``manual_value``: the value given)
 add terms to ``opt``, and ``time_range`` the frames; explicit ``t0``/``t1`` override it.
 
-Outputs (OUTDIR, default beside the trial; ``<trial>`` is the trial's file stem):
-``<trial>_ik.mot`` (every OpenSim coordinate of the model by name, rotational ones in
-degrees; derived joints of converted models are not coordinates and are not written),
-``<trial>_marker_errors.sto``, ``<trial>_goals.sto``, ``<trial>_report.md`` and
-``<trial>_summary.json``. Storage outputs are CSV with ``format='csv'`` (``_ik.csv``,
-``_marker_errors.csv``); the goals are always a ``.sto`` (CSV cannot carry the task
-descriptions). Numbers are written exactly (the shortest text that reads back to the same
-float64) but in the goals, which have :data:`GOALS_DIGITS` significant digits.
+The output files and their formats: :mod:`tsmc.pipelines.ik_outputs`.
 
 Marker errors are always measured against the trial's markers as recorded (also when
 ``filter_hz`` low-passes the markers the solvers track).
@@ -51,7 +45,6 @@ a TRC in an unknown unit (:func:`tsmc.io.trc.read_trc`).
 
 from __future__ import annotations
 
-import json
 import math
 import time as _time
 from collections.abc import Callable, Mapping
@@ -66,65 +59,38 @@ from numpy.typing import NDArray
 
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import OrientationSpline, PositionSpline
-from tsmc.io._atomic import atomic_text
-from tsmc.io.goals import GoalSet, TaskGoals, write_goals
+from tsmc.io.goals import GoalSet, TaskGoals
 from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.io.setups import IkSetup, read_ik_setup
-from tsmc.io.storage import FORMATS, write_storage
+from tsmc.io.storage import FORMATS
 from tsmc.io.trc import read_trc
 from tsmc.markers import MarkerMatch, group_markers, match_markers, model_marker_sites
 from tsmc.model_loading import load_model_any
 from tsmc.osim.assemble import coordinate_scale, default_qpos, joint_equalities
 from tsmc.pipelines.analyze import rotational_coordinates
+from tsmc.pipelines.ik_outputs import IkRun, output_paths, write_outputs
 from tsmc.pipelines.tsdik import run_tsdik
 from tsmc.pipelines.tsdik_config import TsdikConfig
 from tsmc.pipelines.tsdik_goals import coordinate_specs, frame_rows, task_plans, task_spec
 from tsmc.plant._mujoco import custom_text
-from tsmc.reports.markers import MarkerErrors, marker_error_table, marker_errors
+from tsmc.reports.markers import marker_errors
 from tsmc.solvers.ik_opt import OptIkConfig, solve_frame, solve_trajectory
 from tsmc.solvers.ik_opt_problem import CoordinateTerm, build_problem
 
 __all__ = [
-    "GOALS_DIGITS",
     "METHODS",
-    "SUMMARY_KEYS",
     "IkConfig",
-    "IkRun",
-    "brief",
-    "format_report",
     "ik",
     "output_coordinates",
-    "output_paths",
     "run_ik",
-    "write_outputs",
 ]
 
 METHODS = ("tsdik", "opt")
 """IK methods, the default first."""
 
-SUMMARY_KEYS = (
-    "method",
-    "trial",
-    "model",
-    "frames",
-    "markers_used",
-    "marker_rms_mean_m",
-    "marker_rms_max_m",
-    "marker_error_max_m",
-    "constraint_violation_max",
-    "wall_s",
-)
-"""Keys every ``_summary.json`` has (more may follow)."""
-
-GOALS_DIGITS = 14
-"""Significant digits of the goals file (relative error ≤ 5e-14, far below the markers'
-resolution; a fixed number of digits formats faster than the exact shortest text of the
-other outputs)."""
-
 _TIME_TOLERANCE = 1e-6  # [s] frame times within this of t0/t1 are inside the range
 _DEPENDENT_TEXT = "tsmc_dependent_joints"  # converter: derived joints and coupled coordinates
 _DERIVED_GROUP = 3  # converter: derived (non-coordinate) joints are in joint group 3
-_WORST_FRAMES = 5
 
 Progress = Callable[[int, int], None]
 
@@ -168,73 +134,6 @@ class IkConfig:
             raise InputError(f"the filter cutoff must be > 0 Hz, got {self.filter_hz!r}")
         if not (math.isfinite(self.max_gap) and self.max_gap >= 0.0):
             raise InputError(f"max_gap must be >= 0 s, got {self.max_gap!r}")
-
-
-@dataclass(frozen=True, eq=False)
-class IkRun:
-    """The result of :func:`run_ik`.
-
-    Attributes:
-        method: ``'tsdik'`` or ``'opt'``.
-        trial: The trial file.
-        model: The model file.
-        time: ``(T,)`` [s] frame times.
-        qpos: ``(T, nq)`` solved configurations.
-        coordinates: ``(T, C)`` OpenSim coordinates (rad, m) indexed by time
-            (:func:`output_coordinates`).
-        rotational: Names of the rotational columns of ``coordinates``.
-        errors: Marker errors (OpenSim's definitions, :mod:`tsmc.reports.markers`).
-        goals: Task goals at the frame times.
-        task_errors: Task name → RMS tracking error over the frames (norm of the task
-            error in its velocity coordinates [m or rad]; NaN where undefined).
-        notes: What was dropped, approximated or left out.
-        constraint_violation_max: Largest ``|φ|`` over the frames [m, rad].
-        timings: Seconds per phase (``read``, ``solve``, ``errors``; TSDIK's own phases
-            prefixed ``tsdik_``).
-        iterations: ``(T,)`` optimisation iterations per frame (``opt``; TSDIK: the first
-            frame only, the rest 0).
-    """
-
-    method: str
-    trial: Path
-    model: Path
-    time: NDArray[np.float64]
-    qpos: NDArray[np.float64]
-    coordinates: pd.DataFrame
-    rotational: tuple[str, ...]
-    errors: MarkerErrors
-    goals: GoalSet
-    task_errors: Mapping[str, float]
-    notes: tuple[str, ...]
-    constraint_violation_max: float
-    timings: Mapping[str, float]
-    iterations: NDArray[np.int64]
-
-    def summary(self, wall_s: float) -> dict:
-        """The ``_summary.json`` content (:data:`SUMMARY_KEYS` first), JSON-ready."""
-        rms = self.errors.rms
-        return {
-            "method": self.method,
-            "trial": str(self.trial),
-            "model": str(self.model),
-            "frames": int(self.time.size),
-            "markers_used": list(self.errors.names),
-            "marker_rms_mean_m": _finite(np.nanmean(rms)),
-            "marker_rms_max_m": _finite(np.nanmax(rms)),
-            "marker_error_max_m": _finite(np.nanmax(self.errors.max)),
-            "constraint_violation_max": float(self.constraint_violation_max),
-            "wall_s": float(wall_s),
-            "t0": float(self.time[0]),
-            "t1": float(self.time[-1]),
-            "timings_s": {k: float(v) for k, v in self.timings.items()},
-            "iterations": int(self.iterations.sum()),
-            "notes": list(self.notes),
-        }
-
-
-def _finite(value: float) -> float | None:
-    value = float(value)
-    return value if math.isfinite(value) else None
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -526,59 +425,6 @@ def _run_tsdik(model, markers: MarkerTrajectory, problem, first_targets, time, w
             task_errors, notes, dict(result.timings))
 
 
-# ----------------------------------------------------------------------------- outputs
-
-
-def output_paths(trial: str | Path, outdir: str | Path | None, *, format: str = "sto"
-                 ) -> dict[str, Path]:
-    """The output files of a trial: keys ``motion``, ``marker_errors``, ``goals``,
-    ``report``, ``summary``."""
-    trial = Path(trial)
-    folder = Path(outdir) if outdir is not None else trial.parent
-    stem = trial.stem
-    storage = ".csv" if format == "csv" else ".sto"
-    return {
-        "motion": folder / f"{stem}_ik{'.csv' if format == 'csv' else '.mot'}",
-        "marker_errors": folder / f"{stem}_marker_errors{storage}",
-        "goals": folder / f"{stem}_goals.sto",
-        "report": folder / f"{stem}_report.md",
-        "summary": folder / f"{stem}_summary.json",
-    }
-
-
-def write_outputs(
-    run: IkRun, paths: Mapping[str, Path], *, format: str = "sto", started: float | None = None
-) -> dict:
-    """Write every output of ``run``, each atomically, the summary last.
-
-    Args:
-        run: From :func:`run_ik`.
-        paths: From :func:`output_paths`.
-        format: Storage format of the motion and the marker errors.
-        started: ``time.perf_counter()`` when the inputs began to be read: ``wall_s`` is
-            measured from it to just before the summary is written (``None``: 0).
-
-    Returns:
-        The summary written.
-    """
-    write_storage(paths["motion"], run.coordinates, name="Coordinates", in_degrees=True,
-                  rotational=run.rotational, format=format,
-                  comments=("Units are S.I. units (second, meters, Newtons, ...)",
-                            "Angles are in degrees."),
-                  metadata={"tsmc_method": run.method})
-    write_storage(paths["marker_errors"], marker_error_table(run.errors),
-                  name="Model Marker Errors from IK", format=format)
-    write_goals(paths["goals"], run.goals, digits=GOALS_DIGITS)
-    with atomic_text(paths["report"]) as handle:
-        handle.write(format_report(run))
-    wall = 0.0 if started is None else _time.perf_counter() - started
-    summary = run.summary(wall)
-    summary["outputs"] = {k: str(v) for k, v in paths.items()}
-    with atomic_text(paths["summary"]) as handle:
-        handle.write(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    return summary
-
-
 def ik(
     trial: str | Path,
     model_path: str | Path,
@@ -588,7 +434,8 @@ def ik(
     config: IkConfig = IkConfig(),
     progress: Progress | None = None,
 ) -> tuple[IkRun, dict]:
-    """:func:`run_ik` then :func:`write_outputs` into ``outdir`` (default: beside the trial).
+    """:func:`run_ik` then :func:`~tsmc.pipelines.ik_outputs.write_outputs` into ``outdir``
+    (default: beside the trial).
 
     ``wall_s`` spans reading the inputs to writing the outputs, in-process.
 
@@ -600,64 +447,3 @@ def ik(
     run = run_ik(trial, model_path, setup=setup, config=config, progress=progress)
     summary = write_outputs(run, paths, format=config.format, started=started)
     return run, summary
-
-
-# ----------------------------------------------------------------------------- report
-
-
-def brief(run: IkRun) -> str:
-    """A few lines for the terminal."""
-    rms = run.errors.rms
-    return (
-        f"{run.method}: {run.time.size} frames {run.time[0]:.4g}–{run.time[-1]:.4g} s, "
-        f"{len(run.errors.names)} markers; marker RMS mean {np.nanmean(rms) * 1e3:.2f} mm, "
-        f"max {np.nanmax(rms) * 1e3:.2f} mm; largest marker error "
-        f"{np.nanmax(run.errors.max) * 1e3:.2f} mm; constraint violation "
-        f"{run.constraint_violation_max:.2g}"
-    )
-
-
-def format_report(run: IkRun) -> str:
-    """The Markdown report: summary, per-marker errors, worst frames, tasks, notes."""
-    e = run.errors
-    lines = [
-        f"# IK report: {run.trial.name}",
-        "",
-        f"- method: `{run.method}`",
-        f"- model: `{run.model}`",
-        f"- frames: {run.time.size} ({run.time[0]:.4g}–{run.time[-1]:.4g} s)",
-        f"- markers used: {len(e.names)}",
-        f"- marker RMS per frame: mean {np.nanmean(e.rms) * 1e3:.3f} mm, "
-        f"max {np.nanmax(e.rms) * 1e3:.3f} mm",
-        f"- largest marker error: {np.nanmax(e.max) * 1e3:.3f} mm",
-        f"- constraint violation max: {run.constraint_violation_max:.3g}",
-        "",
-        "## Markers",
-        "",
-        "| marker | RMS [mm] | max [mm] | frames measured |",
-        "|---|---:|---:|---:|",
-    ]
-    rms, largest = e.per_marker()
-    measured = np.isfinite(e.distances).sum(axis=0)
-    for k in np.argsort(-np.nan_to_num(rms, nan=-1.0)):
-        lines.append(f"| {e.names[k]} | {rms[k] * 1e3:.2f} | {largest[k] * 1e3:.2f} | "
-                     f"{measured[k]} |")
-    lines += ["", "## Worst frames", "", "| time [s] | RMS [mm] | max [mm] | worst marker |",
-              "|---:|---:|---:|---|"]
-    order = np.argsort(-np.nan_to_num(e.rms, nan=-1.0))[:_WORST_FRAMES]
-    for k in order:
-        worst = e.names[e.worst[k]] if e.worst[k] >= 0 else "-"
-        lines.append(f"| {e.time[k]:.4f} | {e.rms[k] * 1e3:.2f} | {e.max[k] * 1e3:.2f} | "
-                     f"{worst} |")
-    lines += ["", "## Tasks", "", "| task | type | target | priority | RMS tracking error |",
-              "|---|---|---|---:|---:|"]
-    for task in run.goals.tasks:
-        s = task.spec
-        value = run.task_errors.get(s.name, math.nan)
-        shown = "-" if not math.isfinite(value) else f"{value:.3g}"
-        lines.append(f"| {s.name} | {s.type} | {s.target} | {s.priority} | {shown} |")
-    lines += ["", "## Notes (approximated, dropped, left out)", ""]
-    lines += [f"- {note}" for note in run.notes] or ["- none"]
-    lines += ["", "## Timings", ""]
-    lines += [f"- {k}: {v:.3f} s" for k, v in run.timings.items()]
-    return "\n".join(lines) + "\n"

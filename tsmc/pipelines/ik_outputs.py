@@ -1,0 +1,244 @@
+"""The outputs of ``tsmc ik``: the run's result (:class:`IkRun`), its files and its report.
+
+:func:`tsmc.pipelines.ik.run_ik` returns an :class:`IkRun`; :func:`output_paths` names its
+files and :func:`write_outputs` writes them, each atomically, the summary last.
+
+Outputs (OUTDIR, default beside the trial; ``<trial>`` is the trial's file stem):
+``<trial>_ik.mot`` (every OpenSim coordinate of the model by name, rotational ones in
+degrees; derived joints of converted models are not coordinates and are not written),
+``<trial>_marker_errors.sto``, ``<trial>_goals.sto``, ``<trial>_report.md`` and
+``<trial>_summary.json``. Storage outputs are CSV with ``format='csv'`` (``_ik.csv``,
+``_marker_errors.csv``); the goals are always a ``.sto`` (CSV cannot carry the task
+descriptions). Numbers are written exactly (the shortest text that reads back to the same
+float64) but in the goals, which have :data:`GOALS_DIGITS` significant digits.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time as _time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from tsmc.io._atomic import atomic_text
+from tsmc.io.goals import GoalSet, write_goals
+from tsmc.io.storage import write_storage
+from tsmc.reports.markers import MarkerErrors, marker_error_table
+
+__all__ = [
+    "GOALS_DIGITS",
+    "SUMMARY_KEYS",
+    "IkRun",
+    "brief",
+    "format_report",
+    "output_paths",
+    "write_outputs",
+]
+
+SUMMARY_KEYS = (
+    "method",
+    "trial",
+    "model",
+    "frames",
+    "markers_used",
+    "marker_rms_mean_m",
+    "marker_rms_max_m",
+    "marker_error_max_m",
+    "constraint_violation_max",
+    "wall_s",
+)
+"""Keys every ``_summary.json`` has (more may follow)."""
+
+GOALS_DIGITS = 14
+"""Significant digits of the goals file (relative error ≤ 5e-14, far below the markers'
+resolution; a fixed number of digits formats faster than the exact shortest text of the
+other outputs)."""
+
+_WORST_FRAMES = 5
+
+
+@dataclass(frozen=True, eq=False)
+class IkRun:
+    """The result of :func:`tsmc.pipelines.ik.run_ik`.
+
+    Attributes:
+        method: ``'tsdik'`` or ``'opt'``.
+        trial: The trial file.
+        model: The model file.
+        time: ``(T,)`` [s] frame times.
+        qpos: ``(T, nq)`` solved configurations.
+        coordinates: ``(T, C)`` OpenSim coordinates (rad, m) indexed by time
+            (:func:`tsmc.pipelines.ik.output_coordinates`).
+        rotational: Names of the rotational columns of ``coordinates``.
+        errors: Marker errors (OpenSim's definitions, :mod:`tsmc.reports.markers`).
+        goals: Task goals at the frame times.
+        task_errors: Task name → RMS tracking error over the frames (norm of the task
+            error in its velocity coordinates [m or rad]; NaN where undefined).
+        notes: What was dropped, approximated or left out.
+        constraint_violation_max: Largest ``|φ|`` over the frames [m, rad].
+        timings: Seconds per phase (``read``, ``solve``, ``errors``; TSDIK's own phases
+            prefixed ``tsdik_``).
+        iterations: ``(T,)`` optimisation iterations per frame (``opt``; TSDIK: the first
+            frame only, the rest 0).
+    """
+
+    method: str
+    trial: Path
+    model: Path
+    time: NDArray[np.float64]
+    qpos: NDArray[np.float64]
+    coordinates: pd.DataFrame
+    rotational: tuple[str, ...]
+    errors: MarkerErrors
+    goals: GoalSet
+    task_errors: Mapping[str, float]
+    notes: tuple[str, ...]
+    constraint_violation_max: float
+    timings: Mapping[str, float]
+    iterations: NDArray[np.int64]
+
+    def summary(self, wall_s: float) -> dict:
+        """The ``_summary.json`` content (:data:`SUMMARY_KEYS` first), JSON-ready."""
+        rms = self.errors.rms
+        return {
+            "method": self.method,
+            "trial": str(self.trial),
+            "model": str(self.model),
+            "frames": int(self.time.size),
+            "markers_used": list(self.errors.names),
+            "marker_rms_mean_m": _finite(np.nanmean(rms)),
+            "marker_rms_max_m": _finite(np.nanmax(rms)),
+            "marker_error_max_m": _finite(np.nanmax(self.errors.max)),
+            "constraint_violation_max": float(self.constraint_violation_max),
+            "wall_s": float(wall_s),
+            "t0": float(self.time[0]),
+            "t1": float(self.time[-1]),
+            "timings_s": {k: float(v) for k, v in self.timings.items()},
+            "iterations": int(self.iterations.sum()),
+            "notes": list(self.notes),
+        }
+
+
+def _finite(value: float) -> float | None:
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def output_paths(trial: str | Path, outdir: str | Path | None, *, format: str = "sto"
+                 ) -> dict[str, Path]:
+    """The output files of a trial: keys ``motion``, ``marker_errors``, ``goals``,
+    ``report``, ``summary``."""
+    trial = Path(trial)
+    folder = Path(outdir) if outdir is not None else trial.parent
+    stem = trial.stem
+    storage = ".csv" if format == "csv" else ".sto"
+    return {
+        "motion": folder / f"{stem}_ik{'.csv' if format == 'csv' else '.mot'}",
+        "marker_errors": folder / f"{stem}_marker_errors{storage}",
+        "goals": folder / f"{stem}_goals.sto",
+        "report": folder / f"{stem}_report.md",
+        "summary": folder / f"{stem}_summary.json",
+    }
+
+
+def write_outputs(
+    run: IkRun, paths: Mapping[str, Path], *, format: str = "sto", started: float | None = None
+) -> dict:
+    """Write every output of ``run``, each atomically, the summary last.
+
+    Args:
+        run: From :func:`tsmc.pipelines.ik.run_ik`.
+        paths: From :func:`output_paths`.
+        format: Storage format of the motion and the marker errors.
+        started: ``time.perf_counter()`` when the inputs began to be read: ``wall_s`` is
+            measured from it to just before the summary is written (``None``: 0).
+
+    Returns:
+        The summary written.
+    """
+    write_storage(paths["motion"], run.coordinates, name="Coordinates", in_degrees=True,
+                  rotational=run.rotational, format=format,
+                  comments=("Units are S.I. units (second, meters, Newtons, ...)",
+                            "Angles are in degrees."),
+                  metadata={"tsmc_method": run.method})
+    write_storage(paths["marker_errors"], marker_error_table(run.errors),
+                  name="Model Marker Errors from IK", format=format)
+    write_goals(paths["goals"], run.goals, digits=GOALS_DIGITS)
+    with atomic_text(paths["report"]) as handle:
+        handle.write(format_report(run))
+    wall = 0.0 if started is None else _time.perf_counter() - started
+    summary = run.summary(wall)
+    summary["outputs"] = {k: str(v) for k, v in paths.items()}
+    with atomic_text(paths["summary"]) as handle:
+        handle.write(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    return summary
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def brief(run: IkRun) -> str:
+    """A few lines for the terminal."""
+    rms = run.errors.rms
+    return (
+        f"{run.method}: {run.time.size} frames {run.time[0]:.4g}–{run.time[-1]:.4g} s, "
+        f"{len(run.errors.names)} markers; marker RMS mean {np.nanmean(rms) * 1e3:.2f} mm, "
+        f"max {np.nanmax(rms) * 1e3:.2f} mm; largest marker error "
+        f"{np.nanmax(run.errors.max) * 1e3:.2f} mm; constraint violation "
+        f"{run.constraint_violation_max:.2g}"
+    )
+
+
+def format_report(run: IkRun) -> str:
+    """The Markdown report: summary, per-marker errors, worst frames, tasks, notes."""
+    e = run.errors
+    lines = [
+        f"# IK report: {run.trial.name}",
+        "",
+        f"- method: `{run.method}`",
+        f"- model: `{run.model}`",
+        f"- frames: {run.time.size} ({run.time[0]:.4g}–{run.time[-1]:.4g} s)",
+        f"- markers used: {len(e.names)}",
+        f"- marker RMS per frame: mean {np.nanmean(e.rms) * 1e3:.3f} mm, "
+        f"max {np.nanmax(e.rms) * 1e3:.3f} mm",
+        f"- largest marker error: {np.nanmax(e.max) * 1e3:.3f} mm",
+        f"- constraint violation max: {run.constraint_violation_max:.3g}",
+        "",
+        "## Markers",
+        "",
+        "| marker | RMS [mm] | max [mm] | frames measured |",
+        "|---|---:|---:|---:|",
+    ]
+    rms, largest = e.per_marker()
+    measured = np.isfinite(e.distances).sum(axis=0)
+    for k in np.argsort(-np.nan_to_num(rms, nan=-1.0)):
+        lines.append(f"| {e.names[k]} | {rms[k] * 1e3:.2f} | {largest[k] * 1e3:.2f} | "
+                     f"{measured[k]} |")
+    lines += ["", "## Worst frames", "", "| time [s] | RMS [mm] | max [mm] | worst marker |",
+              "|---:|---:|---:|---|"]
+    order = np.argsort(-np.nan_to_num(e.rms, nan=-1.0))[:_WORST_FRAMES]
+    for k in order:
+        worst = e.names[e.worst[k]] if e.worst[k] >= 0 else "-"
+        lines.append(f"| {e.time[k]:.4f} | {e.rms[k] * 1e3:.2f} | {e.max[k] * 1e3:.2f} | "
+                     f"{worst} |")
+    lines += ["", "## Tasks", "", "| task | type | target | priority | RMS tracking error |",
+              "|---|---|---|---:|---:|"]
+    for task in run.goals.tasks:
+        s = task.spec
+        value = run.task_errors.get(s.name, math.nan)
+        shown = "-" if not math.isfinite(value) else f"{value:.3g}"
+        lines.append(f"| {s.name} | {s.type} | {s.target} | {s.priority} | {shown} |")
+    lines += ["", "## Notes (approximated, dropped, left out)", ""]
+    lines += [f"- {note}" for note in run.notes] or ["- none"]
+    lines += ["", "## Timings", ""]
+    lines += [f"- {k}: {v:.3f} s" for k, v in run.timings.items()]
+    return "\n".join(lines) + "\n"
