@@ -71,7 +71,8 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the IK and write the outputs."""
-    from tsmc.pipelines.ik import IkConfig, brief, ik
+    from tsmc.pipelines.ik import IkConfig, ik
+    from tsmc.pipelines.ik_outputs import brief
 
     config = IkConfig(method=args.method, t0=args.t0, t1=args.t1,
                       constraint_model=args.constraint_model, filter_hz=args.filter,

@@ -13,15 +13,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tsmc.errors import FileFormatError, InputError, TsmcError, UnknownNameError
-from tsmc.io import storage
+from tsmc.io import storage_parser
 from tsmc.io.storage import (
-    StorageHeader,
     read_storage,
     resolve_format,
     storage_column_kind,
     storage_column_name,
     write_storage,
 )
+from tsmc.io.storage_parser import StorageHeader
 
 LEGACY = (
     "controls\nversion=1\nnRows=3\nnColumns=3\ninDegrees=no\nendheader\n"
@@ -472,6 +472,20 @@ def test_property_generated_text_parses_identically(tmp_path_factory, generated)
                                   check_index_type=False)
 
 
+def _mutated(text: str, edits) -> str:
+    """``text`` after each ``(op, where, char)`` edit: delete, insert or replace one
+    character at the fraction ``where`` of the current length."""
+    for op, where, char in edits:
+        k = int(where * len(text))
+        if op == "delete":
+            text = text[:k] + text[k + 1:]
+        elif op == "insert":
+            text = text[:k] + char + text[k:]
+        else:
+            text = text[:k] + char + text[k + 1:]
+    return text
+
+
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     edits=st.lists(
@@ -482,15 +496,7 @@ def test_property_generated_text_parses_identically(tmp_path_factory, generated)
     suffix=st.sampled_from([".sto", ".csv"]),
 )
 def test_property_mutations_parse_or_raise_tsmc_error(tmp_path_factory, edits, suffix):
-    text = LEGACY if suffix == ".sto" else "time,a,b\n0.1,1,2\n0.2,3,4\n"
-    for op, where, char in edits:
-        k = int(where * len(text))
-        if op == "delete":
-            text = text[:k] + text[k + 1:]
-        elif op == "insert":
-            text = text[:k] + char + text[k:]
-        else:
-            text = text[:k] + char + text[k + 1:]
+    text = _mutated(LEGACY if suffix == ".sto" else "time,a,b\n0.1,1,2\n0.2,3,4\n", edits)
     path = tmp_path_factory.mktemp("mut") / f"m{suffix}"
     path.write_bytes(text.encode())
     try:
@@ -559,7 +565,7 @@ def _outcome(path: Path, *, fast: bool) -> tuple:
     """What read_storage gives for ``path``: values as bytes (NaN bits included) or the error."""
     with pytest.MonkeyPatch.context() as patch:
         if not fast:
-            patch.setattr(storage, "_fast_rows", lambda rows, n_labels: None)
+            patch.setattr(storage_parser, "_fast_rows", lambda rows, n_labels: None)
         try:
             frame, header = read_storage(path)
         except TsmcError as exc:
@@ -571,14 +577,14 @@ def _outcome(path: Path, *, fast: bool) -> tuple:
 
 def test_real_files_take_the_fast_path_with_the_same_result(data_dir):
     for path in _storage_files(data_dir):
-        text = storage._read_text(path)
+        text = storage_parser.read_text(path)
         lines = text.split("\n")
         end = next(i for i, s in enumerate(lines) if s.strip() == "endheader")
-        labels = storage._split_labels(lines[end + 1])
+        labels = storage_parser._split_labels(lines[end + 1])
         rows = [(end + 3 + k, s.split()) for k, s in enumerate(lines[end + 2:])]
-        fast = storage._fast_rows(rows, len(labels))
+        fast = storage_parser._fast_rows(rows, len(labels))
         assert fast is not None, path
-        times, values = storage._checked_rows(rows, labels, path)
+        times, values = storage_parser._checked_rows(rows, labels, path)
         assert fast[0].tobytes() == np.array(times).tobytes(), path
         assert fast[1].shape == (len(times), len(labels) - 1), path
         assert fast[1].tobytes() == np.array(values).reshape(fast[1].shape).tobytes(), path
@@ -616,13 +622,5 @@ def test_fast_path_agrees_on_unusual_cells(tmp_path_factory, suffix, cell):
 def test_fast_path_agrees_with_the_cell_by_cell_parser(tmp_path_factory, edits, suffix):
     data = "0.125\t12\tnan\n0.25\t-inf\t4e2\n0.375\t506\t.6\n"
     data = data.replace("\t", ",") if suffix == ".csv" else data + "\n"
-    for op, where, char in edits:  # mutate only the data rows
-        k = int(where * len(data))
-        if op == "delete":
-            data = data[:k] + data[k + 1:]
-        elif op == "insert":
-            data = data[:k] + char + data[k:]
-        else:
-            data = data[:k] + char + data[k + 1:]
-    path = _fast_case(tmp_path_factory, suffix, data)
+    path = _fast_case(tmp_path_factory, suffix, _mutated(data, edits))  # only the data rows
     assert _outcome(path, fast=True) == _outcome(path, fast=False)

@@ -7,59 +7,22 @@ import re
 import mujoco
 import numpy as np
 import pytest
+from itsc_models import MARKED_TREE
 
 from tsmc.errors import InputError
-from tsmc.io.trc import MarkerTrajectory, TrcHeader
+from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.markers import group_markers, match_markers, plan_tasks
-from tsmc.pipelines.tsdik import (
-    TsdikConfig,
-    coordinate_specs,
-    frame_rows,
-    run_tsdik,
-    task_plans,
-    task_spec,
-)
+from tsmc.pipelines.tsdik import run_tsdik
+from tsmc.pipelines.tsdik_config import TsdikConfig
+from tsmc.pipelines.tsdik_goals import coordinate_specs, frame_rows, task_plans, task_spec
 
-MJCF = """
-<mujoco>
-  <option gravity="0 0 -9.81"/>
-  <worldbody>
-    <body name="base" pos="0 0 1">
-      <joint name="tx" type="slide" axis="1 0 0"/>
-      <joint name="ty" type="slide" axis="0 1 0"/>
-      <joint name="tz" type="slide" axis="0 0 1"/>
-      <joint name="rx" type="hinge" axis="1 0 0"/>
-      <joint name="ry" type="hinge" axis="0 1 0"/>
-      <joint name="rz" type="hinge" axis="0 0 1"/>
-      <geom type="box" size="0.1 0.1 0.1" mass="2"/>
-      <site name="B1" pos="0.1 0 0"/>
-      <site name="B2" pos="0 0.1 0"/>
-      <site name="B3" pos="0 0 0.1"/>
-      <body name="link" pos="0 0 -0.1">
-        <joint name="hinge" type="hinge" axis="0 1 0"/>
-        <joint name="slave" type="hinge" axis="1 0 0"/>
-        <geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.03" mass="1"/>
-        <site name="L1" pos="0.03 0 -0.1"/>
-        <site name="L2" pos="0 0.03 -0.3"/>
-        <site name="L3" pos="-0.03 0 -0.35"/>
-        <body name="tip" pos="0 0 -0.4">
-          <joint name="tip_hinge" type="hinge" axis="1 0 0"/>
-          <geom type="sphere" size="0.03" mass="0.2"/>
-          <site name="T1" pos="0 0.05 -0.03"/>
-        </body>
-      </body>
-    </body>
-  </worldbody>
-  <equality><joint joint1="slave" joint2="hinge" polycoef="0 0.3 0.1 0 0"/></equality>
-</mujoco>
-"""
 LABELS = ("B1", "B2", "B3", "L1", "L2", "L3", "T1", "extra")
 RATE = 100.0
 
 
 @pytest.fixture(scope="module")
 def model():
-    return mujoco.MjModel.from_xml_string(MJCF)
+    return mujoco.MjModel.from_xml_string(MARKED_TREE)
 
 
 def _coordinates(t):
@@ -479,7 +442,8 @@ def test_site_batch_rows_equal_the_tasks_own(model):
     (Jacobian, bias, error and Eq. 35 from the task objects), rows scaled by the weights."""
     from tsmc.control import CoordinateTask, PositionTask
     from tsmc.io.goals import TaskSpec
-    from tsmc.pipelines.tsdik import _step_terms, _Tracked
+    from tsmc.pipelines.tsdik import _step_terms
+    from tsmc.pipelines.tsdik_goals import TrackedTask
     from tsmc.plant import Plant
 
     plant = Plant(model)
@@ -499,7 +463,7 @@ def test_site_batch_rows_equal_the_tasks_own(model):
     level = []
     for k, (spec, task) in enumerate(tasks):
         x = (task.value(plant) + rng.normal(0.0, 0.01, task.full_dim))[None]
-        level.append(_Tracked(spec, task, x, rng.normal(0, 0.1, (1, task.dim)),
+        level.append(TrackedTask(spec, task, x, rng.normal(0, 0.1, (1, task.dim)),
                               rng.normal(0, 1, (1, task.dim)), np.ones(1, dtype=bool),
                               scale=float(1.0 + 0.5 * k)))
     errors = {spec.name: np.zeros((1, task.dim)) for spec, task in tasks}
@@ -525,7 +489,8 @@ def test_overdetermined_level_is_reduced_without_changing_the_controller(model):
     and accelerations of Algorithm 1 equal those of the full stacked level."""
     from tsmc.control import PositionTask, TaskTerm, solve_priority
     from tsmc.io.goals import TaskSpec
-    from tsmc.pipelines.tsdik import _step_terms, _Tracked
+    from tsmc.pipelines.tsdik import _step_terms
+    from tsmc.pipelines.tsdik_goals import TrackedTask
     from tsmc.plant import ConstraintModel, Plant, project
 
     plant = Plant(model)
@@ -538,7 +503,7 @@ def test_overdetermined_level_is_reduced_without_changing_the_controller(model):
     for k, name in enumerate(sites):
         goal = plant.data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)]
         x = (goal + rng.normal(0.0, 0.01, 3))[None]
-        level.append(_Tracked(TaskSpec(f"{name}_position", "position", name, frame="site"),
+        level.append(TrackedTask(TaskSpec(f"{name}_position", "position", name, frame="site"),
                               PositionTask(plant, site=name), x, rng.normal(0, 0.1, (1, 3)),
                               rng.normal(0, 1.0, (1, 3)), np.ones(1, dtype=bool),
                               scale=float(1.0 + 0.1 * k)))

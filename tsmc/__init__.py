@@ -32,7 +32,7 @@ _LAZY = {
     "load_model": "tsmc.model.loading:load_model_any",
     "ik": "tsmc.pipelines.ik:ik",
     "IkConfig": "tsmc.pipelines.ik:IkConfig",
-    "IkRun": "tsmc.pipelines.ik:IkRun",
+    "IkRun": "tsmc.pipelines.ik_outputs:IkRun",
     "cmc": "tsmc.pipelines.cmc:run_cmc",
     "CmcConfig": "tsmc.pipelines.cmc:CmcConfig",
     "CmcRun": "tsmc.pipelines.cmc:CmcRun",
@@ -44,7 +44,7 @@ _LAZY = {
     "ComparisonResult": "tsmc.reports.compare:ComparisonResult",
     "convert": "tsmc.osim.convert:write_mjcf",
     "convert_osim": "tsmc.osim.convert:convert_osim",
-    "ConversionReport": "tsmc.osim.convert:ConversionReport",
+    "ConversionReport": "tsmc.osim.report:ConversionReport",
     "inspect": "tsmc.model.summary:summarize_model",
     "ModelSummary": "tsmc.model.summary:ModelSummary",
 }

@@ -59,7 +59,8 @@ from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals  # noqa: E40
 from tsmc.io.storage import read_storage  # noqa: E402
 from tsmc.model.loading import load_model_any  # noqa: E402
 from tsmc.pipelines.cmc import CmcConfig, run_cmc  # noqa: E402
-from tsmc.pipelines.ik import IkConfig, ik, output_paths  # noqa: E402
+from tsmc.pipelines.ik import IkConfig, ik  # noqa: E402
+from tsmc.pipelines.ik_outputs import output_paths  # noqa: E402
 from tsmc.plant import Plant  # noqa: E402
 from tsmc.reports.compare import CompareConfig, compare_files  # noqa: E402
 

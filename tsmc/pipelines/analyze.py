@@ -41,8 +41,7 @@ spline, e.g. MoBL's ``deviation``, is taken as rotational).
 
 Only hinge and slide joints are supported (one joint per OpenSim coordinate, as the
 converter makes them). Assembly and coupling matrices are evaluated for all rows at once;
-MuJoCo's kinematics and tendon stages run once per row (about 0.15–0.2 ms per row for
-gait2354 and MoBL).
+MuJoCo's kinematics and tendon stages run once per row.
 """
 
 from __future__ import annotations
@@ -61,16 +60,17 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from tsmc.errors import FileFormatError, InputError, SolverError, UnknownNameError
+from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.io.storage import (
     COORDINATE_KINDS,
-    StorageHeader,
     read_storage,
     resolve_format,
     storage_column_kind,
     storage_column_name,
     write_storage,
 )
-from tsmc.io.trc import MarkerTrajectory, TrcHeader, write_trc
+from tsmc.io.storage_parser import StorageHeader
+from tsmc.io.trc import write_trc
 from tsmc.model.coordinates import coordinate_joints, rotational_coordinates
 from tsmc.model.coupling import Coupling, default_qpos, independent_dofs
 from tsmc.model.keys import CARRIERS_TEXT, custom_text
@@ -102,7 +102,7 @@ class AnalyzeConfig:
 
 @dataclass(frozen=True, eq=False)
 class AnalysisResult:
-    """Kinematics and path geometry of a motion (see the module docstring).
+    """Kinematics and path geometry of a motion (see :mod:`tsmc.pipelines.analyze`).
 
     Attributes:
         time: (T,) [s].

@@ -1,7 +1,7 @@
 """Optimisation problems of tsmc, each built once and then solved: muscle redundancy (Eq. 43)."""
 
+from tsmc.solvers.muscle_solution import MuscleSolution
 from tsmc.solvers.redundancy import (
-    MuscleSolution,
     RedundancyError,
     RedundancyProblem,
     RedundancySettings,
