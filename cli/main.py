@@ -63,11 +63,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write(parser.format_usage())
         print("tsmc: error: no command given; run 'tsmc --help'", file=sys.stderr)
         return 2
+    # tsmc's matrices are small (tens of rows): a multi-threaded BLAS only adds
+    # synchronisation cost (2-3x slower on 2 cores), so every command runs on one thread.
+    # threadpoolctl limits only the libraries already loaded, so numpy's and scipy's BLAS
+    # are loaded first (the pipelines import them anyway).
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
     try:
-        # tsmc's matrices are small (tens of rows): a multi-threaded BLAS only adds
-        # synchronisation cost (2-3x slower on 2 cores), so every command runs on one thread.
         with threadpool_limits(limits=1):
             return int(args.run(args) or 0)
     except NumericalError as exc:

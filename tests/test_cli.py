@@ -104,3 +104,33 @@ def test_internal_failure_exits_1_and_debug_shows_traceback(monkeypatch, capsys)
     assert "internal error: RuntimeError: boom" in err and "Traceback" not in err
     assert cli_main.main(["--debug", "inspect"]) == 1
     assert "Traceback" in capsys.readouterr().err
+
+
+_THREADS_PROBE = """
+import json, os, sys
+for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.pop(variable, None)
+import tsmc.cli.inspect as inspect_command
+from tsmc.cli.main import main
+original = inspect_command.run
+def probe(args):
+    import numpy, scipy.linalg
+    from threadpoolctl import threadpool_info
+    print(json.dumps([i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]))
+    return original(args)
+inspect_command.run = probe
+sys.exit(main(["inspect"]))
+"""
+
+
+def test_commands_run_on_one_blas_thread():
+    """Every BLAS library numpy and scipy load runs one thread while a command runs, though
+    the subcommands import them only then (the limit must reach libraries loaded late)."""
+    import json
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "-c", _THREADS_PROBE], capture_output=True,
+                            text=True, check=True)
+    threads = json.loads(result.stdout.splitlines()[0])
+    assert threads and all(n == 1 for n in threads), threads
