@@ -15,11 +15,15 @@ conversion between the two orders happens only in :func:`rotation_from_quat_wxyz
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 from tsmc.errors import InputError
+
+if TYPE_CHECKING:
+    from scipy.spatial.transform import Rotation
 
 __all__ = [
     "continuous_quaternions",
@@ -49,6 +53,8 @@ def rotation_from_quat_wxyz(quat: ArrayLike) -> Rotation:
     Returns:
         A single rotation or a stack of ``K`` rotations.
     """
+    from scipy.spatial.transform import Rotation  # deferred: a 0.2 s import
+
     q = np.asarray(quat, dtype=np.float64)
     return Rotation.from_quat(q[..., [1, 2, 3, 0]])
 
@@ -134,6 +140,8 @@ def quat_from_matrix(matrix: ArrayLike) -> NDArray[np.float64]:
     Returns:
         ``(..., 4)`` unit wxyz.
     """
+    from scipy.spatial.transform import Rotation  # deferred: a 0.2 s import
+
     m = np.asarray(matrix, dtype=np.float64)
     flat = quat_wxyz_from_rotation(Rotation.from_matrix(m.reshape(-1, 3, 3)))
     return flat.reshape(m.shape[:-2] + (4,))

@@ -36,7 +36,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
 from tsmc.errors import FileFormatError, InputError
 from tsmc.io.storage import read_storage
@@ -119,6 +118,8 @@ def lowpass(
             f"lowpass: cutoff {cutoff_hz!r} Hz must be in (0, {rate / 2.0:g}) Hz "
             f"(the Nyquist frequency of {rate:g} Hz sampling)"
         )
+    from scipy import signal  # deferred: importing scipy.signal takes about 0.5 s
+
     b, a = signal.butter(single, _butterworth_cutoff(cutoff_hz, rate, 2, single), fs=rate)
     grid = t[0] + step * np.arange(n)
     if np.max(np.abs(t - grid)) <= UNIFORM_TOLERANCE * step:

@@ -61,10 +61,9 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import clarabel
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
@@ -73,7 +72,11 @@ from tsmc.defaults import DEFAULT_BETA_MAX, DEFAULT_GAMMA
 from tsmc.errors import InputError, SolverError, checked_array
 from tsmc.solvers.dual_newton import DualNewtonResult, solve_dual_newton
 from tsmc.solvers.muscle_solution import MuscleSolution
-from tsmc.solvers.redundancy_cvxpy import CvxpyRedundancy
+
+if TYPE_CHECKING:
+    import cvxpy as cp
+
+    from tsmc.solvers.redundancy_cvxpy import CvxpyRedundancy
 
 __all__ = [
     "RedundancyError",
@@ -378,6 +381,8 @@ class RedundancyProblem:
     def _cvxpy_form(self) -> CvxpyRedundancy:
         """The cvxpy form, built on first use with the current data and bounds."""
         if self._cvx is None:
+            from tsmc.solvers.redundancy_cvxpy import CvxpyRedundancy  # deferred: cvxpy
+
             nv, m, k = self.nv, self.m, self.k
             A_scaled = self._row_scale[:, None] * (self._R * self._gain)  # noqa: N806
             self._cvx = CvxpyRedundancy(
