@@ -36,9 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import CubicSpline
 
 from tsmc.errors import InputError
+from tsmc.geometry.cubic import NotAKnotSpline
 from tsmc.geometry.rotations import continuous_quaternions, quat_conjugate, quat_multiply
 from tsmc.io.loads import lowpass
 
@@ -140,7 +140,7 @@ class _PiecewiseSpline:
 
     gaps: tuple[Gap, ...]
     intervals: tuple[tuple[float, float], ...]
-    _splines: list[CubicSpline]
+    _splines: list[NotAKnotSpline]
     _width: int
 
     def _locate(self, times: NDArray[np.float64]) -> NDArray[np.intp]:
@@ -213,12 +213,12 @@ class PositionSpline(_PiecewiseSpline):
         intervals = []
         for rows in pieces.index_ranges:
             good = rows[~missing[rows]]
-            spline = CubicSpline(t[good], x2[good], axis=0, bc_type="not-a-knot")
+            spline = NotAKnotSpline(t[good], x2[good])
             if cutoff_hz is not None:
                 if rows.size <= 3 * (filter_order // 2 + 1):
                     continue
                 filtered = lowpass(t[rows], spline(t[rows]), cutoff_hz, order=filter_order)
-                spline = CubicSpline(t[rows], filtered, axis=0, bc_type="not-a-knot")
+                spline = NotAKnotSpline(t[rows], filtered)
             self._splines.append(spline)
             intervals.append((float(t[rows[0]]), float(t[rows[-1]])))
         self.intervals = tuple(intervals)
@@ -286,7 +286,7 @@ class OrientationSpline(_PiecewiseSpline):
                     f"t = {t[good[k]]:g} s and t = {t[good[k + 1]]:g} s (at most "
                     f"{MAX_ROTATION_STEP:.3g} rad between samples can be interpolated)"
                 )
-            self._splines.append(CubicSpline(t[good], q[good], axis=0, bc_type="not-a-knot"))
+            self._splines.append(NotAKnotSpline(t[good], q[good]))
             intervals.append((float(t[rows[0]]), float(t[rows[-1]])))
         self.intervals = tuple(intervals)
         self._width = 4
