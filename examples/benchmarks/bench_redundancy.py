@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from tsmc.solvers import RedundancySettings, build_redundancy_problem, solve
+from tsmc.solvers.redundancy import RedundancySettings, build_redundancy_problem, solve
 
 NV = 60
 N_MUSCLES = 54

@@ -1,21 +1,6 @@
-"""Optimisation problems of tsmc, each built once and then solved: muscle redundancy (Eq. 43)."""
+"""Optimisation problems of tsmc, each built once and then solved: muscle redundancy
+(Eq. 43, :mod:`tsmc.solvers.redundancy`), optimisation IK (:mod:`tsmc.solvers.ik_opt`) and
+the dual Newton method (:mod:`tsmc.solvers.dual_newton`).
 
-from tsmc.solvers.muscle_solution import MuscleSolution
-from tsmc.solvers.redundancy import (
-    RedundancyError,
-    RedundancyProblem,
-    RedundancySettings,
-    beta_max_for_optimal_force,
-    build_redundancy_problem,
-    solve,
-)
-
-__all__ = [
-    "MuscleSolution",
-    "RedundancyError",
-    "RedundancyProblem",
-    "RedundancySettings",
-    "beta_max_for_optimal_force",
-    "build_redundancy_problem",
-    "solve",
-]
+The package imports none of them, so a command loads only the solver it uses.
+"""
