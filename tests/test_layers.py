@@ -1,4 +1,4 @@
-"""The import graph of tsmc points one way: no cycles, and no module imports a higher layer.
+"""The shape of the import graph: no cycles, no import of a higher layer, small modules.
 
 Layers, from the top: the CLI; the public API (``tsmc/__init__``); the pipelines; the
 methods (control, solvers, markers, reports and the OpenSim converter); the model
@@ -127,3 +127,9 @@ def test_the_graph_is_read():
     """The reader finds known edges, so the tests above cannot pass by reading nothing."""
     edges = {t for t, _ in _imports("tsmc.plant.stepping", MODULES["tsmc.plant.stepping"])}
     assert {"tsmc.plant.constraints", "tsmc.plant.plant", "tsmc.errors"} <= edges
+
+
+def test_no_module_above_600_lines():
+    """One concept per module: none of the package's modules is longer than 600 lines."""
+    long = {m: n for m, p in MODULES.items() if (n := len(p.read_text().splitlines())) > 600}
+    assert not long, long
