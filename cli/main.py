@@ -68,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # synchronisation cost (2-3x slower on 2 cores), so every command runs on one thread.
     # threadpoolctl limits only the libraries already loaded, so numpy's and scipy's BLAS
     # are loaded first (the pipelines import them anyway).
-    # The command line renders nothing: MuJoCo need not load its OpenGL context (0.1 s).
+    # The command line renders nothing: MuJoCo need not load its OpenGL context.
     os.environ.setdefault("MUJOCO_GL", "disable")
     import numpy  # noqa: F401
     import scipy.linalg  # noqa: F401

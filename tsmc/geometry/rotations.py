@@ -53,7 +53,7 @@ def rotation_from_quat_wxyz(quat: ArrayLike) -> Rotation:
     Returns:
         A single rotation or a stack of ``K`` rotations.
     """
-    from scipy.spatial.transform import Rotation  # deferred: a 0.2 s import
+    from scipy.spatial.transform import Rotation  # deferred: a heavy import
 
     q = np.asarray(quat, dtype=np.float64)
     return Rotation.from_quat(q[..., [1, 2, 3, 0]])
@@ -140,7 +140,7 @@ def quat_from_matrix(matrix: ArrayLike) -> NDArray[np.float64]:
     Returns:
         ``(..., 4)`` unit wxyz.
     """
-    from scipy.spatial.transform import Rotation  # deferred: a 0.2 s import
+    from scipy.spatial.transform import Rotation  # deferred: a heavy import
 
     m = np.asarray(matrix, dtype=np.float64)
     flat = quat_wxyz_from_rotation(Rotation.from_matrix(m.reshape(-1, 3, 3)))

@@ -118,7 +118,7 @@ def lowpass(
             f"lowpass: cutoff {cutoff_hz!r} Hz must be in (0, {rate / 2.0:g}) Hz "
             f"(the Nyquist frequency of {rate:g} Hz sampling)"
         )
-    from scipy import signal  # deferred: importing scipy.signal takes about 0.5 s
+    from scipy import signal  # deferred: a heavy import, needed only to filter
 
     b, a = signal.butter(single, _butterworth_cutoff(cutoff_hz, rate, 2, single), fs=rate)
     grid = t[0] + step * np.arange(n)
