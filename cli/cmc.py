@@ -96,7 +96,7 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Load the model, run CMC, print the summary."""
     from tsmc.model.loading import load_model_any
-    from tsmc.pipelines.cmc import CmcConfig, run_cmc
+    from tsmc.pipelines.cmc import CmcConfig, run_cmc, write_cmc
     from tsmc.plant import Plant
 
     config = CmcConfig(
@@ -114,13 +114,11 @@ def run(args: argparse.Namespace) -> int:
         reserve_feedback=args.reserve_feedback,
     )
     plant = Plant(load_model_any(args.model))
-    result = run_cmc(
-        args.goals, plant, config=config, outdir=args.outdir, trial=args.trial,
-        tasks=args.tasks, external_loads=args.external_loads, actuators=args.actuators,
-        format=args.format or "sto",
-    )
+    run = run_cmc(plant, args.goals, config=config, tasks=args.tasks,
+                  external_loads=args.external_loads, actuators=args.actuators)
+    summary = write_cmc(run, args.outdir, trial=args.trial, format=args.format or "sto")
     if args.json is not None:
-        write_json(args.json, result.summary)
+        write_json(args.json, summary)
     if not args.quiet and args.json != "-":
-        sys.stdout.write(result.result.stdout_summary(result.wall_s))
+        sys.stdout.write(run.result.stdout_summary(summary["wall_s"]))
     return 0

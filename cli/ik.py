@@ -71,15 +71,15 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the IK and write the outputs."""
-    from tsmc.pipelines.ik import IkConfig, ik
-    from tsmc.pipelines.ik_outputs import brief
+    from tsmc.pipelines.ik import IkConfig, run_ik
+    from tsmc.pipelines.ik_outputs import brief, write_ik
 
     config = IkConfig(method=args.method, t0=args.t0, t1=args.t1,
-                      constraint_model=args.constraint_model, filter_hz=args.filter,
-                      format=args.format or "sto")
+                      constraint_model=args.constraint_model, filter_hz=args.filter)
     progress = None if args.quiet else ProgressBar(f"ik {args.method}")
-    result, summary = ik(args.trial, args.model, setup=args.setup, outdir=args.outdir,
-                         config=config, progress=progress)
+    result = run_ik(args.model, args.trial, setup=args.setup, config=config,
+                    progress=progress)
+    summary = write_ik(result, args.outdir, format=args.format or "sto")
     if args.json is not None:
         write_json(args.json, summary)
     if not args.quiet:

@@ -50,7 +50,7 @@ from upper_limb_reach import (
 from tsmc.control import CoordinateTask, PositionTask
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals
 from tsmc.model.loading import load_model_any
-from tsmc.pipelines.cmc import CmcConfig, CmcResult, run_cmc
+from tsmc.pipelines.cmc import CmcConfig, CmcResult, run_cmc, write_cmc
 from tsmc.plant import Plant
 
 MODEL_FILE = Path("upper_limb") / "MoBL_ARMS_module3_samemuscles.osim"
@@ -112,8 +112,8 @@ def run_experiment(*, osim: Path, duration: float, outdir: Path,
     """Write the goals, run TSCMC with muscles, return the JSON figures."""
     plant = Plant(load_model_any(osim))
     goals = write_goals(outdir / "upper_limb_goals.sto", reach_goals(plant, duration))
-    run = run_cmc(goals, plant, config=CmcConfig(), outdir=outdir, trial="upper_limb")
-    result, summary = run.result, run.summary
+    run = run_cmc(plant, goals, config=CmcConfig())
+    result, summary = run.result, write_cmc(run, outdir, trial="upper_limb")
     if plot:
         plot_result(result, outdir=outdir)
     held = [summary["task_error_rms"][f"{j} [rad]"] for j in HELD_COORDINATES]
@@ -126,8 +126,8 @@ def run_experiment(*, osim: Path, duration: float, outdir: Path,
         "activation_mean": summary["activation_mean"],
         "so_failures": summary["so_failures"],
         "constraint_violation_max": summary["constraint_violation_max"],
-        "wall_s": run.wall_s,
-        "realtime_factor": (summary["sim_t1"] - summary["sim_t0"]) / run.wall_s,
+        "wall_s": summary["wall_s"],
+        "realtime_factor": (summary["sim_t1"] - summary["sim_t0"]) / summary["wall_s"],
     }
 
 

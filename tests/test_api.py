@@ -38,10 +38,10 @@ def test_unknown_attribute_raises_attribute_error():
 
 def test_verbs_are_the_functions_of_the_subcommands():
     from tsmc.model.loading import load_model_any
-    from tsmc.pipelines.ik import ik
+    from tsmc.pipelines.ik import run_ik
     from tsmc.reports.compare import compare_files
 
-    assert tsmc.ik is ik and tsmc.compare is compare_files and tsmc.load_model is load_model_any
+    assert tsmc.ik is run_ik and tsmc.compare is compare_files and tsmc.load_model is load_model_any
 
 
 @pytest.mark.parametrize("statement", ["import tsmc", "import tsmc.cli.main"])

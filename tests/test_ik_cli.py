@@ -13,6 +13,7 @@ import pytest
 from examples_loader import load_example
 from tsmc.cli.main import main
 
+import tsmc
 from tsmc.io.goals import read_goals
 from tsmc.io.storage import read_storage
 from tsmc.io.trc import read_trc, write_trc
@@ -295,10 +296,8 @@ def test_json_to_stdout_is_pure_json(tmp_path, capsys):
 
 
 def test_filter_is_applied_and_errors_use_the_recorded_markers(tmp_path):
-    from tsmc.pipelines.ik import IkConfig, run_ik
-
-    raw = run_ik(TRIAL, ARM, config=IkConfig(method="opt"))
-    smooth = run_ik(TRIAL, ARM, config=IkConfig(method="opt", filter_hz=4.0))
+    raw = tsmc.ik(ARM, TRIAL, config=tsmc.IkConfig(method="opt"))
+    smooth = tsmc.ik(ARM, TRIAL, config=tsmc.IkConfig(method="opt", filter_hz=4.0))
     assert any("filtered at 4 Hz" in note for note in smooth.notes)
     # the least-squares fit to the recorded markers is the raw solve: filtering can only
     # increase the error to the recorded markers, and smooths the motion

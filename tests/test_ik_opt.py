@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
+import tsmc
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.model.coupling import (
     Coupling,
@@ -413,8 +414,6 @@ def test_marker_error_definitions():
 @pytest.fixture(scope="module")
 def walk1(data_dir, opensim, tmp_path_factory):
     """OpenSim 4.6 IK of walk1 0.4–1.6 s (oracle) and our opt solve of the same problem."""
-    from tsmc.pipelines.ik import IkConfig, run_ik
-
     gait = data_dir / "gait2354"
     out = tmp_path_factory.mktemp("osim_ik")
     tool = opensim.InverseKinematicsTool(str(gait / "subject01_Setup_IK.xml"))
@@ -425,8 +424,8 @@ def walk1(data_dir, opensim, tmp_path_factory):
     tool.setOutputMotionFileName(str(out / "walk1_ik.mot"))
     tool.set_report_errors(True)
     tool.run()
-    run = run_ik(gait / "subject01_walk1.trc", gait / "subject01_simbody.osim",
-                 setup=gait / "subject01_Setup_IK.xml", config=IkConfig(method="opt"))
+    run = tsmc.ik(gait / "subject01_simbody.osim", gait / "subject01_walk1.trc",
+                  setup=gait / "subject01_Setup_IK.xml", config=tsmc.IkConfig(method="opt"))
     return gait, out, run
 
 

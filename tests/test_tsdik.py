@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from itsc_models import MARKED_TREE
 
+import tsmc
 from tsmc.errors import InputError
 from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.markers import group_markers, match_markers, plan_tasks
@@ -419,13 +420,12 @@ def test_walk1_simulated_markers(data_dir):
     they were made with, ``gait2354_batch/gait2354_simbody_scaled_5.osim`` (the optimisation
     IK fits them to 0.06 mm mean RMS). On ``subject01_simbody.osim``, which they do not fit
     (about 2 mm left by any fit), the figure is printed only."""
-    from tsmc.pipelines.ik import IkConfig, run_ik
-
     trial = data_dir / "gait2354" / "subject01_walk1_simulated.trc"
     scaled = data_dir / "gait2354_batch" / "gait2354_simbody_scaled_5.osim"
-    run = run_ik(trial, scaled, config=IkConfig())
+    run = tsmc.ik(scaled, trial, config=tsmc.IkConfig())
     rms = run.errors.rms
-    other = run_ik(trial, data_dir / "gait2354" / "subject01_simbody.osim", config=IkConfig())
+    other = tsmc.ik(data_dir / "gait2354" / "subject01_simbody.osim", trial,
+                    config=tsmc.IkConfig())
     print(f"\nTSDIK walk1_simulated 0-2.5 s, defaults: scaled_5 marker RMS mean "
           f"{np.mean(rms) * 1e3:.2f} mm, max {np.max(rms) * 1e3:.2f} mm, violation "
           f"{run.constraint_violation_max:.1e}, {run.timings['solve']:.2f} s; subject01_simbody "

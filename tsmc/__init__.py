@@ -30,10 +30,12 @@ __version__ = "0.1.0"
 # public name -> "module:attribute" it is loaded from
 _LAZY = {
     "load_model": "tsmc.model.loading:load_model_any",
-    "ik": "tsmc.pipelines.ik:ik",
+    "ik": "tsmc.pipelines.ik:run_ik",
+    "write_ik": "tsmc.pipelines.ik_outputs:write_ik",
     "IkConfig": "tsmc.pipelines.ik:IkConfig",
     "IkRun": "tsmc.pipelines.ik_outputs:IkRun",
     "cmc": "tsmc.pipelines.cmc:run_cmc",
+    "write_cmc": "tsmc.pipelines.cmc:write_cmc",
     "CmcConfig": "tsmc.pipelines.cmc:CmcConfig",
     "CmcRun": "tsmc.pipelines.cmc:CmcRun",
     "analyze": "tsmc.pipelines.analyze:analyze_file",

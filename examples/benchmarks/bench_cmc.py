@@ -1,7 +1,7 @@
 """Benchmark: tsmc cmc (TSCMC and joint-space CMC) against OpenSim 4.6's CMC.
 
-Runs, each in process with the wall time of ``run_cmc`` (inputs read to outputs written,
-the model loaded before, as OpenSim's ``CMCTool.run()``):
+Runs, each in process with the wall time of ``run_cmc`` then ``write_cmc`` (inputs read to
+outputs written, the model loaded before, as OpenSim's ``CMCTool.run()``):
 
 * ``arm26``: the bundled arm along the bundled hand path (muscles), 0-1 s;
 * ``gait_joint_{torque,muscles}``: gait2354 (converted ``subject01_simbody_adjusted.osim``)
@@ -58,9 +58,9 @@ from tsmc.geometry.splines import PositionSpline  # noqa: E402
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals  # noqa: E402
 from tsmc.io.storage import read_storage  # noqa: E402
 from tsmc.model.loading import load_model_any  # noqa: E402
-from tsmc.pipelines.cmc import CmcConfig, run_cmc  # noqa: E402
-from tsmc.pipelines.ik import IkConfig, ik  # noqa: E402
-from tsmc.pipelines.ik_outputs import output_paths  # noqa: E402
+from tsmc.pipelines.cmc import CmcConfig, run_cmc, write_cmc  # noqa: E402
+from tsmc.pipelines.ik import IkConfig, run_ik  # noqa: E402
+from tsmc.pipelines.ik_outputs import write_ik  # noqa: E402
 from tsmc.plant import Plant  # noqa: E402
 from tsmc.reports.compare import CompareConfig, compare_files  # noqa: E402
 
@@ -146,17 +146,17 @@ def _run(name: str, goals: Path, plant: Plant, out: Path, config: CmcConfig, *, 
          **inputs) -> dict:
     walls = []
     for _ in range(repeat):  # the same run again; the records below are of the median one
-        attempt = run_cmc(goals, plant, config=config, outdir=out, trial=name, **inputs)
-        walls.append((attempt.wall_s, len(walls), attempt))
+        attempt = run_cmc(plant, goals, config=config, **inputs)
+        summary = write_cmc(attempt, out, trial=name)
+        walls.append((summary["wall_s"], len(walls), attempt, summary))
     walls.sort(key=lambda w: w[:2])
-    run = walls[len(walls) // 2][2]
-    s = run.summary
+    wall, _, run, s = walls[len(walls) // 2]
     record = {
-        "wall_s": round(run.wall_s, 4),
+        "wall_s": round(wall, 4),
         "wall_s_min": round(walls[0][0], 4),
         "wall_s_max": round(walls[-1][0], 4),
         "simulated_s": s["sim_t1"] - s["sim_t0"],
-        "realtime_factor": round((s["sim_t1"] - s["sim_t0"]) / run.wall_s, 3),
+        "realtime_factor": round((s["sim_t1"] - s["sim_t0"]) / wall, 3),
         "timings_s": {k: round(v, 4) for k, v in run.result.timings.items()},
         "so_failures": s["so_failures"],
         "interior_point_solves": run.result.interior_point_solves,
@@ -179,9 +179,9 @@ def _run(name: str, goals: Path, plant: Plant, out: Path, config: CmcConfig, *, 
 def _ik_goals(out: Path) -> Path:
     """Goals file of ``tsmc ik`` (opt, markers low-passed at 6 Hz) on walk1 (0.4-1.6 s)."""
     trial = DATA / "subject01_walk1.trc"
-    ik(trial, DATA / "subject01_simbody.osim", setup=DATA / "subject01_Setup_IK.xml",
-       outdir=out / "ik", config=IkConfig(method="opt", filter_hz=6.0))
-    return output_paths(trial, out / "ik")["goals"]
+    run = run_ik(DATA / "subject01_simbody.osim", trial, setup=DATA / "subject01_Setup_IK.xml",
+                 config=IkConfig(method="opt", filter_hz=6.0))
+    return Path(write_ik(run, out / "ik")["outputs"]["goals"])
 
 
 def _opensim_cmc(t0: float, t1: float, out: Path, *, kinematics: Path | None = None

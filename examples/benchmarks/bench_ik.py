@@ -57,7 +57,8 @@ import numpy as np  # noqa: E402
 
 from tsmc.io.storage import read_storage  # noqa: E402
 from tsmc.io.trc import read_trc, write_trc  # noqa: E402
-from tsmc.pipelines.ik import IkConfig, ik  # noqa: E402
+from tsmc.pipelines.ik import IkConfig, run_ik  # noqa: E402
+from tsmc.pipelines.ik_outputs import write_ik  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -124,8 +125,8 @@ def tsmc_ik(trc: Path, model: Path, out: Path, *, setup: Path | None, method: st
             t0: float | None = None, t1: float | None = None) -> dict:
     """One in-process ``tsmc ik`` run; the summary plus the solve time and the CPU time."""
     cpu = time.process_time()
-    run, summary = ik(trc, model, setup=setup, outdir=out,
-                      config=IkConfig(method=method, t0=t0, t1=t1))
+    run = run_ik(model, trc, setup=setup, config=IkConfig(method=method, t0=t0, t1=t1))
+    summary = write_ik(run, out)
     summary["cpu_s"] = time.process_time() - cpu
     summary["solve_s"] = float(run.timings["solve"])
     return summary
@@ -201,11 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     result["walk1"] = walk
 
     if args.profile:
-        from tsmc.pipelines.ik import run_ik
-
         profiler = cProfile.Profile()
         profiler.enable()
-        run_ik(trc, model, setup=setup, config=IkConfig(method="opt"))
+        run_ik(model, trc, setup=setup, config=IkConfig(method="opt"))
         profiler.disable()
         text = io.StringIO()
         pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(12)

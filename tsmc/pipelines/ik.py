@@ -1,10 +1,10 @@
 """``tsmc ik``: inverse kinematics of a marker trial, by TSDIK or by optimisation.
 
-:func:`run_ik` reads the trial (TRC), the model (MJCF, or ``.osim`` converted on the fly)
+:func:`run_ik` reads the model (MJCF, or ``.osim`` converted on the fly), the trial (TRC)
 and optionally an OpenSim IK setup, matches the trial's markers to the model's marker
 sites by name, solves with the chosen method and returns an
-:class:`~tsmc.pipelines.ik_outputs.IkRun`; :func:`~tsmc.pipelines.ik_outputs.write_outputs`
-writes it. :func:`ik` does both and measures the wall time.
+:class:`~tsmc.pipelines.ik_outputs.IkRun`, writing nothing;
+:func:`~tsmc.pipelines.ik_outputs.write_ik` writes it.
 
 Methods:
 
@@ -63,14 +63,13 @@ from tsmc.geometry.splines import OrientationSpline, PositionSpline
 from tsmc.io.goals import GoalSet, TaskGoals
 from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.io.setups import IkSetup, read_ik_setup
-from tsmc.io.storage import FORMATS
 from tsmc.io.trc import read_trc
 from tsmc.markers import MarkerMatch, group_markers, match_markers, model_marker_sites
 from tsmc.model.coordinates import rotational_coordinates
 from tsmc.model.coupling import coordinate_scale, default_qpos, joint_equalities
 from tsmc.model.keys import DEPENDENT_GROUP, DEPENDENT_TEXT, custom_text
 from tsmc.model.loading import load_model_any
-from tsmc.pipelines.ik_outputs import IkRun, output_paths, write_outputs
+from tsmc.pipelines.ik_outputs import IkRun
 from tsmc.pipelines.tsdik import run_tsdik
 from tsmc.pipelines.tsdik_config import TsdikConfig
 from tsmc.pipelines.tsdik_goals import coordinate_specs, frame_rows, task_plans, task_spec
@@ -80,7 +79,6 @@ from tsmc.solvers.ik_opt_problem import CoordinateTerm, build_problem
 
 __all__ = [
     "IkConfig",
-    "ik",
     "output_coordinates",
     "run_ik",
 ]
@@ -102,7 +100,6 @@ class IkConfig:
         filter_hz: Zero-lag low-pass cutoff of the markers [Hz] (both methods), or ``None``.
         max_gap: Longest marker gap bridged by splines [s] (goals, filtering).
         opt: Settings of the optimisation solver (also the first frame of TSDIK).
-        format: Storage output format, ``'sto'`` or ``'csv'``.
     """
 
     method: str = "tsdik"
@@ -112,13 +109,10 @@ class IkConfig:
     filter_hz: float | None = None
     max_gap: float = 0.1
     opt: OptIkConfig = field(default_factory=OptIkConfig)
-    format: str = "sto"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise UnknownNameError("IK method", str(self.method), METHODS)
-        if self.format not in FORMATS:
-            raise UnknownNameError("storage format", str(self.format), FORMATS)
         for name in ("t0", "t1"):
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):
@@ -271,8 +265,8 @@ def _kinematic_goals(
 
 
 def run_ik(
-    trial: str | Path,
     model_path: str | Path,
+    trial: str | Path,
     *,
     setup: str | Path | None = None,
     config: IkConfig = IkConfig(),
@@ -281,17 +275,22 @@ def run_ik(
     """Solve the IK of ``trial`` on the model (see :mod:`tsmc.pipelines.ik`); nothing is written.
 
     Args:
-        trial: The ``.trc`` file.
         model_path: MJCF or ``.osim`` model (:func:`tsmc.model.loading.load_model_any`).
+        trial: The ``.trc`` file.
         setup: Optional OpenSim IK setup (weights, coordinate tasks, time range).
         config: Settings; ``config.t0``/``t1`` override the setup's time range.
         progress: Optional ``progress(done, total)`` over the frames.
+
+    Returns:
+        The frozen :class:`~tsmc.pipelines.ik_outputs.IkRun`; its ``started`` is the
+        ``time.perf_counter()`` at the call, from which
+        :func:`~tsmc.pipelines.ik_outputs.write_ik` measures ``wall_s``.
 
     Raises:
         TsmcError: Bad input (listed in :mod:`tsmc.pipelines.ik`), unreadable files, a
             failed solve.
     """
-    tick = _time.perf_counter()
+    started = tick = _time.perf_counter()
     trial, model_path = Path(trial), Path(model_path)
     model = load_model_any(model_path)
     markers = read_trc(trial)
@@ -390,7 +389,7 @@ def run_ik(
         coordinates=coordinates, rotational=rotational, errors=errors, goals=goals,
         task_errors=MappingProxyType(dict(task_errors)), notes=tuple(notes),
         constraint_violation_max=float(violation), timings=MappingProxyType(timings),
-        iterations=np.asarray(iterations, dtype=np.int64),
+        iterations=np.asarray(iterations, dtype=np.int64), started=started,
     )
 
 
@@ -419,26 +418,3 @@ def _run_tsdik(model, markers: MarkerTrajectory, problem, first_targets, time, w
     return (result.qpos, iterations, result.constraint_violation_max, result.goals,
             task_errors, notes, dict(result.timings))
 
-
-def ik(
-    trial: str | Path,
-    model_path: str | Path,
-    *,
-    setup: str | Path | None = None,
-    outdir: str | Path | None = None,
-    config: IkConfig = IkConfig(),
-    progress: Progress | None = None,
-) -> tuple[IkRun, dict]:
-    """:func:`run_ik` then :func:`~tsmc.pipelines.ik_outputs.write_outputs` into ``outdir``
-    (default: beside the trial).
-
-    ``wall_s`` spans reading the inputs to writing the outputs, in-process.
-
-    Returns:
-        ``(run, summary)``.
-    """
-    started = _time.perf_counter()
-    paths = output_paths(trial, outdir, format=config.format)
-    run = run_ik(trial, model_path, setup=setup, config=config, progress=progress)
-    summary = write_outputs(run, paths, format=config.format, started=started)
-    return run, summary

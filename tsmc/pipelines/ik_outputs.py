@@ -1,7 +1,7 @@
 """The outputs of ``tsmc ik``: the run's result (:class:`IkRun`), its files and its report.
 
-:func:`tsmc.pipelines.ik.run_ik` returns an :class:`IkRun`; :func:`output_paths` names its
-files and :func:`write_outputs` writes them, each atomically, the summary last.
+:func:`tsmc.pipelines.ik.run_ik` returns an :class:`IkRun`; :func:`write_ik` writes its
+files (named by :func:`output_paths`), each atomically, the summary last.
 
 Outputs (OUTDIR, default beside the trial; ``<trial>`` is the trial's file stem):
 ``<trial>_ik.mot`` (every OpenSim coordinate of the model by name, rotational ones in
@@ -26,9 +26,10 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from tsmc.errors import UnknownNameError
 from tsmc.io._atomic import atomic_text
 from tsmc.io.goals import GoalSet, write_goals
-from tsmc.io.storage import write_storage
+from tsmc.io.storage import FORMATS, write_storage
 from tsmc.reports.markers import MarkerErrors, marker_error_table
 
 __all__ = [
@@ -38,7 +39,7 @@ __all__ = [
     "brief",
     "format_report",
     "output_paths",
-    "write_outputs",
+    "write_ik",
 ]
 
 SUMMARY_KEYS = (
@@ -86,6 +87,8 @@ class IkRun:
             prefixed ``tsdik_``).
         iterations: ``(T,)`` optimisation iterations per frame (``opt``; TSDIK: the first
             frame only, the rest 0).
+        started: ``time.perf_counter()`` when :func:`tsmc.pipelines.ik.run_ik` began to
+            read the inputs [s]; :func:`write_ik` measures ``wall_s`` from it.
     """
 
     method: str
@@ -102,6 +105,7 @@ class IkRun:
     constraint_violation_max: float
     timings: Mapping[str, float]
     iterations: NDArray[np.int64]
+    started: float
 
     def summary(self, wall_s: float) -> dict:
         """The ``_summary.json`` content (:data:`SUMMARY_KEYS` first), JSON-ready."""
@@ -150,21 +154,25 @@ def output_paths(trial: str | Path, outdir: str | Path | None, *, format: str = 
     }
 
 
-def write_outputs(
-    run: IkRun, paths: Mapping[str, Path], *, format: str = "sto", started: float | None = None
-) -> dict:
-    """Write every output of ``run``, each atomically, the summary last.
+def write_ik(run: IkRun, outdir: str | Path | None = None, *, format: str = "sto") -> dict:
+    """Write every output of ``run`` into ``outdir``, each atomically, the summary last.
 
     Args:
         run: From :func:`tsmc.pipelines.ik.run_ik`.
-        paths: From :func:`output_paths`.
-        format: Storage format of the motion and the marker errors.
-        started: ``time.perf_counter()`` when the inputs began to be read: ``wall_s`` is
-            measured from it to just before the summary is written (``None``: 0).
+        outdir: Output folder (default: beside the trial); files named by
+            :func:`output_paths`.
+        format: Storage format of the motion and the marker errors, ``'sto'`` or ``'csv'``.
 
     Returns:
-        The summary written.
+        The summary written; ``wall_s`` spans ``run.started`` to just before the summary is
+        written, ``outputs`` maps each key of :func:`output_paths` to its file.
+
+    Raises:
+        UnknownNameError: An unknown ``format`` (nothing is written).
     """
+    if format not in FORMATS:
+        raise UnknownNameError("storage format", str(format), FORMATS)
+    paths = output_paths(run.trial, outdir, format=format)
     write_storage(paths["motion"], run.coordinates, name="Coordinates", in_degrees=True,
                   rotational=run.rotational, format=format,
                   comments=("Units are S.I. units (second, meters, Newtons, ...)",
@@ -175,7 +183,7 @@ def write_outputs(
     write_goals(paths["goals"], run.goals, digits=GOALS_DIGITS)
     with atomic_text(paths["report"]) as handle:
         handle.write(format_report(run))
-    wall = 0.0 if started is None else _time.perf_counter() - started
+    wall = _time.perf_counter() - run.started
     summary = run.summary(wall)
     summary["outputs"] = {k: str(v) for k, v in paths.items()}
     with atomic_text(paths["summary"]) as handle:

@@ -16,7 +16,7 @@ Modules, in the order of a run:
 * :mod:`~tsmc.pipelines.cmc.actuators`: the reserve and residual :class:`Actuators`;
 * :mod:`~tsmc.pipelines.cmc.loop`: :func:`simulate_cmc`, the control loop;
 * :mod:`~tsmc.pipelines.cmc.result`: :class:`CmcResult`, its summaries and tables;
-* :mod:`~tsmc.pipelines.cmc.run`: :func:`run_cmc` (``tsmc cmc``) and :func:`write_outputs`.
+* :mod:`~tsmc.pipelines.cmc.run`: :func:`run_cmc` (``tsmc cmc``) and :func:`write_cmc`.
 """
 
 from tsmc.pipelines.cmc.actuators import Actuators
@@ -24,7 +24,7 @@ from tsmc.pipelines.cmc.config import CmcConfig
 from tsmc.pipelines.cmc.loop import simulate_cmc
 from tsmc.pipelines.cmc.problem import CmcProblem, prepare_cmc
 from tsmc.pipelines.cmc.result import CmcResult
-from tsmc.pipelines.cmc.run import CmcRun, run_cmc, trial_name, write_outputs
+from tsmc.pipelines.cmc.run import CmcRun, run_cmc, trial_name, write_cmc
 
 __all__ = [
     "Actuators",
@@ -36,5 +36,5 @@ __all__ = [
     "run_cmc",
     "simulate_cmc",
     "trial_name",
-    "write_outputs",
+    "write_cmc",
 ]

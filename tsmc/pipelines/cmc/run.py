@@ -1,5 +1,5 @@
-"""``tsmc cmc`` end to end: :func:`run_cmc` reads the inputs, runs the loop and writes the
-outputs (:func:`write_outputs`)."""
+"""``tsmc cmc`` end to end: :func:`run_cmc` reads the inputs and runs the loop, writing
+nothing; :func:`write_cmc` writes the outputs."""
 
 from __future__ import annotations
 
@@ -16,24 +16,23 @@ from tsmc.pipelines.cmc.problem import prepare_cmc
 from tsmc.pipelines.cmc.result import CmcResult
 from tsmc.plant import Plant
 
-__all__ = ["CmcRun", "run_cmc", "trial_name", "write_outputs"]
+__all__ = ["CmcRun", "run_cmc", "trial_name", "write_cmc"]
 
 
 @dataclass(frozen=True, eq=False)
 class CmcRun:
-    """A finished run: the result, its summary and the files written.
+    """A finished run, not yet written.
 
     Attributes:
         result: The sampled run.
-        summary: The ``_summary.json`` payload.
-        paths: Files written, in order.
-        wall_s: Wall time from reading the inputs to writing the outputs [s].
+        goals: The goals file the run tracked (names the outputs, :func:`trial_name`).
+        started: ``time.perf_counter()`` when :func:`run_cmc` began to read the inputs [s];
+            :func:`write_cmc` measures ``wall_s`` from it.
     """
 
     result: CmcResult
-    summary: dict
-    paths: tuple[Path, ...]
-    wall_s: float
+    goals: Path
+    started: float
 
 
 def trial_name(goals: str | Path) -> str:
@@ -42,27 +41,57 @@ def trial_name(goals: str | Path) -> str:
     return stem.removesuffix("_goals") or stem
 
 
-def write_outputs(
-    result: CmcResult, outdir: str | Path, trial: str, *, format: str = "sto",
-    start: float | None = None,
-) -> tuple[tuple[Path, ...], dict, float]:
+def run_cmc(
+    plant: Plant,
+    goals: str | Path,
+    *,
+    config: CmcConfig,
+    tasks: str | Path | None = None,
+    external_loads: str | Path | None = None,
+    actuators: str | Path | None = None,
+) -> CmcRun:
+    """Read the inputs and run the loop (``tsmc cmc``); nothing is written.
+
+    Args:
+        plant: The model's plant (its data are overwritten).
+        goals: A task goals ``.sto`` (task mode) or a coordinates ``.mot``/``.sto``.
+        config: Settings.
+        tasks: OpenSim CMC task set (joint mode: kp, kv, on/active per coordinate).
+        external_loads: OpenSim ExternalLoads XML.
+        actuators: OpenSim CMC actuator force set (residuals and reserves).
+
+    Raises:
+        TsmcError: A bad input or a failure of the simulation.
+    """
+    started = _time.perf_counter()
+    problem = prepare_cmc(goals, plant, config=config, tasks=tasks,
+                          external_loads=external_loads, actuators=actuators)
+    return CmcRun(simulate_cmc(problem), Path(goals), started)
+
+
+def write_cmc(
+    run: CmcRun, outdir: str | Path, *, trial: str | None = None, format: str = "sto",
+) -> dict:
     """Write the storage files, then the summary JSON and the report.
 
     Storage files are ``<outdir>/<trial>_{controls,states,actuation_force,task_errors}``
-    (``.sto``, or ``.csv`` with ``format='csv'``); a failure while writing removes the
-    files already written, so that no partial output is left.
+    (``.sto``, or ``.csv`` with ``format='csv'``), then ``<trial>_summary.json`` and
+    ``<trial>_report.md``; a failure while writing removes the files already written, so
+    that no partial output is left.
 
     Args:
-        result: The run.
+        run: From :func:`run_cmc`.
         outdir: Output folder (created).
-        trial: File name prefix.
+        trial: File name prefix (default: :func:`trial_name` of ``run.goals``).
         format: ``'sto'`` or ``'csv'``.
-        start: ``time.perf_counter()`` when the inputs started to be read (for ``wall_s``).
 
     Returns:
-        ``(paths, summary, wall_s)``.
+        The summary written; its ``wall_s`` spans ``run.started`` to just before the
+        summary is written [s].
     """
+    result = run.result
     outdir = Path(outdir)
+    trial = trial or trial_name(run.goals)
     suffix = "csv" if format == "csv" else "sto"
     written: list[Path] = []
     try:
@@ -71,7 +100,7 @@ def write_outputs(
             write_storage(path, table, name=f"{trial}_{part}", format=format,
                           metadata=result.metadata)
             written.append(path)
-        wall = _time.perf_counter() - start if start is not None else 0.0
+        wall = _time.perf_counter() - run.started
         summary = result.summary(wall)
         path = outdir / f"{trial}_summary.json"
         with atomic_text(path) as handle:
@@ -85,41 +114,4 @@ def write_outputs(
         for path in written:
             path.unlink(missing_ok=True)
         raise
-    return tuple(written), summary, wall
-
-
-def run_cmc(
-    goals: str | Path,
-    plant: Plant,
-    *,
-    config: CmcConfig,
-    outdir: str | Path,
-    trial: str | None = None,
-    tasks: str | Path | None = None,
-    external_loads: str | Path | None = None,
-    actuators: str | Path | None = None,
-    format: str = "sto",
-) -> CmcRun:
-    """Read the inputs, run the loop, write the outputs (``tsmc cmc``).
-
-    Args:
-        goals: A task goals ``.sto`` (task mode) or a coordinates ``.mot``/``.sto``.
-        plant: The model's plant (its data are overwritten).
-        config: Settings.
-        outdir: Output folder.
-        trial: File prefix (default: :func:`trial_name` of ``goals``).
-        tasks: OpenSim CMC task set (joint mode: kp, kv, on/active per coordinate).
-        external_loads: OpenSim ExternalLoads XML.
-        actuators: OpenSim CMC actuator force set (residuals and reserves).
-        format: Storage output format, ``'sto'`` or ``'csv'``.
-
-    Raises:
-        TsmcError: A bad input (nothing is written) or a failure of the simulation.
-    """
-    start = _time.perf_counter()
-    problem = prepare_cmc(goals, plant, config=config, tasks=tasks,
-                          external_loads=external_loads, actuators=actuators)
-    result = simulate_cmc(problem)
-    paths, summary, wall = write_outputs(result, outdir, trial or trial_name(goals),
-                                         format=format, start=start)
-    return CmcRun(result, summary, paths, wall)
+    return summary
