@@ -58,11 +58,12 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Analyze ``args.coordinates`` on ``args.model`` and write the files."""
     from tsmc.model.loading import load_model_any
-    from tsmc.pipelines.analyze import AnalyzeConfig, analyze_file
+    from tsmc.pipelines.analyze import AnalyzeConfig, run_analyze
+    from tsmc.pipelines.analyze_outputs import write_analyze
 
     model = load_model_any(args.model, lenient=args.lenient)
     config = AnalyzeConfig(allow_missing=args.allow_missing)
-    result = analyze_file(model, args.coordinates, config=config)
+    result = run_analyze(model, args.coordinates, config=config)
     if result.defaulted:
         print(
             "tsmc: warning: coordinates not in the file hold their default values: "
@@ -70,6 +71,6 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     name = args.name or Path(args.coordinates).stem
-    for path in result.write(args.output, name, format=args.format):
+    for path in write_analyze(result, args.output, name=name, format=args.format):
         print(f"wrote {path}")
     return 0

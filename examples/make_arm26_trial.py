@@ -2,7 +2,7 @@
 
 A planned reach: shoulder elevation 0.2 → 1.2 rad and elbow flexion 0.3 → 1.6 rad, each a
 minimum-jerk profile over 1.5 s, sampled at 60 Hz. ``tsmc analyze``'s library function
-(:func:`tsmc.pipelines.analyze.analyze`) gives the positions of the marker sites on the
+(:func:`tsmc.pipelines.analyze.run_analyze`) gives the positions of the marker sites on the
 humerus (3) and the forearm (4); the fixed acromion marker is left out (it moves with no
 coordinate). Then, as in a real recording, seeded Gaussian noise (1 mm standard deviation
 per axis) is added and marker ``r_ulna_m2`` is missing for 5 frames (83 ms, short enough
@@ -28,7 +28,7 @@ import pandas as pd
 from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.io.trc import write_trc
 from tsmc.model.loading import load_model
-from tsmc.pipelines.analyze import analyze
+from tsmc.pipelines.analyze import run_analyze
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "arm26.xml"
@@ -59,7 +59,7 @@ def make_trial() -> MarkerTrajectory:
         {name: START[name] + (END[name] - START[name]) * s for name in START},
         index=pd.Index(time, name="time"),
     )
-    result = analyze(model, coordinates, source="planned reach")
+    result = run_analyze(model, coordinates)
     keep = [k for k, name in enumerate(result.markers) if name not in LEFT_OUT]
     labels = tuple(result.markers[k] for k in keep)
     positions = result.marker_positions[:, keep, :].copy()

@@ -17,6 +17,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from tsmc.cli.main import main
 
+from tsmc import AnalysisResult, AnalyzeConfig, analyze, write_analyze
 from tsmc.errors import FileFormatError, InputError, UnknownNameError
 from tsmc.io.setups import read_ik_setup
 from tsmc.io.storage import read_storage, write_storage
@@ -24,8 +25,8 @@ from tsmc.io.trc import read_trc
 from tsmc.model.coordinates import rotational_coordinates
 from tsmc.model.coupling import complete_qpos, coupling_matrix, qpos_from_coordinates
 from tsmc.model.loading import load_model_any
-from tsmc.pipelines import analyze as analyze_module
-from tsmc.pipelines.analyze import AnalyzeConfig, analyze, analyze_file
+from tsmc.pipelines import analyze_outputs
+from tsmc.pipelines.analyze_outputs import output_names
 
 ORACLE_MODELS = {
     "gait2354_subject01_simbody": "gait2354/subject01_simbody.osim",
@@ -282,7 +283,7 @@ def test_body_angles_are_body_fixed_xyz():
     R = np.stack([
         _axis(0, a) @ _axis(1, b) @ _axis(2, c) for a, b, c in angles
     ])
-    result = analyze_module.AnalysisResult(
+    result = AnalysisResult(
         time=np.arange(20.0), qpos=np.zeros((20, 0)), coordinates=(), markers=(),
         marker_positions=np.zeros((20, 0, 3)), bodies=("b",), body_positions=np.zeros((20, 1, 3)),
         body_rotations=R[:, None], tendons=(), tendon_lengths=np.zeros((20, 0)),
@@ -351,7 +352,7 @@ def test_tiny_model_outputs_and_formats(tiny, tmp_path):
         [0.0, 0.5],
         in_degrees=True,
     )
-    result = analyze_file(model, motion)
+    result = analyze(model, motion)
     assert rotational_coordinates(model) == ("shoulder", "elbow")
     assert result.coordinates == ("shoulder", "elbow", "reach")
     assert result.markers == ("UPPER_MARKER", "LOWER_MARKER")
@@ -369,9 +370,9 @@ def test_tiny_model_outputs_and_formats(tiny, tmp_path):
     assert centre.moment_arms[0, 0, 1] == pytest.approx(-(L[0] - L[1]) / (2 * h), abs=1e-8)
 
     sto, csv = tmp_path / "sto", tmp_path / "csv"
-    written = result.write(sto, "run")
-    assert [p.name for p in written] == list(result.file_names("run"))
-    result.write(csv, "run", format="csv")
+    written = write_analyze(result, sto, name="run")
+    assert [p.name for p in written] == list(output_names(result, "run"))
+    write_analyze(result, csv, name="run", format="csv")
     for name in ("run_body_kinematics", "run_muscle_lengths", "run_moment_arms_elbow"):
         a, header = read_storage(sto / f"{name}.sto")
         b, _ = read_storage(csv / f"{name}.csv")
@@ -441,7 +442,7 @@ def test_failed_write_leaves_no_output(tiny, tmp_path, monkeypatch):
     model = load_model_any(tiny)
     frame = pd.DataFrame({"shoulder": [0.1], "elbow": [0.2], "reach": [0.0]}, index=[0.0])
     result = analyze(model, frame)
-    real = analyze_module.write_storage
+    real = analyze_outputs.write_storage
     calls = []
 
     def failing(*args, **kwargs):
@@ -450,13 +451,13 @@ def test_failed_write_leaves_no_output(tiny, tmp_path, monkeypatch):
             raise OSError("disk full")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(analyze_module, "write_storage", failing)
+    monkeypatch.setattr(analyze_outputs, "write_storage", failing)
     out = tmp_path / "out"
     with pytest.raises(OSError, match="disk full"):
-        result.write(out, "run")
+        write_analyze(result, out, name="run")
     assert list(out.iterdir()) == []
     with pytest.raises(InputError, match="file-name stem"):
-        result.write(out, "a/b")
+        write_analyze(result, out, name="a/b")
 
 
 def test_ball_joints_are_refused(tmp_path):

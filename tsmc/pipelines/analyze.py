@@ -46,9 +46,6 @@ MuJoCo's kinematics and tendon stages run once per row.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,17 +57,13 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from tsmc.errors import FileFormatError, InputError, SolverError, UnknownNameError
-from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.io.storage import (
     COORDINATE_KINDS,
     read_storage,
-    resolve_format,
     storage_column_kind,
     storage_column_name,
-    write_storage,
 )
 from tsmc.io.storage_parser import StorageHeader
-from tsmc.io.trc import write_trc
 from tsmc.model.coordinates import coordinate_joints, rotational_coordinates
 from tsmc.model.coupling import Coupling, default_qpos, independent_dofs
 from tsmc.model.keys import CARRIERS_TEXT, custom_text
@@ -79,14 +72,12 @@ from tsmc.plant._mujoco import constraint_jacobian, tendon_jacobian
 
 _LOOP_TYPES = (int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtEq.mjEQ_WELD))
 _EQUALITY_ROW = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
-_AXES = ("X", "Y", "Z")
-_ANGLE_AXES = ("Ox", "Oy", "Oz")
 _BLOCK = 512  # rows per batch of coupling matrices (bounds memory for long motions)
 
 
 @dataclass(frozen=True)
 class AnalyzeConfig:
-    """Settings of :func:`analyze`.
+    """Settings of :func:`run_analyze`.
 
     Attributes:
         allow_missing: Independent coordinates absent from the table keep their default
@@ -147,114 +138,6 @@ class AnalysisResult:
             warnings.simplefilter("ignore", UserWarning)
             angles = Rotation.from_matrix(self.body_rotations.reshape(-1, 3, 3)).as_euler("XYZ")
         return angles.reshape(T, B, 3)
-
-    def file_names(self, name: str, *, format: str = "sto") -> tuple[str, ...]:
-        """Names of the files :meth:`write` makes (markers and paths only when present)."""
-        ext = "csv" if format == "csv" else "sto"
-        names = [f"{name}_markers.trc"] if self.markers else []
-        names.append(f"{name}_body_kinematics.{ext}")
-        if self.tendons:
-            names.append(f"{name}_muscle_lengths.{ext}")
-            names += [f"{name}_moment_arms_{c}.{ext}" for c in self.coordinates]
-        return tuple(names)
-
-    def write(self, outdir: str | Path, name: str, *, format: str | None = None) -> list[Path]:
-        """Write every output to ``outdir``, all or nothing.
-
-        Files (``ext`` = ``sto`` or ``csv``): ``<name>_markers.trc`` (mm), ``<name>_body_
-        kinematics.<ext>`` (``<body>_X/_Y/_Z`` [m], ``<body>_Ox/_Oy/_Oz`` [deg]),
-        ``<name>_muscle_lengths.<ext>`` [m] and ``<name>_moment_arms_<coordinate>.<ext>``
-        per independent coordinate. Everything is written to a temporary folder inside
-        ``outdir`` first and moved in only when all files are complete.
-
-        Raises:
-            InputError: ``name`` is not a plain file-name stem.
-        """
-        fmt = resolve_format("x.sto", format)
-        if not name or name != name.strip() or any(c in name for c in "/\\\0\t\r\n"):
-            raise InputError(f"output name {name!r} must be a plain file-name stem")
-        outdir = Path(outdir)
-        outdir.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=".tsmc-analyze-", dir=outdir))
-        try:
-            written = self._write_into(staging, name, fmt)
-            final = []
-            for path in written:
-                target = outdir / path.name
-                os.replace(path, target)
-                final.append(target)
-        finally:
-            shutil.rmtree(staging, ignore_errors=True)
-        return final
-
-    def _write_into(self, folder: Path, name: str, fmt: str) -> list[Path]:
-        ext = fmt
-        index = pd.Index(self.time, name="time")
-        written: list[Path] = []
-        if self.markers:
-            path = folder / f"{name}_markers.trc"
-            write_trc(path, self._marker_trajectory(path.name), units="mm")
-            written.append(path)
-        angles = self.body_angles()
-        columns: dict[str, NDArray[np.float64]] = {}
-        for b, body in enumerate(self.bodies):
-            for k, axis in enumerate(_AXES):
-                columns[f"{body}_{axis}"] = self.body_positions[:, b, k]
-            for k, axis in enumerate(_ANGLE_AXES):
-                columns[f"{body}_{axis}"] = angles[:, b, k]
-        rotational = [f"{body}_{axis}" for body in self.bodies for axis in _ANGLE_AXES]
-        path = folder / f"{name}_body_kinematics.{ext}"
-        write_storage(
-            path,
-            pd.DataFrame(columns, index=index),
-            format=fmt,
-            in_degrees=True,
-            rotational=rotational,
-            comments=("Body origins in ground [m]; body-fixed XYZ angles [deg]",),
-        )
-        written.append(path)
-        if self.tendons:
-            path = folder / f"{name}_muscle_lengths.{ext}"
-            frame = pd.DataFrame(self.tendon_lengths, index=index, columns=list(self.tendons))
-            write_storage(path, frame, format=fmt, comments=("Path lengths [m]",))
-            written.append(path)
-            for j, coordinate in enumerate(self.coordinates):
-                path = folder / f"{name}_moment_arms_{coordinate}.{ext}"
-                frame = pd.DataFrame(
-                    self.moment_arms[:, :, j], index=index, columns=list(self.tendons)
-                )
-                write_storage(
-                    path,
-                    frame,
-                    format=fmt,
-                    comments=(f"Moment arms -dL/d{coordinate} [m or m/m]",),
-                )
-                written.append(path)
-        return written
-
-    def _marker_trajectory(self, file_name: str) -> MarkerTrajectory:
-        T = self.time.size
-        rate = 1.0 / float(np.median(np.diff(self.time))) if T > 1 else 0.0
-        header = TrcHeader(
-            path_file_type="4",
-            file_name=file_name,
-            data_rate=rate,
-            camera_rate=rate,
-            num_frames=T,
-            num_markers=len(self.markers),
-            units="m",
-            orig_data_rate=rate,
-            orig_data_start_frame=1,
-            orig_num_frames=T,
-        )
-        return MarkerTrajectory(
-            time=self.time,
-            frames=np.arange(1, T + 1),
-            labels=self.markers,
-            positions=self.marker_positions,
-            units="m",
-            header=header,
-        )
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -400,37 +283,16 @@ def _project_loops(
     )
 
 
-def analyze(
+def _analyze(
     model: mujoco.MjModel,
     coordinates: pd.DataFrame,
     *,
-    config: AnalyzeConfig = AnalyzeConfig(),
+    config: AnalyzeConfig,
     source: str = "<coordinates>",
     first_data_line: int | None = None,
 ) -> AnalysisResult:
-    """Markers, body frames, path lengths and moment arms for every row of ``coordinates``.
-
-    Args:
-        model: A model with one hinge or slide joint per coordinate (e.g. converted by
-            ``tsmc convert``).
-        coordinates: (T, C) coordinate values [rad, m] indexed by time [s] (strictly
-            increasing), columns named as coordinates (plain, or OpenSim 4 paths
-            ``…/<coordinate>/value``); speed, acceleration and other state columns are
-            ignored. As read by :func:`read_coordinates`.
-        config: Settings.
-        source: Name of the table's file, for error messages.
-        first_data_line: 1-based file line of the first row, for error messages.
-
-    Returns:
-        The frozen :class:`AnalysisResult`.
-
-    Raises:
-        UnknownNameError: A column names no coordinate of the model (valid ones listed).
-        InputError: Independent coordinates missing (without ``allow_missing``), no rows,
-            or a ball/free joint in the model.
-        FileFormatError: Times not strictly increasing or non-finite values.
-        SolverError: Closed loops that cannot be assembled for a row.
-    """
+    """:func:`run_analyze` of a table; ``source`` and ``first_data_line`` (1-based file
+    line of the first row) place errors in its file."""
     joints = coordinate_joints(model)
     columns, ignored = _select_columns(model, coordinates, joints, source, first_data_line)
     time = _check_rows(coordinates, columns, source, first_data_line)
@@ -517,24 +379,51 @@ def analyze(
     )
 
 
-def analyze_file(
+def run_analyze(
     model: mujoco.MjModel,
-    path: str | Path,
+    coordinates: str | Path | pd.DataFrame,
     *,
     config: AnalyzeConfig = AnalyzeConfig(),
-    format: str | None = None,
 ) -> AnalysisResult:
-    """:func:`read_coordinates` then :func:`analyze`, errors naming ``path`` and lines."""
-    data, header = read_coordinates(path, model, format=format)
-    return analyze(
-        model, data, config=config, source=str(path), first_data_line=header.first_data_line
+    """Markers, body frames, path lengths and moment arms for every row of ``coordinates``.
+
+    Nothing is written (:func:`tsmc.pipelines.analyze_outputs.write_analyze` writes the
+    result).
+
+    Args:
+        model: A model with one hinge or slide joint per coordinate (e.g. converted by
+            ``tsmc convert``).
+        coordinates: A coordinates ``.mot``/``.sto`` file (read by
+            :func:`read_coordinates`; errors name the file and its lines), or the (T, C)
+            table itself: coordinate values [rad, m] indexed by time [s] (strictly
+            increasing), columns named as coordinates (plain, or OpenSim 4 paths
+            ``…/<coordinate>/value``); speed, acceleration and other state columns are
+            ignored.
+        config: Settings.
+
+    Returns:
+        The frozen :class:`AnalysisResult`.
+
+    Raises:
+        UnknownNameError: A column names no coordinate of the model (valid ones listed).
+        InputError: Independent coordinates missing (without ``allow_missing``), no rows,
+            or a ball/free joint in the model.
+        FileFormatError: An unreadable file, times not strictly increasing or non-finite
+            values.
+        SolverError: Closed loops that cannot be assembled for a row.
+    """
+    if isinstance(coordinates, pd.DataFrame):
+        return _analyze(model, coordinates, config=config)
+    data, header = read_coordinates(coordinates, model)
+    return _analyze(
+        model, data, config=config, source=str(coordinates),
+        first_data_line=header.first_data_line,
     )
 
 
 __all__ = [
     "AnalysisResult",
     "AnalyzeConfig",
-    "analyze",
-    "analyze_file",
     "read_coordinates",
+    "run_analyze",
 ]
