@@ -74,16 +74,16 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compare ``args.a`` with ``args.b``; print a table (or JSON) and write the outputs."""
-    from tsmc.reports.compare import CompareConfig, compare_files, write_difference
+    from tsmc.reports.compare import CompareConfig, run_compare, write_compare
 
     config = CompareConfig(
         columns=args.columns,
         mapping=tuple(_parse_map(item) for item in args.map),
         rotational=args.rotational,
     )
-    result = compare_files(args.a, args.b, config=config)
+    result = run_compare(args.a, args.b, config=config)
     if args.output is not None:
-        write_difference(args.output, result, format=args.format)
+        write_compare(result, args.output, format=args.format)
     if args.json is not None:
         write_json(args.json, result.to_dict())
     if args.json != "-":

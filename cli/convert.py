@@ -49,13 +49,14 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Convert ``args.model`` and write the MJCF file."""
-    from tsmc.osim.convert import write_mjcf
+    from tsmc.osim.convert import convert_osim, write_mjcf
 
     source = Path(args.model)
     output = Path(args.output) if args.output else source.with_suffix(".xml")
     if output.resolve() == source.resolve():
         raise InputError(f"{output}: the output would overwrite the input model")
-    report = write_mjcf(source, output, lenient=args.lenient)
+    xml, report = convert_osim(source, lenient=args.lenient)
+    write_mjcf(xml, output)
     print(f"wrote {output}")
     if args.report:
         print(report.summary())

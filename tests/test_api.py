@@ -39,9 +39,17 @@ def test_unknown_attribute_raises_attribute_error():
 def test_verbs_are_the_functions_of_the_subcommands():
     from tsmc.model.loading import load_model_any
     from tsmc.pipelines.ik import run_ik
-    from tsmc.reports.compare import compare_files
+    from tsmc.pipelines.ik_outputs import write_ik
+    from tsmc.reports.compare import run_compare, write_compare
 
-    assert tsmc.ik is run_ik and tsmc.compare is compare_files and tsmc.load_model is load_model_any
+    assert tsmc.ik is run_ik and tsmc.write_ik is write_ik
+    assert tsmc.compare is run_compare and tsmc.write_compare is write_compare
+    assert tsmc.load_model is load_model_any
+
+
+@pytest.mark.parametrize("verb", ["ik", "cmc", "analyze", "compare", "convert"])
+def test_every_verb_has_a_writer(verb):
+    assert verb in tsmc.__all__ and f"write_{verb}" in tsmc.__all__
 
 
 @pytest.mark.parametrize("statement", ["import tsmc", "import tsmc.cli.main"])

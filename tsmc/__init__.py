@@ -3,9 +3,22 @@
 Implements Stanev & Moustakas, "Simulation of Constrained Musculoskeletal Systems in Task
 Space" (IEEE TBME 2017) and reads and writes the files of OpenSim pipelines.
 
-The public API below is the library behind the ``tsmc`` command: each verb (``ik``,
-``cmc``, ``analyze``, ``compare``, ``convert``, ``inspect``) is the function its
-subcommand calls (``convert`` writes the MJCF file; ``convert_osim`` returns its text),
+The public API below is the library behind the ``tsmc`` command. Each verb (``ik``, ``cmc``,
+``analyze``, ``compare``, ``convert``) computes and writes nothing; ``write_<verb>`` writes
+what it returned, atomically, and is what the subcommand calls next:
+
+* ``ik(model_path, trial, *, setup, config) -> IkRun``; ``write_ik(run, outdir, *,
+  format) -> dict`` (the ``_summary.json`` written);
+* ``cmc(plant, goals, *, config, tasks, external_loads, actuators) -> CmcRun``;
+  ``write_cmc(run, outdir, *, trial, format) -> dict`` (the ``_summary.json`` written);
+* ``analyze(model, coordinates, *, config) -> AnalysisResult``; ``write_analyze(result,
+  outdir, *, name, format) -> tuple[Path, ...]``;
+* ``compare(path_a, path_b, *, config) -> ComparisonResult``; ``write_compare(result,
+  path, *, format) -> Path``;
+* ``convert(osim_path, *, lenient) -> (mjcf_xml, ConversionReport)``;
+  ``write_convert(mjcf_xml, path) -> Path``;
+* ``inspect(model, *, source) -> ModelSummary``,
+
 next to ``load_model`` (MJCF or ``.osim``), the settings and result dataclasses and the
 error types of :mod:`tsmc.errors`. Names other than the errors are loaded on first access
 (PEP 562 ``__getattr__``), so ``import tsmc`` loads no numerical library.
@@ -38,15 +51,17 @@ _LAZY = {
     "write_cmc": "tsmc.pipelines.cmc:write_cmc",
     "CmcConfig": "tsmc.pipelines.cmc:CmcConfig",
     "CmcRun": "tsmc.pipelines.cmc:CmcRun",
+    "CmcResult": "tsmc.pipelines.cmc:CmcResult",
     "analyze": "tsmc.pipelines.analyze:run_analyze",
     "write_analyze": "tsmc.pipelines.analyze_outputs:write_analyze",
     "AnalyzeConfig": "tsmc.pipelines.analyze:AnalyzeConfig",
     "AnalysisResult": "tsmc.pipelines.analyze:AnalysisResult",
-    "compare": "tsmc.reports.compare:compare_files",
+    "compare": "tsmc.reports.compare:run_compare",
+    "write_compare": "tsmc.reports.compare:write_compare",
     "CompareConfig": "tsmc.reports.compare:CompareConfig",
     "ComparisonResult": "tsmc.reports.compare:ComparisonResult",
-    "convert": "tsmc.osim.convert:write_mjcf",
-    "convert_osim": "tsmc.osim.convert:convert_osim",
+    "convert": "tsmc.osim.convert:convert_osim",
+    "write_convert": "tsmc.osim.convert:write_mjcf",
     "ConversionReport": "tsmc.osim.report:ConversionReport",
     "inspect": "tsmc.model.summary:summarize_model",
     "ModelSummary": "tsmc.model.summary:ModelSummary",

@@ -22,7 +22,7 @@ over ``--t0``..``--t1`` (default 0.83-1.19 s, OpenSim's CMC window). For the gai
 reports the pelvis residual maxima next to OpenSim's (``reference/ResultsCMC``), the
 tracking errors, where the time goes, and for muscle runs the excitations against
 OpenSim's ``_controls.sto`` (per-muscle r and RMS through ``tsmc compare``'s
-:func:`compare_files`). With ``--opensim`` (and ``opensim`` importable) OpenSim's CMC runs
+:func:`run_compare`). With ``--opensim`` (and ``opensim`` importable) OpenSim's CMC runs
 on the same window from its shipped setup, for the speed ratio (about 50 s here), and once
 more on OpenSim's IK kinematics instead of RRA's, for the residuals CMC meets without RRA.
 Each configuration runs ``--repeat`` times (default 3) and the median run is reported, with
@@ -62,7 +62,7 @@ from tsmc.pipelines.cmc import CmcConfig, run_cmc, write_cmc  # noqa: E402
 from tsmc.pipelines.ik import IkConfig, run_ik  # noqa: E402
 from tsmc.pipelines.ik_outputs import write_ik  # noqa: E402
 from tsmc.plant import Plant  # noqa: E402
-from tsmc.reports.compare import CompareConfig, compare_files  # noqa: E402
+from tsmc.reports.compare import CompareConfig, run_compare  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = Path(os.environ.get("TSMC_SHARED_DATA", ROOT.parent / "shared" / "data")) / "gait2354"
@@ -128,7 +128,7 @@ def gait_task_goals(plant: Plant, path: Path, *, t0: float, t1: float, rate: flo
 
 
 def _excitations(run_dir: Path, trial: str) -> dict:
-    result = compare_files(DATA / "reference" / "ResultsCMC" / "subject01_walk1_controls.sto",
+    result = run_compare(DATA / "reference" / "ResultsCMC" / "subject01_walk1_controls.sto",
                            run_dir / f"{trial}_controls.sto",
                            config=CompareConfig(columns=r"_(r|l)$"))
     muscles = [c for c in result.columns if "reserve" not in c.name]

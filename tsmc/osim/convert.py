@@ -431,9 +431,12 @@ def convert_osim(path: str | Path, *, lenient: bool = False) -> tuple[str, Conve
     return xml, report
 
 
-def write_mjcf(path: str | Path, output: str | Path, *, lenient: bool = False) -> ConversionReport:
-    """Convert ``path`` and write the MJCF to ``output`` atomically."""
-    xml, report = convert_osim(path, lenient=lenient)
+def write_mjcf(xml: str, output: str | Path) -> Path:
+    """Write the MJCF text ``xml`` (from :func:`convert_osim`) to ``output`` atomically.
+
+    Returns:
+        The file written.
+    """
     with atomic_text(output) as handle:
         handle.write(xml)
-    return report
+    return Path(output)

@@ -119,10 +119,10 @@ class ColumnComparison:
 
 @dataclass(frozen=True, eq=False)
 class ComparisonResult:
-    """Outcome of :func:`compare_frames` / :func:`compare_files`.
+    """Outcome of :func:`compare_frames` / :func:`run_compare`.
 
     Attributes:
-        label_a, label_b: names of the inputs (file paths for :func:`compare_files`).
+        label_a, label_b: names of the inputs (file paths for :func:`run_compare`).
         columns: one entry per matched pair, in A's column order.
         unmatched_a, unmatched_b: compared-eligible columns of each side left unmatched.
         range_a, range_b: ``(first, last)`` time of each input [s].
@@ -215,7 +215,7 @@ class ComparisonResult:
         return {"a": self.label_a, "b": self.label_b, "columns": columns, "summary": summary}
 
 
-def compare_files(
+def run_compare(
     path_a: str | Path, path_b: str | Path, *, config: CompareConfig = CompareConfig()
 ) -> ComparisonResult:
     """Compare two storage files (``.sto``/``.mot``/``.csv``) or two TRC files.
@@ -484,18 +484,21 @@ def column_statistics(
     )
 
 
-def write_difference(
-    path: str | Path, result: ComparisonResult, *, format: str | None = None
-) -> None:
-    """Write ``result.difference`` (B − A) as an OpenSim storage (or CSV) file.
+def write_compare(
+    result: ComparisonResult, path: str | Path, *, format: str | None = None
+) -> Path:
+    """Write ``result.difference`` (B − A) as an OpenSim storage (or CSV) file ``path``.
 
     The header says ``inDegrees=yes`` when rotational columns are in degrees, so OpenSim
     reads the differences of rotational columns in the unit of the comparison.
 
     Args:
+        result: a comparison (:func:`run_compare`).
         path: output file (written atomically by :func:`tsmc.io.storage.write_storage`).
-        result: a comparison.
         format: ``'sto'``, ``'csv'`` or ``None`` (from the extension).
+
+    Returns:
+        The file written.
     """
     write_storage(
         path,
@@ -510,6 +513,7 @@ def write_difference(
             f"Rotational columns in {result.rotational_unit or 'none'}.",
         ),
     )
+    return Path(path)
 
 
 def _trc_frame(path: Path) -> pd.DataFrame:
