@@ -11,12 +11,14 @@ import pytest
 import scipy.linalg
 from tsmc.cli.main import main
 
+import tsmc
+from tsmc import CmcConfig
 from tsmc.control import tracking_acceleration
 from tsmc.control.goals import CachedSpline, SampledGoals, hermite5_weights
 from tsmc.control.levels import LevelRows
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, read_goals, write_goals
 from tsmc.io.storage import read_storage
-from tsmc.pipelines.cmc import CmcConfig, prepare_cmc, simulate_cmc
+from tsmc.pipelines.cmc import prepare_cmc
 from tsmc.pipelines.cmc.loop import ReserveFeedback, midpoint_muscle_state
 from tsmc.plant import Plant
 from tsmc.plant.activation import ActivationDynamics
@@ -317,9 +319,8 @@ def test_constrained_model_tracks_and_stays_assembled(constraint_model: str,
     goals = GoalSet(t, (TaskGoals(spec, np.array(x), np.array(v), np.array(a)),))
     path = write_goals(tmp_path / "foot_goals.sto", goals)
     assert read_goals(path).tasks[0].spec == spec
-    problem = prepare_cmc(path, plant, config=CmcConfig(actuation="torque",
-                                                        constraint_model=constraint_model))
-    result = simulate_cmc(problem)
+    result = tsmc.cmc(plant, path, config=CmcConfig(actuation="torque",
+                                                    constraint_model=constraint_model)).result
     assert result.actuators.names == ("hip_reserve", "knee_reserve")
     assert np.max(result.constraint_violation) <= 1e-9
     assert np.all(np.isfinite(result.q))
@@ -419,11 +420,10 @@ def test_gait_joint_mode_muscles(data_dir: Path, tmp_path: Path) -> None:
         pytest.skip("the converted gait model has no muscle actuators")
     plant = Plant(model)
     config = CmcConfig(t0=0.83, t1=0.88)
-    problem = prepare_cmc(g / "reference/ResultsRRA/subject01_walk1_RRA_Kinematics_q.sto",
-                          plant, config=config, tasks=g / "gait2354_CMC_Tasks.xml",
-                          actuators=g / "gait2354_CMC_Actuators.xml",
-                          external_loads=g / "subject01_walk1_grf.xml")
-    result = simulate_cmc(problem)
+    result = tsmc.cmc(plant, g / "reference/ResultsRRA/subject01_walk1_RRA_Kinematics_q.sto",
+                      config=config, tasks=g / "gait2354_CMC_Tasks.xml",
+                      actuators=g / "gait2354_CMC_Actuators.xml",
+                      external_loads=g / "subject01_walk1_grf.xml").result
     assert not result.so_failures
     assert np.all(np.isfinite(result.activation)) and np.all(np.isfinite(result.q))
     assert np.all((result.excitation >= 0.0) & (result.excitation <= 1.0))
@@ -452,11 +452,11 @@ def test_gait_joint_mode_muscles_tracks_its_goals(data_dir: Path) -> None:
     figures = {}
     for feedback in (True, False):
         config = CmcConfig(t0=0.83, t1=1.19, reserve_feedback=feedback)
-        problem = prepare_cmc(g / "reference/ResultsRRA/subject01_walk1_RRA_Kinematics_q.sto",
-                              plant, config=config, tasks=g / "gait2354_CMC_Tasks.xml",
-                              actuators=g / "gait2354_CMC_Actuators.xml",
-                              external_loads=g / "subject01_walk1_grf.xml")
-        result = simulate_cmc(problem)
+        result = tsmc.cmc(plant,
+                          g / "reference/ResultsRRA/subject01_walk1_RRA_Kinematics_q.sto",
+                          config=config, tasks=g / "gait2354_CMC_Tasks.xml",
+                          actuators=g / "gait2354_CMC_Actuators.xml",
+                          external_loads=g / "subject01_walk1_grf.xml").result
         stats = result.task_stats()
         figures[feedback] = (max(s[2] for s in stats if s[1] == "rad"),
                              max(s[2] for s in stats if s[1] == "m"),
