@@ -30,6 +30,31 @@ def test_readme_main_job_runs(tmp_path, monkeypatch, capsys):
     assert "summary: 8 matched" in capsys.readouterr().out
 
 
+
+def _library_example() -> str:
+    """The first code block of the Library section (indented lines and the blank lines
+    between them), dedented."""
+    text = (REPO_ROOT / "README.md").read_text()
+    lines = text.split("## Library", 1)[1].split("\n## ", 1)[0].splitlines()
+    first = next(k for k, line in enumerate(lines) if line.startswith("    "))
+    block = []
+    for line in lines[first:]:
+        if line and not line.startswith("    "):
+            break
+        block.append(line[4:])
+    return "\n".join(block).strip() + "\n"
+
+
+def test_readme_library_example_runs(tmp_path, monkeypatch, capsys):
+    code = _library_example()
+    assert "tsmc.write_ik(" in code and "tsmc.write_cmc(" in code
+    monkeypatch.chdir(REPO_ROOT)
+    exec(compile(code.replace('"out/', f'"{tmp_path}/'), "README.md", "exec"), {})
+    printed = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in printed] == ["r_shoulder_elev", "r_elbow_flex"]
+    assert (tmp_path / "cmc" / "arm26_reach_states.sto").is_file()
+
+
 def _is_module(name: str) -> bool:
     try:
         return importlib.util.find_spec(name) is not None
