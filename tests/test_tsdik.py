@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 
 import mujoco
@@ -436,14 +437,26 @@ def test_walk1_simulated_markers(data_dir):
     assert np.mean(rms) <= 2e-3
 
 
+def _grid_level(plant, samples, *, compress):
+    """A :class:`LevelRows` of ``(kind, task, x, v, a, weight)`` with one-step grid goals."""
+    from tsmc.control.goals import GridGoals, SampledGoal
+    from tsmc.control.levels import LevelRows
+    from tsmc.control.tracked import TrackedTask
+
+    table = GridGoals(np.zeros(1), [(x, v, a, np.ones(1, dtype=bool))
+                                    for _, _, x, v, a, _ in samples])
+    level = [TrackedTask(task=task, kind=kind, goal=SampledGoal(table, i), kp=200.0, kd=20.0,
+                         weight=weight)
+             for i, (kind, task, _, _, _, weight) in enumerate(samples)]
+    return LevelRows(plant, level, compress=compress)
+
+
 def test_site_batch_rows_equal_the_tasks_own(model):
     """A level mixing site position tasks (evaluated together) with a body-point position
-    task and a coordinate task: each row, bias and acceleration equals the task's own
-    (Jacobian, bias, error and Eq. 35 from the task objects), rows scaled by the weights."""
+    task and a coordinate task on TSDIK's step samples: each row, bias and acceleration
+    equals the task's own (Jacobian, bias, error and Eq. 35 from the task objects), rows
+    scaled by the weights."""
     from tsmc.control import CoordinateTask, PositionTask
-    from tsmc.io.goals import TaskSpec
-    from tsmc.pipelines.tsdik import _step_terms
-    from tsmc.pipelines.tsdik_goals import TrackedTask
     from tsmc.plant import Plant
 
     plant = Plant(model)
@@ -454,43 +467,38 @@ def test_site_batch_rows_equal_the_tasks_own(model):
     joint = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, 0)
     body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, 1)
     tasks = [
-        (TaskSpec("c", "coordinate", joint, frame="joint"), CoordinateTask(plant, joint=joint)),
-        (TaskSpec("p0", "position", LABELS[0], frame="site"), PositionTask(plant, site=LABELS[0])),
-        (TaskSpec("b", "position", body), PositionTask(plant, body=body, point=(0.01, 0.02, 0))),
-        (TaskSpec("p1", "position", LABELS[1], frame="site", axes=(0, 2)),
-         PositionTask(plant, site=LABELS[1], axes=(0, 2))),  # two axes: one by one
+        ("position", PositionTask(plant, site=LABELS[0])),
+        ("coordinate", CoordinateTask(plant, joint=joint)),
+        ("position", PositionTask(plant, body=body, point=(0.01, 0.02, 0))),
+        ("position", PositionTask(plant, site=LABELS[1], axes=(0, 2))),  # two axes: one by one
     ]
-    level = []
-    for k, (spec, task) in enumerate(tasks):
+    samples = []
+    for k, (kind, task) in enumerate(tasks):
         x = (task.value(plant) + rng.normal(0.0, 0.01, task.full_dim))[None]
-        level.append(TrackedTask(spec, task, x, rng.normal(0, 0.1, (1, task.dim)),
-                              rng.normal(0, 1, (1, task.dim)), np.ones(1, dtype=bool),
-                              scale=float(1.0 + 0.5 * k)))
-    errors = {spec.name: np.zeros((1, task.dim)) for spec, task in tasks}
-    (term,) = _step_terms(plant, [level], 0, v, 200.0, 20.0, (errors, 0))
-    order = [1, 0, 2, 3]  # the three-axis site task first
-    J = np.concatenate([level[i].scale * level[i].task.jacobian(plant) for i in order])
-    b = np.concatenate([level[i].scale * level[i].task.bias(plant) for i in order])
+        samples.append((kind, task, x, rng.normal(0, 0.1, (1, task.full_dim)),
+                        rng.normal(0, 1, (1, task.full_dim)), (1.0 + 0.5 * k) ** 2))
+    term, error = _grid_level(plant, samples, compress=True).term(plant, 0.0)
+    scale = [math.sqrt(w) for *_, w in samples]
+    pairs = [(s, task) for s, (_, task, *_) in zip(scale, samples, strict=True)]
+    J = np.concatenate([s * task.jacobian(plant) for s, task in pairs])
+    b = np.concatenate([s * task.bias(plant) for s, task in pairs])
     acc = np.concatenate([
-        level[i].scale * (level[i].a[0] + 200.0 * level[i].task.error(plant, level[i].x[0])
-                          + 20.0 * (level[i].v[0] - level[i].task.velocity(plant)))
-        for i in order])
+        s * (a[0, list(task.axes)] + 200.0 * task.error(plant, x[0])
+             + 20.0 * (vd[0, list(task.axes)] - task.velocity(plant)))
+        for s, (_, task, x, vd, a, _) in zip(scale, samples, strict=True)])
     assert J.shape[0] <= model.nv  # no reduction: rows compare one to one
     np.testing.assert_allclose(term.jacobian, J, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(term.bias, b, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(term.acceleration, acc, rtol=1e-12, atol=1e-10)
-    for i in order:
-        np.testing.assert_allclose(errors[level[i].spec.name][0],
-                                   level[i].task.error(plant, level[i].x[0]), atol=1e-15)
+    np.testing.assert_allclose(
+        error, np.concatenate([task.error(plant, x[0]) for _, task, x, *_ in samples]),
+        atol=1e-15)
 
 
 def test_overdetermined_level_is_reduced_without_changing_the_controller(model):
     """A level with more rows than DoFs is passed as its thin-QR equivalent: the forces
     and accelerations of Algorithm 1 equal those of the full stacked level."""
     from tsmc.control import PositionTask, TaskTerm, solve_priority
-    from tsmc.io.goals import TaskSpec
-    from tsmc.pipelines.tsdik import _step_terms
-    from tsmc.pipelines.tsdik_goals import TrackedTask
     from tsmc.plant import ConstraintModel, Plant, project
 
     plant = Plant(model)
@@ -499,23 +507,18 @@ def test_overdetermined_level_is_reduced_without_changing_the_controller(model):
     v = rng.normal(0.0, 0.3, model.nv)
     plant.set_state(q, v)
     sites = LABELS[:-1]
-    level = []
+    samples = []
     for k, name in enumerate(sites):
         goal = plant.data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)]
         x = (goal + rng.normal(0.0, 0.01, 3))[None]
-        level.append(TrackedTask(TaskSpec(f"{name}_position", "position", name, frame="site"),
-                              PositionTask(plant, site=name), x, rng.normal(0, 0.1, (1, 3)),
-                              rng.normal(0, 1.0, (1, 3)), np.ones(1, dtype=bool),
-                              scale=float(1.0 + 0.1 * k)))
+        samples.append(("position", PositionTask(plant, site=name), x,
+                        rng.normal(0, 0.1, (1, 3)), rng.normal(0, 1.0, (1, 3)),
+                        (1.0 + 0.1 * k) ** 2))
     assert 3 * len(sites) > model.nv
-    (reduced,) = _step_terms(plant, [level], 0, v, 200.0, 20.0, None)
+    reduced, _ = _grid_level(plant, samples, compress=True).term(plant, 0.0)
+    full, _ = _grid_level(plant, samples, compress=False).term(plant, 0.0)
     assert reduced.jacobian.shape == (model.nv, model.nv)
-    J = np.concatenate([e.scale * e.task.jacobian_and_bias(plant)[0] for e in level])
-    b = np.concatenate([e.scale * e.task.jacobian_and_bias(plant)[1] for e in level])
-    acc = np.concatenate([
-        e.scale * (e.a[0] + 200.0 * e.task.error(plant, e.x[0])
-                   + 20.0 * (e.v[0] - e.task.jacobian_and_bias(plant)[0] @ v))
-        for e in level])
+    J, b, acc = full.jacobian, full.bias, full.acceleration
     projection = project(plant, ConstraintModel.A)
     full = solve_priority(projection, [TaskTerm("full", J, b, acc)])
     ours = solve_priority(projection, [reduced])

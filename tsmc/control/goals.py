@@ -1,12 +1,14 @@
 """Goal trajectories of tracked tasks: sampled goals evaluated at any time.
 
-Two sources give the goal x_d, v_d, a_d of Eq. (35) at a simulation time t:
+Three sources give the goal x_d, v_d, a_d of Eq. (35) at a simulation time t:
 
 * :class:`SampledGoals`: the samples of a goals file (:mod:`tsmc.io.goals`), positions
   and coordinates by the quintic Hermite interpolant of (x, ẋ, ẍ) at the sample times
   (:func:`hermite5_weights`), quaternions linearly and renormalised;
 * :class:`CachedSpline`: a :class:`~tsmc.geometry.splines.PositionSpline` of all sampled
-  coordinates (joint-space goals).
+  coordinates (joint-space goals);
+* :class:`GridGoals`: goals sampled on the step times of a loop (TSDIK's), read at those
+  times only, each task defined or not at each step.
 
 Each source evaluates all its tasks at once and keeps the last time's arrays; the goal of
 one task (:class:`SampledGoal`, :class:`SplineGoal`) is a view of its columns, and
@@ -26,6 +28,7 @@ from tsmc.geometry.splines import PositionSpline
 
 __all__ = [
     "CachedSpline",
+    "GridGoals",
     "SampledGoal",
     "SampledGoals",
     "SplineGoal",
@@ -138,10 +141,61 @@ class SampledGoals:
         return x, v, a
 
 
-class SampledGoal:
-    """The goal of task ``index`` of a :class:`SampledGoals`."""
+class GridGoals:
+    """Goals of several tasks sampled on a loop's step times, read at those times.
 
-    def __init__(self, table: SampledGoals, index: int) -> None:
+    Args:
+        time: ``(S,)`` strictly increasing step times [s].
+        tasks: Per task ``(x, v, a, valid)``: ``(S, n_x)``, ``(S, n_v)``, ``(S, n_v)``
+            samples and ``(S,)`` whether the goal is defined at each step.
+    """
+
+    def __init__(self, time: NDArray[np.float64],
+                 tasks: Sequence[tuple[NDArray, NDArray, NDArray, NDArray]]) -> None:
+        self.time = np.asarray(time, dtype=np.float64)
+        self.x = np.hstack([np.asarray(x, dtype=np.float64) for x, _, _, _ in tasks])
+        self.v = np.hstack([np.asarray(v, dtype=np.float64) for _, v, _, _ in tasks])
+        self.a = np.hstack([np.asarray(a, dtype=np.float64) for _, _, a, _ in tasks])
+        self.valid = np.stack([np.asarray(ok, dtype=bool) for _, _, _, ok in tasks], axis=1)
+        ends_x = np.cumsum([0, *(x.shape[1] for x, _, _, _ in tasks)])
+        ends_v = np.cumsum([0, *(v.shape[1] for _, v, _, _ in tasks)])
+        self._slices = [(slice(ends_x[i], ends_x[i + 1]), slice(ends_v[i], ends_v[i + 1]))
+                        for i in range(len(tasks))]
+        self._t: float | None = None
+        self._goals: list[Goal] = []
+
+    def step(self, t: float) -> int:
+        """Index of the step time t [s] (one of :attr:`time`)."""
+        return int(np.searchsorted(self.time, t))
+
+    def columns(self, index: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Columns of task ``index`` in the arrays of :meth:`arrays`: ``(x, v and a)``."""
+        sx, sv = self._slices[index]
+        return np.arange(sx.start, sx.stop), np.arange(sv.start, sv.stop)
+
+    def arrays(self, t: float) -> tuple[NDArray[np.float64], ...]:
+        """``(x, v, a)`` of all tasks side by side at step time t [s] (read-only use)."""
+        k = self.step(t)
+        return self.x[k], self.v[k], self.a[k]
+
+    def defined(self, t: float) -> NDArray[np.bool_]:
+        """``(n_tasks,)`` whether each task's goal is defined at step time t [s]."""
+        return self.valid[self.step(t)]
+
+    def __call__(self, t: float) -> list[Goal]:
+        """The goal of every task at step time t [s]."""
+        if t != self._t:
+            x, v, a = self.arrays(t)
+            self._t = t
+            self._goals = [Goal(x[sx].copy(), v[sv].copy(), a[sv].copy())
+                           for sx, sv in self._slices]
+        return self._goals
+
+
+class SampledGoal:
+    """The goal of task ``index`` of a :class:`SampledGoals` or :class:`GridGoals`."""
+
+    def __init__(self, table: SampledGoals | GridGoals, index: int) -> None:
         self.table, self.index = table, index
 
     def __call__(self, t: float) -> Goal:
@@ -176,9 +230,9 @@ class SplineGoal:
 
 
 def goal_columns(goal: Callable[[float], Goal]
-                 ) -> tuple[SampledGoals | CachedSpline, NDArray, NDArray] | None:
+                 ) -> tuple[SampledGoals | GridGoals | CachedSpline, NDArray, NDArray] | None:
     """``(source, x columns, v and a columns)`` of a goal read from the arrays of a
-    :class:`SampledGoals` or :class:`CachedSpline`, else ``None``."""
+    :class:`SampledGoals`, :class:`GridGoals` or :class:`CachedSpline`, else ``None``."""
     if isinstance(goal, SplineGoal):
         column = np.array([goal.column])
         return goal.spline, column, column

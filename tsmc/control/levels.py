@@ -6,9 +6,10 @@ J̇ q̇ and desired acceleration of Eq. (35),
 
     ẍ_d + k_p (x_d − x) + k_d (v_d − J q̇),
 
-scaled by √weight. :class:`LevelRows` evaluates them at every control interval, the
-coordinate tasks and site position tasks as arrays; :func:`error_layout` labels the
-stacked errors (goal − actual [m or rad]).
+scaled by √weight. :class:`LevelRows` evaluates them at each control time for TSCMC
+(:func:`tsmc.pipelines.cmc.loop.simulate_cmc`), TSDIK (:func:`tsmc.pipelines.tsdik.run_tsdik`)
+and :func:`tsmc.pipelines.simulate.simulate`, the coordinate tasks and site position tasks
+as arrays; :func:`error_layout` labels the stacked errors (goal − actual [m or rad]).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.control.goals import goal_columns
+from tsmc.control.goals import GridGoals, SampledGoal, goal_columns
 from tsmc.control.priority import TaskTerm
 from tsmc.control.tasks import CoordinateTask, PositionTask
 from tsmc.control.tracked import TrackedTask
@@ -29,27 +30,47 @@ __all__ = ["LevelRows", "error_layout"]
 
 
 class LevelRows:
-    """The stacked rows of one priority level, evaluated at every interval.
+    """The stacked rows of one priority level, evaluated at each control time.
 
-    The tasks of a level are stacked, each task's rows (J, b and the desired acceleration
-    of Eq. 35) scaled by √weight: a weighted least-squares term when the level is
-    over-determined. Tasks whose goals are columns of one source (the coordinates spline of
-    joint-space CMC, or a goals file's table) read that source once per interval, and two
-    kinds of them are evaluated as arrays:
+    The tasks of a level are stacked in their order, each task's rows (J, b and the
+    desired acceleration of Eq. 35) scaled by √weight: a weighted least-squares term when
+    the level is over-determined. Tasks whose goals are columns of one source (the
+    coordinates spline of joint-space CMC, a goals file's table, TSDIK's step samples)
+    read that source once per time, and two kinds of them are evaluated as arrays:
 
     * coordinate tasks: their Jacobian rows are constant (√weight at their DoF), their bias
       is zero;
     * position tasks on sites with all three axes: Jacobians and J̇ q̇ by
       :meth:`~tsmc.plant.Plant.site_position_jacobians`.
 
-    The other tasks are evaluated one by one.
+    The other tasks are evaluated one by one. A task whose goal is a
+    :class:`~tsmc.control.goals.GridGoals` column undefined at the time is left out of
+    the level there (its error is NaN).
+
+    With ``compress``, a level with more rows m than DoFs (one position task per marker)
+    is replaced by its equivalent nv rows: with the thin QR ``J = Q R``,
+    ``(R, Qᵀ b, Qᵀ ẍ)``. The controller's level solution is invariant under an orthogonal
+    change of the task rows (Λ = (J G Jᵀ)⁺ transforms as Qᵀ Λ Q and τ, the null spaces and
+    the rank are unchanged), and the rows left out have a zero Jacobian: they hold the
+    part of the task no acceleration can change. So the level's pseudo-inverse is
+    nv × nv instead of m × m, whose cost grows with the cube of the number of markers.
+    The level's task force f is then in the rotated rows, not per task.
+
+    Args:
+        plant: The plant.
+        level: The level's tasks, in row order.
+        compress: Replace a level with more rows than DoFs by its thin-QR equivalent.
     """
 
-    def __init__(self, plant: Plant, level: Sequence[TrackedTask]) -> None:
+    def __init__(self, plant: Plant, level: Sequence[TrackedTask], *,
+                 compress: bool = False) -> None:
         self.level = level
+        self.compress = compress
         self.name = "+".join(tr.task.name for tr in level)
         offsets = np.cumsum([0, *(tr.task.dim for tr in level)])
+        self.offsets = offsets
         self.n = int(offsets[-1])
+        self.dims = np.diff(offsets)
         columns = [goal_columns(tr.goal) for tr in level]
         self.source = next((c[0] for c in columns if c is not None), None)
         shared = [c is not None and c[0] is self.source for c in columns]
@@ -59,8 +80,13 @@ class LevelRows:
                  if shared[i] and isinstance(tr.task, PositionTask)
                  and tr.task.frame.site_id >= 0 and tuple(tr.task.axes) == (0, 1, 2)]
         batched = set(batch) | set(sites)
-        self.others = [(level[i], int(offsets[i]), int(offsets[i + 1]))
+        self.others = [(i, level[i], int(offsets[i]), int(offsets[i + 1]))
                        for i in range(len(level)) if i not in batched]
+        self.validity = [(tr.goal.table, tr.goal.index) for tr in level
+                         if isinstance(tr.goal, SampledGoal)
+                         and isinstance(tr.goal.table, GridGoals)]
+        if len(self.validity) != len(level):
+            self.validity = []
 
         def gather(members, width):
             chosen = [level[i] for i in members]
@@ -77,12 +103,31 @@ class LevelRows:
         self.dofs = np.array([tr.task.dof_adr for tr in chosen], dtype=np.int64)
         self.J = np.zeros((self.n, plant.nv))  # coordinate rows set once
         self.J[self.rows, self.dofs] = self.scale
+        self.site_members = np.array(sites, dtype=np.int64)
         (on_sites, self.site_rows, self.site_x, self.site_v, self.site_scale, self.site_kp,
          self.site_kd) = gather(sites, 3)
         self.site_ids = np.array([tr.task.frame.site_id for tr in on_sites], dtype=np.int64)
 
-    def term(self, plant: Plant, t: float) -> tuple[TaskTerm, NDArray[np.float64]]:
-        """``(TaskTerm, error (n,))`` at the plant's state and time t."""
+    def defined(self, t: float) -> NDArray[np.bool_] | None:
+        """``(n_tasks,)`` whether each task's goal is defined at t; ``None``: all are."""
+        if not self.validity:
+            return None
+        return np.array([table.defined(t)[index] for table, index in self.validity])
+
+    def _site_arrays(self, defined: NDArray[np.bool_] | None) -> tuple[NDArray, ...]:
+        """Site ids and per-row rows, goal columns, scales and gains of the defined sites."""
+        arrays = (self.site_rows, self.site_x, self.site_v, self.site_scale, self.site_kp,
+                  self.site_kd)
+        if defined is None:
+            return self.site_ids, *arrays
+        keep = defined[self.site_members]
+        rows = np.repeat(keep, 3)
+        return self.site_ids[keep], *(a[rows] for a in arrays)
+
+    def term(self, plant: Plant, t: float) -> tuple[TaskTerm | None, NDArray[np.float64]]:
+        """``(TaskTerm, error (n,))`` at the plant's state and time t; the term is ``None``
+        when no task of the level is defined at t."""
+        defined = self.defined(t)
         jac, bias, acc, error = self.J.copy(), np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
         qvel = plant.data.qvel
         if self.rows.size or self.site_ids.size:
@@ -92,16 +137,17 @@ class LevelRows:
             error[self.rows] = e
             acc[self.rows] = self.scale * (a[self.v_cols] + self.kp * e
                                            + self.kd * (v[self.v_cols] - qvel[self.dofs]))
-        if self.site_ids.size:
-            j, jdq = plant.site_position_jacobians(self.site_ids)
-            e = x[self.site_x] - plant.data.site_xpos[self.site_ids].reshape(-1)
-            rows, scale = self.site_rows, self.site_scale
+        site_ids, rows, site_x, site_v, scale, kp, kd = self._site_arrays(defined)
+        if site_ids.size:
+            j, jdq = plant.site_position_jacobians(site_ids)
+            e = x[site_x] - plant.data.site_xpos[site_ids].reshape(-1)
             jac[rows] = scale[:, None] * j
             bias[rows] = -scale * jdq
-            acc[rows] = scale * (a[self.site_v] + self.site_kp * e
-                                 + self.site_kd * (v[self.site_v] - j @ qvel))
+            acc[rows] = scale * (a[site_v] + kp * e + kd * (v[site_v] - j @ qvel))
             error[rows] = e
-        for tr, lo, hi in self.others:
+        for i, tr, lo, hi in self.others:
+            if defined is not None and not defined[i]:
+                continue
             j, b = tr.task.jacobian_and_bias(plant)
             goal = tr.goal(t)
             axes = list(tr.task.axes)
@@ -114,7 +160,19 @@ class LevelRows:
             bias[lo:hi] = scale * b
             acc[lo:hi] = scale * (a_d + tr.kp * e + tr.kd * (v_d - j @ qvel))
             error[lo:hi] = e
-        return TaskTerm(self.name, jac, bias, acc), error
+        name = self.name
+        if defined is not None and not defined.all():
+            keep = np.repeat(defined, self.dims)
+            error[~keep] = np.nan
+            if not keep.any():
+                return None, error
+            jac, bias, acc = jac[keep], bias[keep], acc[keep]
+            name = "+".join(tr.task.name for tr, ok in zip(self.level, defined, strict=True)
+                            if ok)
+        if self.compress and jac.shape[0] > jac.shape[1]:  # the equivalent nv rows
+            Q, jac = np.linalg.qr(jac)  # noqa: N806
+            bias, acc = Q.T @ bias, Q.T @ acc
+        return TaskTerm(name, jac, bias, acc), error
 
 
 _AXIS_NAMES = {

@@ -37,7 +37,7 @@ out of the controller at that step; their errors are NaN there.
 from __future__ import annotations
 
 import time as _time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -45,7 +45,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.control import PositionTask, TaskTerm, solve_priority
+from tsmc.control import CoordinateTask, PositionTask, solve_priority
+from tsmc.control.goals import GridGoals, SampledGoal
+from tsmc.control.levels import LevelRows
+from tsmc.control.tracked import TrackedTask as Tracked
 from tsmc.errors import InputError
 from tsmc.io.goals import GoalSet
 from tsmc.io.marker_trajectory import MarkerTrajectory
@@ -61,6 +64,7 @@ from tsmc.pipelines.tsdik_goals import (
     step_grid,
 )
 from tsmc.plant import ConstraintModel, Plant, pinv, project
+from tsmc.plant.dofs import SLIDE
 from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
 
 __all__ = ["TsdikResult", "run_tsdik"]
@@ -114,115 +118,36 @@ def _initial_velocity(plant: Plant, tracked: list[TrackedTask]) -> NDArray[np.fl
     return Z @ (JZ_pinv @ rhs)
 
 
-def _levels(tracked: list[TrackedTask]) -> list[list[TrackedTask]]:
-    """Tasks grouped by priority, highest (0) first."""
-    levels: list[list[TrackedTask]] = []
-    for entry in sorted(tracked, key=lambda e: e.spec.priority):
-        if levels and levels[-1][0].spec.priority == entry.spec.priority:
-            levels[-1].append(entry)
+def _levels(plant: Plant, tracked: list[TrackedTask], table: GridGoals, kp: float,
+            kd: float) -> list[LevelRows]:
+    """The tasks' priority levels, highest (0) first, as :class:`LevelRows` with the QR
+    row compression; in each level the position tasks on sites with all three axes come
+    first (the level's solution does not depend on the order of its rows)."""
+    groups: list[list[int]] = []
+    for i in sorted(range(len(tracked)), key=lambda i: tracked[i].spec.priority):
+        if groups and tracked[groups[-1][0]].spec.priority == tracked[i].spec.priority:
+            groups[-1].append(i)
         else:
-            levels.append([entry])
+            groups.append([i])
+    levels = []
+    for group in groups:
+        on_sites = [i for i in group if isinstance(tracked[i].task, PositionTask)
+                    and tracked[i].task.frame.site_id >= 0
+                    and tuple(tracked[i].task.axes) == (0, 1, 2)]
+        ordered = on_sites + [i for i in group if i not in on_sites]
+        level = [_tracked(plant, tracked[i], SampledGoal(table, i), kp, kd) for i in ordered]
+        levels.append(LevelRows(plant, level, compress=True))
     return levels
 
 
-class _SiteBatch:
-    """The position tasks of a level on sites with all three axes, evaluated together (one
-    array operation for their errors and accelerations; MuJoCo's Jacobians per site)."""
-
-    def __init__(self, level: Sequence[TrackedTask]) -> None:
-        self.members = [i for i, e in enumerate(level)
-                        if isinstance(e.task, PositionTask) and e.task.frame.site_id >= 0
-                        and tuple(e.task.axes) == (0, 1, 2)]
-        self.others = sorted(set(range(len(level))) - set(self.members))
-        chosen = [level[i] for i in self.members]
-        self.sites = np.array([e.task.frame.site_id for e in chosen], dtype=np.int64)
-        self.names = [e.spec.name for e in chosen]
-        if chosen:  # (S, n, 3) goals, (S, n) validity, (n, 1) row scales
-            self.x = np.stack([e.x for e in chosen], axis=1)
-            self.v = np.stack([e.v for e in chosen], axis=1)
-            self.a = np.stack([e.a for e in chosen], axis=1)
-            self.valid = np.stack([e.valid for e in chosen], axis=1)
-            self.scale = np.array([e.scale for e in chosen])[:, None]
-
-    def terms(self, plant: Plant, k: int, v: NDArray[np.float64], kp: float, kd: float,
-              record: tuple[dict[str, NDArray[np.float64]], int] | None):
-        """``(J (3n, nv), b (3n,), ẍ (3n,), names)`` of the valid members at step k."""
-        rows = np.flatnonzero(self.valid[k])
-        if not rows.size:
-            return None
-        n = rows.size
-        jac, jac_dot_qd = plant.site_position_jacobians(self.sites[rows])
-        error = self.x[k, rows] - plant.data.site_xpos[self.sites[rows]]
-        if record is not None:
-            for r, j in enumerate(rows):
-                record[0][self.names[j]][record[1]] = error[r]
-        velocity = (jac @ v).reshape(n, 3)
-        acc = self.a[k, rows] + kp * error + kd * (self.v[k, rows] - velocity)
-        scale = self.scale[rows]
-        rows_scale = np.repeat(scale[:, 0], 3)
-        return (rows_scale[:, None] * jac, -(rows_scale * jac_dot_qd),
-                (scale * acc).reshape(-1), [self.names[j] for j in rows])
-
-
-def _step_terms(
-    plant: Plant,
-    levels: list[list[TrackedTask]],
-    k: int,
-    v: NDArray[np.float64],
-    kp: float,
-    kd: float,
-    record: tuple[dict[str, NDArray[np.float64]], int] | None,
-    batches: Sequence[_SiteBatch] | None = None,
-) -> list[TaskTerm]:
-    """One :class:`TaskTerm` per level at step k: the stacked Jacobians, biases and the
-    tracking law's accelerations, Eq. (35), of the tasks defined there, rows scaled by √w.
-
-    ``record = (errors, frame)`` stores each task's error x_d ⊖ x at that frame.
-    ``batches`` (one :class:`_SiteBatch` per level, made once) evaluate a level's site
-    position tasks together; their rows come first (the level's solution does not depend on
-    the order of its rows).
-
-    A level with more rows m than DoFs (one position task per marker) is replaced by its
-    equivalent nv rows: with the thin QR ``J = Q R``, ``(R, Qᵀ b, Qᵀ ẍ)``. The controller's
-    level solution is invariant under an orthogonal change of the task rows (Λ = (J G Jᵀ)⁺
-    transforms as Qᵀ Λ Q and τ, the null spaces and the rank are unchanged), and the rows
-    left out have a zero Jacobian: they hold the part of the task no acceleration can
-    change. So the level's pseudo-inverse is nv × nv instead of m × m (117 × 117 for 39
-    markers), whose cost would grow with the cube of the number of markers.
-    """
-    terms = []
-    for index, level in enumerate(levels):
-        batch = _SiteBatch(level) if batches is None else batches[index]
-        J_parts, b_parts, a_parts, names = [], [], [], []
-        together = batch.terms(plant, k, v, kp, kd, record) if batch.members else None
-        if together is not None:
-            J_parts.append(together[0])
-            b_parts.append(together[1])
-            a_parts.append(together[2])
-            names += together[3]
-        for i in batch.others:
-            e = level[i]
-            if not e.valid[k]:
-                continue
-            J, b = e.task.jacobian_and_bias(plant)
-            error = e.task.error(plant, e.x[k])
-            if record is not None:
-                record[0][e.spec.name][record[1]] = error
-            acc = e.a[k] + kp * error + kd * (e.v[k] - J @ v)
-            if e.scale != 1.0:  # weighted least squares within a level
-                J, b, acc = e.scale * J, e.scale * b, e.scale * acc
-            J_parts.append(J)
-            b_parts.append(b)
-            a_parts.append(acc)
-            names.append(e.spec.name)
-        if names:
-            J, b, acc = (np.concatenate(J_parts), np.concatenate(b_parts),
-                         np.concatenate(a_parts))
-            if J.shape[0] > J.shape[1]:  # more rows than DoFs: the equivalent nv rows
-                Q, J = np.linalg.qr(J)
-                b, acc = Q.T @ b, Q.T @ acc
-            terms.append(TaskTerm("+".join(names), J, b, acc))
-    return terms
+def _tracked(plant: Plant, entry: TrackedTask, goal: SampledGoal, kp: float,
+             kd: float) -> Tracked:
+    """The controller's tracked task of a TSDIK task: its goal a column of the step samples."""
+    task = entry.task
+    slide = isinstance(task, CoordinateTask) and int(
+        plant.model.jnt_type[plant.joint_id(task.joint)]) == SLIDE
+    return Tracked(task=task, kind=entry.spec.type, goal=goal, kp=kp, kd=kd,
+                   translational=slide, weight=entry.spec.weight)
 
 
 def run_tsdik(
@@ -279,7 +204,8 @@ def run_tsdik(
     goals = goal_set(tracked, frame_steps, frame_times, config, source)
     timings = {"goals": _time.perf_counter() - t_goal}
 
-    levels = _levels(tracked)
+    table = GridGoals(grid, [(e.x, e.v, e.a, e.valid) for e in tracked])
+    levels = _levels(plant, tracked, table, kp, kd)
 
     plant.set_state(q, v)
     active0 = [e for e in tracked if e.valid[0]]
@@ -299,7 +225,6 @@ def run_tsdik(
     valid = np.array([e.valid for e in tracked]).reshape(len(tracked), grid.size)
     # step k has the tasks of step k − 1 (τ continues smoothly there)
     same_tasks = np.concatenate([[False], np.all(valid[:, 1:] == valid[:, :-1], axis=0)])
-    batches = [_SiteBatch(level) for level in levels]
     tau_previous = np.zeros(model.nv)
     for k in range(grid.size):
         tick = _time.perf_counter()
@@ -314,8 +239,17 @@ def run_tsdik(
                     errors[e.spec.name][frame] = e.task.error(plant, e.x[k])
             break
         projection = project(plant, c_model)
-        terms = _step_terms(plant, levels, k, v, kp, kd,
-                            None if frame is None else (errors, frame), batches)
+        t = float(grid[k])
+        terms = []
+        for rows in levels:
+            term, error = rows.term(plant, t)
+            if term is not None:
+                terms.append(term)
+            if frame is not None:
+                for tr, lo, hi in zip(rows.level, rows.offsets[:-1], rows.offsets[1:],
+                                      strict=True):
+                    if table.valid[k, tr.goal.index]:
+                        errors[tr.task.name][frame] = error[lo:hi]
         result = solve_priority(projection, terms)
         h = float(grid[k + 1] - grid[k])
         tau = result.tau
