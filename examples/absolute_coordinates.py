@@ -58,7 +58,8 @@ from _experiment import experiment_main
 from numpy.typing import NDArray
 
 from tsmc.control import Goal, PositionTask
-from tsmc.pipelines.simulate import SimulationConfig, SimulationResult, TrackedTask, simulate
+from tsmc.control.tracked import TrackedTask
+from tsmc.pipelines.simulate import SimulationConfig, SimulationResult, simulate
 from tsmc.plant import Plant, quat_error
 
 DURATION = 2.5  # [s]

@@ -48,7 +48,8 @@ from _experiment import experiment_main
 from numpy.typing import NDArray
 
 from tsmc.control import Goal, OrientationTask
-from tsmc.pipelines.simulate import SimulationConfig, SimulationResult, TrackedTask, simulate
+from tsmc.control.tracked import TrackedTask
+from tsmc.pipelines.simulate import SimulationConfig, SimulationResult, simulate
 from tsmc.plant import Plant, quat_error
 
 DURATION = 3.0  # [s]

@@ -78,12 +78,12 @@ from _experiment import reference_experiment_main
 from numpy.typing import NDArray
 
 from tsmc.control import CoordinateTask, Goal, PositionTask
+from tsmc.control.tracked import TrackedTask
 from tsmc.errors import SolverError
 from tsmc.osim.convert import convert_osim
 from tsmc.pipelines.simulate import (
     SimulationConfig,
     SimulationResult,
-    TrackedTask,
     simulate,
 )
 from tsmc.plant import Plant

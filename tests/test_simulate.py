@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from tsmc.control import CoordinateTask, Goal, OrientationTask, PositionTask
+from tsmc.control.tracked import TrackedTask
 from tsmc.errors import InputError, SolverError, UnknownNameError
 from tsmc.io.storage import read_storage
-from tsmc.pipelines.simulate import SimulationConfig, TrackedTask, simulate
+from tsmc.pipelines.simulate import SimulationConfig, simulate
 from tsmc.plant import Plant
 
 Q0_PIN = np.array([np.pi / 4, -np.pi / 2])

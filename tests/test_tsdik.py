@@ -438,16 +438,16 @@ def test_walk1_simulated_markers(data_dir):
 
 
 def _grid_level(plant, samples, *, compress):
-    """A :class:`LevelRows` of ``(kind, task, x, v, a, weight)`` with one-step grid goals."""
+    """A :class:`LevelRows` of ``(task, x, v, a, weight)`` with one-step grid goals."""
     from tsmc.control.goals import GridGoals, SampledGoal
     from tsmc.control.levels import LevelRows
     from tsmc.control.tracked import TrackedTask
 
     table = GridGoals(np.zeros(1), [(x, v, a, np.ones(1, dtype=bool))
-                                    for _, _, x, v, a, _ in samples])
-    level = [TrackedTask(task=task, kind=kind, goal=SampledGoal(table, i), kp=200.0, kd=20.0,
+                                    for _, x, v, a, _ in samples])
+    level = [TrackedTask(task=task, goal=SampledGoal(table, i), kp=200.0, kd=20.0,
                          weight=weight)
-             for i, (kind, task, _, _, _, weight) in enumerate(samples)]
+             for i, (task, _, _, _, weight) in enumerate(samples)]
     return LevelRows(plant, level, compress=compress)
 
 
@@ -467,31 +467,31 @@ def test_site_batch_rows_equal_the_tasks_own(model):
     joint = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, 0)
     body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, 1)
     tasks = [
-        ("position", PositionTask(plant, site=LABELS[0])),
-        ("coordinate", CoordinateTask(plant, joint=joint)),
-        ("position", PositionTask(plant, body=body, point=(0.01, 0.02, 0))),
-        ("position", PositionTask(plant, site=LABELS[1], axes=(0, 2))),  # two axes: one by one
+        PositionTask(plant, site=LABELS[0]),
+        CoordinateTask(plant, joint=joint),
+        PositionTask(plant, body=body, point=(0.01, 0.02, 0)),
+        PositionTask(plant, site=LABELS[1], axes=(0, 2)),  # two axes: one by one
     ]
     samples = []
-    for k, (kind, task) in enumerate(tasks):
+    for k, task in enumerate(tasks):
         x = (task.value(plant) + rng.normal(0.0, 0.01, task.full_dim))[None]
-        samples.append((kind, task, x, rng.normal(0, 0.1, (1, task.full_dim)),
+        samples.append((task, x, rng.normal(0, 0.1, (1, task.full_dim)),
                         rng.normal(0, 1, (1, task.full_dim)), (1.0 + 0.5 * k) ** 2))
     term, error = _grid_level(plant, samples, compress=True).term(plant, 0.0)
     scale = [math.sqrt(w) for *_, w in samples]
-    pairs = [(s, task) for s, (_, task, *_) in zip(scale, samples, strict=True)]
+    pairs = [(s, task) for s, (task, *_) in zip(scale, samples, strict=True)]
     J = np.concatenate([s * task.jacobian(plant) for s, task in pairs])
     b = np.concatenate([s * task.bias(plant) for s, task in pairs])
     acc = np.concatenate([
         s * (a[0, list(task.axes)] + 200.0 * task.error(plant, x[0])
              + 20.0 * (vd[0, list(task.axes)] - task.velocity(plant)))
-        for s, (_, task, x, vd, a, _) in zip(scale, samples, strict=True)])
+        for s, (task, x, vd, a, _) in zip(scale, samples, strict=True)])
     assert J.shape[0] <= model.nv  # no reduction: rows compare one to one
     np.testing.assert_allclose(term.jacobian, J, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(term.bias, b, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(term.acceleration, acc, rtol=1e-12, atol=1e-10)
     np.testing.assert_allclose(
-        error, np.concatenate([task.error(plant, x[0]) for _, task, x, *_ in samples]),
+        error, np.concatenate([task.error(plant, x[0]) for task, x, *_ in samples]),
         atol=1e-15)
 
 
@@ -511,7 +511,7 @@ def test_overdetermined_level_is_reduced_without_changing_the_controller(model):
     for k, name in enumerate(sites):
         goal = plant.data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)]
         x = (goal + rng.normal(0.0, 0.01, 3))[None]
-        samples.append(("position", PositionTask(plant, site=name), x,
+        samples.append((PositionTask(plant, site=name), x,
                         rng.normal(0, 0.1, (1, 3)), rng.normal(0, 1.0, (1, 3)),
                         (1.0 + 0.1 * k) ** 2))
     assert 3 * len(sites) > model.nv

@@ -8,7 +8,8 @@ Three sources give the goal x_d, v_d, a_d of Eq. (35) at a simulation time t:
 * :class:`CachedSpline`: a :class:`~tsmc.geometry.splines.PositionSpline` of all sampled
   coordinates (joint-space goals);
 * :class:`GridGoals`: goals sampled on the step times of a loop (TSDIK's), read at those
-  times only, each task defined or not at each step.
+  times only, each task defined or not at each step;
+* :class:`FunctionGoal`: a user's goal function of t (:func:`tsmc.pipelines.simulate.simulate`).
 
 Each source evaluates all its tasks at once and keeps the last time's arrays; the goal of
 one task (:class:`SampledGoal`, :class:`SplineGoal`) is a view of its columns, and
@@ -21,13 +22,17 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
+from tsmc.control.tasks import Task
 from tsmc.control.tracking import Goal
+from tsmc.errors import InputError
 from tsmc.geometry.splines import PositionSpline
 
 __all__ = [
     "CachedSpline",
+    "FunctionGoal",
+    "GoalFunction",
     "GridGoals",
     "SampledGoal",
     "SampledGoals",
@@ -227,6 +232,55 @@ class SplineGoal:
         x, v, a = self.spline.arrays(t)
         c = self.column
         return Goal(x[c : c + 1].copy(), v[c : c + 1].copy(), a[c : c + 1].copy())
+
+
+GoalFunction = Callable[[float], Goal | tuple[ArrayLike, ArrayLike | None, ArrayLike | None]]
+"""t [s] -> goal of one task: a :class:`~tsmc.control.tracking.Goal` or a tuple
+``(x, v, a)``."""
+
+
+class FunctionGoal:
+    """The goal of ``task`` given by a function of t, checked and kept for the last t.
+
+    Args:
+        function: t [s] -> a :class:`~tsmc.control.tracking.Goal` or ``(x, v, a)`` in the
+            task's full coordinates (``v``, ``a`` ``None``: zero).
+        task: The task (for the sizes and the messages).
+
+    Raises:
+        InputError: (on evaluation) The function returns something else, or a velocity or
+            acceleration of the wrong size.
+    """
+
+    def __init__(self, function: GoalFunction, task: Task) -> None:
+        self.function, self.task = function, task
+        self._t: float | None = None
+        self._goal: Goal | None = None
+
+    def __call__(self, t: float) -> Goal:
+        if t != self._t or self._goal is None:
+            self._goal, self._t = self._checked(self.function(t), t), t
+        return self._goal
+
+    def _checked(self, goal: object, t: float) -> Goal:
+        task = self.task
+        if not isinstance(goal, Goal):
+            if not isinstance(goal, tuple) or len(goal) != 3:
+                raise InputError(
+                    f"task '{task.name}': the goal function must return a Goal or a tuple "
+                    f"(x, v, a), got {type(goal).__name__} at t = {t:.6g} s"
+                )
+            x, v, a = goal
+            goal = Goal(
+                np.asarray(x, dtype=np.float64),
+                None if v is None else np.asarray(v, dtype=np.float64),
+                None if a is None else np.asarray(a, dtype=np.float64),
+            )
+        for what, value in (("velocity", goal.v), ("acceleration", goal.a)):
+            if value is not None and np.size(value) != task.full_dim:
+                raise InputError(f"task '{task.name}': goal {what} must have {task.full_dim} "
+                                 f"values, got {np.size(value)}")
+        return goal
 
 
 def goal_columns(goal: Callable[[float], Goal]

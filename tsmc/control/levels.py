@@ -93,8 +93,9 @@ class LevelRows:
             rows = (offsets[members][:, None] + np.arange(width)).reshape(-1).astype(np.int64)
             x = np.concatenate([columns[i][1] for i in members]) if members else rows
             v = np.concatenate([columns[i][2] for i in members]) if members else rows
-            gains = [np.repeat([getattr(tr, g) for tr in chosen], width)
-                     for g in ("weight", "kp", "kd")]
+            gains = [np.concatenate([np.broadcast_to(np.asarray(getattr(tr, g), dtype=float),
+                                                     (width,)) for tr in chosen])
+                     if chosen else np.zeros(0) for g in ("weight", "kp", "kd")]
             return chosen, rows, x, v, np.sqrt(gains[0]), gains[1], gains[2]
 
         chosen, self.rows, self.x_cols, self.v_cols, self.scale, self.kp, self.kd = gather(
@@ -158,7 +159,8 @@ class LevelRows:
             scale = math.sqrt(tr.weight)
             jac[lo:hi] = scale * j
             bias[lo:hi] = scale * b
-            acc[lo:hi] = scale * (a_d + tr.kp * e + tr.kd * (v_d - j @ qvel))
+            acc[lo:hi] = scale * (a_d + np.asarray(tr.kp) * e
+                                  + np.asarray(tr.kd) * (v_d - j @ qvel))
             error[lo:hi] = e
         name = self.name
         if defined is not None and not defined.all():

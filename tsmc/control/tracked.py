@@ -1,7 +1,7 @@
 """Tracked tasks: a task with its goal trajectory, PD gains and weight, built from inputs.
 
 A run's tasks are grouped by priority level (tuples of :class:`TrackedTask`, highest
-priority first). Two inputs give them:
+priority first). For TSCMC two inputs give them:
 
 * a task goals file (:class:`tsmc.io.goals.GoalSet`): position, orientation, spatial and
   coordinate tasks with their priorities, gains and weights (:func:`task_levels`); the
@@ -52,27 +52,49 @@ DEFAULT_JOINT_GAINS = (100.0, 20.0)
 """(kp [1/s²], kd [1/s]) of coordinate goals without a CMC task set (CMC's usual gains)."""
 
 
+_KINDS = ((SpatialTask, "spatial"), (OrientationTask, "orientation"),
+          (PositionTask, "position"), (CoordinateTask, "coordinate"))
+
+
 @dataclass(frozen=True, eq=False)
 class TrackedTask:
-    """A task with its goal function and gains.
+    """A task with its goal function, the gains of its tracking law, Eq. (35), and weight.
+
+    The one tracked-task type of TSCMC (:func:`tsmc.pipelines.cmc.loop.simulate_cmc`),
+    TSDIK (:func:`tsmc.pipelines.tsdik.run_tsdik`) and
+    :func:`tsmc.pipelines.simulate.simulate`; the goal is read from a source of
+    :mod:`tsmc.control.goals`.
 
     Attributes:
-        task: The task.
-        kind: ``'position'``, ``'orientation'``, ``'spatial'`` or ``'coordinate'``.
-        goal: Goal at time t [s].
-        kp: Position gain of Eq. (35) [1/s²].
-        kd: Velocity gain [1/s].
+        task: The task (position, orientation, spatial or coordinate).
+        goal: t [s] -> desired (x, v, a) in the task's full coordinates.
+        kp: Position gain k_p [1/s²], a number or one per selected axis.
+        kd: Velocity gain k_d [1/s], a number or one per selected axis.
         translational: A coordinate task on a slide joint (error in m).
         weight: Rows scaled by √weight inside the priority level.
+
+    Raises:
+        InputError: A gain that is neither a number nor one per selected axis.
     """
 
     task: Task
-    kind: str
     goal: Callable[[float], Goal]
-    kp: float
-    kd: float
+    kp: float | tuple[float, ...] = 200.0
+    kd: float | tuple[float, ...] = 20.0
     translational: bool = False
     weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        for what in ("kp", "kd"):
+            shape = np.shape(getattr(self, what))
+            if shape not in ((), (self.task.dim,)):
+                raise InputError(f"task '{self.task.name}': {what} must be a number or "
+                                 f"{self.task.dim} numbers, got {shape}")
+
+    @property
+    def kind(self) -> str:
+        """``'position'``, ``'orientation'``, ``'spatial'`` or ``'coordinate'``."""
+        return next(kind for cls, kind in _KINDS if isinstance(self.task, cls))
 
 
 def task_from_spec(plant: Plant, spec: TaskSpec, where: str) -> Task:
@@ -122,8 +144,7 @@ def task_levels(plant: Plant, goals: GoalSet, where: str,
             slide = isinstance(task, CoordinateTask) and int(
                 plant.model.jnt_type[plant.joint_id(task.joint)]) == SLIDE
             tracked.append(TrackedTask(
-                task=task, kind=spec.type,
-                goal=SampledGoal(table, index[id(tg)]),
+                task=task, goal=SampledGoal(table, index[id(tg)]),
                 kp=spec.kp if gains[0] is None else gains[0],
                 kd=spec.kd if gains[1] is None else gains[1], translational=slide,
                 weight=spec.weight,
@@ -208,8 +229,7 @@ def coordinate_levels(
         times, values,
         cutoff_hz=lowpass_hz if lowpass_hz is not None and lowpass_hz > 0 else None))
     level = tuple(
-        TrackedTask(CoordinateTask(plant, joint=name, name=name), "coordinate",
-                    SplineGoal(spline, i), kp, kd,
+        TrackedTask(CoordinateTask(plant, joint=name, name=name), SplineGoal(spline, i), kp, kd,
                     int(model.jnt_type[joints.index(name)]) == SLIDE, weight)
         for i, (name, kp, kd, weight) in enumerate(chosen)
     )

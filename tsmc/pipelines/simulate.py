@@ -46,7 +46,8 @@ as OpenSim storage files.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+import dataclasses
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -57,7 +58,11 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from tsmc.control import ControllerResult, Goal, Task, solve_tasks, tracking_acceleration
+from tsmc.control import ControllerResult, Task
+from tsmc.control.goals import FunctionGoal
+from tsmc.control.levels import LevelRows
+from tsmc.control.priority import solve_priority
+from tsmc.control.tracked import TrackedTask
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.io.storage import write_storage
 from tsmc.model.coordinates import dof_labels as velocity_labels
@@ -70,30 +75,8 @@ __all__ = [
     "SimulationConfig",
     "SimulationResult",
     "TaskRecord",
-    "TrackedTask",
     "simulate",
 ]
-
-GoalFunction = Callable[[float], Goal | tuple[ArrayLike, ArrayLike | None, ArrayLike | None]]
-"""t [s] -> goal of one task: a :class:`~tsmc.control.Goal` or a tuple ``(x, v, a)``."""
-
-
-@dataclass(frozen=True)
-class TrackedTask:
-    """A task, its goal trajectory and the gains of its tracking law, Eq. (35).
-
-    Attributes:
-        task: The task (position, orientation, spatial or coordinate).
-        goal: t [s] -> desired (x, v, a) in the task's full coordinates.
-        kp: Position gain k_p [1/s²], a number or one per selected axis.
-        kd: Velocity gain k_d [1/s], a number or one per selected axis.
-    """
-
-    task: Task
-    goal: GoalFunction
-    kp: float | tuple[float, ...] = 200.0
-    kd: float | tuple[float, ...] = 20.0
-
 
 @dataclass(frozen=True)
 class SimulationConfig:
@@ -146,7 +129,8 @@ class TaskRecord:
         x_desired: ``(T, g)`` goal value.
         v: ``(T, d)`` velocity J_t q̇ [m/s, rad/s].
         v_desired: ``(T, d)`` goal velocity.
-        a_command: ``(T, d)`` desired acceleration of the tracking law, Eq. (35).
+        a_command: ``(T, d)`` desired acceleration of the tracking law, Eq. (35), scaled by
+            the task's √weight.
         a: ``(T, d)`` task acceleration J_t q̈ − b_t that τ produced [m/s², rad/s²].
         error: ``(T, d)`` tracking error x_d ⊖ x (rotation vector for orientations).
         f: ``(T, d)`` task force f_k, Eq. (32) [N, N m].
@@ -305,23 +289,6 @@ class SimulationResult:
         return tuple(written)
 
 
-def _goal(tracked: TrackedTask, t: float) -> Goal:
-    goal = tracked.goal(t)
-    if isinstance(goal, Goal):
-        return goal
-    if not isinstance(goal, tuple) or len(goal) != 3:
-        raise InputError(
-            f"task '{tracked.task.name}': the goal function must return a Goal or a tuple "
-            f"(x, v, a), got {type(goal).__name__} at t = {t:.6g} s"
-        )
-    x, v, a = goal
-    return Goal(
-        np.asarray(x, dtype=np.float64),
-        None if v is None else np.asarray(v, dtype=np.float64),
-        None if a is None else np.asarray(a, dtype=np.float64),
-    )
-
-
 def _selected(value: NDArray[np.float64] | None, task: Task) -> NDArray[np.float64]:
     if value is None:
         return np.zeros(task.dim)
@@ -343,7 +310,9 @@ def simulate(
 
     Args:
         plant: The plant (its ``data`` is overwritten).
-        tasks: Tasks with goals and gains, highest priority first.
+        tasks: Tasks with goals and gains, highest priority first, one priority level
+            each; a goal may also return a tuple ``(x, v, a)``
+            (:class:`~tsmc.control.goals.FunctionGoal`).
         config: Settings.
         q0: ``(nq,)`` initial positions; the plant's current ``qpos`` by default.
         qd0: ``(nv,)`` initial velocities; the plant's current ``qvel`` by default.
@@ -401,21 +370,19 @@ def simulate(
         for tt in tasks
     ]
     violation[0], drift[0] = violation0, drift0
+    tracked = [dataclasses.replace(tt, goal=FunctionGoal(tt.goal, tt.task)) for tt in tasks]
+    levels = [LevelRows(plant, [tt]) for tt in tracked]
 
     for k in range(T):
         t = k * h
         if not (np.array_equal(plant.data.qpos, q) and np.array_equal(plant.data.qvel, v)):
             plant.set_state(q, v)  # else the projection left the plant at this state
         controller_projection = project(plant, c_model, rtol=config.rtol)
-        goals = [_goal(tt, t) for tt in tasks]
-        commands = [
-            tracking_acceleration(plant, tt.task, goal, kp=tt.kp, kd=tt.kd)
-            for tt, goal in zip(tasks, goals, strict=True)
-        ]
-        result: ControllerResult = solve_tasks(
-            plant,
+        goals = [tt.goal(t) for tt in tracked]
+        terms = [rows.term(plant, t)[0] for rows in levels]
+        result: ControllerResult = solve_priority(
             controller_projection,
-            [(tt.task, a) for tt, a in zip(tasks, commands, strict=True)],
+            terms,
             selection=selection,
             tau0=config.tau0,
             rtol=config.rtol,
@@ -434,15 +401,15 @@ def simulate(
         passive[k] = result.passive_residual
         body_pos[k] = plant.data.xpos[1:]
         body_quat[k] = plant.data.xquat[1:]
-        for store, tt, goal, command, force in zip(
-            per_task, tasks, goals, commands, result.tasks, strict=True
+        for store, tt, goal, term, force in zip(
+            per_task, tasks, goals, terms, result.tasks, strict=True
         ):
             task = tt.task
             store["x"][k] = task.value(plant)
             store["x_desired"][k] = np.asarray(goal.x, dtype=np.float64).reshape(-1)
             store["v"][k] = task.velocity(plant)
             store["v_desired"][k] = _selected(goal.v, task)
-            store["a_command"][k] = command
+            store["a_command"][k] = term.acceleration
             store["a"][k] = task.jacobian(plant) @ qdd - task.bias(plant)
             store["error"][k] = task.error(plant, goal.x)
             store["f"][k] = force.f

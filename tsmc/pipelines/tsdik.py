@@ -146,7 +146,7 @@ def _tracked(plant: Plant, entry: TrackedTask, goal: SampledGoal, kp: float,
     task = entry.task
     slide = isinstance(task, CoordinateTask) and int(
         plant.model.jnt_type[plant.joint_id(task.joint)]) == SLIDE
-    return Tracked(task=task, kind=entry.spec.type, goal=goal, kp=kp, kd=kd,
+    return Tracked(task=task, goal=goal, kp=kp, kd=kd,
                    translational=slide, weight=entry.spec.weight)
 
 
