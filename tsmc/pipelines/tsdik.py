@@ -36,6 +36,7 @@ out of the controller at that step; their errors are NaN there.
 
 from __future__ import annotations
 
+import math
 import time as _time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -55,7 +56,7 @@ from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.markers import MarkerTaskPlan
 from tsmc.pipelines.tsdik_config import DEFAULT_TIMESTEP, TsdikConfig
 from tsmc.pipelines.tsdik_goals import (
-    TrackedTask,
+    TaskSamples,
     coordinate_goals,
     frame_rows,
     goal_set,
@@ -104,10 +105,11 @@ class TsdikResult:
     plans: tuple[MarkerTaskPlan, ...] = field(default=())
 
 
-def _initial_velocity(plant: Plant, tracked: list[TrackedTask]) -> NDArray[np.float64]:
+def _initial_velocity(plant: Plant, tracked: list[TaskSamples]) -> NDArray[np.float64]:
     """q̇ minimising Σ wᵢ ‖Jᵢ q̇ − v_d,ᵢ‖² over all tasks at t₀, exactly J_c q̇ = 0."""
-    J = np.concatenate([e.scale * e.task.jacobian(plant) for e in tracked])
-    rhs = np.concatenate([e.scale * e.v[0] for e in tracked])
+    scales = [math.sqrt(e.spec.weight) for e in tracked]
+    J = np.concatenate([s * e.task.jacobian(plant) for s, e in zip(scales, tracked, strict=True)])
+    rhs = np.concatenate([s * e.v[0] for s, e in zip(scales, tracked, strict=True)])
     if plant.nc:
         _, s, vt = np.linalg.svd(plant.J_c)
         rank = int(np.sum(s > 1e-9 * s[0])) if s.size else 0
@@ -118,7 +120,7 @@ def _initial_velocity(plant: Plant, tracked: list[TrackedTask]) -> NDArray[np.fl
     return Z @ (JZ_pinv @ rhs)
 
 
-def _levels(plant: Plant, tracked: list[TrackedTask], table: GridGoals, kp: float,
+def _levels(plant: Plant, tracked: list[TaskSamples], table: GridGoals, kp: float,
             kd: float) -> list[LevelRows]:
     """The tasks' priority levels, highest (0) first, as :class:`LevelRows` with the QR
     row compression; in each level the position tasks on sites with all three axes come
@@ -140,7 +142,7 @@ def _levels(plant: Plant, tracked: list[TrackedTask], table: GridGoals, kp: floa
     return levels
 
 
-def _tracked(plant: Plant, entry: TrackedTask, goal: SampledGoal, kp: float,
+def _tracked(plant: Plant, entry: TaskSamples, goal: SampledGoal, kp: float,
              kd: float) -> Tracked:
     """The controller's tracked task of a TSDIK task: its goal a column of the step samples."""
     task = entry.task

@@ -1,9 +1,9 @@
 """TSDIK's tasks and their goals on the step grid (section II-G, Eqs. 34–35).
 
-:func:`tsmc.pipelines.tsdik.run_tsdik` tracks the :class:`TrackedTask` s made here: the marker
-tasks (:func:`task_plans`) with goals from the marker splines (:func:`marker_goals`), the
-coordinate tasks and holds (:func:`coordinate_goals`), all sampled on the step times
-(:func:`step_grid`).
+:func:`tsmc.pipelines.tsdik.run_tsdik` tracks the tasks whose :class:`TaskSamples` are
+made here: the marker tasks (:func:`task_plans`) with goals from the marker splines
+(:func:`marker_goals`), the coordinate tasks and holds (:func:`coordinate_goals`), all
+sampled on the step times (:func:`step_grid`).
 
 Tasks. Two structures are available (:class:`TsdikConfig`):
 
@@ -79,7 +79,7 @@ from tsmc.solvers.ik_opt import solve_trajectory
 from tsmc.solvers.ik_opt_problem import CoordinateTerm, build_problem
 
 __all__ = [
-    "TrackedTask",
+    "TaskSamples",
     "coordinate_goals",
     "coordinate_specs",
     "frame_rows",
@@ -98,11 +98,12 @@ time columns are often rounded, e.g. 0.017 s for 1/60 s)."""
 
 
 @dataclass(frozen=True, eq=False)
-class TrackedTask:
-    """A task with its goals on the step grid: x, v, a ``(S, ·)`` and ``valid (S,)``.
+class TaskSamples:
+    """A TSDIK task and its goals on the step grid: x, v, a ``(S, ·)`` and ``valid (S,)``.
 
-    ``scale`` multiplies the task's rows in its priority level (√w of the marker or
-    coordinate weight).
+    They become the columns of a :class:`~tsmc.control.goals.GridGoals` that the task's
+    :class:`~tsmc.control.tracked.TrackedTask` reads; ``spec`` gives the task's priority
+    and weight (its rows are scaled by √weight in its level).
     """
 
     spec: TaskSpec
@@ -111,7 +112,6 @@ class TrackedTask:
     v: NDArray[np.float64]
     a: NDArray[np.float64]
     valid: NDArray[np.bool_]
-    scale: float = 1.0
 
 
 def frame_rows(
@@ -250,7 +250,7 @@ def marker_goals(
     reference_frame: int,
     config: TsdikConfig,
     notes: list[str],
-) -> list[TrackedTask]:
+) -> list[TaskSamples]:
     """Marker tasks with their goals on the step grid (gaps and fall-backs noted)."""
     names = tuple(n for g in groups for n in g.names)
     columns = [markers.labels.index(n) for n in names]
@@ -274,8 +274,7 @@ def marker_goals(
         initial_poses=initial_poses)
     notes += fit_notes
     tracked = [
-        TrackedTask(task_spec(sp.plan, config), _task(plant, sp.plan), *sp(grid), sp.valid(grid),
-                 math.sqrt(sp.plan.weight))
+        TaskSamples(task_spec(sp.plan, config), _task(plant, sp.plan), *sp(grid), sp.valid(grid))
         for sp in splines
     ]
     if config.feedforward == "fit" and not config.body_tasks:
@@ -293,7 +292,7 @@ def marker_goals(
 
 def _fitted_feedforward(
     model: mujoco.MjModel,
-    tracked: list[TrackedTask],
+    tracked: list[TaskSamples],
     frame_times: NDArray[np.float64],
     samples: NDArray[np.float64],
     names: tuple[str, ...],
@@ -301,7 +300,7 @@ def _fitted_feedforward(
     q0: NDArray[np.float64],
     config: TsdikConfig,
     notes: list[str],
-) -> list[TrackedTask]:
+) -> list[TaskSamples]:
     """Marker position tasks with v_d, a_d of the least-squares fit (``feedforward='fit'``).
 
     The fit is the optimisation IK (:mod:`tsmc.solvers.ik_opt`) of every frame in range
@@ -358,7 +357,7 @@ def coordinate_goals(
     q0: NDArray[np.float64],
     config: TsdikConfig,
     notes: list[str],
-) -> list[TrackedTask]:
+) -> list[TaskSamples]:
     """Coordinate tasks of the config (with the markers' highest priority), then a hold
     at q₀ (lowest priority) for every joint that moves no tracked body."""
     model = plant.model
@@ -366,10 +365,9 @@ def coordinate_goals(
     zeros = np.zeros((n, 1))
     always = np.ones(n, dtype=bool)
 
-    def entry(spec: TaskSpec, value: float) -> TrackedTask:
-        return TrackedTask(spec, CoordinateTask(plant, joint=spec.target, name=spec.name),
-                        np.full((n, 1), float(value)), zeros, zeros, always,
-                        math.sqrt(spec.weight))
+    def entry(spec: TaskSpec, value: float) -> TaskSamples:
+        return TaskSamples(spec, CoordinateTask(plant, joint=spec.target, name=spec.name),
+                           np.full((n, 1), float(value)), zeros, zeros, always)
 
     coordinates = config.coordinates or {}
     out = [entry(spec, coordinates[spec.target][0]) for spec in coordinate_specs(plans, config)]
@@ -387,7 +385,7 @@ def coordinate_goals(
 
 
 def goal_set(
-    tracked: list[TrackedTask],
+    tracked: list[TaskSamples],
     frame_steps: NDArray,
     frame_times: NDArray[np.float64],
     config: TsdikConfig,
