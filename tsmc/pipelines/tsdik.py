@@ -66,6 +66,7 @@ from tsmc.pipelines.tsdik_goals import (
 )
 from tsmc.plant import ConstraintModel, Plant, pinv, project
 from tsmc.plant.dofs import SLIDE
+from tsmc.plant.reduction import dependent_dofs, null_basis
 from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
 
 __all__ = ["TsdikResult", "run_tsdik"]
@@ -106,14 +107,14 @@ class TsdikResult:
 
 
 def _initial_velocity(plant: Plant, tracked: list[TaskSamples]) -> NDArray[np.float64]:
-    """q̇ minimising Σ wᵢ ‖Jᵢ q̇ − v_d,ᵢ‖² over all tasks at t₀, exactly J_c q̇ = 0."""
+    """q̇ minimising Σ wᵢ ‖Jᵢ q̇ − v_d,ᵢ‖² over all tasks at t₀, exactly J_c q̇ = 0:
+    q̇ = Z (J Z)⁺ v_d with Z of :func:`~tsmc.plant.reduction.null_basis`."""
     scales = [math.sqrt(e.spec.weight) for e in tracked]
     J = np.concatenate([s * e.task.jacobian(plant) for s, e in zip(scales, tracked, strict=True)])
     rhs = np.concatenate([s * e.v[0] for s, e in zip(scales, tracked, strict=True)])
     if plant.nc:
-        _, s, vt = np.linalg.svd(plant.J_c)
-        rank = int(np.sum(s > 1e-9 * s[0])) if s.size else 0
-        Z = vt[rank:].T
+        dep = dependent_dofs(plant)
+        Z = null_basis(np.array(plant.J_c), dep, np.setdiff1d(np.arange(plant.nv), dep))
     else:
         Z = np.eye(plant.nv)
     JZ_pinv, _ = pinv(J @ Z)

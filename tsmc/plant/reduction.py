@@ -68,7 +68,27 @@ def constraint_columns(plant: Plant) -> NDArray[np.bool_]:
 
 def null_basis(J_c: NDArray[np.float64], dep: NDArray[np.int64],
                ind: NDArray[np.int64]) -> NDArray[np.float64]:
-    """Z (nv, nv − c) with J_c Z = 0 and Z[ind] = I."""
+    """Z (nv, nv − c) with J_c Z = 0 and Z[ind] = I: tsmc's constraint null-space basis.
+
+    Z[dep] = −J_c,d⁺ J_c,i by least squares (J_c,d is square and invertible for c
+    independent rows from :func:`dependent_dofs`). It serves TSCMC's reduction of Eq. (43)
+    and its initial velocity (:func:`tsmc.pipelines.cmc.problem.prepare_cmc`) and TSDIK's
+    initial velocity (:func:`tsmc.pipelines.tsdik.run_tsdik`) because
+
+    * it holds for every equality type (joint, connect, weld), where the analytic
+      ∂q/∂q_ind of :class:`tsmc.model.coupling.Coupling` covers joint equalities only;
+    * its coordinates are the independent DoFs themselves (Zᵀ τ has one row per
+      independent DoF, so reserves and moment arms keep their DoFs' rows), which an
+      orthonormal (SVD) basis of the null space does not give.
+
+    A least-squares velocity q̇ = Z (J Z)⁺ v_d does not depend on the basis when J Z has
+    full column rank.
+
+    Args:
+        J_c: ``(c, nv)`` constraint Jacobian.
+        dep: ``(c,)`` dependent DoFs.
+        ind: ``(nv − c,)`` independent DoFs.
+    """
     nv = J_c.shape[1]
     Z = np.zeros((nv, ind.size))  # noqa: N806
     Z[ind, np.arange(ind.size)] = 1.0
