@@ -16,22 +16,36 @@ CoordinateTask     [q̇_j]       (1)         (1,) q_j [rad, m]    q_d − q
 are always given in full coordinates and the task picks the selected rows. The orientation
 error is the rotation vector of R_d Rᵀ, not a difference of Euler angles. A task never calls
 a solver.
+
+Each task class declares its ``kind`` (the ``type`` of a goals-file
+:class:`~tsmc.io.goals.TaskSpec`), its goal and rate sizes, axis labels and units, where its
+goal holds a quaternion and how it is built from a spec (:meth:`Task.from_spec`). Defining
+a subclass with a ``kind`` registers it in :data:`TASK_TYPES`; the checks of a spec against
+its class are :func:`tsmc.control.specs.task_type`.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import cached_property
+from types import MappingProxyType
+from typing import ClassVar
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError
+from tsmc.io.goals import TaskSpec
 from tsmc.plant import Frame, Plant, quat_error
 
-__all__ = ["CoordinateTask", "OrientationTask", "PositionTask", "SpatialTask", "Task"]
+__all__ = ["TASK_TYPES", "CoordinateTask", "OrientationTask", "PositionTask", "SpatialTask",
+           "Task"]
+
+_TYPES: dict[str, type[Task]] = {}
+TASK_TYPES: Mapping[str, type[Task]] = MappingProxyType(_TYPES)
+"""Task kind → task class: every subclass of :class:`Task` that declares a ``kind``."""
 
 
 def _axes(axes: Sequence[int] | None, full: int, what: str) -> tuple[int, ...]:
@@ -52,12 +66,54 @@ class Task(ABC):
         name: Label for reports.
         axes: Selected indices into the full task coordinates, ascending (the order of the
             rows of error, velocity, Jacobian, bias and desired accelerations).
+
+    Class attributes (a subclass that sets ``kind`` is registered in :data:`TASK_TYPES`):
+        kind: The task type of goals files (``TaskSpec.type``).
+        goal_size: Length of the goal x in goal coordinates.
+        full_dim: Number of full task coordinates: length of the error, of v and of a.
+        axis_labels: ``(full_dim,)`` label of each full coordinate in error columns
+            (``''``: the task's name alone).
+        axis_units: ``(full_dim,)`` unit of each error coordinate, ``'m'`` or ``'rad'``.
+        error_parts: ``(part name, full coordinates)`` of the errors summarised apart
+            (``()``: the task's errors are one part).
+        quaternion: Goal entries holding a unit wxyz quaternion (``slice(0, 4)``: the goal
+            starts with it, its rates are the first 3 of v), or ``None``.
+        frames: The spec frames (``TaskSpec.frame``) the task can target.
     """
 
     name: str
     axes: tuple[int, ...]
-    full_dim: int
-    goal_size: int
+    kind: ClassVar[str]
+    full_dim: ClassVar[int]
+    goal_size: ClassVar[int]
+    axis_labels: ClassVar[tuple[str, ...]]
+    axis_units: ClassVar[tuple[str, ...]]
+    error_parts: ClassVar[tuple[tuple[str, slice], ...]] = ()
+    quaternion: ClassVar[slice | None] = None
+    frames: ClassVar[tuple[str, ...]]
+
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        if "kind" not in cls.__dict__:
+            return
+        if cls.kind in _TYPES:
+            raise TypeError(f"task kind '{cls.kind}' is already {_TYPES[cls.kind].__name__}")
+        if not len(cls.axis_labels) == len(cls.axis_units) == cls.full_dim:
+            raise TypeError(f"{cls.__name__}: axis_labels and axis_units need {cls.full_dim} "
+                            "entries")
+        if cls.quaternion not in (None, slice(0, 4)):
+            raise TypeError(f"{cls.__name__}: quaternion must be None or slice(0, 4)")
+        _TYPES[cls.kind] = cls
+
+    @classmethod
+    @abstractmethod
+    def from_spec(cls, plant: Plant, spec: TaskSpec) -> Task:
+        """The task a goals-file ``spec`` describes (checked by
+        :func:`tsmc.control.specs.task_type`).
+
+        Raises:
+            UnknownNameError: The target is not in the model.
+        """
 
     @property
     def dim(self) -> int:
@@ -132,6 +188,7 @@ class _FrameTask(Task):
     """Common part of the tasks on a frame (body point or site)."""
 
     _suffix: str  # default name: <frame>_<suffix>
+    frames = ("body", "site")
 
     def __init__(
         self,
@@ -154,6 +211,12 @@ class _FrameTask(Task):
         )
 
     _rows: slice  # rows of the plant's [angular; linear] frame Jacobian
+
+    @classmethod
+    def from_spec(cls, plant: Plant, spec: TaskSpec) -> Task:
+        frame = {"body": spec.target} if spec.frame == "body" else {"site": spec.target}
+        point = spec.point if spec.frame == "body" else None
+        return cls(plant, point=point, axes=spec.axes, name=spec.name, **frame)
 
     def _full_jacobian(self, plant: Plant) -> NDArray[np.float64]:
         return plant.frame_jacobian(self.frame)[self._rows]
@@ -181,8 +244,11 @@ class PositionTask(_FrameTask):
         name: Report label (default ``<frame>_position``).
     """
 
+    kind = "position"
     full_dim = 3
     goal_size = 3
+    axis_labels = ("x", "y", "z")
+    axis_units = ("m", "m", "m")
     _rows = slice(3, 6)
     _suffix = "position"
 
@@ -204,10 +270,19 @@ class OrientationTask(_FrameTask):
         name: Report label (default ``<frame>_orientation``).
     """
 
+    kind = "orientation"
     full_dim = 3
     goal_size = 4
+    axis_labels = ("rx", "ry", "rz")
+    axis_units = ("rad", "rad", "rad")
+    quaternion = slice(0, 4)
     _rows = slice(0, 3)
     _suffix = "orientation"
+
+    @classmethod
+    def from_spec(cls, plant: Plant, spec: TaskSpec) -> Task:
+        frame = {"body": spec.target} if spec.frame == "body" else {"site": spec.target}
+        return cls(plant, axes=spec.axes, name=spec.name, **frame)
 
     def value(self, plant: Plant) -> NDArray[np.float64]:
         return plant.frame_quat(self.frame)
@@ -231,8 +306,13 @@ class SpatialTask(_FrameTask):
         name: Report label (default ``<frame>_spatial``).
     """
 
+    kind = "spatial"
     full_dim = 6
     goal_size = 7
+    axis_labels = ("rx", "ry", "rz", "x", "y", "z")
+    axis_units = ("rad", "rad", "rad", "m", "m", "m")
+    error_parts = (("orientation", slice(0, 3)), ("position", slice(3, 6)))
+    quaternion = slice(0, 4)
     _rows = slice(0, 6)
     _suffix = "spatial"
 
@@ -254,12 +334,19 @@ class CoordinateTask(Task):
         joint: Joint name (hinge or slide).
         name: Report label (default ``<joint>_coordinate``).
 
+    Its error unit is ``'rad'`` (a hinge); a slide's, [m], is stated by
+    :attr:`tsmc.control.tracked.TrackedTask.translational`.
+
     Raises:
         InputError: The joint is a ball or free joint.
     """
 
+    kind = "coordinate"
     full_dim = 1
     goal_size = 1
+    axis_labels = ("",)
+    axis_units = ("rad",)
+    frames = ("joint",)
 
     def __init__(self, plant: Plant, *, joint: str, name: str | None = None) -> None:
         jid = plant.joint_id(joint)
@@ -270,6 +357,10 @@ class CoordinateTask(Task):
         self.qpos_adr, self.dof_adr = plant.joint_addresses(jid)
         self.name = name or f"{joint}_coordinate"
         self.axes = (0,)
+
+    @classmethod
+    def from_spec(cls, plant: Plant, spec: TaskSpec) -> Task:
+        return cls(plant, joint=spec.target, name=spec.name)
 
     def value(self, plant: Plant) -> NDArray[np.float64]:
         return plant.data.qpos[self.qpos_adr : self.qpos_adr + 1].copy()
