@@ -194,7 +194,7 @@ def test_sampled_goals_follow_the_path_between_samples() -> None:
                 -radius * omega**2 * np.stack([c, s, 0 * t], -1))
 
     x, v, a = circle(time)
-    table = SampledGoals(time, [(x, v, a, False)])
+    table = SampledGoals(time, [(x, v, a, None)])
 
     def goal(t):
         return table(t)[0]
@@ -207,7 +207,7 @@ def test_sampled_goals_follow_the_path_between_samples() -> None:
         np.testing.assert_allclose(g.a, (goal(t + h).v - goal(t - h).v) / (2 * h), atol=1e-3)
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (time.size, 1))
     both = SampledGoals(time, [(np.hstack([quat, x]), np.hstack([0 * v, v]),
-                                np.hstack([0 * a, a]), True), (x, v, a, False)])
+                                np.hstack([0 * a, a]), slice(0, 4)), (x, v, a, None)])
     spatial, position = both(0.123)
     np.testing.assert_allclose(spatial.x[4:], goal(0.123).x, atol=1e-15)
     np.testing.assert_allclose(position.x, goal(0.123).x, atol=1e-15)

@@ -11,6 +11,7 @@ import pytest
 from itsc_models import MARKED_TREE
 
 import tsmc
+from tsmc.control.tasks import TASK_TYPES
 from tsmc.errors import InputError
 from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.markers import group_markers, match_markers, plan_tasks
@@ -159,7 +160,7 @@ def test_ground_truth_tasks_and_priorities(model, tmp_path):
         "T1_position": ("position", 2)}
     assert specs["T1_position"].frame == "site" and specs["T1_position"].target == "T1"
     for t in result.goals.tasks:
-        nx, nv = t.spec.sizes()
+        nx, nv = TASK_TYPES[t.spec.type].goal_size, TASK_TYPES[t.spec.type].full_dim
         assert t.x.shape == (result.time.size, nx) and t.a.shape == (result.time.size, nv)
     back = read_goals(write_goals(tmp_path / "trial_goals.sto", result.goals))
     assert [t.spec for t in back.tasks] == [t.spec for t in result.goals.tasks]

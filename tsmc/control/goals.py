@@ -75,10 +75,12 @@ class SampledGoals:
     Args:
         time: ``(T,)`` strictly increasing sample times [s].
         tasks: Per task ``(x, v, a, quaternion)``: ``(T, n_x)``, ``(T, n_v)``, ``(T, n_v)``
-            samples and whether x starts with a unit quaternion (orientation, spatial).
+            samples and the columns of x holding a unit wxyz quaternion, ``slice(0, 4)``
+            (x starts with it) or ``None`` (:attr:`tsmc.control.tasks.Task.quaternion`);
+            the columns of x after it are positions, the last columns of v and a.
     """
     def __init__(self, time: NDArray[np.float64],
-                 tasks: Sequence[tuple[NDArray, NDArray, NDArray, bool]]) -> None:
+                 tasks: Sequence[tuple[NDArray, NDArray, NDArray, slice | None]]) -> None:
         self.time = np.asarray(time, dtype=np.float64)
         self.x = np.hstack([np.asarray(x, dtype=np.float64) for x, _, _, _ in tasks])
         self.v = np.hstack([np.asarray(v, dtype=np.float64) for _, v, _, _ in tasks])
@@ -88,9 +90,9 @@ class SampledGoals:
         for x, v, _, quat in tasks:
             nx, nv = x.shape[1], v.shape[1]
             self._slices.append((slice(cx, cx + nx), slice(cv, cv + nv)))
-            if quat:
+            if quat is not None:
                 quats.append(cx)
-            n_pos = nx - 4 if quat else nx  # position columns end x and v
+            n_pos = nx - 4 if quat is not None else nx  # position columns end x and v
             px.extend(range(cx + nx - n_pos, cx + nx))
             pv.extend(range(cv + nv - n_pos, cv + nv))
             cx, cv = cx + nx, cv + nv

@@ -177,23 +177,20 @@ class LevelRows:
         return TaskTerm(name, jac, bias, acc), error
 
 
-_AXIS_NAMES = {
-    "position": ("x", "y", "z"),
-    "orientation": ("rx", "ry", "rz"),
-    "spatial": ("rx", "ry", "rz", "x", "y", "z"),
-    "coordinate": ("",),
-}
-
-
 def error_layout(levels: Sequence[Sequence[TrackedTask]]
                  ) -> tuple[tuple[str, ...], tuple[tuple[str, str, tuple[int, ...]], ...]]:
     """Column labels of the stacked task errors and the parts summarised together.
 
+    Labels and units are the task classes' (``axis_labels``, ``axis_units``,
+    ``error_parts`` of :class:`tsmc.control.tasks.Task`).
+
     Returns:
         ``(labels, parts)``: one label per error row (``<task>/<axis>``, the task's name
-        for a coordinate), and per task part ``(name, unit, columns)``: a spatial task
-        gives an ``:orientation`` part [rad] and a ``:position`` part [m], other tasks one
-        part (``'m'`` for positions and slide coordinates, else ``'rad'``).
+        for an empty axis label, as a coordinate's), and per task part
+        ``(name, unit, columns)``: a task with ``error_parts`` (spatial) gives one part
+        ``<task>:<part>`` per part with selected axes (``:orientation`` [rad],
+        ``:position`` [m]); other tasks one part in the unit of their first selected axis,
+        ``'m'`` for a translational (slide) coordinate.
     """
     labels: list[str] = []
     parts = []
@@ -202,17 +199,18 @@ def error_layout(levels: Sequence[Sequence[TrackedTask]]
             task = tr.task
             start = len(labels)
             for a in task.axes:
-                axis = _AXIS_NAMES[tr.kind][a]
+                axis = task.axis_labels[a]
                 labels.append(f"{task.name}/{axis}" if axis else task.name)
             cols = list(range(start, len(labels)))
-            if tr.kind == "spatial":
-                rot = tuple(c for c, a in zip(cols, task.axes, strict=True) if a < 3)
-                pos = tuple(c for c, a in zip(cols, task.axes, strict=True) if a >= 3)
-                if rot:
-                    parts.append((f"{task.name}:orientation", "rad", rot))
-                if pos:
-                    parts.append((f"{task.name}:position", "m", pos))
+            if task.error_parts:
+                for part, full in task.error_parts:
+                    chosen = range(full.start, full.stop)
+                    members = tuple(c for c, a in zip(cols, task.axes, strict=True)
+                                    if a in chosen)
+                    if members:
+                        parts.append((f"{task.name}:{part}", task.axis_units[full.start],
+                                      members))
                 continue
-            unit = "m" if tr.kind == "position" or tr.translational else "rad"
+            unit = "m" if tr.translational else task.axis_units[task.axes[0]]
             parts.append((task.name, unit, tuple(cols)))
     return tuple(labels), tuple(parts)

@@ -29,11 +29,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.control.goals import CachedSpline, SampledGoal, SampledGoals, SplineGoal
-from tsmc.control.tasks import CoordinateTask, OrientationTask, PositionTask, SpatialTask, Task
+from tsmc.control.specs import goal_types, task_from_spec
+from tsmc.control.tasks import CoordinateTask, Task
 from tsmc.control.tracking import Goal
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import PositionSpline
-from tsmc.io.goals import GoalSet, TaskSpec
+from tsmc.io.goals import GoalSet
 from tsmc.io.setups import CmcJointTask
 from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
 from tsmc.plant import Plant
@@ -44,16 +45,11 @@ __all__ = [
     "DEFAULT_JOINT_GAINS",
     "TrackedTask",
     "coordinate_levels",
-    "task_from_spec",
     "task_levels",
 ]
 
 DEFAULT_JOINT_GAINS = (100.0, 20.0)
 """(kp [1/s²], kd [1/s]) of coordinate goals without a CMC task set (CMC's usual gains)."""
-
-
-_KINDS = ((SpatialTask, "spatial"), (OrientationTask, "orientation"),
-          (PositionTask, "position"), (CoordinateTask, "coordinate"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,7 +62,7 @@ class TrackedTask:
     :mod:`tsmc.control.goals`.
 
     Attributes:
-        task: The task (position, orientation, spatial or coordinate).
+        task: The task (any class of :data:`tsmc.control.tasks.TASK_TYPES`).
         goal: t [s] -> desired (x, v, a) in the task's full coordinates.
         kp: Position gain k_p [1/s²], a number or one per selected axis.
         kd: Velocity gain k_d [1/s], a number or one per selected axis.
@@ -91,31 +87,6 @@ class TrackedTask:
                 raise InputError(f"task '{self.task.name}': {what} must be a number or "
                                  f"{self.task.dim} numbers, got {shape}")
 
-    @property
-    def kind(self) -> str:
-        """``'position'``, ``'orientation'``, ``'spatial'`` or ``'coordinate'``."""
-        return next(kind for cls, kind in _KINDS if isinstance(self.task, cls))
-
-
-def task_from_spec(plant: Plant, spec: TaskSpec, where: str) -> Task:
-    """The task of a goals file's task ``spec`` (``where`` names it in errors).
-
-    Raises:
-        UnknownNameError: The target is not in the model.
-    """
-    kind, target = spec.type, spec.target
-    try:
-        if kind == "coordinate":
-            return CoordinateTask(plant, joint=target, name=spec.name)
-        frame = {"body": target} if spec.frame == "body" else {"site": target}
-        if kind == "orientation":
-            return OrientationTask(plant, axes=spec.axes, name=spec.name, **frame)
-        point = spec.point if spec.frame == "body" else None
-        cls = PositionTask if kind == "position" else SpatialTask
-        return cls(plant, point=point, axes=spec.axes, name=spec.name, **frame)
-    except UnknownNameError as exc:
-        raise UnknownNameError(exc.kind, exc.name, exc.valid, where=where) from None
-
 
 def task_levels(plant: Plant, goals: GoalSet, where: str,
                 gains: tuple[float | None, float | None]
@@ -130,10 +101,12 @@ def task_levels(plant: Plant, goals: GoalSet, where: str,
 
     Raises:
         UnknownNameError: A target is not in the model.
+        FileFormatError, UnknownNameError, InputError: A task that does not fit its type
+            (:func:`tsmc.control.specs.goal_types`).
     """
-    table = SampledGoals(goals.time, [(tg.x, tg.v, tg.a, tg.spec.type in ("orientation",
-                                                                       "spatial"))
-                                      for tg in goals.tasks])
+    types = goal_types(goals)
+    table = SampledGoals(goals.time, [(tg.x, tg.v, tg.a, cls.quaternion)
+                                      for tg, cls in zip(goals.tasks, types, strict=True)])
     index = {id(tg): i for i, tg in enumerate(goals.tasks)}
     levels = []
     for level in goals.levels():

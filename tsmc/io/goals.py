@@ -4,7 +4,8 @@ A goals file is an OpenSim legacy ``.sto`` (name line ``goals``, ``inDegrees=no`
 units) whose header says ``tsmc_goals=1`` and describes every task on one line
 ``task.<name>=<JSON>`` (the fields of :class:`TaskSpec`). It is always ``.sto``: CSV has no
 header to carry the task descriptions. Each task has the columns ``<name>/x0 …``,
-``<name>/v0 …``, ``<name>/a0 …``:
+``<name>/v0 …``, ``<name>/a0 …``: its goal values, velocities and accelerations, as many
+as the columns say (v and a alike). For the built-in types:
 
 ============  =====================================  ===========  ===========
 type          x                                      v            a
@@ -19,11 +20,17 @@ Goals always hold the task's full coordinates; ``axes`` selects the controlled r
 ``priority`` 0 is the highest; tasks of equal priority form one level of the priority
 graph. Files written by :func:`write_goals` are ordinary storage files: OpenSim reads
 them, and ``tsmc cmc`` needs nothing else to know what to track.
+
+This module reads and writes the records and columns and checks what holds for any task
+type; whether a spec fits its type (known type, sizes, axes, frame) is checked where it
+meets the task classes, :func:`tsmc.control.specs.task_type`, with the file and header line
+a spec read from a file carries in ``origin``.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,15 +43,10 @@ from numpy.typing import NDArray
 from tsmc.errors import FileFormatError, InputError, UnknownNameError
 from tsmc.io.storage import read_storage, resolve_format, write_storage
 
-__all__ = ["TASK_TYPES", "GoalSet", "TaskGoals", "TaskSpec", "is_goals_file", "read_goals",
-           "write_goals"]
-
-TASK_TYPES: Mapping[str, tuple[int, int]] = MappingProxyType(
-    {"position": (3, 3), "orientation": (4, 3), "spatial": (7, 6), "coordinate": (1, 1)}
-)
-"""Task type → (length of x, length of v and a)."""
+__all__ = ["GoalSet", "TaskGoals", "TaskSpec", "is_goals_file", "read_goals", "write_goals"]
 
 _FRAMES = ("body", "site", "joint")
+_COLUMN = re.compile(r"(?P<task>.+)/(?P<label>[xva])(?P<number>0|[1-9][0-9]*)")
 _MARKER = "tsmc_goals"
 _FORMAT_VERSION = "1"
 
@@ -55,16 +57,19 @@ class TaskSpec:
 
     Attributes:
         name: Task name (unique in a file; no ``/``, ``=``, tabs or line breaks).
-        type: ``position``, ``orientation``, ``spatial`` or ``coordinate``.
+        type: Task kind: ``position``, ``orientation``, ``spatial``, ``coordinate`` (the
+            kinds of :data:`tsmc.control.tasks.TASK_TYPES`).
         target: Body or site name (position/orientation/spatial), joint name (coordinate).
         frame: ``body``, ``site`` or ``joint`` (what ``target`` names).
         point: Controlled point in the body frame (3,) [m] (position/spatial on a body).
-        axes: Controlled rows (ascending), or ``None`` for all.
+        axes: Controlled rows (ascending, distinct), or ``None`` for all.
         priority: Priority level, 0 highest.
         kp: Position gain of the tracking law, Eq. (35) [1/s²].
         kd: Velocity gain [1/s].
         weight: Relative weight of the task's rows inside its priority level (their rows
             are scaled by √weight, as a weighted least-squares term), > 0.
+        origin: ``(file, header line)`` of a spec read from a file, for error messages;
+            ``None`` otherwise. Not part of the spec's value (equality, JSON).
     """
 
     name: str
@@ -77,36 +82,23 @@ class TaskSpec:
     kp: float = 200.0
     kd: float = 20.0
     weight: float = 1.0
+    origin: tuple[str, int] | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         name = self.name
         if not name or any(c in name for c in "/=\t\r\n") or name != name.strip():
             raise InputError(f"task name {self.name!r} is not usable (no '/', '=', tabs, breaks)")
-        if self.type not in TASK_TYPES:
-            raise UnknownNameError("task type", self.type, TASK_TYPES, where=f"task '{self.name}'")
         if self.frame not in _FRAMES:
             raise UnknownNameError("task frame", self.frame, _FRAMES, where=f"task '{self.name}'")
-        if (self.type == "coordinate") != (self.frame == "joint"):
-            raise InputError(f"task '{self.name}': coordinate tasks (only) target a joint")
         if len(self.point) != 3:
             raise InputError(f"task '{self.name}': point needs 3 values, got {len(self.point)}")
         object.__setattr__(self, "point", tuple(float(p) for p in self.point))
         if self.axes is not None:
-            axes = tuple(sorted({int(a) for a in self.axes}))
-            n_rows = TASK_TYPES[self.type][1]
-            if not axes or axes[0] < 0 or axes[-1] >= n_rows:
-                raise InputError(
-                    f"task '{self.name}': axes {self.axes} must be within 0..{n_rows - 1}"
-                )
-            object.__setattr__(self, "axes", axes)
+            object.__setattr__(self, "axes", tuple(sorted({int(a) for a in self.axes})))
         if not (np.isfinite(self.kp) and np.isfinite(self.kd)) or self.kp < 0 or self.kd < 0:
             raise InputError(f"task '{self.name}': gains must be finite and >= 0")
         if not (np.isfinite(self.weight) and self.weight > 0):
             raise InputError(f"task '{self.name}': weight must be finite and > 0")
-
-    def sizes(self) -> tuple[int, int]:
-        """``(len x, len v)``; ``a`` has the length of ``v``."""
-        return TASK_TYPES[self.type]
 
     def to_json(self) -> str:
         record = {
@@ -129,7 +121,7 @@ class TaskGoals:
 
     Attributes:
         spec: The task.
-        x: Goal values (T, nx).
+        x: Goal values (T, nx) (a ``(T,)`` array is one column).
         v: Goal velocities (T, nv).
         a: Goal accelerations (T, nv).
     """
@@ -140,17 +132,19 @@ class TaskGoals:
     a: NDArray[np.float64]
 
     def __post_init__(self) -> None:
-        nx, nv = self.spec.sizes()
-        for label, value, width in (("x", self.x, nx), ("v", self.v, nv), ("a", self.a, nv)):
-            array = np.array(value, dtype=np.float64)
-            if array.ndim == 1 and width == 1:
+        for label in ("x", "v", "a"):
+            array = np.array(getattr(self, label), dtype=np.float64)
+            if array.ndim == 1:
                 array = array[:, None]
-            if array.ndim != 2 or array.shape[1] != width:
+            if array.ndim != 2 or array.shape[1] == 0:
                 raise InputError(
-                    f"task '{self.spec.name}': {label} must be (T, {width}), got {array.shape}"
+                    f"task '{self.spec.name}': {label} must be (T, n ≥ 1), got {array.shape}"
                 )
             array.setflags(write=False)
             object.__setattr__(self, label, array)
+        if self.v.shape[1] != self.a.shape[1]:
+            raise InputError(f"task '{self.spec.name}': v and a must have as many columns, got "
+                             f"{self.v.shape[1]} and {self.a.shape[1]}")
         if not self.x.shape[0] == self.v.shape[0] == self.a.shape[0]:
             raise InputError(f"task '{self.spec.name}': x, v and a have different lengths")
 
@@ -251,9 +245,13 @@ def is_goals_file(path: str | Path) -> bool:
 def read_goals(path: str | Path) -> GoalSet:
     """Read a goals file written by :func:`write_goals` (or by hand in the same layout).
 
+    The tasks' specs carry their file and header line (``TaskSpec.origin``); whether
+    they fit their task types is :func:`tsmc.control.specs.task_type`'s check.
+
     Raises:
-        FileFormatError: Not a goals file, a task line that is not valid JSON or names an
-            unknown type, missing or extra task columns.
+        FileFormatError: Not a goals file, a task line that is not valid JSON or has
+            invalid fields, missing (a gap in a task's numbered columns, or v and a not
+            alike) or extra task columns.
     """
     path = Path(path)
     data, header = read_storage(path, format="sto")
@@ -287,6 +285,7 @@ def read_goals(path: str | Path) -> GoalSet:
                     kp=float(record.get("kp", 200.0)),
                     kd=float(record.get("kd", 20.0)),
                     weight=float(record.get("weight", 1.0)),
+                    origin=(str(path), lines.get(key, header_line)),
                 )
             )
         except (ValueError, KeyError, TypeError, InputError, UnknownNameError) as exc:
@@ -300,8 +299,15 @@ def read_goals(path: str | Path) -> GoalSet:
     tasks = []
     table = data.to_numpy(dtype=np.float64)
     column = {name: i for i, name in enumerate(data.columns)}
+    numbered: dict[tuple[str, str], int] = {}  # (task, x|v|a) → highest column number + 1
+    for name in data.columns:
+        match = _COLUMN.fullmatch(str(name))
+        if match:
+            key = (match["task"], match["label"])
+            numbered[key] = max(numbered.get(key, 0), int(match["number"]) + 1)
     for spec in specs:
-        nx, nv = spec.sizes()
+        nx = max(numbered.get((spec.name, "x"), 1), 1)
+        nv = max(numbered.get((spec.name, "v"), 1), numbered.get((spec.name, "a"), 1))
         arrays = []
         for label, width in (("x", nx), ("v", nv), ("a", nv)):
             names = [f"{spec.name}/{label}{i}" for i in range(width)]
