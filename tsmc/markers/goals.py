@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tsmc.control.tasks import PositionTask, SpatialTask
 from tsmc.errors import InputError
 from tsmc.geometry import Gap, OrientationSpline, PositionSpline, kabsch, quat_from_matrix
 from tsmc.markers.grouping import BodyMarkers, MarkerTaskPlan
@@ -178,7 +179,7 @@ def goal_splines(
     notes: list[str] = []
     out = []
     for plan in plans:
-        if plan.type == "position":
+        if plan.type == PositionTask.kind:
             track = samples[:, column[plan.site]]
             out.append(TaskGoalSpline(plan, None, PositionSpline(time, track, max_gap=max_gap),
                                       None))
@@ -204,6 +205,7 @@ def goal_splines(
         quats = np.full((time.size, 4), np.nan)
         quats[result.valid] = quat_from_matrix(R[result.valid])
         orientation = OrientationSpline(time, quats, max_gap=max_gap)
-        position = PositionSpline(time, p, max_gap=max_gap) if plan.type == "spatial" else None
+        spatial = plan.type == SpatialTask.kind
+        position = PositionSpline(time, p, max_gap=max_gap) if spatial else None
         out.append(TaskGoalSpline(plan, orientation, position, result.rms))
     return tuple(out), tuple(notes)

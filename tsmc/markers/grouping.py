@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from tsmc.control.tasks import OrientationTask, PositionTask, SpatialTask
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry import noncollinear
 from tsmc.model.coupling import independent_dofs
@@ -110,7 +111,8 @@ class MarkerTaskPlan:
     Attributes:
         name: Task name: ``<body>_orientation``, ``<body>_spatial`` or
             ``<marker>_position``.
-        type: ``'position'``, ``'orientation'`` or ``'spatial'``.
+        type: The task kind (:data:`tsmc.control.tasks.TASK_TYPES`): ``'position'``,
+            ``'orientation'`` or ``'spatial'``.
         body: The body the task acts on.
         site: The marker site of a position task, ``None`` otherwise (orientation and
             spatial tasks act on the body frame, the spatial position on its origin).
@@ -264,11 +266,11 @@ def plan_tasks(
         priority = int(overrides.get(g.body, rank[g.depth]))
         # (noncollinear needs at least 2 points to be called)
         if body_tasks and len(g.names) >= 3 and bool(noncollinear(g.p_body, g.weights)):
-            kind = "spatial" if translates(model, g.body_id) else "orientation"
+            kind = SpatialTask.kind if translates(model, g.body_id) else OrientationTask.kind
             plans.append(MarkerTaskPlan(f"{g.body}_{kind}", kind, g.body, None, g.names,
                                         priority))
             continue
         for name, weight in zip(g.names, g.weights, strict=True):
-            plans.append(MarkerTaskPlan(f"{name}_position", "position", g.body, name,
+            plans.append(MarkerTaskPlan(f"{name}_position", PositionTask.kind, g.body, name,
                                         (name,), priority, float(weight)))
     return tuple(sorted(plans, key=lambda p: p.priority))

@@ -57,6 +57,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from tsmc.control.tasks import OrientationTask, PositionTask
 from tsmc.defaults import METHODS
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import OrientationSpline, PositionSpline
@@ -211,8 +212,8 @@ def _kinematic_goals(
     :func:`~tsmc.pipelines.tsdik_goals.coordinate_specs`): the marker task plans, then one
     ``<joint>_coordinate`` task per coordinate of ``tsdik_config``.
     """
-    bodies = list(dict.fromkeys(p.body for p in plans if p.type != "position"))
-    sites = list(dict.fromkeys(p.site for p in plans if p.type == "position"))
+    bodies = list(dict.fromkeys(p.body for p in plans if p.type != PositionTask.kind))
+    sites = list(dict.fromkeys(p.site for p in plans if p.type == PositionTask.kind))
     body_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in bodies]
     site_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in sites]
     n = time.size
@@ -238,13 +239,13 @@ def _kinematic_goals(
     tasks = []
     for plan in plans:
         spec = task_spec(plan, tsdik_config)
-        if plan.type == "position":
+        if plan.type == PositionTask.kind:
             cols = site_col[plan.site]
             x, v, a = px[:, cols], pv[:, cols], pa[:, cols]
         else:
             quat, w, alpha = OrientationSpline(time, body_quat[:, bodies.index(plan.body)],
                                                max_gap=max_gap)(time)
-            if plan.type == "orientation":
+            if plan.type == OrientationTask.kind:
                 x, v, a = quat, w, alpha
             else:
                 cols = body_col[plan.body]

@@ -52,13 +52,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.control import (
-    CoordinateTask,
-    OrientationTask,
-    PositionTask,
-    SpatialTask,
-    Task,
-)
+from tsmc.control.tasks import TASK_TYPES, CoordinateTask, PositionTask, Task
 from tsmc.errors import InputError
 from tsmc.geometry.splines import PositionSpline
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec
@@ -66,6 +60,7 @@ from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.markers import (
     BodyMarkers,
     MarkerTaskPlan,
+    TaskGoalSpline,
     goal_splines,
     group_markers,
     marker_samples,
@@ -153,14 +148,6 @@ def step_grid(frame_times: NDArray[np.float64], h: float) -> tuple[NDArray, NDAr
     return grid, np.array(frame_steps)
 
 
-def _task(plant: Plant, plan: MarkerTaskPlan) -> Task:
-    if plan.type == "position":
-        return PositionTask(plant, site=plan.site, name=plan.name)
-    if plan.type == "orientation":
-        return OrientationTask(plant, body=plan.body, name=plan.name)
-    return SpatialTask(plant, body=plan.body, name=plan.name)
-
-
 def _untracked_joints(model: mujoco.MjModel, plans: tuple[MarkerTaskPlan, ...]) -> list[int]:
     """Independent hinge and slide joints that move no body with a task (e.g. the toes)."""
     tracked: set[int] = set()
@@ -205,12 +192,20 @@ def task_plans(
 
 
 def task_spec(plan: MarkerTaskPlan, config: TsdikConfig) -> TaskSpec:
-    """The goals-file description of a marker task: its target, priority, gains, weight."""
-    if plan.type == "position":
-        return TaskSpec(plan.name, "position", plan.site, frame="site", priority=plan.priority,
-                        kp=config.kp, kd=config.kd, weight=plan.weight)
-    return TaskSpec(plan.name, plan.type, plan.body, frame="body", priority=plan.priority,
+    """The goals-file description of a marker task: its target (the marker site of a
+    position task, else the body), priority, gains, weight."""
+    target, frame = (plan.body, "body") if plan.site is None else (plan.site, "site")
+    return TaskSpec(plan.name, plan.type, target, frame=frame, priority=plan.priority,
                     kp=config.kp, kd=config.kd, weight=plan.weight)
+
+
+def _samples(plant: Plant, spline: TaskGoalSpline, grid: NDArray[np.float64],
+             config: TsdikConfig) -> TaskSamples:
+    """The task of a marker goal spline (its class's ``from_spec``) and its goals on the
+    step grid."""
+    spec = task_spec(spline.plan, config)
+    return TaskSamples(spec, TASK_TYPES[spec.type].from_spec(plant, spec), *spline(grid),
+                       spline.valid(grid))
 
 
 def coordinate_specs(
@@ -223,7 +218,7 @@ def coordinate_specs(
     """
     top = min((p.priority for p in plans), default=0)
     return tuple(
-        TaskSpec(f"{joint}_coordinate", "coordinate", joint, frame="joint", priority=top,
+        TaskSpec(f"{joint}_coordinate", CoordinateTask.kind, joint, frame="joint", priority=top,
                  kp=config.kp, kd=config.kd, weight=weight)
         for joint, (_, weight) in (config.coordinates or {}).items()
     )
@@ -273,10 +268,7 @@ def marker_goals(
         fit=config.orientation_fit, reference_frame=reference_frame,
         initial_poses=initial_poses)
     notes += fit_notes
-    tracked = [
-        TaskSamples(task_spec(sp.plan, config), _task(plant, sp.plan), *sp(grid), sp.valid(grid))
-        for sp in splines
-    ]
+    tracked = [_samples(plant, sp, grid, config) for sp in splines]
     if config.feedforward == "fit" and not config.body_tasks:
         rows = np.flatnonzero((markers.time >= t0 - _TIME_TOLERANCE)
                               & (markers.time <= t1 + _TIME_TOLERANCE))
@@ -308,7 +300,7 @@ def _fitted_feedforward(
     positions are splined and differentiated on the step grid. ``samples`` ``(T, N, 3)``
     [m] are the (bridged, filtered) markers ``names`` at ``frame_times``.
     """
-    position = [e for e in tracked if e.spec.type == "position"]
+    position = [e for e in tracked if e.spec.type == PositionTask.kind]
     if not position:
         return tracked
     columns = [names.index(e.spec.target) for e in position]
@@ -339,7 +331,7 @@ def _fitted_feedforward(
                                                  max_gap=config.max_gap)(grid)
     out, k = [], 0
     for e in tracked:
-        if e.spec.type == "position":
+        if e.spec.type == PositionTask.kind:
             fitted = np.isfinite(v[:, k]).all(axis=1)[:, None]
             e = dataclasses.replace(e, v=np.where(fitted, v[:, k], e.v),
                                     a=np.where(fitted, a[:, k], e.a))
@@ -377,7 +369,7 @@ def coordinate_goals(
         if name in coordinates:
             continue
         value = float(q0[model.jnt_qposadr[joint]])
-        out.append(entry(TaskSpec(f"{name}_hold", "coordinate", name, frame="joint",
+        out.append(entry(TaskSpec(f"{name}_hold", CoordinateTask.kind, name, frame="joint",
                                   priority=lowest, kp=config.kp, kd=config.kd), value))
         notes.append(f"joint {name} moves no tracked body: held at its initial value "
                      f"{value:.4g} (lowest priority)")
