@@ -187,7 +187,6 @@ class Task(ABC):
 class _FrameTask(Task):
     """Common part of the tasks on a frame (body point or site)."""
 
-    _suffix: str  # default name: <frame>_<suffix>
     frames = ("body", "site")
 
     def __init__(
@@ -201,7 +200,7 @@ class _FrameTask(Task):
         name: str | None = None,
     ) -> None:
         self.frame: Frame = plant.frame(body=body, site=site, point=point)
-        self.name = name or f"{self.frame.name}_{self._suffix}"
+        self.name = name or f"{self.frame.name}_{self.kind}"
         self.axes = _axes(axes, self.full_dim, f"task '{self.name}'")
         selection = self._selection
         offset = self._rows.start
@@ -250,7 +249,6 @@ class PositionTask(_FrameTask):
     axis_labels = ("x", "y", "z")
     axis_units = ("m", "m", "m")
     _rows = slice(3, 6)
-    _suffix = "position"
 
     def value(self, plant: Plant) -> NDArray[np.float64]:
         return plant.frame_position(self.frame)
@@ -277,7 +275,6 @@ class OrientationTask(_FrameTask):
     axis_units = ("rad", "rad", "rad")
     quaternion = slice(0, 4)
     _rows = slice(0, 3)
-    _suffix = "orientation"
 
     @classmethod
     def from_spec(cls, plant: Plant, spec: TaskSpec) -> Task:
@@ -314,7 +311,6 @@ class SpatialTask(_FrameTask):
     error_parts = (("orientation", slice(0, 3)), ("position", slice(3, 6)))
     quaternion = slice(0, 4)
     _rows = slice(0, 6)
-    _suffix = "spatial"
 
     def value(self, plant: Plant) -> NDArray[np.float64]:
         return np.concatenate((plant.frame_quat(self.frame), plant.frame_position(self.frame)))
