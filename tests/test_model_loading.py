@@ -46,6 +46,25 @@ def test_osim_models_are_converted_once_and_cached(data_dir, tmp_path, monkeypat
         load_model_any(tmp_path / "absent.osim")
 
 
+def test_a_truncated_cache_entry_is_replaced_silently(data_dir, tmp_path, monkeypatch,
+                                                     capfd):
+    """A cut-off ``.mjb`` (an interrupted write) is converted again: MuJoCo's warning about
+    it reaches neither the terminal nor a ``MUJOCO_LOG.TXT`` in the working directory."""
+    monkeypatch.setenv("TSMC_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    source = data_dir / "constrained" / "closed_kinematic_chain.osim"
+    first = load_model_any(source)
+    (entry,) = (tmp_path / "cache").glob("*.mjb")
+    entry.write_bytes(entry.read_bytes()[:40])
+    capfd.readouterr()
+    again = load_model_any(source)
+    assert again.nq == first.nq and entry.stat().st_size > 40
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+    assert mujoco.get_mju_user_warning() is None  # the handler is restored
+
+
 def test_runtime_never_imports_the_converter():
     """Pipelines and an MJCF load leave ``tsmc.osim`` unimported (a fresh interpreter)."""
     code = (

@@ -140,7 +140,7 @@ def load_model_any(path: str | Path, *, lenient: bool = False) -> mujoco.MjModel
     cached = cache_dir() / f"{_cache_key(raw, lenient)}.mjb"
     if cached.is_file():
         try:
-            return mujoco.MjModel.from_binary_path(str(cached))
+            return _read_binary(cached)
         except (ValueError, mujoco.FatalError, OSError):
             pass  # a damaged cache entry: convert again and replace it
     from tsmc.osim.convert import convert_osim  # the one place a .osim model is converted
@@ -150,6 +150,23 @@ def load_model_any(path: str | Path, *, lenient: bool = False) -> mujoco.MjModel
     with contextlib.suppress(OSError, ValueError):  # caching is an optimisation: a cache
         _save_binary(model, cached)  # folder that cannot be written is not an error
     return model
+
+
+def _read_binary(path: Path) -> mujoco.MjModel:
+    """The model of a ``.mjb`` file. MuJoCo's warning about a damaged file (which it would
+    otherwise print and append to ``MUJOCO_LOG.TXT`` in the working directory) is kept
+    from the terminal and the folder: the caller replaces such an entry.
+
+    Raises:
+        ValueError: MuJoCo cannot read the file.
+    """
+    previous = mujoco.get_mju_user_warning()
+    warnings: list[str] = []
+    mujoco.set_mju_user_warning(warnings.append)
+    try:
+        return mujoco.MjModel.from_binary_path(str(path))
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def _save_binary(model: mujoco.MjModel, path: Path) -> None:
