@@ -190,6 +190,8 @@ def _opensim_cmc(t0: float, t1: float, out: Path, *, kinematics: Path | None = N
     wall time of ``run()`` and pelvis residual maxima over [t0, t1]."""
     import opensim  # noqa: PLC0415 - optional oracle
 
+    opensim.Logger.removeFileSink()  # else opensim.log lands beside the setup it loads
+
     work = out / "opensim"
     shutil.copytree(DATA, work, dirs_exist_ok=True)
     # the setup names ResultsRRA/ next to itself; the data keep it under reference/

@@ -76,6 +76,7 @@ def _opensim():
     except ImportError:
         return None
     opensim.Logger.setLevelString("warn")
+    opensim.Logger.removeFileSink()  # else opensim.log lands beside the models it loads
     return opensim
 
 

@@ -39,6 +39,7 @@ OPENSIM_IK = """
 import sys
 import opensim
 opensim.Logger.setLevelString("warn")
+opensim.Logger.removeFileSink()
 tool = opensim.InverseKinematicsTool(sys.argv[1])
 model = opensim.Model(sys.argv[2])
 tool.setModel(model)
