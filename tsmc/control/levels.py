@@ -82,11 +82,16 @@ class LevelRows:
         batched = set(batch) | set(sites)
         self.others = [(i, level[i], int(offsets[i]), int(offsets[i + 1]))
                        for i in range(len(level)) if i not in batched]
-        self.validity = [(tr.goal.table, tr.goal.index) for tr in level
-                         if isinstance(tr.goal, SampledGoal)
-                         and isinstance(tr.goal.table, GridGoals)]
-        if len(self.validity) != len(level):
-            self.validity = []
+        gridded = [(tr.goal.table, tr.goal.index) for tr in level
+                   if isinstance(tr.goal, SampledGoal) and isinstance(tr.goal.table, GridGoals)]
+        # per grid table: (table, the level's task positions, the table's task indices),
+        # so that a step looks each table up once
+        self.validity: list[tuple[GridGoals, NDArray[np.int64], NDArray[np.int64]]] = []
+        if len(gridded) == len(level):
+            for table in {id(t): t for t, _ in gridded}.values():
+                members = [(k, index) for k, (t, index) in enumerate(gridded) if t is table]
+                self.validity.append((table, np.array([k for k, _ in members], dtype=np.int64),
+                                      np.array([i for _, i in members], dtype=np.int64)))
 
         def gather(members, width):
             chosen = [level[i] for i in members]
@@ -113,7 +118,10 @@ class LevelRows:
         """``(n_tasks,)`` whether each task's goal is defined at t; ``None``: all are."""
         if not self.validity:
             return None
-        return np.array([table.defined(t)[index] for table, index in self.validity])
+        defined = np.empty(len(self.level), dtype=bool)
+        for table, members, indices in self.validity:
+            defined[members] = table.defined(t)[indices]
+        return defined
 
     def _site_arrays(self, defined: NDArray[np.bool_] | None) -> tuple[NDArray, ...]:
         """Site ids and per-row rows, goal columns, scales and gains of the defined sites."""
