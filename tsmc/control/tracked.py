@@ -37,9 +37,9 @@ from tsmc.geometry.splines import PositionSpline
 from tsmc.io.goals import GoalSet
 from tsmc.io.setups import CmcJointTask
 from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
+from tsmc.model.coordinates import HINGE, SLIDE
 from tsmc.plant import Plant
 from tsmc.plant._mujoco import object_names
-from tsmc.plant.dofs import HINGE, SLIDE
 
 __all__ = [
     "DEFAULT_JOINT_GAINS",

@@ -13,12 +13,13 @@ import mujoco
 from tsmc.errors import InputError
 from tsmc.model.keys import COUPLED_TEXT, SCALE_PREFIX, custom_text
 
-_HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
-_SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
-_BALL = int(mujoco.mjtJoint.mjJNT_BALL)
-_FREE = int(mujoco.mjtJoint.mjJNT_FREE)
-_QPOS_PARTS = {_FREE: ("px", "py", "pz", "qw", "qx", "qy", "qz"), _BALL: ("qw", "qx", "qy", "qz")}
-_DOF_PARTS = {_FREE: ("vx", "vy", "vz", "wx", "wy", "wz"), _BALL: ("wx", "wy", "wz")}
+HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
+SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
+BALL = int(mujoco.mjtJoint.mjJNT_BALL)
+FREE = int(mujoco.mjtJoint.mjJNT_FREE)
+"""MuJoCo's joint types as the ints of ``model.jnt_type``."""
+_QPOS_PARTS = {FREE: ("px", "py", "pz", "qw", "qx", "qy", "qz"), BALL: ("qw", "qx", "qy", "qz")}
+_DOF_PARTS = {FREE: ("vx", "vy", "vz", "wx", "wy", "wz"), BALL: ("wx", "wy", "wz")}
 
 
 def _labels(model: mujoco.MjModel, parts: dict[int, tuple[str, ...]]) -> tuple[str, ...]:
@@ -52,7 +53,7 @@ def coordinate_joints(model: mujoco.MjModel) -> dict[str, int]:
     joints = {}
     for j in range(model.njnt):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
-        if int(model.jnt_type[j]) not in (_HINGE, _SLIDE):
+        if int(model.jnt_type[j]) not in (HINGE, SLIDE):
             kind = mujoco.mjtJoint(int(model.jnt_type[j])).name.removeprefix("mjJNT_").lower()
             raise InputError(
                 f"joint '{name}' is a {kind} joint; analyze needs one hinge or slide joint "
@@ -79,7 +80,7 @@ def rotational_coordinates(model: mujoco.MjModel) -> tuple[str, ...]:
     return tuple(
         name
         for name, j in coordinate_joints(model).items()
-        if int(model.jnt_type[j]) == _HINGE
+        if int(model.jnt_type[j]) == HINGE
         and name not in coupled
         and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, SCALE_PREFIX + name) < 0
     )

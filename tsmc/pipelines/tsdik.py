@@ -54,6 +54,7 @@ from tsmc.errors import InputError
 from tsmc.io.goals import GoalSet
 from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.markers import MarkerTaskPlan
+from tsmc.model.coordinates import SLIDE
 from tsmc.pipelines.tsdik_config import DEFAULT_TIMESTEP, TsdikConfig
 from tsmc.pipelines.tsdik_goals import (
     TaskSamples,
@@ -65,7 +66,6 @@ from tsmc.pipelines.tsdik_goals import (
     step_grid,
 )
 from tsmc.plant import ConstraintModel, Plant, pinv, project
-from tsmc.plant.dofs import SLIDE
 from tsmc.plant.reduction import dependent_dofs, null_basis
 from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
 

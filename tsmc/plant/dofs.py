@@ -12,15 +12,11 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.model.coordinates import dof_labels
+from tsmc.model.coordinates import BALL, FREE, HINGE, SLIDE, dof_labels
 from tsmc.plant.plant import Plant
 
-__all__ = ["BALL", "FREE", "HINGE", "SLIDE", "dof_axes", "dof_layout"]
+__all__ = ["dof_axes", "dof_layout"]
 
-HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
-SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
-FREE = int(mujoco.mjtJoint.mjJNT_FREE)
-BALL = int(mujoco.mjtJoint.mjJNT_BALL)
 
 
 def dof_layout(model: mujoco.MjModel) -> tuple[list[str], NDArray[np.bool_], NDArray[np.bool_]]:

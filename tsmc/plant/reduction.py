@@ -19,7 +19,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from tsmc.plant.dofs import HINGE, SLIDE, dof_layout
+from tsmc.model.coordinates import HINGE, SLIDE
+from tsmc.plant.dofs import dof_layout
 from tsmc.plant.plant import Plant
 from tsmc.plant.stepping import project_state
 

@@ -24,11 +24,12 @@ from tsmc.errors import InputError
 from tsmc.io.goals import is_goals_file, read_goals
 from tsmc.io.loads import read_external_loads
 from tsmc.io.setups import read_actuator_set, read_cmc_tasks
+from tsmc.model.coordinates import HINGE, SLIDE
 from tsmc.model.coupling import default_qpos
 from tsmc.pipelines.cmc.actuators import Actuators, default_actuators, set_actuators
 from tsmc.pipelines.cmc.config import PROJECTION_TOLERANCE, CmcConfig
 from tsmc.plant import Plant
-from tsmc.plant.dofs import HINGE, SLIDE, dof_layout
+from tsmc.plant.dofs import dof_layout
 from tsmc.plant.loads import AppliedLoads, apply_external_loads
 from tsmc.plant.muscles import muscle_ids
 from tsmc.plant.reduction import assemble_dependent, dependent_dofs, null_basis
