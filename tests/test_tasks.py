@@ -154,3 +154,21 @@ def test_task_user_errors(plant):
         tracking_acceleration(plant, task, Goal(task.value(plant)), kp=[1, 2], kd=1)
     with pytest.raises(InputError, match="velocity must have 3"):
         tracking_acceleration(plant, task, Goal(task.value(plant), v=[1]), kp=1, kd=1)
+
+
+def test_a_coordinate_task_states_its_unit_from_its_joint():
+    """A coordinate on a slide is in metres, on a hinge in radians, and the stacked-error
+    layout of the controllers reports that unit."""
+    from tsmc.control.levels import error_layout
+    from tsmc.control.tracked import TrackedTask
+    from tsmc.control.tracking import Goal
+
+    plant = Plant.from_xml_string("""
+<mujoco><worldbody><body><joint name="s" type="slide"/><geom size="0.1" mass="1"/>
+<body><joint name="h" type="hinge"/><geom size="0.1" mass="1"/></body></body>
+</worldbody></mujoco>""")
+    slide, hinge = CoordinateTask(plant, joint="s"), CoordinateTask(plant, joint="h")
+    assert slide.axis_units == ("m",) and hinge.axis_units == ("rad",)
+    goal = lambda t: Goal(np.zeros(1), np.zeros(1), np.zeros(1))  # noqa: E731
+    _, parts = error_layout([[TrackedTask(slide, goal), TrackedTask(hinge, goal)]])
+    assert [unit for _, unit, _ in parts] == ["m", "rad"]

@@ -197,8 +197,8 @@ def error_layout(levels: Sequence[Sequence[TrackedTask]]
         for an empty axis label, as a coordinate's), and per task part
         ``(name, unit, columns)``: a task with ``error_parts`` (spatial) gives one part
         ``<task>:<part>`` per part with selected axes (``:orientation`` [rad],
-        ``:position`` [m]); other tasks one part in the unit of their first selected axis,
-        ``'m'`` for a translational (slide) coordinate.
+        ``:position`` [m]); other tasks one part in the unit of their first selected axis
+        (``'m'`` for a coordinate on a slide).
     """
     labels: list[str] = []
     parts = []
@@ -219,6 +219,6 @@ def error_layout(levels: Sequence[Sequence[TrackedTask]]
                         parts.append((f"{task.name}:{part}", task.axis_units[full.start],
                                       members))
                 continue
-            unit = "m" if tr.translational else task.axis_units[task.axes[0]]
+            unit = task.axis_units[task.axes[0]]
             parts.append((task.name, unit, tuple(cols)))
     return tuple(labels), tuple(parts)

@@ -330,8 +330,8 @@ class CoordinateTask(Task):
         joint: Joint name (hinge or slide).
         name: Report label (default ``<joint>_coordinate``).
 
-    Its error unit is ``'rad'`` (a hinge); a slide's, [m], is stated by
-    :attr:`tsmc.control.tracked.TrackedTask.translational`.
+    Its error unit, :attr:`axis_units`, is ``'rad'`` on a hinge and ``'m'`` on a slide (set
+    per task from the joint).
 
     Raises:
         InputError: The joint is a ball or free joint.
@@ -350,6 +350,8 @@ class CoordinateTask(Task):
         if kind not in (int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE)):
             raise InputError(f"coordinate task on joint '{joint}': valid joint types: hinge, slide")
         self.joint = joint
+        if kind == int(mujoco.mjtJoint.mjJNT_SLIDE):
+            self.axis_units = ("m",)
         self.qpos_adr, self.dof_adr = plant.joint_addresses(jid)
         self.name = name or f"{joint}_coordinate"
         self.axes = (0,)

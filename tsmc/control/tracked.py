@@ -66,7 +66,6 @@ class TrackedTask:
         goal: t [s] -> desired (x, v, a) in the task's full coordinates.
         kp: Position gain k_p [1/s²], a number or one per selected axis.
         kd: Velocity gain k_d [1/s], a number or one per selected axis.
-        translational: A coordinate task on a slide joint (error in m).
         weight: Rows scaled by √weight inside the priority level.
 
     Raises:
@@ -77,7 +76,6 @@ class TrackedTask:
     goal: Callable[[float], Goal]
     kp: float | tuple[float, ...] = 200.0
     kd: float | tuple[float, ...] = 20.0
-    translational: bool = False
     weight: float = 1.0
 
     def __post_init__(self) -> None:
@@ -114,12 +112,10 @@ def task_levels(plant: Plant, goals: GoalSet, where: str,
         for tg in level:
             spec = tg.spec
             task = task_from_spec(plant, spec, f"{where}, task '{spec.name}'")
-            slide = isinstance(task, CoordinateTask) and int(
-                plant.model.jnt_type[plant.joint_id(task.joint)]) == SLIDE
             tracked.append(TrackedTask(
                 task=task, goal=SampledGoal(table, index[id(tg)]),
                 kp=spec.kp if gains[0] is None else gains[0],
-                kd=spec.kd if gains[1] is None else gains[1], translational=slide,
+                kd=spec.kd if gains[1] is None else gains[1],
                 weight=spec.weight,
             ))
         levels.append(tuple(tracked))
@@ -203,7 +199,7 @@ def coordinate_levels(
         cutoff_hz=lowpass_hz if lowpass_hz is not None and lowpass_hz > 0 else None))
     level = tuple(
         TrackedTask(CoordinateTask(plant, joint=name, name=name), SplineGoal(spline, i), kp, kd,
-                    int(model.jnt_type[joints.index(name)]) == SLIDE, weight)
+                    weight)
         for i, (name, kp, kd, weight) in enumerate(chosen)
     )
     return (level,), times

@@ -46,7 +46,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.control import CoordinateTask, PositionTask, solve_priority
+from tsmc.control import PositionTask, solve_priority
 from tsmc.control.goals import GridGoals, SampledGoal
 from tsmc.control.levels import LevelRows
 from tsmc.control.tracked import TrackedTask as Tracked
@@ -54,7 +54,6 @@ from tsmc.errors import InputError
 from tsmc.io.goals import GoalSet
 from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.markers import MarkerTaskPlan
-from tsmc.model.coordinates import SLIDE
 from tsmc.pipelines.tsdik_config import DEFAULT_TIMESTEP, TsdikConfig
 from tsmc.pipelines.tsdik_goals import (
     TaskSamples,
@@ -138,19 +137,11 @@ def _levels(plant: Plant, tracked: list[TaskSamples], table: GridGoals, kp: floa
                     and tracked[i].task.frame.site_id >= 0
                     and tuple(tracked[i].task.axes) == (0, 1, 2)]
         ordered = on_sites + [i for i in group if i not in on_sites]
-        level = [_tracked(plant, tracked[i], SampledGoal(table, i), kp, kd) for i in ordered]
+        # the controller's tracked task of each TSDIK task: its goal a column of the samples
+        level = [Tracked(task=tracked[i].task, goal=SampledGoal(table, i), kp=kp, kd=kd,
+                         weight=tracked[i].spec.weight) for i in ordered]
         levels.append(LevelRows(plant, level, compress=True))
     return levels
-
-
-def _tracked(plant: Plant, entry: TaskSamples, goal: SampledGoal, kp: float,
-             kd: float) -> Tracked:
-    """The controller's tracked task of a TSDIK task: its goal a column of the step samples."""
-    task = entry.task
-    slide = isinstance(task, CoordinateTask) and int(
-        plant.model.jnt_type[plant.joint_id(task.joint)]) == SLIDE
-    return Tracked(task=task, goal=goal, kp=kp, kd=kd,
-                   translational=slide, weight=entry.spec.weight)
 
 
 def run_tsdik(
