@@ -216,7 +216,7 @@ def run_tsdik(
     frame_of_step = {int(s): f for f, s in enumerate(frame_steps)}
     steps = grid.size - 1
     midpoint = config.held_forces == "midpoint"
-    valid = np.array([e.valid for e in tracked]).reshape(len(tracked), grid.size)
+    valid = table.valid.T  # (tasks, steps)
     # step k has the tasks of step k − 1 (τ continues smoothly there)
     same_tasks = np.concatenate([[False], np.all(valid[:, 1:] == valid[:, :-1], axis=0)])
     tau_previous = np.zeros(model.nv)
