@@ -62,6 +62,11 @@ from tsmc.osim.joints import Coordinate
 from tsmc.plant._mujoco import tendon_jacobian
 
 MUSCLE_TYPES = ("Thelen2003Muscle", "Millard2012EquilibriumMuscle", "Schutte1993Muscle_Deprecated")
+MODELLED_MUSCLES = (*MUSCLE_TYPES, "DeGrooteFregly2016Muscle")
+"""Muscle classes whose own curves and tendon :mod:`tsmc.muscles` computes."""
+_NOT_PROPERTIES = ("GeometryPath", "Appearance")
+_FUNCTIONS = ("SimmSpline", "NaturalCubicSpline", "GCVSpline", "PiecewiseLinearFunction",
+              "PiecewiseConstantFunction", "LinearFunction", "Constant", "PolynomialFunction")
 DEFAULT_VMAX = 10.0
 """[l0/s] used when a file gives no positive ``max_contraction_velocity``."""
 _MIN_RANGE0 = 0.01
@@ -238,6 +243,55 @@ def _muscle(doc: OsimDocument, elem: ET.Element) -> Muscle:
         control_range=_control(doc, elem, (0.0, 1.0)),
         notes=tuple(notes),
     )
+
+
+@dataclass(frozen=True)
+class MuscleProperties:
+    """A muscle's properties as its file spells them.
+
+    Attributes:
+        name: The muscle's name.
+        force_type: Its OpenSim class.
+        properties: Property → text of every leaf property; those of nested objects (curves,
+            activation models) as ``"<ObjectClass>/<property>"``; the path is left out.
+        where: ``file:line`` of the muscle's element, for error messages.
+    """
+
+    name: str
+    force_type: str
+    properties: dict[str, str]
+    where: str
+
+
+def muscle_properties(doc: OsimDocument) -> tuple[MuscleProperties, ...]:
+    """The enabled muscles of :data:`MODELLED_MUSCLES` in the ForceSet, in file order."""
+    out = []
+    for elem in named_children(doc, doc.model.find("ForceSet")):
+        if elem.tag not in MODELLED_MUSCLES:
+            continue
+        if doc.flag(elem, "isDisabled", False) or not doc.flag(elem, "appliesForce", True):
+            continue
+        flat: dict[str, str] = {}
+        _flatten(elem, "", flat)
+        out.append(MuscleProperties(elem.get("name", ""), elem.tag, flat,
+                                    f"{doc.path}:{doc.line(elem)}"))
+    return tuple(out)
+
+
+def _flatten(elem: ET.Element, prefix: str, out: dict[str, str]) -> None:
+    """Leaf texts under ``elem``; a function written in OpenSim 3's form, the property's
+    name as the ``name`` of its function element (``<SimmSpline name="tendon_force_length_
+    curve">``), gets OpenSim 4's key (``tendon_force_length_curve/SimmSpline/x``)."""
+    for child in elem:
+        if not isinstance(child.tag, str) or child.tag in _NOT_PROPERTIES:
+            continue
+        if len(child):
+            key = child.tag
+            if not prefix and child.tag in _FUNCTIONS and child.get("name"):
+                key = f"{child.get('name')}/{child.tag}"
+            _flatten(child, f"{prefix}{key}/", out)
+        else:
+            out[f"{prefix}{child.tag}"] = (child.text or "").strip()
 
 
 def read_actuators(

@@ -1,0 +1,1 @@
+"""OpenSim's muscle models, vectorised over muscles and samples (one module per type)."""
