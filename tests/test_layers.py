@@ -22,7 +22,7 @@ LAYERS = (
     ("tsmc",),
     ("tsmc.pipelines",),
     ("tsmc.control", "tsmc.solvers", "tsmc.markers", "tsmc.reports", "tsmc.osim"),
-    ("tsmc.plant", "tsmc.geometry", "tsmc.model"),
+    ("tsmc.plant", "tsmc.geometry", "tsmc.model", "tsmc.muscles"),
     ("tsmc.io",),
     ("tsmc.errors", "tsmc.defaults"),
 )
