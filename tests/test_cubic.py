@@ -23,8 +23,8 @@ def test_matches_scipy_on_random_knots(n, width):
         expected = reference(times, nu)
         got = ours(times, nu)
         assert got.shape == expected.shape
-        tolerance = 1e-9 * scale * max(1.0, (t[-1] - t[0]) ** (2 - nu))
-        np.testing.assert_allclose(got, expected, rtol=1e-9, atol=tolerance)
+        tolerance = 1e-11 * scale * max(1.0, (t[-1] - t[0]) ** (2 - nu))
+        np.testing.assert_allclose(got, expected, rtol=1e-11, atol=tolerance)
     np.testing.assert_allclose(ours(t), y, rtol=0, atol=1e-13 * np.abs(y).max())
 
 
