@@ -46,9 +46,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.control import PositionTask, solve_priority
+from tsmc.control import PositionTask
 from tsmc.control.goals import GridGoals, SampledGoal
 from tsmc.control.levels import LevelRows
+from tsmc.control.loop import StepLoop, control_step
 from tsmc.control.tracked import TrackedTask as Tracked
 from tsmc.errors import InputError
 from tsmc.io.goals import GoalSet
@@ -64,9 +65,9 @@ from tsmc.pipelines.tsdik_goals import (
     match_and_plan,
     step_grid,
 )
-from tsmc.plant import ConstraintModel, Plant, pinv, project
+from tsmc.plant import ConstraintModel, Plant, pinv
 from tsmc.plant.reduction import dependent_dofs, null_basis
-from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
+from tsmc.plant.stepping import hard_accelerations, project_state
 
 __all__ = ["TsdikResult", "run_tsdik"]
 
@@ -211,41 +212,33 @@ def run_tsdik(
     qpos = np.zeros((n_frames, model.nq))
     qvel = np.zeros((n_frames, model.nv))
     errors = {e.spec.name: np.full((n_frames, e.task.full_dim), np.nan) for e in tracked}
-    max_violation = violation
-    t_controller = t_integration = t_projection = 0.0
+    t_controller = 0.0
     frame_of_step = {int(s): f for f, s in enumerate(frame_steps)}
-    steps = grid.size - 1
     midpoint = config.held_forces == "midpoint"
     valid = table.valid.T  # (tasks, steps)
     # step k has the tasks of step k − 1 (τ continues smoothly there)
     same_tasks = np.concatenate([[False], np.all(valid[:, 1:] == valid[:, :-1], axis=0)])
     tau_previous = np.zeros(model.nv)
-    for k in range(grid.size):
+    loop = StepLoop(plant, grid, q, v, tolerance=config.projection_tolerance)
+    for step in loop:
         tick = _time.perf_counter()
-        if not (np.array_equal(plant.data.qpos, q) and np.array_equal(plant.data.qvel, v)):
-            plant.set_state(q, v)
+        k = step.k
         frame = frame_of_step.get(k)
         if frame is not None:
-            qpos[frame], qvel[frame] = q, v
-        if k == steps:
+            qpos[frame], qvel[frame] = step.q, step.v
+        if step.last:
             for e in tracked:
                 if e.valid[k]:
                     errors[e.spec.name][frame] = e.task.error(plant, e.x[k])
-            break
-        projection = project(plant, c_model)
-        t = float(grid[k])
-        terms = []
-        for rows in levels:
-            term, error = rows.term(plant, t)
-            if term is not None:
-                terms.append(term)
-            if frame is not None:
-                for tr, lo, hi in zip(rows.level, rows.offsets[:-1], rows.offsets[1:],
+            continue
+        control = control_step(plant, levels, c_model, step.t)
+        if frame is not None:
+            for level, error in zip(levels, control.errors, strict=True):
+                for tr, lo, hi in zip(level.level, level.offsets[:-1], level.offsets[1:],
                                       strict=True):
                     if table.valid[k, tr.goal.index]:
                         errors[tr.task.name][frame] = error[lo:hi]
-        result = solve_priority(projection, terms)
-        h = float(grid[k + 1] - grid[k])
+        result = control.result
         tau = result.tau
         if midpoint and same_tasks[k]:
             # the controller's τ extrapolated to the step's midpoint (held_forces='midpoint')
@@ -254,22 +247,16 @@ def run_tsdik(
         if c_model is not ConstraintModel.A:
             qdd = hard_accelerations(plant, tau)
         else:
-            qdd = result.qdd if tau is result.tau else projection.accelerations(tau)
-        tock = _time.perf_counter()
-        q, v = rk4_step(plant, q, v, tau, h, a0=qdd)
-        tack = _time.perf_counter()
-        q, v, _, violation = project_state(plant, q, v, tolerance=config.projection_tolerance,
-                                           velocity_tolerance=config.projection_tolerance / h,
-                                           t=float(grid[k + 1]))
-        max_violation = max(max_violation, violation)
-        t_controller += tock - tick
-        t_integration += tack - tock
-        t_projection += _time.perf_counter() - tack
+            qdd = result.qdd if tau is result.tau else control.projection.accelerations(tau)
+        step.drive(tau, a0=qdd)
+        t_controller += _time.perf_counter() - tick
+    max_violation = max(violation, float(np.max(loop.violation)))
+    t_integration, t_projection = loop.timings["integration"], loop.timings["projection"]
     timings.update(controller=t_controller, integration=t_integration,
                    projection=t_projection, total=_time.perf_counter() - start)
     return TsdikResult(
         time=frame_times.copy(), qpos=qpos, qvel=qvel, goals=goals,
         task_errors=MappingProxyType(errors), notes=tuple(notes),
         constraint_violation_max=float(max_violation), timings=MappingProxyType(timings),
-        steps=steps, timestep=h_max, plans=plans,
+        steps=grid.size - 1, timestep=h_max, plans=plans,
     )
