@@ -61,15 +61,15 @@ from numpy.typing import ArrayLike, NDArray
 from tsmc.control import ControllerResult, Task
 from tsmc.control.goals import FunctionGoal
 from tsmc.control.levels import LevelRows
-from tsmc.control.priority import solve_priority
+from tsmc.control.loop import StepLoop, control_step
 from tsmc.control.tracked import TrackedTask
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.io.storage import write_storage
 from tsmc.model.coordinates import dof_labels as velocity_labels
 from tsmc.model.coordinates import qpos_labels as coordinate_labels
-from tsmc.plant import PINV_RTOL, ConstraintModel, Plant, project
+from tsmc.plant import PINV_RTOL, ConstraintModel, Plant
 from tsmc.plant._mujoco import object_names
-from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
+from tsmc.plant.stepping import hard_accelerations, project_state
 
 __all__ = [
     "SimulationConfig",
@@ -339,13 +339,10 @@ def simulate(
     steps = max(1, int(round(config.duration / h)))
     T = steps + 1
     c_model = ConstraintModel.parse(config.constraint_model)
-    project_kw = {
-        "tolerance": config.projection_tolerance,
-        "velocity_tolerance": config.projection_tolerance / h,
-        "max_iterations": config.max_projection_iterations,
-    }
-
-    q, v, drift0, violation0 = project_state(plant, q, v, t=0.0, **project_kw)
+    q, v, drift0, violation0 = project_state(
+        plant, q, v, tolerance=config.projection_tolerance,
+        velocity_tolerance=config.projection_tolerance / h,
+        max_iterations=config.max_projection_iterations)
     nc = plant.nc
     nb = model.nbody - 1
     qpos_labels, dof_labels = coordinate_labels(model), velocity_labels(model)
@@ -373,26 +370,21 @@ def simulate(
     tracked = [dataclasses.replace(tt, goal=FunctionGoal(tt.goal, tt.task)) for tt in tasks]
     levels = [LevelRows(plant, [tt]) for tt in tracked]
 
-    for k in range(T):
-        t = k * h
-        if not (np.array_equal(plant.data.qpos, q) and np.array_equal(plant.data.qvel, v)):
-            plant.set_state(q, v)  # else the projection left the plant at this state
-        controller_projection = project(plant, c_model, rtol=config.rtol)
-        goals = [tt.goal(t) for tt in tracked]
-        terms = [rows.term(plant, t)[0] for rows in levels]
-        result: ControllerResult = solve_priority(
-            controller_projection,
-            terms,
-            selection=selection,
-            tau0=config.tau0,
-            rtol=config.rtol,
-        )
+    loop = StepLoop(plant, np.arange(T) * h, q, v, durations=np.full(steps, h),
+                    tolerance=config.projection_tolerance,
+                    max_iterations=config.max_projection_iterations)
+    for step in loop:
+        k = step.k
+        goals = [tt.goal(step.t) for tt in tracked]
+        control = control_step(plant, levels, c_model, step.t, selection=selection,
+                               tau0=config.tau0, rtol=config.rtol)
+        result: ControllerResult = control.result
         if c_model is ConstraintModel.A:
-            qdd = controller_projection.accelerations(result.tau)
+            qdd = control.projection.accelerations(result.tau)
         else:
             qdd = hard_accelerations(plant, result.tau)
 
-        rec_q[k], rec["u"][k], rec["udot"][k] = q, v, qdd
+        rec_q[k], rec["u"][k], rec["udot"][k] = step.q, step.v, qdd
         rec["tau"][k], rec["tau_c"][k] = result.tau, result.tau_c
         rec["tau_tasks"][k], rec["tau_null"][k] = result.tau_tasks, result.tau_null
         rec["tau_selection"][k] = result.tau_selection
@@ -402,7 +394,7 @@ def simulate(
         body_pos[k] = plant.data.xpos[1:]
         body_quat[k] = plant.data.xquat[1:]
         for store, tt, goal, term, force in zip(
-            per_task, tasks, goals, terms, result.tasks, strict=True
+            per_task, tasks, goals, control.terms, result.tasks, strict=True
         ):
             task = tt.task
             store["x"][k] = task.value(plant)
@@ -414,12 +406,9 @@ def simulate(
             store["error"][k] = task.error(plant, goal.x)
             store["f"][k] = force.f
             store["tau"][k] = force.tau
-        if k == steps:
-            break
-        q, v = rk4_step(plant, q, v, result.tau, h, a0=qdd)
-        q, v, drift[k + 1], violation[k + 1] = project_state(
-            plant, q, v, t=(k + 1) * h, **project_kw
-        )
+        if not step.last:
+            step.drive(result.tau, a0=qdd)
+    drift[1:], violation[1:] = loop.drift[1:], loop.violation[1:]
 
     body_names = tuple(
         name or f"body{b}"

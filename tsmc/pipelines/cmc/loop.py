@@ -66,13 +66,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.control.levels import LevelRows, error_layout
-from tsmc.control.priority import solve_priority
+from tsmc.control.loop import StepLoop, control_step
 from tsmc.model.coordinates import qpos_labels
 from tsmc.pipelines.cmc.actuators import residuals_as_actuators
 from tsmc.pipelines.cmc.config import PROJECTION_TOLERANCE
 from tsmc.pipelines.cmc.problem import CmcProblem
 from tsmc.pipelines.cmc.result import CmcResult
-from tsmc.plant import ConstraintModel, Plant, project
+from tsmc.plant import ConstraintModel, Plant
 from tsmc.plant._mujoco import object_names
 from tsmc.plant.activation import ActivationDynamics
 from tsmc.plant.muscles import (
@@ -82,7 +82,6 @@ from tsmc.plant.muscles import (
     muscle_state,
 )
 from tsmc.plant.reduction import constraint_columns, null_basis
-from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
 from tsmc.solvers.redundancy import (
     RedundancyError,
     RedundancySettings,
@@ -163,28 +162,31 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     widenings = np.zeros(T, dtype=np.int64)
     interior_point_solves = 0
     failures: list[float] = []
-    drift_max = 0.0
     timing = dict.fromkeys(("controller", "redundancy", "activation", "integration"), 0.0)
 
-    q, v = problem.q0.copy(), problem.v0.copy()
     act = np.zeros(m)
-    plant.set_state(q, v)
+    plant.set_state(problem.q0, problem.v0)
     violation[0] = float(np.max(np.abs(plant.phi), initial=0.0))
+    loop = StepLoop(plant, times, problem.q0.copy(), problem.v0.copy(),
+                    durations=np.full(K, cfg.control_interval), tolerance=PROJECTION_TOLERANCE)
+    stage: StageForces | None = None  # the forces of the interval just integrated
 
-    for k in range(T):
-        t = float(times[k])
+    for step in loop:
+        k, t, q, v = step.k, step.t, step.q, step.v
+        if stage is not None:
+            act = stage.activation
+            if stage.applied:
+                rec_beta[k - 1] = np.mean(stage.applied, axis=0)
         clock = _time.perf_counter()
-        plant.set_state(q, v)
         t_loads = t + 0.5 * cfg.control_interval if k < K else t  # the interval's midpoint
         ext = None if loads is None else loads.generalized_force(plant, t_loads)
         if ext is not None:
             plant.update(qfrc_external=ext)
-        terms, errors = zip(*(rows.term(plant, t) for rows in level_rows), strict=True)
-        projection = project(plant, c_model)
-        result = solve_priority(projection, list(terms), tau0=cfg.tau0)
+        control = control_step(plant, level_rows, c_model, t, tau0=cfg.tau0)
+        result = control.result
         tau = result.tau
         rec_q[k], rec_u[k], rec_tau[k] = q, v, tau
-        rec_err[k] = np.concatenate(errors)
+        rec_err[k] = np.concatenate(control.errors)
         timing["controller"] += _time.perf_counter() - clock
 
         if muscles_on:
@@ -220,38 +222,28 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         else:
             beta = tau[acts.dofs]
             rec_beta[k] = rec_plan[k] = beta
-        if k == K:
-            break
+        if step.last:
+            continue
 
-        clock = _time.perf_counter()
         ext_force = np.zeros(nv) if ext is None else ext
         stage = None
-        if muscles_on and cfg.reserve_feedback:
-            planned = tau_r.copy()  # the muscles' share of Zᵀ τ (Eq. 43's equality)
-            planned[reserve_rows] -= beta
-            bound = np.maximum(acts.beta_max, np.abs(beta))  # widened bounds stay widened
-            stage = StageForces(ids, ext_force, feedback=ReserveFeedback(
-                independent_basis if Z is None else Z, planned, beta, bound, reserve_rows, S))
-        elif muscles_on:
-            stage = StageForces(ids, S @ beta + ext_force)
-        held = tau + ext_force
-        for step in range(n_steps):
-            t_step = t + step * h
-            if stage is not None:
-                stage.hold(act)
-            plant.set_state(q, v)
-            a0 = hard_accelerations(plant, held if stage is None else stage(plant))
-            q, v = rk4_step(plant, q, v, held if stage is None else stage, h, a0=a0)
-            q, v, before, after = project_state(
-                plant, q, v, tolerance=PROJECTION_TOLERANCE,
-                velocity_tolerance=PROJECTION_TOLERANCE / h, t=t_step + h)
-            drift_max = max(drift_max, before)
-            violation[k + 1] = max(violation[k + 1], after)
-            if muscles_on:
-                act = dyn.step(act, excitation, h)
-        timing["integration"] += _time.perf_counter() - clock
-        if stage is not None and stage.applied:
-            rec_beta[k] = np.mean(stage.applied, axis=0)
+        if muscles_on:
+            feedback = None
+            if cfg.reserve_feedback:
+                planned = tau_r.copy()  # the muscles' share of Zᵀ τ (Eq. 43's equality)
+                planned[reserve_rows] -= beta
+                bound = np.maximum(acts.beta_max, np.abs(beta))  # widened bounds stay widened
+                feedback = ReserveFeedback(independent_basis if Z is None else Z, planned,
+                                           beta, bound, reserve_rows, S)
+            held_forces = ext_force if feedback is not None else S @ beta + ext_force
+            stage = StageForces(ids, held_forces, activation=act, excitation=excitation,
+                                dynamics=dyn, feedback=feedback)
+            step.drive(stage, substeps=n_steps)
+        else:
+            step.drive(tau + ext_force, substeps=n_steps)
+    violation[1:] = loop.violation[1:]
+    drift_max = float(np.max(loop.drift))
+    timing["integration"] = loop.timings["integration"] + loop.timings["projection"]
 
     coordinate_labels = qpos_labels(model)
     as_actuators = residuals_as_actuators(model, acts, rec_q, rec_beta)
@@ -307,30 +299,43 @@ class ReserveFeedback:
 
 
 class StageForces:
-    """τ(plant) of the muscles plus held (or fed-back) generalized forces, at each RK4 stage.
+    """τ(plant) of the muscles plus held (or fed-back) generalized forces, at each RK4 stage
+    (:class:`~tsmc.control.loop.StagedForces`).
 
     Muscle forces use the activation held over the step (MuJoCo's convention: the force of
-    a step uses the activation at its start) at the stage's state; the external loads are
-    held over the control interval, and the reserves too unless ``feedback`` is given.
-    :attr:`applied` collects the reserves of each step's first stage.
+    a step uses the activation at its start) at the stage's state, and the activation
+    advances by MuJoCo's Euler step after each step under the interval's excitation; the
+    external loads are held over the control interval, and the reserves too unless
+    ``feedback`` is given. :attr:`applied` collects the reserves of each step's first
+    stage; :attr:`activation` is the activation reached.
     """
 
     def __init__(self, muscles: NDArray[np.int64], held: NDArray[np.float64], *,
+                 activation: NDArray[np.float64], excitation: NDArray[np.float64],
+                 dynamics: ActivationDynamics,
                  feedback: ReserveFeedback | None = None) -> None:
         self._muscles = muscles
         self._held = held
         self._feedback = feedback
-        self._activation = np.zeros(muscles.size)
+        self._excitation = excitation
+        self._dynamics = dynamics
+        self.activation = activation
+        self._step_activation = activation
         self._first = False
         self.applied: list[NDArray[np.float64]] = []
 
-    def hold(self, activation: NDArray[np.float64]) -> None:
-        """Activation of the next step."""
-        self._activation = activation.copy()
+    def begin(self) -> None:
+        """Hold the current activation over the next step."""
+        self._step_activation = self.activation.copy()
         self._first = True
 
+    def end(self, h: float) -> None:
+        """Advance the activation over the step h [s] just taken."""
+        self.activation = self._dynamics.step(self.activation, self._excitation, h)
+
     def __call__(self, plant: Plant) -> NDArray[np.float64]:
-        force = self._held + muscle_generalized_force(plant, self._muscles, self._activation)
+        force = self._held + muscle_generalized_force(plant, self._muscles,
+                                                      self._step_activation)
         if self._feedback is None:
             return force
         beta = self._feedback.reserves(force - self._held)
