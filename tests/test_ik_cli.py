@@ -304,3 +304,20 @@ def test_filter_is_applied_and_errors_use_the_recorded_markers(tmp_path):
     assert np.nanmean(smooth.errors.rms) >= np.nanmean(raw.errors.rms) - 1e-9
     jerk = [np.abs(np.diff(r.coordinates.to_numpy(), 3, axis=0)).mean() for r in (raw, smooth)]
     assert jerk[1] < 0.5 * jerk[0]
+
+
+def test_ik_takes_a_loaded_model_and_read_markers_as_it_takes_files():
+    model = mujoco.MjModel.from_xml_path(str(ARM))
+    markers = tsmc.read_trc(TRIAL)
+    for method in ("opt", "tsdik"):
+        config = tsmc.IkConfig(method=method)
+        from_files = tsmc.ik(ARM, TRIAL, config=config)
+        from_objects = tsmc.ik(model, markers, config=config)
+        np.testing.assert_array_equal(from_objects.qpos, from_files.qpos)
+        assert from_objects.trial.name == TRIAL.name  # the TRC header names the file
+        assert str(from_objects.model) == "<MjModel>"
+    in_mm = tsmc.MarkerTrajectory(time=markers.time, frames=markers.frames,
+                                  labels=markers.labels, positions=markers.positions * 1e3,
+                                  units="mm", header=markers.header)
+    with pytest.raises(tsmc.InputError, match="metres"):
+        tsmc.ik(model, in_mm)

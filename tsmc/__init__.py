@@ -7,7 +7,8 @@ The public API below is the library behind the ``tsmc`` command. Each verb (``ik
 ``analyze``, ``compare``, ``convert``) computes and writes nothing; ``write_<verb>`` writes
 what it returned, atomically, and is what the subcommand calls next:
 
-* ``ik(model_path, trial, *, setup, config) -> IkRun``; ``write_ik(run, outdir, *,
+* ``ik(model, trial, *, setup, config) -> IkRun`` (a model file or ``MjModel``, a ``.trc``
+  file or markers read by ``read_trc``); ``write_ik(run, outdir, *,
   format) -> dict`` (the ``_summary.json`` written);
 * ``cmc(plant, goals, *, config, tasks, external_loads, actuators) -> CmcRun``;
   ``write_cmc(run, outdir, *, trial, format) -> dict`` (the ``_summary.json`` written);
@@ -17,7 +18,9 @@ what it returned, atomically, and is what the subcommand calls next:
   path, *, format) -> Path``;
 * ``convert(osim_path, *, lenient) -> (mjcf_xml, ConversionReport)``;
   ``write_convert(mjcf_xml, path) -> Path``;
-* ``inspect(model, *, source) -> ModelSummary``,
+* ``inspect(model, *, source) -> ModelSummary``;
+* ``simulate(plant, tasks, *, config, q0, qd0) -> SimulationResult``, the torque-driven
+  task-space simulation of a :class:`Plant` with :class:`TrackedTask` goals,
 
 next to ``load_model`` (MJCF or ``.osim``), the settings and result dataclasses and the
 error types of :mod:`tsmc.errors`. Names other than the errors are loaded on first access
@@ -43,6 +46,8 @@ __version__ = "0.1.0"
 # public name -> "module:attribute" it is loaded from
 _LAZY = {
     "load_model": "tsmc.model.loading:load_model_any",
+    "read_trc": "tsmc.io.trc:read_trc",
+    "MarkerTrajectory": "tsmc.io.marker_trajectory:MarkerTrajectory",
     "ik": "tsmc.pipelines.ik:run_ik",
     "write_ik": "tsmc.pipelines.ik_outputs:write_ik",
     "IkConfig": "tsmc.pipelines.ik:IkConfig",
@@ -63,6 +68,11 @@ _LAZY = {
     "convert": "tsmc.osim.convert:convert_osim",
     "write_convert": "tsmc.osim.convert:write_mjcf",
     "ConversionReport": "tsmc.osim.report:ConversionReport",
+    "simulate": "tsmc.pipelines.simulate:simulate",
+    "SimulationConfig": "tsmc.pipelines.simulate:SimulationConfig",
+    "SimulationResult": "tsmc.pipelines.simulate:SimulationResult",
+    "Plant": "tsmc.plant:Plant",
+    "TrackedTask": "tsmc.control.tracked:TrackedTask",
     "inspect": "tsmc.model.summary:summarize_model",
     "ModelSummary": "tsmc.model.summary:ModelSummary",
 }

@@ -266,8 +266,8 @@ def _kinematic_goals(
 
 
 def run_ik(
-    model_path: str | Path,
-    trial: str | Path,
+    model_path: str | Path | mujoco.MjModel,
+    trial: str | Path | MarkerTrajectory,
     *,
     setup: str | Path | None = None,
     config: IkConfig = IkConfig(),
@@ -276,8 +276,10 @@ def run_ik(
     """Solve the IK of ``trial`` on the model (see :mod:`tsmc.pipelines.ik`); nothing is written.
 
     Args:
-        model_path: MJCF or ``.osim`` model (:func:`tsmc.model.loading.load_model_any`).
-        trial: The ``.trc`` file.
+        model_path: MJCF or ``.osim`` model (:func:`tsmc.model.loading.load_model_any`),
+            or a loaded MuJoCo model (named ``<MjModel>`` in the outputs).
+        trial: The ``.trc`` file, or markers already read (positions in metres; named by
+            their header's file name, as OpenSim writes it into a TRC file).
         setup: Optional OpenSim IK setup (weights, coordinate tasks, time range).
         config: Settings; ``config.t0``/``t1`` override the setup's time range.
         progress: Optional ``progress(done, total)`` over the frames.
@@ -292,9 +294,19 @@ def run_ik(
             failed solve.
     """
     started = tick = _time.perf_counter()
-    trial, model_path = Path(trial), Path(model_path)
-    model = load_model_any(model_path)
-    markers = read_trc(trial)
+    if isinstance(model_path, mujoco.MjModel):
+        model, model_path = model_path, Path("<MjModel>")
+    else:
+        model_path = Path(model_path)
+        model = load_model_any(model_path)
+    if isinstance(trial, MarkerTrajectory):
+        markers, trial = trial, Path(trial.header.file_name or "markers.trc")
+        if markers.units != "m":
+            raise InputError(f"{trial.name}: marker positions must be in metres, got "
+                             f"'{markers.units}' (read_trc converts them)")
+    else:
+        trial = Path(trial)
+        markers = read_trc(trial)
     ik_setup = read_ik_setup(setup) if setup is not None else None
     source = trial.name
     model_markers = model_marker_sites(model)
