@@ -35,7 +35,7 @@ import pandas as pd
 
 from tsmc.io.storage import write_storage
 from tsmc.model.loading import load_default_model
-from tsmc.plant._mujoco import object_names
+from tsmc.plant.mujoco_compat import object_names
 
 DURATION = 1.0  # [s]
 SAMPLE_RATE = 100.0  # [Hz] of the written files

@@ -18,7 +18,7 @@ from itsc_models import (
 
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.plant import ConstraintModel, Plant, pinv, project
-from tsmc.plant.constraints import _pivoted_cholesky_pinv, constraint_inertia
+from tsmc.plant.constraints import constraint_inertia, pivoted_cholesky_pinv
 from tsmc.plant.stepping import hard_accelerations
 
 MODELS = CONSTRAINED_MODELS
@@ -208,7 +208,7 @@ def test_low_rank_psd_pinv_by_pivoted_cholesky_matches_the_eigen_cut(seed: int):
     rng = np.random.default_rng(seed)
     factor = rng.normal(size=(72, 23)) @ rng.normal(size=(23, 29)) * 10.0 ** rng.uniform(-3, 3)
     a = factor @ factor.T
-    fast = _pivoted_cholesky_pinv(a, rtol=1e-9, scale=0.0)
+    fast = pivoted_cholesky_pinv(a, rtol=1e-9, scale=0.0)
     assert fast is not None and fast[1] == 23
     w, v = np.linalg.eigh(a)
     kept = w > 1e-9 * w[-1]
@@ -220,7 +220,7 @@ def test_low_rank_psd_pinv_by_pivoted_cholesky_matches_the_eigen_cut(seed: int):
     # eigenvalues spread across the cut-off (1e-6 ... 1e-12 of the largest): no clear rank
     basis, _ = np.linalg.qr(rng.normal(size=(12, 12)))
     spread = (basis * np.logspace(0, -12, 12)) @ basis.T
-    assert _pivoted_cholesky_pinv(spread, rtol=1e-9, scale=0.0) is None
+    assert pivoted_cholesky_pinv(spread, rtol=1e-9, scale=0.0) is None
     assert pinv(spread, hermitian=True)[1] == int(np.sum(np.logspace(0, -12, 12) > 1e-9))
 
 

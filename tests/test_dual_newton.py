@@ -8,7 +8,7 @@ import pytest
 import scipy.optimize
 import scipy.sparse as sp
 
-from tsmc.solvers.dual_newton import _exact_step, solve_dual_newton
+from tsmc.solvers.dual_newton import exact_line_step, solve_dual_newton
 
 
 def _problem(seed: int, r: int = 8, n: int = 30, load: float = 0.4):
@@ -105,7 +105,7 @@ def test_exact_step_maximises_the_dual_along_the_direction(seed: int) -> None:
     step = gradient + 0.3 * rng.normal(size=b.size)  # an ascent direction, not Newton's
     slope = float(gradient @ step)
     assert slope > 0.0
-    t = _exact_step(A.T @ lam * half_inv_w, A.T @ step, slope, half_inv_w, lower, upper)
+    t = exact_line_step(A.T @ lam * half_inv_w, A.T @ step, slope, half_inv_w, lower, upper)
     grid = np.linspace(0.0, 3.0 * t, 3001)
     values = np.array([dual(lam + s * step) for s in grid])
     assert abs(grid[np.argmax(values)] - t) <= 3.0 * t / 3000 + 1e-12

@@ -133,3 +133,26 @@ def test_no_module_above_600_lines():
     """One concept per module: none of the package's modules is longer than 600 lines."""
     long = {m: n for m, p in MODULES.items() if (n := len(p.read_text().splitlines())) > 600}
     assert not long, long
+
+
+def _private_imports(path: Path) -> list[str]:
+    """``module.name`` of every private tsmc module or name that ``path`` imports."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("tsmc"):
+            found += [f"{node.module}.{a.name}" for a in node.names if a.name.startswith("_")]
+            found += [node.module] if any(p.startswith("_") for p in node.module.split(".")) else []
+        elif isinstance(node, ast.Import):
+            found += [a.name for a in node.names if a.name.startswith("tsmc")
+                      and any(p.startswith("_") for p in a.name.split("."))]
+    return found
+
+
+def test_tests_use_public_names(tmp_path):
+    """Tests exercise the library through its public names, never a private helper."""
+    private = {p.name: names for p in sorted((ROOT / "tests").glob("*.py"))
+               if (names := _private_imports(p))}
+    assert not private, private
+    probe = tmp_path / "probe.py"  # the reader sees both kinds of private import
+    probe.write_text("from tsmc.plant.plant import _helper\nimport tsmc.plant._impl\n")
+    assert _private_imports(probe) == ["tsmc.plant.plant._helper", "tsmc.plant._impl"]

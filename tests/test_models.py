@@ -12,7 +12,7 @@ from scipy.optimize import minimize
 
 from tsmc.io.storage import read_storage
 from tsmc.model.loading import default_model_path
-from tsmc.plant._mujoco import actuator_moment
+from tsmc.plant.mujoco_compat import actuator_moment
 
 # Published arm26 parameters (OpenSim teaching model): F0 [N], l0 [m], tendon slack ls [m].
 ARM26_MUSCLES = {

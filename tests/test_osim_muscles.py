@@ -19,7 +19,7 @@ from tsmc.model.coupling import (
 )
 from tsmc.osim.convert import convert_osim
 from tsmc.osim.muscles import Muscle, normalised_length_error, pennation_force_error
-from tsmc.plant._mujoco import actuator_moment, tendon_jacobian
+from tsmc.plant.mujoco_compat import actuator_moment, tendon_jacobian
 
 GAIT2354 = "gait2354/subject01_simbody.osim"
 GAIT10 = "gait10dof18musc/subject01.osim"

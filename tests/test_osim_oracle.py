@@ -22,7 +22,7 @@ from tsmc.model.coupling import (
 )
 from tsmc.osim.convert import convert_osim
 from tsmc.plant import Plant
-from tsmc.plant._mujoco import full_inertia, tendon_jacobian
+from tsmc.plant.mujoco_compat import full_inertia, tendon_jacobian
 from tsmc.plant.stepping import project_state, rk4_step
 
 ORACLE_MODELS = {

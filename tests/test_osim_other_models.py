@@ -24,7 +24,7 @@ from test_osim_oracle import OTHER_MODELS, _body_name, _name_ids
 
 from tsmc.model.coupling import coupling_matrix, independent_dofs, qpos_from_coordinates
 from tsmc.osim.convert import convert_osim
-from tsmc.plant._mujoco import full_inertia, tendon_jacobian
+from tsmc.plant.mujoco_compat import full_inertia, tendon_jacobian
 
 N_POSES = 15
 POSE_SEED = 3

@@ -27,7 +27,7 @@ from tsmc.osim.wrap_geometry import (
 )
 from tsmc.osim.wrap_objects import WrapGeom, WrapObject, geom_path_length, read_wrap_objects
 from tsmc.osim.wrap_reference import PosedWrap, multi_wrap_path_length
-from tsmc.plant._mujoco import full_inertia, tendon_jacobian
+from tsmc.plant.mujoco_compat import full_inertia, tendon_jacobian
 
 _JOINT = (
     '<PinJoint name="{name}"><socket_parent_frame>{parent}_offset</socket_parent_frame>'

@@ -19,7 +19,7 @@ from itsc_models import (
 
 from tsmc.errors import FileFormatError, InputError, UnknownNameError
 from tsmc.plant import Plant, quat_error
-from tsmc.plant import _mujoco as mj
+from tsmc.plant import mujoco_compat as mj
 
 MODELS = CONSTRAINED_MODELS
 

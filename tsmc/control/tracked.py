@@ -39,7 +39,7 @@ from tsmc.io.setups import CmcJointTask
 from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
 from tsmc.model.coordinates import HINGE, SLIDE
 from tsmc.plant import Plant
-from tsmc.plant._mujoco import object_names
+from tsmc.plant.mujoco_compat import object_names
 
 __all__ = [
     "DEFAULT_JOINT_GAINS",

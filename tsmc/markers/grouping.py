@@ -31,7 +31,7 @@ from tsmc.control.tasks import OrientationTask, PositionTask, SpatialTask
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry import noncollinear
 from tsmc.model.coupling import independent_dofs
-from tsmc.plant._mujoco import object_names
+from tsmc.plant.mujoco_compat import object_names
 
 __all__ = [
     "BodyMarkers",

@@ -59,7 +59,7 @@ from tsmc.model.coupling import (
 from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
-from tsmc.plant._mujoco import tendon_jacobian
+from tsmc.plant.mujoco_compat import tendon_jacobian
 
 MUSCLE_TYPES = ("Thelen2003Muscle", "Millard2012EquilibriumMuscle", "Schutte1993Muscle_Deprecated")
 MODELLED_MUSCLES = (*MUSCLE_TYPES, "DeGrooteFregly2016Muscle")

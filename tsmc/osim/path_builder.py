@@ -64,7 +64,7 @@ from tsmc.osim.wrap_objects import (
     wrap_geom,
 )
 from tsmc.osim.wrap_reference import PosedWrap
-from tsmc.plant._mujoco import full_inertia
+from tsmc.plant.mujoco_compat import full_inertia
 
 EXACT_MOVING_ABOVE = 5e-3  # [m] fixed sites' length error beyond which moving points are exact
 CARRIER_MASS = 1e-9  # [kg] MuJoCo's least mass of a moving body, as good as none

@@ -68,7 +68,7 @@ from tsmc.model.coordinates import coordinate_joints, rotational_coordinates
 from tsmc.model.coupling import Coupling, default_qpos, independent_dofs
 from tsmc.model.keys import CARRIERS_TEXT, custom_text
 from tsmc.model.summary import summarize_model
-from tsmc.plant._mujoco import constraint_jacobian, tendon_jacobian
+from tsmc.plant.mujoco_compat import constraint_jacobian, tendon_jacobian
 
 _LOOP_TYPES = (int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtEq.mjEQ_WELD))
 _EQUALITY_ROW = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)

@@ -68,7 +68,7 @@ from tsmc.io.storage import write_storage
 from tsmc.model.coordinates import dof_labels as velocity_labels
 from tsmc.model.coordinates import qpos_labels as coordinate_labels
 from tsmc.plant import PINV_RTOL, ConstraintModel, Plant
-from tsmc.plant._mujoco import object_names
+from tsmc.plant.mujoco_compat import object_names
 from tsmc.plant.stepping import hard_accelerations, project_state
 
 __all__ = [

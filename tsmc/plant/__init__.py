@@ -1,6 +1,5 @@
 """The plant: one owner of MuJoCo model and data, with the dynamics quantities of the paper."""
 
-from tsmc.plant._mujoco import quat_error
 from tsmc.plant.constraints import (
     PINV_RTOL,
     ConstraintModel,
@@ -8,6 +7,7 @@ from tsmc.plant.constraints import (
     pinv,
     project,
 )
+from tsmc.plant.mujoco_compat import quat_error
 from tsmc.plant.plant import Frame, Plant
 
 __all__ = [

@@ -41,6 +41,7 @@ __all__ = [
     "ConstraintProjection",
     "constraint_inertia",
     "pinv",
+    "pivoted_cholesky_pinv",
     "project",
 ]
 
@@ -89,7 +90,7 @@ def pinv(
                 inv.flat[:: n + 1] *= 0.5
                 if np.vdot(inv, inv) * (rtol * max(np.sqrt(np.vdot(a, a)), scale)) ** 2 < 1.0:
                     return inv, n
-        low_rank = _pivoted_cholesky_pinv(a, rtol=rtol, scale=scale)
+        low_rank = pivoted_cholesky_pinv(a, rtol=rtol, scale=scale)
         if low_rank is not None:
             return low_rank
         # eigenvalues come in ascending order, so the kept ones are a trailing block
@@ -126,7 +127,7 @@ def constraint_inertia(
     return scaled_inverse * d[:, None] * d[None, :], rank
 
 
-def _pivoted_cholesky_pinv(
+def pivoted_cholesky_pinv(
     a: NDArray[np.float64], *, rtol: float, scale: float
 ) -> tuple[NDArray[np.float64], int] | None:
     """:func:`pinv` of a positive semi-definite ``a`` of low rank by pivoted Cholesky, or

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from tsmc.errors import InputError
 from tsmc.model.coupling import polynomial_curvature, polynomial_rise, polynomial_slope
-from tsmc.plant import _mujoco
+from tsmc.plant import mujoco_compat
 
 __all__ = ["ActiveLayout", "Equality", "JointLayout", "active_layout", "constraint_rows",
            "resolve_equality"]
@@ -207,7 +207,7 @@ def _weld_rotation_error(
     if e.site[0] < 0:
         target = np.empty(4)
         mujoco.mju_mulQuat(target, quats[0], data[6:10])
-    return _mujoco.quat_error(target, quats[1])
+    return mujoco_compat.quat_error(target, quats[1])
 
 
 def _joint_rows(

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.io.loads import ExternalForceSeries, ExternalLoads
-from tsmc.plant._mujoco import object_names
+from tsmc.plant.mujoco_compat import object_names
 from tsmc.plant.plant import Plant
 
 __all__ = ["AppliedForce", "AppliedLoads", "apply_external_loads"]

@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.errors import InputError
-from tsmc.plant import _mujoco
+from tsmc.plant import mujoco_compat
 from tsmc.plant.plant import Plant
 
 __all__ = ["MuscleState", "moment_arm_support", "muscle_ids", "muscle_state"]
@@ -140,7 +140,7 @@ def muscle_state(
     if ids is None:
         ids = muscle_ids(model)
     ids = np.asarray(ids, dtype=np.int64)
-    moment = _mujoco.actuator_moment(model, data)  # (nu, nv), ∂L/∂q
+    moment = mujoco_compat.actuator_moment(model, data)  # (nu, nv), ∂L/∂q
     length = np.array(data.actuator_length[ids], dtype=np.float64)
     velocity = np.array(data.actuator_velocity[ids], dtype=np.float64)
     gainprm = np.asarray(model.actuator_gainprm[ids, :_NPRM], dtype=np.float64)
@@ -148,7 +148,7 @@ def muscle_state(
     gain, bias = _affine_map(model, data, ids, length, velocity)
     # force < 0 in gainprm means "scale / acc0", as MuJoCo resolves it.
     f0 = np.where(gainprm[:, 2] > 0, gainprm[:, 2], gainprm[:, 3] / acc0)
-    actuators = _mujoco.object_names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)
+    actuators = mujoco_compat.object_names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)
     names = tuple(actuators[i] or f"actuator{i}" for i in ids)
     return MuscleState(
         names=names,

@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
 from tsmc.errors import FileFormatError, InputError, SolverError, checked_array
-from tsmc.plant import _mujoco
+from tsmc.plant import mujoco_compat
 from tsmc.plant.equalities import (
     ActiveLayout,
     active_layout,
@@ -214,7 +214,7 @@ class Plant:
         ext = None if qfrc_external is None else checked_array(qfrc_external, (self.nv,), "qfrc")
         mujoco.mj_fwdPosition(m, d)
         mujoco.mj_fwdVelocity(m, d)
-        _mujoco.full_inertia(m, d, self._M)
+        mujoco_compat.full_inertia(m, d, self._M)
         chol, info = lapack.dpotrf(self._M, lower=1, clean=1)
         if info != 0:
             raise SolverError(
@@ -333,15 +333,15 @@ class Plant:
 
     def body_id(self, name: str) -> int:
         """Id of a body. Raises :class:`~tsmc.errors.UnknownNameError` listing the bodies."""
-        return _mujoco.object_id(self._m, _OBJ.mjOBJ_BODY, name)
+        return mujoco_compat.object_id(self._m, _OBJ.mjOBJ_BODY, name)
 
     def site_id(self, name: str) -> int:
         """Id of a site. Raises :class:`~tsmc.errors.UnknownNameError` listing the sites."""
-        return _mujoco.object_id(self._m, _OBJ.mjOBJ_SITE, name)
+        return mujoco_compat.object_id(self._m, _OBJ.mjOBJ_SITE, name)
 
     def joint_id(self, name: str) -> int:
         """Id of a joint. Raises :class:`~tsmc.errors.UnknownNameError` listing the joints."""
-        return _mujoco.object_id(self._m, _OBJ.mjOBJ_JOINT, name)
+        return mujoco_compat.object_id(self._m, _OBJ.mjOBJ_JOINT, name)
 
     def frame(
         self,

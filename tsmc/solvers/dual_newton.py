@@ -18,7 +18,7 @@ d is concave and continuously differentiable with ∇d(λ) = b − A x(λ), and 
 exactly when ∇d(λ*) = 0. ∇d is piecewise linear, so a generalized Newton step (semismooth
 Newton) uses the Hessian −A_F diag(1/(2w_F)) A_Fᵀ over the free variables F (those not
 clipped). The full step is taken when it raises d enough (Armijo); otherwise the step goes to
-the exact maximiser of d along the Newton direction (:func:`_exact_step`), which keeps the
+the exact maximiser of d along the Newton direction (:func:`exact_line_step`), which keeps the
 ascent global. From the previous interval's λ the active set rarely changes and the method
 ends in a few steps, each one (r × r) linear solve: much cheaper than an interior-point
 solve, which cannot be warm-started. A problem whose equality rows cannot be met within the
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DualNewtonResult", "solve_dual_newton"]
+__all__ = ["DualNewtonResult", "exact_line_step", "solve_dual_newton"]
 
 _ARMIJO = 1e-4  # sufficient increase of the dual for a full step
 
@@ -57,7 +57,7 @@ class DualNewtonResult:
     residual: float
 
 
-def _exact_step(
+def exact_line_step(
     g: NDArray[np.float64],
     a: NDArray[np.float64],
     slope: float,
@@ -158,7 +158,7 @@ def solve_dual_newton(
         t = 1.0
         if _dual_value(lam + step, b, w, g + h, np.clip(g + h, lower, upper)) <= (
                 value + _ARMIJO * slope):
-            t = _exact_step(g, a_step, slope, half_inv_w, lower, upper)
+            t = exact_line_step(g, a_step, slope, half_inv_w, lower, upper)
             if not 0.0 < t < np.inf:
                 return DualNewtonResult(x, lam, False, steps, residual)
         lam, g = lam + t * step, g + t * h

@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError
 from tsmc.model.coupling import Coupling, coordinate_scale, joint_equalities
-from tsmc.plant import Plant, _mujoco
+from tsmc.plant import Plant, mujoco_compat
 
 __all__ = ["CoordinateTerm", "FrameTerms", "OptIkProblem", "build_problem"]
 
@@ -356,9 +356,9 @@ def build_problem(
         raise InputError(
             f"marker weights must be {len(sites)} finite numbers >= 0, got shape {w.shape}"
         )
-    ids = np.array([_mujoco.object_id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in sites])
+    ids = np.array([mujoco_compat.object_id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in sites])
     for term in coordinate_terms:
-        jid = _mujoco.object_id(model, mujoco.mjtObj.mjOBJ_JOINT, term.joint)
+        jid = mujoco_compat.object_id(model, mujoco.mjtObj.mjOBJ_JOINT, term.joint)
         if int(model.jnt_type[jid]) not in (
             int(mujoco.mjtJoint.mjJNT_HINGE),
             int(mujoco.mjtJoint.mjJNT_SLIDE),

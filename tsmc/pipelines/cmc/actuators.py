@@ -34,8 +34,8 @@ from tsmc.io.setups import ActuatorSpec
 from tsmc.model.coordinates import HINGE, SLIDE
 from tsmc.pipelines.cmc.config import CmcConfig
 from tsmc.plant import Plant
-from tsmc.plant._mujoco import object_names
 from tsmc.plant.dofs import dof_axes
+from tsmc.plant.mujoco_compat import object_names
 from tsmc.solvers.redundancy import beta_max_for_optimal_force
 
 __all__ = ["Actuators", "default_actuators", "residuals_as_actuators", "set_actuators"]

@@ -73,8 +73,8 @@ from tsmc.pipelines.cmc.config import PROJECTION_TOLERANCE
 from tsmc.pipelines.cmc.problem import CmcProblem
 from tsmc.pipelines.cmc.result import CmcResult
 from tsmc.plant import ConstraintModel, Plant
-from tsmc.plant._mujoco import object_names
 from tsmc.plant.activation import ActivationDynamics
+from tsmc.plant.mujoco_compat import object_names
 from tsmc.plant.muscles import (
     MuscleState,
     moment_arm_support,
