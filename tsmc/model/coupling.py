@@ -100,6 +100,11 @@ class Coupling:
     :func:`complete_qpos` and :func:`coupling_matrix` build one per call. The equalities,
     ``qpos0`` and the scales are read at construction.
 
+    ``G`` is the constraint null-space basis of :func:`tsmc.plant.reduction.null_basis`
+    (Z with J_c Z = 0 and Z[ind] = I) in closed form, G = Z diag(a), for models whose
+    constraints are all joint equalities: batched over poses and without a plant, which
+    the optimisation IK and the path analysis need.
+
     Attributes:
         model: The model.
         independent: ``(n_ind,)`` DoF indices of the independent coordinates (columns of
