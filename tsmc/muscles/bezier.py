@@ -148,6 +148,14 @@ class BezierCurves:
         [x0, x1]."""
         x = np.asarray(x, dtype=float)
         x, curve = np.broadcast_arrays(x, np.arange(self.count))
+        y, dydx = self.evaluate(x.ravel(), curve.ravel())
+        return y.reshape(x.shape), dydx.reshape(x.shape)
+
+    def evaluate(self, x: ArrayLike, curve: ArrayLike) -> tuple[NDArray[np.float64],
+                                                                  NDArray[np.float64]]:
+        """``(y, dy/dx)`` of curve ``curve[i]`` at ``x[i]`` (1-D arrays of one length)."""
+        x = np.asarray(x, dtype=float)
+        curve = np.asarray(curve)
         inside = (x >= self.x0[curve]) & (x <= self.x1[curve])
         below = x < self.x0[curve]
         y = np.where(below, self.y0[curve] + self.dydx0[curve] * (x - self.x0[curve]),
@@ -161,6 +169,13 @@ class BezierCurves:
             d = _bernstein_slope(u)
             dydx[inside] = np.sum(d * Y, axis=-1) / np.sum(d * X, axis=-1)
         return y, dydx
+
+    @classmethod
+    def concatenate(cls, parts: list[BezierCurves]) -> BezierCurves:
+        """The curves of ``parts`` (same segment count) in order, as one stack."""
+        return cls(*(np.concatenate([getattr(p, f) for p in parts])
+                     for f in ("x_points", "y_points", "x0", "x1", "y0", "y1", "dydx0",
+                               "dydx1")))
 
     def _segment_points(self, x: NDArray, curve: NDArray) -> tuple[NDArray, NDArray]:
         """Control points ``(n, 6)`` of the segment holding each x: the first whose
