@@ -109,7 +109,6 @@ def _force_velocity_segments(concentric_slope_at_vmax, concentric_slope_near_vma
         concentric_slope_at_vmax, concentric_slope_near_vmax, isometric_slope,
         eccentric_slope_at_vmax, eccentric_slope_near_vmax,
         max_eccentric_velocity_force_multiplier, concentric_curviness, eccentric_curviness)
-    _require(fmax_e > 1, "max_eccentric_velocity_force_multiplier must be > 1")
     _require(dydx_iso > 1, "isometric_slope must be > 1")
     _require((cc >= 0) & (cc <= 1) & (ce >= 0) & (ce <= 1),
              "concentric_curviness and eccentric_curviness must be in [0, 1]")
@@ -134,6 +133,8 @@ def force_velocity(concentric_slope_at_vmax: ArrayLike, concentric_slope_near_vm
                    eccentric_curviness: ArrayLike) -> BezierCurves:
     """f_V(v), v = l̇/(v_max l0) ∈ [-1, 1]: 0 at -1, 1 at 0 with the isometric slope,
     f_e at 1; linear beyond ±1 with the slopes at v_max."""
+    _require(np.asarray(max_eccentric_velocity_force_multiplier) > 1,
+             "max_eccentric_velocity_force_multiplier must be > 1")
     _require((np.asarray(concentric_slope_at_vmax) >= 0)
              & (np.asarray(concentric_slope_at_vmax) < 1),
              "concentric_slope_at_vmax must be in [0, 1)")
@@ -170,6 +171,7 @@ def force_velocity_inverse(concentric_slope_at_vmax: ArrayLike,
     dydx_c = np.asarray(concentric_slope_at_vmax, dtype=float)
     dydx_e = np.asarray(eccentric_slope_at_vmax, dtype=float)
     fmax_e = np.asarray(max_eccentric_velocity_force_multiplier, dtype=float)
+    _require(fmax_e > 1, "max_eccentric_velocity_force_multiplier must be > 1")
     _require((dydx_c > _SIGNIFICANT) & (dydx_c < 1),
              "concentric_slope_at_vmax of the inverse curve must be in (0, 1)")
     _require((np.asarray(concentric_slope_near_vmax) > dydx_c)

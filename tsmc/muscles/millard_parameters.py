@@ -118,9 +118,10 @@ def _optional(reader: PropertyReader, row: dict, prefix: str, keys: tuple[str, .
         row.update({prefix + k: v for k, v in zip(keys, defaults, strict=True)})
 
 
-def adjusted(values: np.ndarray, *, min_control: float = -math.inf) -> np.ndarray:
+def adjusted(values: np.ndarray, *, min_control: float | None = None) -> np.ndarray:
     """A checked copy of a parameter row with OpenSim's finalisation adjustments (see the
-    module docstring); ``min_control`` must not be below the minimum activation.
+    module docstring); ``min_control``, when given, must not be below the minimum
+    activation.
 
     Raises:
         ValueError: A parameter out of its range, named.
@@ -144,7 +145,7 @@ def adjusted(values: np.ndarray, *, min_control: float = -math.inf) -> np.ndarra
         for side in ("concentric", "eccentric"):
             key = f"{_FV}{side}_slope_at_vmax"
             p[key] = min(p[key], 0.0)
-    if min_control < p["minimum_activation"]:
+    if min_control is not None and min_control < p["minimum_activation"]:
         raise ValueError(f"min_control {min_control} is below minimum_activation "
                          f"{p['minimum_activation']}")
     return np.array([p[k] for k in PARAMETERS])
