@@ -36,15 +36,18 @@ def slider_model(opensim, muscles):
     return model
 
 
-def evaluate(opensim, model, L, dL, a, *, fiber_scale=None):
+def evaluate(opensim, model, L, dL, a, *, fiber_scale=None, tendon_force_scale=None,
+             excitation=None):
     """OpenSim's outputs ``(n, m)`` after ``equilibrateMuscles`` at path lengths ``L``,
-    speeds ``dL`` and activations ``a`` (each ``(n, m)``); with ``fiber_scale``, the
-    outputs after setting each fibre length to that multiple of its equilibrium value."""
+    speeds ``dL`` and activations ``a`` (each ``(n, m)``); with ``fiber_scale``
+    (``tendon_force_scale``), the outputs after setting each fibre length (normalised
+    tendon force state) to that multiple of its equilibrium value; with ``excitation``
+    ``(n, m)`` as controls, also ``activation_derivative``."""
     state = model.initSystem()
     n, m = L.shape
     muscles = [model.getMuscles().get(j) for j in range(m)]
     muscles = [getattr(opensim, mu.getConcreteClassName()).safeDownCast(mu) for mu in muscles]
-    out = {k: np.full((n, m), np.nan) for k in OUTPUTS}
+    out = {k: np.full((n, m), np.nan) for k in (*OUTPUTS, "activation_derivative")}
     for s in range(n):
         for j, muscle in enumerate(muscles):
             coordinate = model.getCoordinateSet().get(j)
@@ -57,6 +60,21 @@ def evaluate(opensim, model, L, dL, a, *, fiber_scale=None):
             for muscle in muscles:
                 if not muscle.get_ignore_tendon_compliance():
                     muscle.setFiberLength(state, fiber_scale * muscle.getFiberLength(state))
+        if tendon_force_scale is not None:
+            for muscle in muscles:
+                if not muscle.get_ignore_tendon_compliance():
+                    muscle.setNormalizedTendonForce(
+                        state, tendon_force_scale * muscle.getNormalizedTendonForce(state))
+        if excitation is not None:
+            model.realizeVelocity(state)
+            controls = model.updControls(state)
+            for j in range(m):
+                controls.set(j, float(excitation[s, j]))
+            model.setControls(state, controls)
+            model.realizeAcceleration(state)
+            for j, muscle in enumerate(muscles):
+                out["activation_derivative"][s, j] = muscle.getStateVariableDerivativeValue(
+                    state, "activation")
         model.realizeDynamics(state)
         for j, muscle in enumerate(muscles):
             for key in OUTPUTS:
