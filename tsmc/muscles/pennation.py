@@ -1,0 +1,99 @@
+"""Constant-height pennation: the fibre and the tendon as a parallelogram of fixed height.
+
+The fibre of length l_m and pennation angle α spans a parallelogram of constant height
+h = l0 sin α0 (OpenSim's ``MuscleFixedWidthPennationModel``), so
+
+    sin α = h / l_m,     l_t = L − l_m cos α,     l̇_m = (L̇ − l̇_t) cos α,
+    α̇ = −(l̇_m / l_m) tan α,     l̇_t = L̇ − l̇_m cos α + l_m sin α α̇.
+
+The angle is clamped at α_max: below the minimum fibre length l_min = h / sin α_max (or
+0.01 l0 when α_max is 0) the angle stays α_max. Every function takes arrays that broadcast
+to a common shape, lengths in m, speeds in m/s, angles in rad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "EPS",
+    "SIGNIFICANT",
+    "fiber_length_from_path",
+    "fiber_velocity_from_path",
+    "minimum_fiber_length",
+    "pennation_angle",
+    "pennation_angular_velocity",
+    "tendon_velocity",
+]
+
+EPS = float(np.finfo(np.float64).eps)
+"""Machine epsilon, the threshold below which an optimal pennation counts as none."""
+SIGNIFICANT = EPS**0.875
+"""The smallest value treated as non-zero (SimTK's ``SignificantReal``)."""
+
+
+def minimum_fiber_length(
+    optimal_fiber_length: ArrayLike, pennation_angle_at_optimal: ArrayLike,
+    maximum_pennation_angle: ArrayLike,
+) -> NDArray[np.float64]:
+    """l_min = h / sin α_max, or 0.01 l0 when α_max is (numerically) zero [m]."""
+    l0 = np.asarray(optimal_fiber_length, dtype=np.float64)
+    height = l0 * np.sin(pennation_angle_at_optimal)
+    alpha_max = np.asarray(maximum_pennation_angle, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pennated = height / np.sin(alpha_max)
+    return np.where(alpha_max > SIGNIFICANT, pennated, 0.01 * l0)
+
+
+def pennation_angle(
+    fiber_length: ArrayLike, height: ArrayLike, pennation_angle_at_optimal: ArrayLike,
+    maximum_pennation_angle: ArrayLike, minimum_length: ArrayLike,
+) -> NDArray[np.float64]:
+    """α = asin(h / l_m), α_max at or below l_min or where h / l_m ≥ sin α_max, and 0 for
+    a muscle without pennation at optimal length (α0 ≤ ε)."""
+    lm = np.asarray(fiber_length, dtype=np.float64)
+    alpha_max = np.asarray(maximum_pennation_angle, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sin_alpha = np.asarray(height) / lm
+        inside = (lm > minimum_length) & (sin_alpha < np.sin(alpha_max))
+        angle = np.where(inside, np.arcsin(np.where(inside, sin_alpha, 0.0)), alpha_max)
+    return np.where(np.asarray(pennation_angle_at_optimal) > EPS, angle, 0.0)
+
+
+def fiber_length_from_path(
+    path_length: ArrayLike, tendon_length: ArrayLike, height: ArrayLike,
+    minimum_length: ArrayLike, maximum_pennation_angle: ArrayLike,
+) -> NDArray[np.float64]:
+    """l_m = sqrt(h² + (L − l_t)²) for a tendon of length l_t, or l_min where the fibre
+    along the tendon, L − l_t, is shorter than l_min cos α_max [m]."""
+    along = np.asarray(path_length, dtype=np.float64) - tendon_length
+    length = np.sqrt(np.square(height) + np.square(along))
+    shortest = np.asarray(minimum_length) * np.cos(maximum_pennation_angle)
+    return np.where(along >= shortest, length, np.broadcast_to(minimum_length, length.shape))
+
+
+def fiber_velocity_from_path(
+    cos_pennation: ArrayLike, path_speed: ArrayLike, tendon_speed: ArrayLike
+) -> NDArray[np.float64]:
+    """l̇_m = (L̇ − l̇_t) cos α [m/s]."""
+    return (np.asarray(path_speed, dtype=np.float64) - tendon_speed) * cos_pennation
+
+
+def pennation_angular_velocity(
+    tan_pennation: ArrayLike, fiber_length: ArrayLike, fiber_velocity: ArrayLike,
+    pennation_angle_at_optimal: ArrayLike,
+) -> NDArray[np.float64]:
+    """α̇ = −(l̇_m / l_m) tan α [rad/s], 0 without pennation at optimal length."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = -(np.asarray(fiber_velocity, dtype=np.float64) / fiber_length) * tan_pennation
+    return np.where(np.asarray(pennation_angle_at_optimal) > EPS, rate, 0.0)
+
+
+def tendon_velocity(
+    cos_pennation: ArrayLike, sin_pennation: ArrayLike, angular_velocity: ArrayLike,
+    fiber_length: ArrayLike, fiber_velocity: ArrayLike, path_speed: ArrayLike,
+) -> NDArray[np.float64]:
+    """l̇_t = L̇ − l̇_m cos α + l_m sin α α̇ [m/s]."""
+    return (np.asarray(path_speed, dtype=np.float64) - np.multiply(fiber_velocity, cos_pennation)
+            + np.multiply(fiber_length, sin_pennation) * angular_velocity)
