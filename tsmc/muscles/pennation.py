@@ -3,8 +3,7 @@
 The fibre of length l_m and pennation angle α spans a parallelogram of constant height
 h = l0 sin α0 (OpenSim's ``MuscleFixedWidthPennationModel``), so
 
-    sin α = h / l_m,     l_t = L − l_m cos α,     l̇_m = (L̇ − l̇_t) cos α,
-    α̇ = −(l̇_m / l_m) tan α,     l̇_t = L̇ − l̇_m cos α + l_m sin α α̇.
+    sin α = h / l_m,     l_t = L − l_m cos α,     l̇_m = (L̇ − l̇_t) cos α.
 
 The angle is clamped at α_max: below the minimum fibre length l_min = h / sin α_max (or
 0.01 l0 when α_max is 0) the angle stays α_max. Every function takes arrays that broadcast
@@ -23,8 +22,6 @@ __all__ = [
     "fiber_velocity_from_path",
     "minimum_fiber_length",
     "pennation_angle",
-    "pennation_angular_velocity",
-    "tendon_velocity",
 ]
 
 EPS = float(np.finfo(np.float64).eps)
@@ -78,22 +75,3 @@ def fiber_velocity_from_path(
 ) -> NDArray[np.float64]:
     """l̇_m = (L̇ − l̇_t) cos α [m/s]."""
     return (np.asarray(path_speed, dtype=np.float64) - tendon_speed) * cos_pennation
-
-
-def pennation_angular_velocity(
-    tan_pennation: ArrayLike, fiber_length: ArrayLike, fiber_velocity: ArrayLike,
-    pennation_angle_at_optimal: ArrayLike,
-) -> NDArray[np.float64]:
-    """α̇ = −(l̇_m / l_m) tan α [rad/s], 0 without pennation at optimal length."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rate = -(np.asarray(fiber_velocity, dtype=np.float64) / fiber_length) * tan_pennation
-    return np.where(np.asarray(pennation_angle_at_optimal) > EPS, rate, 0.0)
-
-
-def tendon_velocity(
-    cos_pennation: ArrayLike, sin_pennation: ArrayLike, angular_velocity: ArrayLike,
-    fiber_length: ArrayLike, fiber_velocity: ArrayLike, path_speed: ArrayLike,
-) -> NDArray[np.float64]:
-    """l̇_t = L̇ − l̇_m cos α + l_m sin α α̇ [m/s]."""
-    return (np.asarray(path_speed, dtype=np.float64) - np.multiply(fiber_velocity, cos_pennation)
-            + np.multiply(fiber_length, sin_pennation) * angular_velocity)

@@ -40,6 +40,7 @@ from tsmc.muscles.parameters import (
 from tsmc.muscles.pennation import (
     SIGNIFICANT,
     fiber_length_from_path,
+    fiber_velocity_from_path,
     minimum_fiber_length,
     pennation_angle,
 )
@@ -236,7 +237,7 @@ class Thelen2003:
         dlce = np.where(held, 0.0, dlce_n * p.max_contraction_velocity * l0)
         fv = np.where(held, 1.0, fv)
         if rigid.any():
-            dlce = np.where(rigid, p.mt_speed * cos, dlce)
+            dlce = np.where(rigid, fiber_velocity_from_path(cos, p.mt_speed, 0.0), dlce)
             fv_rigid = force_velocity_multiplier(
                 a, fal, dlce / (p.max_contraction_velocity * l0), tolerance=_RIGID_TOLERANCE,
                 **curve)

@@ -26,7 +26,12 @@ from types import SimpleNamespace
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.muscles.pennation import SIGNIFICANT, fiber_length_from_path, pennation_angle
+from tsmc.muscles.pennation import (
+    SIGNIFICANT,
+    fiber_length_from_path,
+    fiber_velocity_from_path,
+    pennation_angle,
+)
 from tsmc.muscles.thelen2003_curves import (
     active_force_length,
     active_force_length_slope,
@@ -87,7 +92,8 @@ def _velocity(p, k, w) -> None:
     shared = (np.abs(total) > SIGNIFICANT) & (w.tl[k] > p.tendon_slack_length[k])
     with np.errstate(divide="ignore", invalid="ignore"):
         dtl = np.where(shared, (k_fiber / total) * dml, dml)
-    dlce_n = (dml - dtl) * w.cos[k] / (p.max_contraction_velocity[k] * p.optimal_fiber_length[k])
+    dlce = fiber_velocity_from_path(w.cos[k], dml, dtl)
+    dlce_n = dlce / (p.max_contraction_velocity[k] * p.optimal_fiber_length[k])
     w.fv[k] = force_velocity_multiplier(p.activation[k], w.fal[k], dlce_n, af=p.Af[k],
                                         flen=p.Flen[k], threshold=p.fv_linear_extrap_threshold[k],
                                         tolerance=p.tolerance[k])
