@@ -23,10 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from tsmc.muscles.simtk import SQRT_EPS
+
 __all__ = ["BezierCurves", "corner_control_points", "scaled_curviness"]
 
 _BINOMIAL = np.array([1.0, 5.0, 10.0, 10.0, 5.0, 1.0])
-_SQRT_EPS = float(np.sqrt(np.finfo(float).eps))
 _MAX_ITERATIONS = 200
 
 
@@ -63,7 +64,7 @@ def corner_control_points(
     """
     x0, y0, dydx0, x1, y1, dydx1, c = np.broadcast_arrays(
         *(np.asarray(v, dtype=float) for v in (x0, y0, dydx0, x1, y1, dydx1, c)))
-    parallel = np.abs(dydx0 - dydx1) <= _SQRT_EPS
+    parallel = np.abs(dydx0 - dydx1) <= SQRT_EPS
     with np.errstate(divide="ignore", invalid="ignore"):
         x_c = np.where(parallel, 0.5 * (x0 + x1),
                        (y1 - y0 - x1 * dydx1 + x0 * dydx0) / (dydx0 - dydx1))

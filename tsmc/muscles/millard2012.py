@@ -40,12 +40,11 @@ from tsmc.muscles.activation import first_order_activation_rate
 from tsmc.muscles.bezier import BezierCurves
 from tsmc.muscles.millard_parameters import PARAMETERS, adjusted, read_parameters
 from tsmc.muscles.properties import MuscleItem, PropertyReader
+from tsmc.muscles.simtk import SIGNIFICANT, SQRT_EPS
 from tsmc.muscles.state import Derivatives, Equilibrium, FiberState
 
 __all__ = ["Millard2012"]
 
-_SIGNIFICANT = float(np.finfo(float).eps) ** 0.875
-_SQRT_EPS = float(np.sqrt(np.finfo(float).eps))
 _EQUILIBRIUM_ITERATIONS = 200
 _VELOCITY_ITERATIONS = 20
 _CURVES = ("active_force_length", "force_velocity", "force_velocity_inverse",
@@ -161,7 +160,7 @@ class Millard2012:
         pennated = pennation.minimum_fiber_length(
             l0, self.parameter("pennation_angle_at_optimal"),
             self.parameter("maximum_pennation_angle"))
-        return np.maximum(_SIGNIFICANT, np.maximum(active, pennated))
+        return np.maximum(SIGNIFICANT, np.maximum(active, pennated))
 
     # ------------------------------------------------------------------ evaluation
     def equilibrium(self, mt_length: ArrayLike, mt_speed: ArrayLike,
@@ -222,9 +221,7 @@ class Millard2012:
 
     def _rigid_fiber_length(self, k: _Flat, L: NDArray) -> NDArray:
         """l_m from L with the tendon at slack length, clamped to l_min."""
-        along = L - k.ls
-        lm = np.where(along >= k.lmin_along,
-                      pennation.fiber_length_from_projection(along, k.h), k.pen_min)
+        lm = pennation.fiber_length_from_path(L, k.ls, k.h, k.pen_min, k.alpha_max)
         return np.maximum(lm, k.lmin)
 
     def _state(self, k: _Flat, L, dL, a, lce) -> dict[str, NDArray]:
@@ -272,7 +269,6 @@ class _Flat:
         self.rigid = P("ignore_tendon_compliance")[i] != 0.0
         self.h = pennation.parallelogram_height(self.l0, self.alpha0)
         self.pen_min = pennation.minimum_fiber_length(self.l0, self.alpha0, self.alpha_max)
-        self.lmin_along = self.pen_min * np.cos(self.alpha_max)
         self.lmin = model.minimum_fiber_length[i]
 
     @classmethod
@@ -291,7 +287,7 @@ class _Flat:
 
 def _lengths(model: Millard2012, k: _Flat, L, lce) -> dict[str, NDArray]:
     """Position-level quantities at fibre length ``lce``."""
-    phi = pennation.pennation_angle(lce, k.l0, k.alpha0, k.alpha_max)
+    phi = pennation.pennation_angle(lce, k.h, k.alpha0, k.alpha_max, k.pen_min)
     cos = np.cos(phi)
     tl = L - lce * cos
     lceN, tlN = lce / k.l0, tl / k.ls
@@ -307,7 +303,7 @@ def _fiber_velocity(model: Millard2012, k: _Flat, g, dL, a) -> dict[str, NDArray
     """Fibre velocity balancing the forces at these lengths (before the l_min clamp)."""
     scale = k.l0 * k.vmax
     dlceN = np.zeros_like(dL)
-    rigid_moving = k.rigid & ~(g["tl"] < k.ls - _SIGNIFICANT)
+    rigid_moving = k.rigid & ~(g["tl"] < k.ls - SIGNIFICANT)
     dlceN = np.where(rigid_moving, dL * g["cos"] / scale, dlceN)
     with np.errstate(divide="ignore", invalid="ignore"):
         undamped = ~k.rigid & (k.beta == 0.0)
@@ -329,7 +325,7 @@ def _damped_velocity(k: _Flat, a, fal, fpe, fse, cos) -> NDArray:
     """ṽ with F0 (a f_L f_V(ṽ) + f_PE + β ṽ) cos α = F0 f_T by OpenSim's Newton iteration
     (start f_V⁻¹ of the undamped estimate clipped to [-1, 1], tolerance 1e-10 F0, 20 steps;
     NaN if it does not converge)."""
-    tol = np.maximum(1e-10 * k.f0, 100 * _SIGNIFICANT)
+    tol = np.maximum(1e-10 * k.f0, 100 * SIGNIFICANT)
     with np.errstate(divide="ignore", invalid="ignore"):
         guess = (fse / np.maximum(cos, 0.01) - fpe) / (np.maximum(a, 0.01)
                                                        * np.maximum(fal, 0.01))
@@ -357,7 +353,7 @@ def _static_fiber_length(model: Millard2012, k: _Flat, L, a) -> NDArray:
     force error falls (down to a factor √ε), l_m kept at or above l_min; l_min where the
     fibre ends there, NaN where 200 steps do not bring |error| below 1e-8 F0."""
     a = np.clip(a, k.amin, 1.0)
-    tol = np.maximum(1e-8 * k.f0, 10 * _SIGNIFICANT)
+    tol = np.maximum(1e-8 * k.f0, 10 * SIGNIFICANT)
 
     def balance(sel, lce_sel):
         """Force error F_m cos α - F_T and its slope d/dl_m, ṽ = 0, at entries ``sel``."""
@@ -385,13 +381,13 @@ def _static_fiber_length(model: Millard2012, k: _Flat, L, a) -> NDArray:
             s = np.flatnonzero(searching)
             with np.errstate(divide="ignore", invalid="ignore"):
                 delta = -h[s] * ferr_prev[s] / dferr[i[s]]
-            tiny = ~(np.abs(delta) > _SIGNIFICANT)
-            trial = np.where(tiny, lce_prev[s] - np.sign(delta) * _SQRT_EPS,
+            tiny = ~(np.abs(delta) > SIGNIFICANT)
+            trial = np.where(tiny, lce_prev[s] - np.sign(delta) * SQRT_EPS,
                              lce_prev[s] + delta)
             h[s] = np.where(tiny, 0.0, h[s])
             lce[i[s]] = np.maximum(trial, k.lmin[i[s]])
             ferr[i[s]] = balance(i[s], lce[i[s]])[0]
-            stop = h[s] <= _SQRT_EPS
+            stop = h[s] <= SQRT_EPS
             h[s] = np.where(stop, h[s], 0.5 * h[s])
             searching[s] = ~stop & (np.abs(ferr[i[s]]) >= np.abs(ferr_prev[s]))
         ferr[i], dferr[i] = balance(i, lce[i])

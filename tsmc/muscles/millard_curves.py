@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tsmc.muscles.bezier import BezierCurves, corner_control_points, scaled_curviness
+from tsmc.muscles.simtk import SIGNIFICANT, SQRT_EPS
 
 __all__ = [
     "active_force_length",
@@ -27,8 +28,6 @@ __all__ = [
     "tendon_force_length_defaults",
 ]
 
-_SQRT_EPS = float(np.sqrt(np.finfo(float).eps))
-_SIGNIFICANT = float(np.finfo(float).eps) ** 0.875
 """SimTK's SignificantReal, ε^(7/8) ≈ 1.8e-14."""
 OPTIMAL_NORM_FIBER_LENGTH = 1.0
 ACTIVE_FORCE_LENGTH_CURVINESS = 1.0
@@ -72,7 +71,7 @@ def active_force_length(min_norm_active_fiber_length: ArrayLike,
                                       max_norm_active_fiber_length,
                                       shallow_ascending_slope, minimum_value)
     x2 = OPTIMAL_NORM_FIBER_LENGTH
-    _require((x0 >= 0) & (x1 > x0 + _SQRT_EPS) & (x2 > x1 + _SQRT_EPS) & (x3 > x2 + _SQRT_EPS),
+    _require((x0 >= 0) & (x1 > x0 + SQRT_EPS) & (x2 > x1 + SQRT_EPS) & (x3 > x2 + SQRT_EPS),
              "need 0 <= min_norm_active_fiber_length < transition_norm_fiber_length < 1 "
              "< max_norm_active_fiber_length")
     _require(ylow >= 0, "minimum_value must be >= 0")
@@ -172,12 +171,12 @@ def force_velocity_inverse(concentric_slope_at_vmax: ArrayLike,
     dydx_e = np.asarray(eccentric_slope_at_vmax, dtype=float)
     fmax_e = np.asarray(max_eccentric_velocity_force_multiplier, dtype=float)
     _require(fmax_e > 1, "max_eccentric_velocity_force_multiplier must be > 1")
-    _require((dydx_c > _SIGNIFICANT) & (dydx_c < 1),
+    _require((dydx_c > SIGNIFICANT) & (dydx_c < 1),
              "concentric_slope_at_vmax of the inverse curve must be in (0, 1)")
     _require((np.asarray(concentric_slope_near_vmax) > dydx_c)
              & (np.asarray(concentric_slope_near_vmax) < 1),
              "concentric_slope_near_vmax must be > concentric_slope_at_vmax and < 1")
-    _require((dydx_e > _SIGNIFICANT) & (dydx_e < fmax_e - 1),
+    _require((dydx_e > SIGNIFICANT) & (dydx_e < fmax_e - 1),
              "eccentric_slope_at_vmax of the inverse curve must be > 0 and < "
              "max_eccentric_velocity_force_multiplier - 1")
     _require((np.asarray(eccentric_slope_near_vmax) >= dydx_e)

@@ -24,6 +24,7 @@ import numpy as np
 
 from tsmc.muscles import millard_curves
 from tsmc.muscles.properties import MuscleItem, PropertyReader
+from tsmc.muscles.simtk import SQRT_EPS
 
 __all__ = ["DEFAULTS", "PARAMETERS", "adjusted", "read_parameters"]
 
@@ -31,7 +32,6 @@ _AFL, _FV = "ActiveForceLengthCurve/", "ForceVelocityCurve/"
 _FPE, _FSE = "FiberForceLengthCurve/", "TendonForceLengthCurve/"
 MIN_DAMPING = 0.001
 """Below this fibre damping OpenSim uses the undamped model."""
-_SQRT_EPS = math.sqrt(np.finfo(float).eps)
 
 DEFAULTS: dict[str, float] = {
     "max_isometric_force": 1000.0,
@@ -173,5 +173,5 @@ def _check(p: dict[str, float]) -> None:
             raise ValueError(f"{flag} must be 0 or 1, not {p[flag]}")
     for side in ("concentric", "eccentric"):
         key = f"{_FV}{side}_slope_near_vmax"
-        if not p[key] >= _SQRT_EPS:
+        if not p[key] >= SQRT_EPS:
             raise ValueError(f"{key} must be >= 1.49e-8, not {p[key]}")
