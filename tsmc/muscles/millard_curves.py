@@ -103,11 +103,16 @@ def _force_velocity_segments(concentric_slope_at_vmax, concentric_slope_near_vma
                              max_eccentric_velocity_force_multiplier,
                              concentric_curviness, eccentric_curviness):
     """Four corners of f_V(v) through (-1, 0), (-0.9, y_nc), (0, 1), (0.9, y_ne),
-    (1, f_e), with y_n the trapezoid rule between the slopes at and near v_max."""
+    (1, f_e), with y_n the trapezoid rule between the slopes at and near v_max (the checks
+    both :func:`force_velocity` and :func:`force_velocity_inverse` make of the eccentric
+    slope near v_max, the isometric slope and the curvinesses)."""
     dydx_c, dydx_nc, dydx_iso, dydx_e, dydx_ne, fmax_e, cc, ce = _arrays(
         concentric_slope_at_vmax, concentric_slope_near_vmax, isometric_slope,
         eccentric_slope_at_vmax, eccentric_slope_near_vmax,
         max_eccentric_velocity_force_multiplier, concentric_curviness, eccentric_curviness)
+    _require((dydx_ne >= dydx_e) & (dydx_ne < fmax_e - 1),
+             "eccentric_slope_near_vmax must be >= eccentric_slope_at_vmax and < "
+             "max_eccentric_velocity_force_multiplier - 1")
     _require(dydx_iso > 1, "isometric_slope must be > 1")
     _require((cc >= 0) & (cc <= 1) & (ce >= 0) & (ce <= 1),
              "concentric_curviness and eccentric_curviness must be in [0, 1]")
@@ -145,10 +150,6 @@ def force_velocity(concentric_slope_at_vmax: ArrayLike, concentric_slope_near_vm
              & (np.asarray(eccentric_slope_at_vmax) < fmax_e - 1),
              "eccentric_slope_at_vmax must be >= 0 and < max_eccentric_velocity_force_"
              "multiplier - 1")
-    _require((np.asarray(eccentric_slope_near_vmax) >= np.asarray(eccentric_slope_at_vmax))
-             & (np.asarray(eccentric_slope_near_vmax) < fmax_e - 1),
-             "eccentric_slope_near_vmax must be >= eccentric_slope_at_vmax and < "
-             "max_eccentric_velocity_force_multiplier - 1")
     segments, fmax_e, dydx_c, dydx_e = _force_velocity_segments(
         concentric_slope_at_vmax, concentric_slope_near_vmax, isometric_slope,
         eccentric_slope_at_vmax, eccentric_slope_near_vmax,
@@ -178,10 +179,6 @@ def force_velocity_inverse(concentric_slope_at_vmax: ArrayLike,
              "concentric_slope_near_vmax must be > concentric_slope_at_vmax and < 1")
     _require((dydx_e > SIGNIFICANT) & (dydx_e < fmax_e - 1),
              "eccentric_slope_at_vmax of the inverse curve must be > 0 and < "
-             "max_eccentric_velocity_force_multiplier - 1")
-    _require((np.asarray(eccentric_slope_near_vmax) >= dydx_e)
-             & (np.asarray(eccentric_slope_near_vmax) < fmax_e - 1),
-             "eccentric_slope_near_vmax must be >= eccentric_slope_at_vmax and < "
              "max_eccentric_velocity_force_multiplier - 1")
     segments, fmax_e, dydx_c, dydx_e = _force_velocity_segments(
         concentric_slope_at_vmax, concentric_slope_near_vmax, isometric_slope,
