@@ -9,7 +9,7 @@ margin over rounding on any platform. The activation derivative is closed form.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pytest
@@ -66,20 +66,20 @@ def setup(opensim, tmp_path_factory):
     ours = DeGroote2016.from_properties(muscle_properties(read_document(path)))
     rng = np.random.default_rng(11)
     n, m = 30, len(ours.names)
-    l0, ls = ours.parameter("optimal_fiber_length"), ours.parameter("tendon_slack_length")
-    cos0 = np.cos(ours.parameter("pennation_angle_at_optimal"))
+    l0, ls = ours.optimal_fiber_length, ours.tendon_slack_length
+    cos0 = np.cos(ours.pennation_angle_at_optimal)
     L = ls * (1 + 0.03 * rng.random((n, m))) + l0 * cos0 * (0.6 + 0.7 * rng.random((n, m)))
-    dL = l0 * ours.parameter("max_contraction_velocity") * 0.3 * (2 * rng.random((n, m)) - 1)
+    dL = l0 * ours.max_contraction_velocity * 0.3 * (2 * rng.random((n, m)) - 1)
     a = 0.05 + 0.95 * rng.random((n, m))
     u = rng.random((n, m))
     return opensim, model, ours, L, dL, a, u
 
 
 def _compare(ours, state, theirs, label):
-    f0 = ours.parameter("max_isometric_force")
-    l0 = ours.parameter("optimal_fiber_length")
+    f0 = ours.max_isometric_force
+    l0 = ours.optimal_fiber_length
     scales = {"fiber_length": l0, "tendon_length": l0, "pennation_angle": 1.0,
-              "fiber_velocity": l0 * ours.parameter("max_contraction_velocity")}
+              "fiber_velocity": l0 * ours.max_contraction_velocity}
     for key in OUTPUTS:
         value = getattr(state, key)
         assert np.all(np.isfinite(value)), key
@@ -116,19 +116,26 @@ def test_derivatives_match_opensim_off_equilibrium(setup):
     own = ((f + 0.5) / (ours.parameter("activation_time_constant") * z)
            + (0.5 - f) * z / ours.parameter("deactivation_time_constant")) * (u - a)
     np.testing.assert_allclose(der.activation_derivative, own, rtol=1e-14)
-    rigid = ours.parameter("ignore_tendon_compliance") != 0.0
-    np.testing.assert_array_equal(der.fiber_length_derivative[:, rigid], 0.0)
+    np.testing.assert_array_equal(der.fiber_length_derivative[:, ~ours.compliant], 0.0)
 
 
-def test_parameter_matrix_rebuilds_the_model(setup):
+def test_rows_rebuild_the_model(setup):
     _, _, ours, L, dL, a, _ = setup
-    again = DeGroote2016.from_parameters(ours.names, ours.parameter_matrix())
-    np.testing.assert_array_equal(again.equilibrium(L, dL, a).tendon_force,
-                                  ours.equilibrium(L, dL, a).tendon_force)
-    bad = ours.parameter_matrix()
-    bad[0, DeGroote2016.PARAMETERS.index("active_force_width_scale")] = 0.5
+    rows = ours.rows()
+    assert all(r.shape == (len(DeGroote2016.PARAMETERS),) and np.all(np.isfinite(r))
+               for r in rows)
+    again = DeGroote2016.from_rows(ours.names, rows)
+    first, second = ours.equilibrium(L, dL, a), again.equilibrium(L, dL, a)
+    for f in fields(first):
+        np.testing.assert_array_equal(getattr(second, f.name), getattr(first, f.name),
+                                      err_msg=f.name)
+    bad = [r.copy() for r in rows]
+    bad[0][DeGroote2016.PARAMETERS.index("active_force_width_scale")] = 0.5
     with pytest.raises(InputError, match="muscle 'plain': active_force_width_scale must be >= 1"):
-        DeGroote2016.from_parameters(ours.names, bad)
+        DeGroote2016.from_rows(ours.names, bad)
+    bad[0][0] = np.nan
+    with pytest.raises(InputError, match="muscle 'plain': holds a non-finite value"):
+        DeGroote2016.from_rows(ours.names, bad)
 
 
 def test_curves_pass_through_their_points_and_their_slopes_are_derivatives():

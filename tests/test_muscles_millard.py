@@ -15,7 +15,7 @@ form: rounding only.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pytest
@@ -60,8 +60,8 @@ def test_equilibrium_matches_the_oracle(oracle):
     model, d = oracle
     assert model.names == tuple(d["muscle_names"])
     eq = model.equilibrium(d["mt_length"], d["mt_speed"], d["activation"])
-    f0 = model.parameter("max_isometric_force")
-    l0 = model.parameter("optimal_fiber_length")
+    f0 = model.max_isometric_force
+    l0 = model.optimal_fiber_length
     for key, scale in (("tendon_force", f0), ("fiber_length", l0),
                        ("active_fiber_force", f0), ("passive_fiber_force", f0),
                        ("tendon_length", l0), ("pennation_angle", 1.0),
@@ -77,8 +77,8 @@ def test_equilibrium_matches_the_oracle(oracle):
 def test_derivatives_match_the_oracle(oracle):
     """ȧ at the sampled activations and l̇_m at, below and above equilibrium."""
     model, d = oracle
-    scale = model.parameter("max_contraction_velocity") * model.parameter("optimal_fiber_length")
-    f0 = model.parameter("max_isometric_force")
+    scale = model.max_contraction_velocity * model.optimal_fiber_length
+    f0 = model.max_isometric_force
     inputs = (d["mt_length"], d["mt_speed"], d["activation"], d["excitation"])
     at_eq = model.derivatives(*inputs, d["fiber_length"])
     rel = (at_eq.activation_derivative - d["activation_derivative"]) / np.abs(
@@ -98,19 +98,26 @@ def test_derivatives_match_the_oracle(oracle):
                 assert worst <= TIGHT
 
 
-def test_parameter_matrix_rebuilds_the_model(oracle):
+def test_rows_rebuild_the_model(oracle):
     model, d = oracle
-    again = Millard2012.from_parameters(model.names, model.parameter_matrix())
-    np.testing.assert_array_equal(again.parameter_matrix(), model.parameter_matrix())
+    rows = model.rows()
+    assert all(r.shape == (len(Millard2012.PARAMETERS),) and np.all(np.isfinite(r))
+               for r in rows)
+    again = Millard2012.from_rows(model.names, rows)
+    np.testing.assert_array_equal(np.array(again.rows()), np.array(rows))
     a = model.equilibrium(d["mt_length"], d["mt_speed"], d["activation"])
     b = again.equilibrium(d["mt_length"], d["mt_speed"], d["activation"])
-    np.testing.assert_array_equal(a.tendon_force, b.tendon_force)
-    with pytest.raises(InputError, match="expected shape"):
-        Millard2012.from_parameters(model.names[:2], model.parameter_matrix())
-    bad = model.parameter_matrix()
-    bad[1, Millard2012.PARAMETERS.index("optimal_fiber_length")] = -1.0
+    for f in fields(a):
+        np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name), err_msg=f.name)
+    with pytest.raises(InputError, match="18 names but 2 rows"):
+        Millard2012.from_rows(model.names, rows[:2])
+    bad = [r.copy() for r in rows]
+    bad[1][Millard2012.PARAMETERS.index("optimal_fiber_length")] = -1.0
     with pytest.raises(InputError, match=f"muscle '{model.names[1]}': optimal_fiber_length"):
-        Millard2012.from_parameters(model.names, bad)
+        Millard2012.from_rows(model.names, bad)
+    bad[1] = np.append(rows[1], 0.0)
+    with pytest.raises(InputError, match=f"muscle '{model.names[1]}': must be 35 numbers"):
+        Millard2012.from_rows(model.names, bad)
 
 
 # ------------------------------------------------------------------ other configurations
@@ -155,10 +162,10 @@ def variants(opensim, tmp_path_factory):
     ours = Millard2012.from_properties(muscle_properties(read_document(path)))
     rng = np.random.default_rng(7)
     n, m = 40, len(ours.names)
-    l0, ls = ours.parameter("optimal_fiber_length"), ours.parameter("tendon_slack_length")
-    cos0 = np.cos(ours.parameter("pennation_angle_at_optimal"))
+    l0, ls = ours.optimal_fiber_length, ours.tendon_slack_length
+    cos0 = np.cos(ours.pennation_angle_at_optimal)
     L = ls * (1 + 0.05 * rng.random((n, m))) + l0 * cos0 * (0.5 + 0.9 * rng.random((n, m)))
-    dL = l0 * ours.parameter("max_contraction_velocity") * 0.4 * (2 * rng.random((n, m)) - 1)
+    dL = l0 * ours.max_contraction_velocity * 0.4 * (2 * rng.random((n, m)) - 1)
     a = 0.05 + 0.95 * rng.random((n, m))
     return opensim, model, ours, L, dL, a
 
@@ -173,9 +180,9 @@ def test_variants_match_opensim(variants, factor):
     else:
         base = evaluate(opensim, model, L, dL, a)["fiber_length"]
         state = ours.derivatives(L, dL, a, a, factor * base).state
-    f0 = ours.parameter("max_isometric_force")
-    l0 = ours.parameter("optimal_fiber_length")
-    vl = l0 * ours.parameter("max_contraction_velocity")
+    f0 = ours.max_isometric_force
+    l0 = ours.optimal_fiber_length
+    vl = l0 * ours.max_contraction_velocity
     for key, scale in (("fiber_length", l0), ("fiber_velocity", vl), ("tendon_force", f0),
                        ("active_fiber_force", f0), ("passive_fiber_force", f0),
                        ("pennation_angle", 1.0), ("tendon_length", l0)):

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pytest
 
-from tsmc.errors import FileFormatError
+from tsmc.errors import FileFormatError, InputError
 from tsmc.muscles.schutte1993 import Schutte1993
 from tsmc.muscles.simm_spline import SimmSplines
 from tsmc.osim.document import read_document
@@ -125,18 +125,42 @@ def test_defaults_and_exponential_passive_curve():
     assert abs(model.tendon(np.array([0.0]), np.zeros(1, dtype=int))[0]) < 1e-15
 
 
-def test_parameter_matrix_round_trip(oracle):
+def test_rows_round_trip(oracle):
     model, d = oracle
     mixed = Schutte1993.from_properties([_muscle(), *muscle_properties_sample(model)])
+    # 9 scalars, the default tendon (17 knots) and active (21 knots) curves, then the
+    # exponential passive curve (count 0) or the file's 5 knots
+    default = 9 + (1 + 2 * 17) + (1 + 2 * 21)
+    assert [r.size for r in mixed.rows()] == [default + 1, default + 1 + 2 * 5]
     for built in (model, mixed):
-        rebuilt = Schutte1993.from_parameters(built.parameter_names, built.parameter_matrix(),
-                                              names=built.names)
-        np.testing.assert_array_equal(rebuilt.parameter_matrix(), built.parameter_matrix())
+        rows = built.rows()
+        assert all(r.ndim == 1 and np.all(np.isfinite(r)) for r in rows)
+        rebuilt = Schutte1993.from_rows(built.names, rows)
+        for a, b in zip(rebuilt.rows(), rows, strict=True):
+            np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(rebuilt.exponential_passive, built.exponential_passive)
-    a = model.equilibrium(d["mt_length"][:5], d["mt_speed"][:5], d["activation"][:5])
-    rebuilt = Schutte1993.from_parameters(model.parameter_names, model.parameter_matrix())
-    b = rebuilt.equilibrium(d["mt_length"][:5], d["mt_speed"][:5], d["activation"][:5])
-    np.testing.assert_array_equal(a.tendon_force, b.tendon_force)
+    a = model.equilibrium(d["mt_length"], d["mt_speed"], d["activation"])
+    b = Schutte1993.from_rows(model.names, model.rows()).equilibrium(
+        d["mt_length"], d["mt_speed"], d["activation"])
+    for f in fields(a):
+        np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name), err_msg=f.name)
+
+
+@pytest.mark.parametrize(("edit", "words"), [
+    (lambda r: r[:-1], "the row ends before <passive_force_length_curve>"),
+    (lambda r: r[:5], "9 numbers"),
+    (lambda r: np.append(r, 0.0), "1 entries after the last curve"),
+    (lambda r: np.concatenate([r[:9], [2.5], r[10:]]), "knot count 2.5"),
+    (lambda r: np.concatenate([r[:9], [0.0], r[10:]]), "tendon_force_length_curve"),
+    (lambda r: np.concatenate([r[:3], [2.0], r[4:]]), "pennation_angle_at_optimal"),
+])
+def test_malformed_rows_name_the_muscle(edit, words):
+    model = Schutte1993.from_properties([_muscle()])
+    with pytest.raises(InputError) as caught:
+        Schutte1993.from_rows(model.names, [edit(model.rows()[0])])
+    message = str(caught.value)
+    assert "Schutte1993Muscle_Deprecated row of muscle 'DELT1'" in message
+    assert words in message
 
 
 def muscle_properties_sample(model: Schutte1993) -> list[Item]:

@@ -3,7 +3,7 @@ differences and their defining properties."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pytest
@@ -174,15 +174,26 @@ def test_defaults_are_opensims():
     np.testing.assert_allclose(model.minimum_fiber_length, shortest)
 
 
-def test_parameter_matrix_round_trip(oracle):
+def test_rows_round_trip(oracle):
     model, d = oracle
-    rebuilt = Thelen2003.from_parameters(PARAMETERS, model.parameter_matrix(), names=model.names)
-    np.testing.assert_array_equal(rebuilt.parameter_matrix(), model.parameter_matrix())
-    a = rebuilt.equilibrium(d["mt_length"][:8], d["mt_speed"][:8], d["activation"][:8])
-    b = model.equilibrium(d["mt_length"][:8], d["mt_speed"][:8], d["activation"][:8])
-    np.testing.assert_array_equal(a.fiber_length, b.fiber_length)
-    with pytest.raises(InputError):
-        Thelen2003.from_parameters(PARAMETERS[:-1], model.parameter_matrix()[:, :-1])
+    rows = model.rows()
+    assert len(rows) == len(model.names)
+    assert all(r.shape == (len(PARAMETERS),) and np.all(np.isfinite(r)) for r in rows)
+    rebuilt = Thelen2003.from_rows(model.names, rows)
+    np.testing.assert_array_equal(np.array(rebuilt.rows()), np.array(rows))
+    a = rebuilt.equilibrium(d["mt_length"], d["mt_speed"], d["activation"])
+    b = model.equilibrium(d["mt_length"], d["mt_speed"], d["activation"])
+    for f in fields(a):
+        np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name), err_msg=f.name)
+    rigid = Thelen2003.from_properties([_muscle(ignore_tendon_compliance="true")])
+    again = Thelen2003.from_rows(rigid.names, rigid.rows())
+    assert not again.compliant[0] and bool(again.ignore_tendon_compliance[0])
+    with pytest.raises(InputError, match="row of muscle 'vastus': must be 18 numbers"):
+        Thelen2003.from_rows(rigid.names, [rigid.rows()[0][:-1]])
+    bad = rigid.rows()[0].copy()
+    bad[PARAMETERS.index("Flen")] = 0.5
+    with pytest.raises(InputError, match="row of muscle 'vastus': <Flen> must exceed 1"):
+        Thelen2003.from_rows(rigid.names, [bad])
 
 
 def test_rigid_tendon_and_activation_clamp():

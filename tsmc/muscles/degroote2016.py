@@ -31,12 +31,18 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tsmc.errors import InputError
+from tsmc.muscles.model import (
+    MUSCLE_DEFAULTS,
+    ParameterTable,
+    parse_rows,
+    read_items,
+    sample_inputs,
+)
 from tsmc.muscles.properties import MuscleItem, PropertyReader
 from tsmc.muscles.state import Derivatives, Equilibrium, FiberState
 
@@ -54,11 +60,7 @@ _BISECTION_TOLERANCE, _BISECTION_ITERATIONS = 1e-10, 100
 _MODES = ("explicit", "implicit")
 
 DEFAULTS: dict[str, float] = {
-    "max_isometric_force": 1000.0,
-    "optimal_fiber_length": 0.1,
-    "tendon_slack_length": 0.2,
-    "pennation_angle_at_optimal": 0.0,
-    "max_contraction_velocity": 10.0,
+    **MUSCLE_DEFAULTS,
     "activation_time_constant": 0.015,
     "deactivation_time_constant": 0.06,
     "default_activation": 0.5,
@@ -126,23 +128,20 @@ def tendon_force_length_inverse(norm_tendon_force: ArrayLike, k_t: ArrayLike):
     return np.log((np.asarray(norm_tendon_force) + _C3) / _C1) / np.asarray(k_t) + _C2
 
 
-def _read(item: MuscleItem) -> np.ndarray:
-    reader = PropertyReader(item)
+def _read(reader: PropertyReader) -> np.ndarray:
+    """One muscle's row from its properties (OpenSim 4.6's defaults where absent)."""
     row = {}
     for key, default in DEFAULTS.items():
         if key in _FLAGS:
             row[key] = float(reader.flag(key, bool(default)))
         elif key == "tendon_compliance_dynamics_mode":
-            mode = item.properties.get(key, "").strip() or "explicit"
+            mode = reader.item.properties.get(key, "").strip() or "explicit"
             if mode not in _MODES:
                 raise reader.error(f"<{key}> is '{mode}'; valid: {', '.join(_MODES)}")
             row[key] = float(_MODES.index(mode))
         else:
             row[key] = reader.finite(key, default)
-    try:
-        return _checked(np.array([row[k] for k in PARAMETERS]))
-    except ValueError as exc:
-        raise reader.error(str(exc)) from None
+    return _checked(np.array([row[k] for k in PARAMETERS]))
 
 
 def _checked(values: np.ndarray) -> np.ndarray:
@@ -176,7 +175,7 @@ def _checked(values: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class DeGroote2016:
+class DeGroote2016(ParameterTable):
     """DeGrooteFregly2016Muscle for ``m`` muscles.
 
     Attributes:
@@ -184,48 +183,31 @@ class DeGroote2016:
         parameters: ``(m, len(PARAMETERS))``.
     """
 
+    TYPE: ClassVar[str] = "DeGrooteFregly2016Muscle"
+    PARAMETERS: ClassVar[tuple[str, ...]] = PARAMETERS
+
     names: tuple[str, ...]
     parameters: NDArray[np.float64]
 
-    PARAMETERS: ClassVar[tuple[str, ...]] = PARAMETERS
-
     @classmethod
-    def from_properties(cls, items: Iterable[MuscleItem]) -> DeGroote2016:
+    def from_properties(cls, items: Iterable[MuscleItem]) -> Self:
         """The muscles of ``items`` (OpenSim 4.6's defaults where a property is absent).
 
         Raises:
             FileFormatError: A bad value, naming the muscle and its line.
         """
-        items = list(items)
-        rows = [_read(item) for item in items]
-        return cls(tuple(i.name for i in items),
-                   np.array(rows).reshape(len(rows), len(PARAMETERS)))
+        names, rows = read_items(items, _read)
+        return cls(names, np.array(rows).reshape(len(rows), len(PARAMETERS)))
 
     @classmethod
-    def from_parameters(cls, names: Sequence[str], matrix: ArrayLike) -> DeGroote2016:
-        """The muscles of a parameter matrix ``(m, len(PARAMETERS))``.
+    def from_rows(cls, names: Sequence[str], rows: Sequence[ArrayLike]) -> Self:
+        """The muscles of :meth:`rows` (``(len(PARAMETERS),)`` each).
 
         Raises:
-            InputError: A wrong shape or a row out of range, naming the muscle.
+            InputError: A row of the wrong size or out of range, naming the muscle.
         """
-        matrix = np.array(matrix, dtype=float)
-        if matrix.shape != (len(names), len(PARAMETERS)):
-            raise InputError("DeGroote2016 parameters: expected shape "
-                             f"{(len(names), len(PARAMETERS))}, got {matrix.shape}")
-        for name, row in zip(names, matrix, strict=True):
-            try:
-                _checked(row)
-            except ValueError as exc:
-                raise InputError(f"muscle '{name}': {exc}") from None
-        return cls(tuple(names), matrix)
-
-    def parameter_matrix(self) -> NDArray[np.float64]:
-        """``(m, len(PARAMETERS))``, which rebuilds this model."""
-        return self.parameters.copy()
-
-    def parameter(self, name: str) -> NDArray[np.float64]:
-        """One parameter ``(m,)`` by its name in :data:`PARAMETERS`."""
-        return self.parameters[:, PARAMETERS.index(name)]
+        checked = parse_rows(cls.TYPE, names, rows, _checked, size=len(PARAMETERS))
+        return cls(tuple(names), np.array(checked).reshape(len(checked), len(PARAMETERS)))
 
     def equilibrium(self, mt_length: ArrayLike, mt_speed: ArrayLike,
                     activation: ArrayLike) -> Equilibrium:
@@ -233,7 +215,7 @@ class DeGroote2016:
         ``L̇`` [m/s] and activations, each ``(n, m)``: the normalised tendon force by
         bisection on [0, 5] of F_T - F_m cos α with l̇_t = 0 (tolerance 1e-10 on the
         interval and the residual), and the state at it."""
-        L, dL, a = self._inputs(mt_length, mt_speed, activation)
+        L, dL, a = sample_inputs(self.TYPE, len(self.names), mt_length, mt_speed, activation)
         rigid = self.parameter("ignore_tendon_compliance") != 0.0
         lo = np.full(L.shape, _TENDON_FORCE_RANGE[0])
         hi = np.full(L.shape, _TENDON_FORCE_RANGE[1])
@@ -267,9 +249,8 @@ class DeGroote2016:
         excitation); l̇_m the explicit fibre velocity of the module docstring, 0 for rigid
         tendons.
         """
-        L, dL, a = self._inputs(mt_length, mt_speed, activation)
-        u = np.broadcast_to(np.asarray(excitation, dtype=float), L.shape)
-        lm = np.broadcast_to(np.asarray(fiber_length, dtype=float), L.shape)
+        L, dL, a, u, lm = sample_inputs(self.TYPE, len(self.names), mt_length, mt_speed,
+                                        activation, excitation, fiber_length)
         no_dynamics = self.parameter("ignore_activation_dynamics") != 0.0
         a = np.where(no_dynamics, u, a)
         z = 0.5 + 1.5 * a
@@ -287,14 +268,6 @@ class DeGroote2016:
                            fiber.tendon_force, fiber)
 
     # ------------------------------------------------------------------ internals
-    def _inputs(self, L, dL, a):
-        L = np.asarray(L, dtype=float)
-        if L.ndim != 2 or L.shape[1] != len(self.names):
-            raise InputError(f"DeGroote2016: inputs must be (samples, {len(self.names)}), "
-                             f"got {L.shape}")
-        return (L, np.broadcast_to(np.asarray(dL, dtype=float), L.shape),
-                np.broadcast_to(np.asarray(a, dtype=float), L.shape))
-
     def _height(self):
         return self.parameter("optimal_fiber_length") * np.sin(
             self.parameter("pennation_angle_at_optimal"))

@@ -29,17 +29,17 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tsmc.errors import InputError
 from tsmc.muscles import millard_curves, pennation
 from tsmc.muscles.activation import first_order_activation_rate
 from tsmc.muscles.bezier import BezierCurves
 from tsmc.muscles.millard_parameters import PARAMETERS, adjusted, read_parameters
-from tsmc.muscles.properties import MuscleItem, PropertyReader
+from tsmc.muscles.model import ParameterTable, parse_rows, read_items, sample_inputs
+from tsmc.muscles.properties import MuscleItem
 from tsmc.muscles.simtk import SIGNIFICANT, SQRT_EPS
 from tsmc.muscles.state import Derivatives, Equilibrium, FiberState
 
@@ -81,8 +81,17 @@ def _build_curves(p: dict[str, float]) -> dict[str, BezierCurves]:
     }
 
 
+def _muscle(row: NDArray[np.float64]) -> tuple[NDArray[np.float64], dict[str, BezierCurves]]:
+    """A parameter row in use and its curves.
+
+    Raises:
+        ValueError: A curve parameter out of its range, named.
+    """
+    return row, _build_curves(dict(zip(PARAMETERS, row, strict=True)))
+
+
 @dataclass(frozen=True)
-class Millard2012:
+class Millard2012(ParameterTable):
     """Millard2012EquilibriumMuscle for ``m`` muscles.
 
     Attributes:
@@ -94,63 +103,41 @@ class Millard2012:
             each a stack of m.
     """
 
+    TYPE: ClassVar[str] = "Millard2012EquilibriumMuscle"
+    PARAMETERS: ClassVar[tuple[str, ...]] = PARAMETERS
+
     names: tuple[str, ...]
     parameters: NDArray[np.float64]
     curves: dict[str, BezierCurves]
 
-    PARAMETERS: ClassVar[tuple[str, ...]] = PARAMETERS
-
     @classmethod
-    def from_properties(cls, items: Iterable[MuscleItem]) -> Millard2012:
+    def from_properties(cls, items: Iterable[MuscleItem]) -> Self:
         """The muscles of ``items`` (OpenSim 4.6's defaults where a property is absent).
 
         Raises:
             FileFormatError: A bad value, naming the muscle and its line.
         """
-        items = list(items)
-        rows = [read_parameters(item) for item in items]
-        parts = []
-        for item, row in zip(items, rows, strict=True):
-            try:
-                parts.append(_build_curves(dict(zip(PARAMETERS, row, strict=True))))
-            except ValueError as exc:
-                raise PropertyReader(item).error(str(exc)) from None
-        return cls._assemble(tuple(i.name for i in items), np.array(rows).reshape(
-            len(rows), len(PARAMETERS)), parts)
+        names, parts = read_items(items, lambda reader: _muscle(read_parameters(reader)))
+        return cls._of(names, parts)
 
     @classmethod
-    def from_parameters(cls, names: Sequence[str], matrix: ArrayLike) -> Millard2012:
-        """The muscles of a parameter matrix ``(m, len(PARAMETERS))`` (rows of
-        :meth:`parameter_matrix`), checked and adjusted as read.
+    def from_rows(cls, names: Sequence[str], rows: Sequence[ArrayLike]) -> Self:
+        """The muscles of :meth:`rows` (``(len(PARAMETERS),)`` each), checked and adjusted
+        as read.
 
         Raises:
-            InputError: A row out of range, naming the muscle.
+            InputError: A row of the wrong size or out of range, naming the muscle.
         """
-        matrix = np.asarray(matrix, dtype=float)
-        if matrix.shape != (len(names), len(PARAMETERS)):
-            raise InputError("Millard2012 parameters: expected shape "
-                             f"{(len(names), len(PARAMETERS))}, got {matrix.shape}")
-        rows, parts = [], []
-        for name, row in zip(names, matrix, strict=True):
-            try:
-                rows.append(adjusted(row))
-                parts.append(_build_curves(dict(zip(PARAMETERS, rows[-1], strict=True))))
-            except ValueError as exc:
-                raise InputError(f"muscle '{name}': {exc}") from None
-        return cls._assemble(tuple(names), np.array(rows).reshape(matrix.shape), parts)
+        parts = parse_rows(cls.TYPE, names, rows, lambda row: _muscle(adjusted(row)),
+                           size=len(PARAMETERS))
+        return cls._of(tuple(names), parts)
 
     @classmethod
-    def _assemble(cls, names, matrix, parts) -> Millard2012:
-        curves = {k: BezierCurves.concatenate([p[k] for p in parts]) for k in _CURVES}
+    def _of(cls, names: tuple[str, ...],
+            parts: list[tuple[NDArray[np.float64], dict[str, BezierCurves]]]) -> Self:
+        matrix = np.array([row for row, _ in parts]).reshape(len(parts), len(PARAMETERS))
+        curves = {k: BezierCurves.concatenate([c[k] for _, c in parts]) for k in _CURVES}
         return cls(names, matrix, curves)
-
-    def parameter_matrix(self) -> NDArray[np.float64]:
-        """``(m, len(PARAMETERS))``: the parameters in use, which rebuild this model."""
-        return self.parameters.copy()
-
-    def parameter(self, name: str) -> NDArray[np.float64]:
-        """One parameter ``(m,)`` by its name in :data:`PARAMETERS`."""
-        return self.parameters[:, PARAMETERS.index(name)]
 
     @property
     def minimum_fiber_length(self) -> NDArray[np.float64]:
@@ -171,7 +158,7 @@ class Millard2012:
         NaN where OpenSim's iteration does not converge within 200 steps with the fibre
         above l_min (OpenSim raises ``MuscleCannotEquilibrate`` there).
         """
-        L, dL, a = self._inputs(mt_length, mt_speed, activation)
+        L, dL, a = sample_inputs(self.TYPE, len(self.names), mt_length, mt_speed, activation)
         k = _Flat.of_shape(self, L.shape)
         lce = self._rigid_fiber_length(k, L.ravel())
         elastic = ~k.rigid
@@ -192,9 +179,8 @@ class Millard2012:
         balance velocity of the module docstring (NaN where OpenSim's velocity Newton
         iteration fails), 0 for rigid tendons.
         """
-        L, dL, a = self._inputs(mt_length, mt_speed, activation)
-        u = np.broadcast_to(np.asarray(excitation, dtype=float), L.shape)
-        lm = np.broadcast_to(np.asarray(fiber_length, dtype=float), L.shape)
+        L, dL, a, u, lm = sample_inputs(self.TYPE, len(self.names), mt_length, mt_speed,
+                                        activation, excitation, fiber_length)
         no_dynamics = self.parameter("ignore_activation_dynamics") != 0.0
         a = np.where(no_dynamics, u, a)
         amin = self.parameter("minimum_activation")
@@ -210,14 +196,6 @@ class Millard2012:
         ldot = np.where(self.parameter("ignore_tendon_compliance") != 0.0, 0.0,
                         fiber.fiber_velocity)
         return Derivatives(adot, ldot, fiber.tendon_force, fiber)
-
-    def _inputs(self, L, dL, a):
-        L = np.asarray(L, dtype=float)
-        if L.ndim != 2 or L.shape[1] != len(self.names):
-            raise InputError(f"Millard2012: inputs must be (samples, {len(self.names)}), "
-                             f"got {L.shape}")
-        return (L, np.broadcast_to(np.asarray(dL, dtype=float), L.shape),
-                np.broadcast_to(np.asarray(a, dtype=float), L.shape))
 
     def _rigid_fiber_length(self, k: _Flat, L: NDArray) -> NDArray:
         """l_m from L with the tendon at slack length, clamped to l_min."""

@@ -23,7 +23,8 @@ import math
 import numpy as np
 
 from tsmc.muscles import millard_curves
-from tsmc.muscles.properties import MuscleItem, PropertyReader
+from tsmc.muscles.model import MUSCLE_DEFAULTS
+from tsmc.muscles.properties import PropertyReader
 from tsmc.muscles.simtk import SQRT_EPS
 
 __all__ = ["DEFAULTS", "PARAMETERS", "adjusted", "read_parameters"]
@@ -34,11 +35,7 @@ MIN_DAMPING = 0.001
 """Below this fibre damping OpenSim uses the undamped model."""
 
 DEFAULTS: dict[str, float] = {
-    "max_isometric_force": 1000.0,
-    "optimal_fiber_length": 0.1,
-    "tendon_slack_length": 0.2,
-    "pennation_angle_at_optimal": 0.0,
-    "max_contraction_velocity": 10.0,
+    **MUSCLE_DEFAULTS,
     "activation_time_constant": 0.01,
     "deactivation_time_constant": 0.04,
     "minimum_activation": 0.01,
@@ -80,14 +77,13 @@ _MIN_CONTROL = 0.01
 """OpenSim's default ``min_control`` of this muscle (the default minimum activation)."""
 
 
-def read_parameters(item: MuscleItem) -> np.ndarray:
+def read_parameters(reader: PropertyReader) -> np.ndarray:
     """One row ``(len(PARAMETERS),)`` for a muscle's properties, adjusted (:func:`adjusted`).
 
     Raises:
         FileFormatError: A malformed value, a value out of its range, or only some of a
             curve's optional properties, naming the muscle and its line.
     """
-    reader = PropertyReader(item)
     row = {}
     for key, default in DEFAULTS.items():
         if key in _FLAGS:

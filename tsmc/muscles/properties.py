@@ -1,11 +1,18 @@
-"""Reading one muscle's properties, as its file spells them, into numbers and flags, with
-one-line errors that name the muscle and its place in the file."""
+"""Reading one muscle's properties, as its file spells them, into numbers, lists and flags,
+with one-line errors that name the muscle and its place in the file.
+
+A muscle model is built from one :class:`MuscleItem` per muscle (what
+:func:`tsmc.osim.muscles.muscle_properties` yields), so this package does not depend on
+the file reader. A property that is absent or empty takes the model's default."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
 from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
 
 from tsmc.errors import FileFormatError
 
@@ -18,9 +25,14 @@ class MuscleItem(Protocol):
     """A muscle as a file gives it: its name, its properties (``"Class/property"`` for
     those of nested objects, ``""`` for an empty element) and ``where``, ``file:line``."""
 
-    name: str
-    properties: Mapping[str, str]
-    where: str
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def properties(self) -> Mapping[str, str]: ...
+
+    @property
+    def where(self) -> str: ...
 
 
 class PropertyReader:
@@ -57,6 +69,19 @@ class PropertyReader:
         if not math.isfinite(value):
             raise self.error(f"<{key}> must be finite, not {value}")
         return value
+
+    def numbers(self, key: str) -> NDArray[np.float64]:
+        """``key`` as whitespace-separated finite floats ``(n,)``; it must be given."""
+        text = self.item.properties.get(key, "")
+        if not text.strip():
+            raise self.error(f"<{key}> is missing or empty")
+        try:
+            values = np.array([float(v) for v in text.split()], dtype=np.float64)
+        except ValueError:
+            raise self.error(f"<{key}> is not a list of numbers: '{text[:60]}'") from None
+        if not np.all(np.isfinite(values)):
+            raise self.error(f"<{key}> holds a non-finite value")
+        return values
 
     def flag(self, key: str, default: bool) -> bool:
         """``key`` as ``true``/``false`` (or 1/0)."""

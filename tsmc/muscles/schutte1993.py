@@ -28,15 +28,23 @@ but unused, as in OpenSim. The fibre has no separate force–velocity multiplier
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, fields
 from types import SimpleNamespace
+from typing import ClassVar, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tsmc.errors import InputError
-from tsmc.muscles.parameters import MuscleItem, parameter_error, read_number, read_numbers
+from tsmc.muscles.model import (
+    MUSCLE_DEFAULTS,
+    MuscleArrays,
+    flat_entries,
+    parse_rows,
+    read_items,
+    sample_inputs,
+)
+from tsmc.muscles.properties import MuscleItem, PropertyReader
 from tsmc.muscles.schutte1993_equilibrium import deprecated_pennation, isometric_fiber_length
 from tsmc.muscles.simm_spline import SimmSplines
 from tsmc.muscles.state import Derivatives, Equilibrium, FiberState
@@ -44,11 +52,7 @@ from tsmc.muscles.state import Derivatives, Equilibrium, FiberState
 __all__ = ["CURVES", "DEFAULTS", "PARAMETERS", "Schutte1993"]
 
 DEFAULTS: dict[str, float] = {
-    "max_isometric_force": 1000.0,
-    "optimal_fiber_length": 0.1,
-    "tendon_slack_length": 0.2,
-    "pennation_angle_at_optimal": 0.0,
-    "max_contraction_velocity": 10.0,
+    **MUSCLE_DEFAULTS,
     "time_scale": 0.1,
     "activation1": 7.667,
     "activation2": 1.459854,
@@ -56,7 +60,7 @@ DEFAULTS: dict[str, float] = {
 }
 """OpenSim 4.6's value of each scalar property a file leaves out."""
 PARAMETERS: tuple[str, ...] = tuple(DEFAULTS)
-"""The scalar columns of :meth:`Schutte1993.parameter_matrix` (then the curve knots)."""
+"""The scalars that start a :meth:`Schutte1993.rows` vector (then the curve knots)."""
 CURVES = ("tendon_force_length_curve", "active_force_length_curve", "passive_force_length_curve")
 _DEFAULT_KNOTS = {
     "tendon_force_length_curve": (
@@ -77,23 +81,41 @@ _EXP4 = math.exp(4.0)
 _KV, _SLOPE, _FMAX = 0.15, 0.13, 1.4
 
 
-def _knots(item: MuscleItem, curve: str) -> tuple[NDArray, NDArray] | None:
-    keys = (f"{curve}/SimmSpline/x", f"{curve}/SimmSpline/y")
-    if not any(k in item.properties for k in keys):
-        others = [k for k in item.properties if k.startswith(f"{curve}/")]
-        if others:
-            raise parameter_error(item, f"<{curve}> must be a SimmSpline, got {others[0]}")
-        return None
-    x, y = read_numbers(item, keys[0]), read_numbers(item, keys[1])
+Knots = tuple[NDArray[np.float64], NDArray[np.float64]]
+
+
+def _checked_knots(curve: str, x: NDArray[np.float64], y: NDArray[np.float64]) -> Knots:
+    """(x, y) of a SimmSpline, at least 2 knots with x not decreasing.
+
+    Raises:
+        ValueError: Otherwise, naming the curve.
+    """
     if x.size != y.size or x.size < 2:
-        raise parameter_error(item, f"<{curve}> needs as many x as y values, at least 2; "
-                                    f"got {x.size} and {y.size}")
+        raise ValueError(f"<{curve}> needs as many x as y values, at least 2; "
+                         f"got {x.size} and {y.size}")
     if np.any(np.diff(x) < 0.0):
-        raise parameter_error(item, f"<{curve}> x values must not decrease")
+        raise ValueError(f"<{curve}> x values must not decrease")
     return x, y
 
 
-def _check(item: MuscleItem, v: dict[str, float]) -> None:
+def _file_knots(reader: PropertyReader, curve: str) -> Knots | None:
+    """The file's SimmSpline for ``curve``, None when the file gives none."""
+    keys = (f"{curve}/SimmSpline/x", f"{curve}/SimmSpline/y")
+    properties = reader.item.properties
+    if not any(k in properties for k in keys):
+        others = [k for k in properties if k.startswith(f"{curve}/")]
+        if others:
+            raise ValueError(f"<{curve}> must be a SimmSpline, got {others[0]}")
+        return None
+    return _checked_knots(curve, reader.numbers(keys[0]), reader.numbers(keys[1]))
+
+
+def _checked(v: dict[str, float]) -> dict[str, float]:
+    """``v`` after OpenSim's checks.
+
+    Raises:
+        ValueError: A value the model cannot use, named.
+    """
     rules = (
         ("max_isometric_force", v["max_isometric_force"] > 0.0, "must be positive"),
         ("optimal_fiber_length", v["optimal_fiber_length"] > 0.0, "must be positive"),
@@ -105,24 +127,65 @@ def _check(item: MuscleItem, v: dict[str, float]) -> None:
     )
     for key, ok, what in rules:
         if not ok:
-            raise parameter_error(item, f"<{key}> {what}, got {v[key]:g}")
+            raise ValueError(f"<{key}> {what}, got {v[key]:g}")
+    return v
+
+
+Muscle = tuple[dict[str, float], dict[str, Knots | None]]
+"""One muscle's scalars and its curves' knots (None: the exponential passive curve)."""
+
+
+def _read(reader: PropertyReader) -> Muscle:
+    """One muscle as its file gives it, OpenSim's default where the file gives none."""
+    v = _checked({key: reader.finite(key, default) for key, default in DEFAULTS.items()})
+    return v, {curve: _file_knots(reader, curve) or _DEFAULT_KNOTS.get(curve)
+               for curve in CURVES}
+
+
+def _parse(row: NDArray[np.float64]) -> Muscle:
+    """One muscle from its :meth:`Schutte1993.rows` vector.
+
+    Raises:
+        ValueError: A row too short for its scalars and counts, a count that is not a
+            whole number of knots the row holds, entries after the last curve, or a value
+            out of range.
+    """
+    if row.size < len(PARAMETERS):
+        raise ValueError(f"needs the {len(PARAMETERS)} numbers of PARAMETERS first, "
+                         f"got {row.size}")
+    v = _checked(dict(zip(PARAMETERS, row[:len(PARAMETERS)].tolist(), strict=True)))
+    knots: dict[str, Knots | None] = {}
+    at = len(PARAMETERS)
+    for curve in CURVES:
+        if at >= row.size:
+            raise ValueError(f"the row ends before <{curve}>")
+        n = row[at]
+        if n != int(n) or not 0 <= n <= (row.size - at - 1) / 2:
+            raise ValueError(f"<{curve}> knot count {n:g} does not fit the row")
+        n = int(n)
+        x, y = row[at + 1:at + 1 + n], row[at + 1 + n:at + 1 + 2 * n]
+        if n == 0 and curve == "passive_force_length_curve":
+            knots[curve] = None
+        else:
+            knots[curve] = _checked_knots(curve, x.copy(), y.copy())
+        at += 1 + 2 * n
+    if at != row.size:
+        raise ValueError(f"{row.size - at} entries after the last curve")
+    return v, knots
 
 
 @dataclass(frozen=True)
-class Schutte1993:
-    """Schutte1993Muscle_Deprecated parameters: (muscles,) scalars and one spline set per
-    curve (the passive set is NaN for a muscle that uses the exponential).
+class Schutte1993(MuscleArrays):
+    """Schutte1993Muscle_Deprecated for m muscles: ``(m,)`` scalars and one spline set
+    per curve (the passive set is NaN for a muscle that uses the exponential).
 
-    Build with :meth:`from_properties` or :meth:`from_parameters`; methods take
-    ``(samples, muscles)`` arrays (or broadcastable), SI units.
+    Build with :meth:`from_properties` or :meth:`from_rows`; methods take
+    ``(samples, m)`` arrays, SI units.
     """
 
-    names: tuple[str, ...]
-    max_isometric_force: NDArray[np.float64]
-    optimal_fiber_length: NDArray[np.float64]
-    tendon_slack_length: NDArray[np.float64]
-    pennation_angle_at_optimal: NDArray[np.float64]
-    max_contraction_velocity: NDArray[np.float64]
+    TYPE: ClassVar[str] = "Schutte1993Muscle_Deprecated"
+    PARAMETERS: ClassVar[tuple[str, ...]] = PARAMETERS
+
     time_scale: NDArray[np.float64]
     activation1: NDArray[np.float64]
     activation2: NDArray[np.float64]
@@ -133,82 +196,55 @@ class Schutte1993:
     exponential_passive: NDArray[np.bool_]
 
     @classmethod
-    def from_properties(cls, items: Sequence[MuscleItem]) -> Schutte1993:
+    def from_properties(cls, items: Iterable[MuscleItem]) -> Self:
         """One muscle per item, with OpenSim's defaults for absent properties.
 
         Raises:
             FileFormatError: A non-numeric value, a malformed curve or a value OpenSim
                 cannot use (l0 ≤ 0, F0 ≤ 0, ...), naming the muscle and its ``file:line``.
         """
-        scalars, knots = [], {curve: [] for curve in CURVES}
-        for item in items:
-            v = {key: read_number(item, key, default) for key, default in DEFAULTS.items()}
-            _check(item, v)
-            scalars.append([v[key] for key in PARAMETERS])
-            for curve in CURVES:
-                knots[curve].append(_knots(item, curve) or _DEFAULT_KNOTS.get(curve))
-        return cls._build(tuple(i.name for i in items),
-                          np.array(scalars, dtype=np.float64).reshape(len(items), -1), knots)
+        names, muscles = read_items(items, _read)
+        return cls._of(names, muscles)
 
     @classmethod
-    def _build(cls, names, scalars, knots) -> Schutte1993:
-        exponential = np.array([k is None for k in knots["passive_force_length_curve"]], bool)
-        knots["passive_force_length_curve"] = [
-            ((0.0, 1.0), (np.nan, np.nan)) if k is None else k
-            for k in knots["passive_force_length_curve"]]
-        splines = {curve: SimmSplines.from_knots(knots[curve]) for curve in CURVES}
-        values = {key: scalars[:, k].copy() for k, key in enumerate(PARAMETERS)}
-        return cls(names=tuple(names), exponential_passive=exponential, **values, **splines)
-
-    @property
-    def parameter_names(self) -> tuple[str, ...]:
-        """Columns of :meth:`parameter_matrix`: :data:`PARAMETERS`, then per curve its knot
-        count ``"<curve>/n"`` and knots ``"<curve>/x/<i>"``, ``"<curve>/y/<i>"`` (NaN-padded;
-        a passive count of 0 means the exponential)."""
-        out = list(PARAMETERS)
-        for curve in CURVES:
-            width = getattr(self, curve).x.shape[1]
-            out += [f"{curve}/n", *(f"{curve}/x/{i}" for i in range(width)),
-                    *(f"{curve}/y/{i}" for i in range(width))]
-        return tuple(out)
-
-    def parameter_matrix(self) -> NDArray[np.float64]:
-        """``(muscles, len(parameter_names))`` floats."""
-        blocks = [np.stack([getattr(self, key) for key in PARAMETERS], axis=1)]
-        for curve in CURVES:
-            spline = getattr(self, curve)
-            count = spline.count.astype(np.float64)
-            if curve == "passive_force_length_curve":
-                count = np.where(self.exponential_passive, 0.0, count)
-            blocks += [count[:, None], spline.x, spline.y]
-        return np.concatenate(blocks, axis=1)
-
-    @classmethod
-    def from_parameters(cls, parameter_names: Sequence[str], matrix: ArrayLike, *,
-                        names: Sequence[str] = ()) -> Schutte1993:
-        """Rebuild from :meth:`parameter_matrix` and its :attr:`parameter_names`.
+    def from_rows(cls, names: Sequence[str], rows: Sequence[ArrayLike]) -> Self:
+        """The muscles of :meth:`rows`.
 
         Raises:
-            InputError: The matrix does not fit the names, or a column is absent.
+            InputError: A malformed row, naming the muscle.
         """
-        matrix = np.asarray(matrix, dtype=np.float64)
-        index = {name: k for k, name in enumerate(parameter_names)}
-        if matrix.ndim != 2 or matrix.shape[1] != len(index):
-            raise InputError(f"parameter matrix must be (muscles, {len(index)}), "
-                             f"got {matrix.shape}")
-        try:
-            scalars = matrix[:, [index[key] for key in PARAMETERS]]
-            knots = {curve: [] for curve in CURVES}
-            for m in range(matrix.shape[0]):
-                for curve in CURVES:
-                    n = int(matrix[m, index[f"{curve}/n"]])
-                    knots[curve].append(None if n == 0 else (
-                        matrix[m, [index[f"{curve}/x/{i}"] for i in range(n)]],
-                        matrix[m, [index[f"{curve}/y/{i}"] for i in range(n)]]))
-        except KeyError as missing:
-            raise InputError(f"parameter names lack {missing}") from None
-        names = tuple(names) or tuple(f"muscle{k}" for k in range(matrix.shape[0]))
-        return cls._build(names, scalars, knots)
+        return cls._of(tuple(names), parse_rows(cls.TYPE, names, rows, _parse))
+
+    @classmethod
+    def _of(cls, names: tuple[str, ...], muscles: list[Muscle]) -> Self:
+        scalars = {key: np.array([v[key] for v, _ in muscles], dtype=np.float64)
+                   for key in PARAMETERS}
+        passive = [k["passive_force_length_curve"] for _, k in muscles]
+        exponential = np.array([k is None for k in passive], dtype=bool)
+        splines = {curve: SimmSplines.from_knots([k[curve] for _, k in muscles])
+                   for curve in CURVES[:2]}
+        splines[CURVES[2]] = SimmSplines.from_knots(
+            [((0.0, 1.0), (np.nan, np.nan)) if k is None else k for k in passive])
+        return cls(names=names, exponential_passive=exponential, **scalars, **splines)
+
+    def rows(self) -> tuple[NDArray[np.float64], ...]:
+        """One vector per muscle: the :data:`PARAMETERS`, then for each curve of
+        :data:`CURVES` its knot count n, its n x and its n y (a passive count of 0 means
+        the exponential); lengths differ with the knot counts."""
+        out = []
+        for m in range(len(self.names)):
+            parts = [np.array([getattr(self, key)[m] for key in PARAMETERS])]
+            for curve in CURVES:
+                spline = getattr(self, curve)
+                n = 0 if curve == CURVES[2] and self.exponential_passive[m] else spline.count[m]
+                parts += [np.array([float(n)]), spline.x[m, :n], spline.y[m, :n]]
+            out.append(np.concatenate(parts))
+        return tuple(out)
+
+    @property
+    def compliant(self) -> NDArray[np.bool_]:
+        """``(m,)``: every muscle has a fibre-length state."""
+        return np.ones(len(self.names), dtype=bool)
 
     def active(self, normalized_length: ArrayLike, column: NDArray) -> NDArray:
         """f_L(l̃) (flat entries on muscle ``column``)."""
@@ -223,17 +259,6 @@ class Schutte1993:
     def tendon(self, strain: ArrayLike, column: NDArray) -> NDArray:
         """The tendon spline's value at ε (not zeroed below 0)."""
         return self.tendon_force_length_curve.value_on(strain, column)
-
-    def _flat(self, shape, **inputs) -> SimpleNamespace:
-        out = {f.name: np.broadcast_to(getattr(self, f.name), shape).ravel()
-               for f in fields(self) if isinstance(getattr(self, f.name), np.ndarray)}
-        out.update({k: np.broadcast_to(np.asarray(v, dtype=np.float64), shape).ravel()
-                    for k, v in inputs.items()})
-        out["column"] = np.broadcast_to(np.arange(len(self.names)), shape).ravel()
-        return SimpleNamespace(**out)
-
-    def _shape(self, *arrays) -> tuple[int, ...]:
-        return np.broadcast_shapes(*(np.shape(a) for a in arrays), (len(self.names),))
 
     def _state(self, p: SimpleNamespace, fiber_length: NDArray, shape) -> FiberState:
         """The fibre state (OpenSim's ``computeActuation``) at fibre length (N,) [m]."""
@@ -287,8 +312,9 @@ class Schutte1993:
             mt_speed: L̇ (samples, muscles) [m/s].
             activation: a (samples, muscles).
         """
-        shape = self._shape(mt_length, mt_speed, activation)
-        p = self._flat(shape, mt_length=mt_length, mt_speed=mt_speed, activation=activation)
+        L, dL, a = sample_inputs(self.TYPE, len(self.names), mt_length, mt_speed, activation)
+        shape = L.shape
+        p = flat_entries(self, shape, mt_length=L, mt_speed=dL, activation=a)
         fiber_length, _ = isometric_fiber_length(p, self)
         state = self._state(p, fiber_length, shape)
         return Equilibrium(**{f.name: getattr(state, f.name) for f in fields(FiberState)})
@@ -296,9 +322,11 @@ class Schutte1993:
     def derivatives(self, mt_length: ArrayLike, mt_speed: ArrayLike, activation: ArrayLike,
                     excitation: ArrayLike, fiber_length: ArrayLike) -> Derivatives:
         """ȧ, l̇_m and F_T at the states (a, l_m), each (samples, muscles)."""
-        shape = self._shape(mt_length, mt_speed, activation, excitation, fiber_length)
-        p = self._flat(shape, mt_length=mt_length, mt_speed=mt_speed, activation=activation,
-                       excitation=excitation, fiber_length=fiber_length)
+        L, dL, a, u, lm = sample_inputs(self.TYPE, len(self.names), mt_length, mt_speed,
+                                        activation, excitation, fiber_length)
+        shape = L.shape
+        p = flat_entries(self, shape, mt_length=L, mt_speed=dL, activation=a, excitation=u,
+                         fiber_length=lm)
         state = self._state(p, p.fiber_length, shape)
         u, a = p.excitation, p.activation
         rate = np.where(u >= a, (u - a) * (p.activation1 * u + p.activation2),

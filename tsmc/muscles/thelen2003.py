@@ -22,27 +22,31 @@ by OpenSim) the activation is an input and its derivative is 0.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, fields
 from types import SimpleNamespace
+from typing import ClassVar, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tsmc.muscles.activation import clamp_activation, first_order_activation_rate
-from tsmc.muscles.parameters import (
-    MuscleItem,
-    column_map,
-    parameter_error,
-    read_flag,
-    read_number,
+from tsmc.muscles.model import (
+    MUSCLE_DEFAULTS,
+    MuscleArrays,
+    flat_entries,
+    parse_rows,
+    read_items,
+    sample_inputs,
 )
 from tsmc.muscles.pennation import (
     fiber_length_from_path,
     fiber_velocity_from_path,
     minimum_fiber_length,
+    parallelogram_height,
     pennation_angle,
 )
+from tsmc.muscles.properties import MuscleItem, PropertyReader
 from tsmc.muscles.simtk import SIGNIFICANT
 from tsmc.muscles.state import Derivatives, Equilibrium, FiberState
 from tsmc.muscles.thelen2003_curves import (
@@ -57,11 +61,7 @@ from tsmc.muscles.thelen2003_equilibrium import equilibrium_fiber_length
 __all__ = ["DEFAULTS", "PARAMETERS", "Thelen2003"]
 
 DEFAULTS: dict[str, float] = {
-    "max_isometric_force": 1000.0,
-    "optimal_fiber_length": 0.1,
-    "tendon_slack_length": 0.2,
-    "pennation_angle_at_optimal": 0.0,
-    "max_contraction_velocity": 10.0,
+    **MUSCLE_DEFAULTS,
     "FmaxTendonStrain": 0.04,
     "FmaxMuscleStrain": 0.6,
     "KshapeActive": 0.45,
@@ -78,13 +78,17 @@ DEFAULTS: dict[str, float] = {
 }
 """OpenSim 4.6's value of each property a file leaves out."""
 PARAMETERS: tuple[str, ...] = tuple(DEFAULTS)
-"""Column names of :meth:`Thelen2003.parameter_matrix` (OpenSim's property names)."""
+"""The entries of a :meth:`Thelen2003.rows` vector (OpenSim's property names)."""
 _FLAGS = ("ignore_tendon_compliance", "ignore_activation_dynamics")
 _RIGID_TOLERANCE = 1e-12
 
 
-def _check(item: MuscleItem, v: dict[str, float]) -> None:
-    """OpenSim's property checks, as one-line errors naming the muscle."""
+def _checked(v: dict[str, float]) -> dict[str, float]:
+    """``v`` after OpenSim's property checks.
+
+    Raises:
+        ValueError: A value OpenSim rejects, named.
+    """
     rules = (
         ("max_isometric_force", v["max_isometric_force"] > 0.0, "must be positive"),
         ("optimal_fiber_length", v["optimal_fiber_length"] > 0.0, "must be positive"),
@@ -108,27 +112,33 @@ def _check(item: MuscleItem, v: dict[str, float]) -> None:
         ("deactivation_time_constant", v["deactivation_time_constant"] >= SIGNIFICANT,
          "must be positive"),
         ("minimum_activation", 0.01 <= v["minimum_activation"] < 1.0, "must be in [0.01, 1)"),
+        *((flag, v[flag] in (0.0, 1.0), "must be 0 or 1") for flag in _FLAGS),
     )
     for key, ok, what in rules:
         if not ok:
-            raise parameter_error(item, f"<{key}> {what}, got {v[key]:g}")
+            raise ValueError(f"<{key}> {what}, got {v[key]:g}")
+    return v
+
+
+def _read(reader: PropertyReader) -> dict[str, float]:
+    """One muscle's parameters, its properties read as OpenSim reads them."""
+    v = {key: reader.finite(key, default) for key, default in DEFAULTS.items()
+         if key not in _FLAGS}
+    v.update({flag: float(reader.flag(flag, False)) for flag in _FLAGS})
+    return _checked(v)
 
 
 @dataclass(frozen=True)
-class Thelen2003:
-    """Thelen2003Muscle parameters, one (muscles,) array per OpenSim property.
+class Thelen2003(MuscleArrays):
+    """Thelen2003Muscle for m muscles, one ``(m,)`` array per OpenSim property.
 
-    Build with :meth:`from_properties` (model file) or :meth:`from_parameters` (the float
-    matrix of :meth:`parameter_matrix`). Arrays passed to the methods are
-    ``(samples, muscles)`` (or anything that broadcasts to it), SI units.
+    Build with :meth:`from_properties` (model file) or :meth:`from_rows`; the methods
+    take ``(samples, m)`` arrays, SI units.
     """
 
-    names: tuple[str, ...]
-    max_isometric_force: NDArray[np.float64]
-    optimal_fiber_length: NDArray[np.float64]
-    tendon_slack_length: NDArray[np.float64]
-    pennation_angle_at_optimal: NDArray[np.float64]
-    max_contraction_velocity: NDArray[np.float64]
+    TYPE: ClassVar[str] = "Thelen2003Muscle"
+    PARAMETERS: ClassVar[tuple[str, ...]] = PARAMETERS
+
     FmaxTendonStrain: NDArray[np.float64]
     FmaxMuscleStrain: NDArray[np.float64]
     KshapeActive: NDArray[np.float64]
@@ -144,7 +154,7 @@ class Thelen2003:
     ignore_activation_dynamics: NDArray[np.bool_]
 
     @classmethod
-    def from_properties(cls, items: Sequence[MuscleItem]) -> Thelen2003:
+    def from_properties(cls, items: Iterable[MuscleItem]) -> Self:
         """One muscle per item, each property read as OpenSim reads it (its default when
         absent).
 
@@ -152,63 +162,56 @@ class Thelen2003:
             FileFormatError: A non-numeric or non-finite value, or one OpenSim rejects
                 (l0 ≤ 0, F0 ≤ 0, Flen ≤ 1, …), naming the muscle and its ``file:line``.
         """
-        rows = []
-        for item in items:
-            v = {key: read_number(item, key, default)
-                 for key, default in DEFAULTS.items() if key not in _FLAGS}
-            _check(item, v)
-            for flag in _FLAGS:
-                v[flag] = float(read_flag(item, flag, False))
-            rows.append([v[key] for key in PARAMETERS])
-        matrix = np.array(rows, dtype=np.float64).reshape(len(rows), len(PARAMETERS))
-        return cls.from_parameters(PARAMETERS, matrix, names=tuple(i.name for i in items))
+        names, values = read_items(items, _read)
+        return cls._of(names, values)
 
     @classmethod
-    def from_parameters(cls, parameter_names: Sequence[str], matrix: ArrayLike, *,
-                        names: Sequence[str] = ()) -> Thelen2003:
-        """Rebuild from :meth:`parameter_matrix` ``(muscles, len(parameter_names))``.
+    def from_rows(cls, names: Sequence[str], rows: Sequence[ArrayLike]) -> Self:
+        """The muscles of :meth:`rows`, checked as read.
 
         Raises:
-            InputError: The matrix does not fit the names, or a parameter is absent.
+            InputError: A row of the wrong size, non-finite or out of range, naming the
+                muscle.
         """
-        columns = column_map(parameter_names, np.asarray(matrix), PARAMETERS)
-        count = next(iter(columns.values())).shape[0] if columns else 0
-        values = {key: columns[key] for key in PARAMETERS}
+        values = parse_rows(cls.TYPE, names, rows, lambda row: _checked(
+            dict(zip(PARAMETERS, row.tolist(), strict=True))), size=len(PARAMETERS))
+        return cls._of(tuple(names), values)
+
+    @classmethod
+    def _of(cls, names: tuple[str, ...], values: list[dict[str, float]]) -> Self:
+        columns = {key: np.array([v[key] for v in values], dtype=np.float64)
+                   for key in PARAMETERS}
         for flag in _FLAGS:
-            values[flag] = values[flag] != 0.0
-        return cls(names=tuple(names) or tuple(f"muscle{k}" for k in range(count)), **values)
+            columns[flag] = columns[flag] != 0.0
+        return cls(names=names, **columns)
+
+    def rows(self) -> tuple[NDArray[np.float64], ...]:
+        """One ``(len(PARAMETERS),)`` vector per muscle, in the order of
+        :data:`PARAMETERS` (flags as 0.0 / 1.0)."""
+        matrix = np.stack([np.asarray(getattr(self, key), dtype=np.float64)
+                           for key in PARAMETERS], axis=1)
+        return tuple(matrix)
 
     @property
-    def parameter_names(self) -> tuple[str, ...]:
-        """The columns of :meth:`parameter_matrix` (= :data:`PARAMETERS`)."""
-        return PARAMETERS
-
-    def parameter_matrix(self) -> NDArray[np.float64]:
-        """``(muscles, len(PARAMETERS))`` floats (flags as 0.0 / 1.0)."""
-        return np.stack([np.asarray(getattr(self, key), dtype=np.float64)
-                         for key in PARAMETERS], axis=1)
+    def compliant(self) -> NDArray[np.bool_]:
+        """``(m,)``: not ``ignore_tendon_compliance``."""
+        return ~self.ignore_tendon_compliance
 
     @property
     def minimum_fiber_length(self) -> NDArray[np.float64]:
-        """l_min (muscles,) [m]: h / sin α_max (0 without pennation), or 0.01 l0."""
+        """l_min (m,) [m]: h / sin α_max (0 without pennation), or 0.01 l0."""
         return minimum_fiber_length(self.optimal_fiber_length, self.pennation_angle_at_optimal,
                                     self.maximum_pennation_angle)
 
-    def _flat(self, shape: tuple[int, ...], **inputs: ArrayLike) -> SimpleNamespace:
-        """Every parameter and input broadcast to ``shape`` and flattened."""
-        out = {f.name: np.broadcast_to(getattr(self, f.name), shape).ravel()
-               for f in fields(self) if f.name != "names"}
-        out.update({k: np.broadcast_to(np.asarray(v, dtype=np.float64), shape).ravel()
-                    for k, v in inputs.items()})
-        out["height"] = out["optimal_fiber_length"] * np.sin(out["pennation_angle_at_optimal"])
-        out["minimum_length"] = minimum_fiber_length(
-            out["optimal_fiber_length"], out["pennation_angle_at_optimal"],
-            out["maximum_pennation_angle"])
-        out["tolerance"] = np.maximum(1e-8 * out["max_isometric_force"], 10.0 * SIGNIFICANT)
-        return SimpleNamespace(**out)
-
-    def _shape(self, *arrays: ArrayLike) -> tuple[int, ...]:
-        return np.broadcast_shapes(*(np.shape(a) for a in arrays), (len(self.names),))
+    def _flat(self, shape: tuple[int, int], **inputs: ArrayLike) -> SimpleNamespace:
+        """Every parameter and input broadcast to ``shape`` and flattened, with h, l_min
+        and the equilibrium tolerance max(1e-8 F0, 10 SignificantReal) [N]."""
+        p = flat_entries(self, shape, **inputs)
+        p.height = parallelogram_height(p.optimal_fiber_length, p.pennation_angle_at_optimal)
+        p.minimum_length = minimum_fiber_length(
+            p.optimal_fiber_length, p.pennation_angle_at_optimal, p.maximum_pennation_angle)
+        p.tolerance = np.maximum(1e-8 * p.max_isometric_force, 10.0 * SIGNIFICANT)
+        return p
 
     def _state(self, p: SimpleNamespace, fiber_length: NDArray[np.float64],
                shape: tuple[int, ...]) -> FiberState:
@@ -270,8 +273,9 @@ class Thelen2003:
         Returns:
             The state; NaN for a (sample, muscle) where OpenSim's solver fails.
         """
-        shape = self._shape(mt_length, mt_speed, activation)
-        p = self._flat(shape, mt_length=mt_length, mt_speed=mt_speed, activation=activation)
+        L, dL, a = sample_inputs(self.TYPE, len(self.names), mt_length, mt_speed, activation)
+        shape = L.shape
+        p = self._flat(shape, mt_length=L, mt_speed=dL, activation=a)
         length = np.full(p.mt_length.shape, np.nan)
         compliant = np.flatnonzero(~p.ignore_tendon_compliance)
         if compliant.size:
@@ -296,9 +300,11 @@ class Thelen2003:
             ȧ (0 where ``ignore_activation_dynamics``), l̇_m (0 where the tendon is rigid),
             F_T and the fibre state.
         """
-        shape = self._shape(mt_length, mt_speed, activation, excitation, fiber_length)
-        p = self._flat(shape, mt_length=mt_length, mt_speed=mt_speed, activation=activation,
-                       excitation=excitation, fiber_length=fiber_length)
+        L, dL, a, u, lm = sample_inputs(self.TYPE, len(self.names), mt_length, mt_speed,
+                                        activation, excitation, fiber_length)
+        shape = L.shape
+        p = self._flat(shape, mt_length=L, mt_speed=dL, activation=a, excitation=u,
+                       fiber_length=lm)
         state = self._state(p, p.fiber_length, shape)
         rate = first_order_activation_rate(
             p.activation, p.excitation, activation_time_constant=p.activation_time_constant,

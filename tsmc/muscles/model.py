@@ -1,0 +1,248 @@
+"""The interface every muscle model class has, and the checks its constructors share.
+
+A model holds m muscles of one OpenSim class. It is built from a file's muscles
+(``from_properties``) or from its own rows (``from_rows``): one finite 1-D float vector
+per muscle that rebuilds the muscle exactly, so a model can travel in plain numeric
+fields (an MJCF custom ``numeric``, an ``.npz``). Its methods take ``(samples, m)``
+arrays in SI units and return the results of :mod:`tsmc.muscles.state`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, fields
+from types import SimpleNamespace
+from typing import ClassVar, Protocol, Self, TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tsmc.errors import InputError
+from tsmc.muscles.properties import MuscleItem, PropertyReader
+from tsmc.muscles.state import Derivatives, Equilibrium
+
+__all__ = [
+    "MUSCLE_DEFAULTS",
+    "MuscleArrays",
+    "MuscleModel",
+    "ParameterTable",
+    "flat_entries",
+    "parse_rows",
+    "read_items",
+    "sample_inputs",
+]
+
+T = TypeVar("T")
+
+
+class MuscleModel(Protocol):
+    """A muscle model for m muscles.
+
+    Attributes:
+        TYPE: The OpenSim class name the model reads, e.g. ``"Thelen2003Muscle"``.
+        names: The muscle names ``(m,)``.
+        max_isometric_force: F0 ``(m,)`` [N].
+        optimal_fiber_length: l0 ``(m,)`` [m].
+        tendon_slack_length: l_s ``(m,)`` [m].
+        pennation_angle_at_optimal: α0 ``(m,)`` [rad].
+        max_contraction_velocity: v_max ``(m,)`` [l0/s].
+        compliant: ``(m,)`` bool, the muscle has a fibre-length state (its tendon is not
+            rigid).
+    """
+
+    TYPE: ClassVar[str]
+    names: tuple[str, ...]
+
+    @classmethod
+    def from_properties(cls, items: Iterable[MuscleItem]) -> Self:
+        """The muscles of ``items`` with OpenSim's defaults for absent properties.
+
+        Raises:
+            FileFormatError: A bad value, naming the muscle and its ``file:line``.
+        """
+        ...
+
+    @classmethod
+    def from_rows(cls, names: Sequence[str], rows: Sequence[ArrayLike]) -> Self:
+        """The muscles ``names`` from :meth:`rows`.
+
+        Raises:
+            InputError: A malformed row, naming the muscle.
+        """
+        ...
+
+    def rows(self) -> tuple[NDArray[np.float64], ...]:
+        """One finite 1-D vector per muscle that rebuilds it (:meth:`from_rows`)."""
+        ...
+
+    @property
+    def max_isometric_force(self) -> NDArray[np.float64]: ...
+
+    @property
+    def optimal_fiber_length(self) -> NDArray[np.float64]: ...
+
+    @property
+    def tendon_slack_length(self) -> NDArray[np.float64]: ...
+
+    @property
+    def pennation_angle_at_optimal(self) -> NDArray[np.float64]: ...
+
+    @property
+    def max_contraction_velocity(self) -> NDArray[np.float64]: ...
+
+    @property
+    def compliant(self) -> NDArray[np.bool_]: ...
+
+    def equilibrium(self, mt_length: ArrayLike, mt_speed: ArrayLike,
+                    activation: ArrayLike) -> Equilibrium:
+        """The fibre state of OpenSim's ``Model.equilibrateMuscles`` at path lengths L
+        [m], lengthening speeds L̇ [m/s] and activations, each ``(samples, m)``."""
+        ...
+
+    def derivatives(self, mt_length: ArrayLike, mt_speed: ArrayLike, activation: ArrayLike,
+                    excitation: ArrayLike, fiber_length: ArrayLike) -> Derivatives:
+        """ȧ, l̇_m and F_T at the states (a, l_m), each input ``(samples, m)``."""
+        ...
+
+
+MUSCLE_DEFAULTS: dict[str, float] = {
+    "max_isometric_force": 1000.0,
+    "optimal_fiber_length": 0.1,
+    "tendon_slack_length": 0.2,
+    "pennation_angle_at_optimal": 0.0,
+    "max_contraction_velocity": 10.0,
+}
+"""OpenSim 4.6's defaults of the properties every ``Muscle`` has, which every model's
+parameters start with."""
+
+
+@dataclass(frozen=True)
+class MuscleArrays:
+    """The names and the properties every OpenSim ``Muscle`` has, one ``(m,)`` array each,
+    for a model that keeps one array per property.
+
+    Attributes:
+        names: Muscle names ``(m,)``.
+        max_isometric_force: F0 [N].
+        optimal_fiber_length: l0 [m].
+        tendon_slack_length: l_s [m].
+        pennation_angle_at_optimal: α0 [rad].
+        max_contraction_velocity: v_max [l0/s].
+    """
+
+    names: tuple[str, ...]
+    max_isometric_force: NDArray[np.float64]
+    optimal_fiber_length: NDArray[np.float64]
+    tendon_slack_length: NDArray[np.float64]
+    pennation_angle_at_optimal: NDArray[np.float64]
+    max_contraction_velocity: NDArray[np.float64]
+
+
+def _column(name: str, doc: str) -> property:
+    return property(lambda self: self.parameter(name), doc=doc)
+
+
+class ParameterTable:
+    """A model whose muscles are the rows of ``parameters`` ``(m, len(PARAMETERS))``,
+    columns named by ``PARAMETERS`` (OpenSim's property names, flags as 0/1): its rows and
+    the common per-muscle arrays are columns of that table."""
+
+    PARAMETERS: ClassVar[tuple[str, ...]]
+    parameters: NDArray[np.float64]
+
+    def parameter(self, name: str) -> NDArray[np.float64]:
+        """One parameter ``(m,)`` by its name in ``PARAMETERS``."""
+        return self.parameters[:, self.PARAMETERS.index(name)]
+
+    def rows(self) -> tuple[NDArray[np.float64], ...]:
+        """The rows of ``parameters``, one ``(len(PARAMETERS),)`` vector per muscle."""
+        return tuple(row.copy() for row in self.parameters)
+
+    max_isometric_force = _column("max_isometric_force", "F0 ``(m,)`` [N].")
+    optimal_fiber_length = _column("optimal_fiber_length", "l0 ``(m,)`` [m].")
+    tendon_slack_length = _column("tendon_slack_length", "l_s ``(m,)`` [m].")
+    pennation_angle_at_optimal = _column("pennation_angle_at_optimal", "α0 ``(m,)`` [rad].")
+    max_contraction_velocity = _column("max_contraction_velocity", "v_max ``(m,)`` [l0/s].")
+
+    @property
+    def compliant(self) -> NDArray[np.bool_]:
+        """``(m,)``: not ``ignore_tendon_compliance``."""
+        return self.parameter("ignore_tendon_compliance") == 0.0
+
+
+def read_items(items: Iterable[MuscleItem],
+               read: Callable[[PropertyReader], T]) -> tuple[tuple[str, ...], list[T]]:
+    """The names of ``items`` and each item read by ``read``.
+
+    Raises:
+        FileFormatError: From ``read``, or made of the ``ValueError`` it raises, naming
+            the muscle and its ``file:line``.
+    """
+    items = list(items)
+    out = []
+    for item in items:
+        reader = PropertyReader(item)
+        try:
+            out.append(read(reader))
+        except ValueError as exc:
+            raise reader.error(str(exc)) from None
+    return tuple(item.name for item in items), out
+
+
+def parse_rows(model: str, names: Sequence[str], rows: Sequence[ArrayLike],
+               parse: Callable[[NDArray[np.float64]], T], *, size: int | None = None) -> list[T]:
+    """Each row, a finite 1-D float vector (of ``size`` entries when given), parsed by
+    ``parse``.
+
+    Raises:
+        InputError: Names and rows differ in number, or a row is malformed or ``parse``
+            raises ``ValueError`` for it; the message names ``model`` and the muscle.
+    """
+    names, rows = tuple(names), list(rows)
+    if len(names) != len(rows):
+        raise InputError(f"{model}: {len(names)} names but {len(rows)} rows")
+    out = []
+    for name, row in zip(names, rows, strict=True):
+        where = f"{model} row of muscle '{name}'"
+        try:
+            vector = np.array(row, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: not a vector of numbers") from None
+        if vector.ndim != 1 or (size is not None and vector.size != size):
+            wanted = "a vector" if size is None else f"{size} numbers"
+            raise InputError(f"{where}: must be {wanted}, got shape {vector.shape}")
+        if not np.all(np.isfinite(vector)):
+            raise InputError(f"{where}: holds a non-finite value")
+        try:
+            out.append(parse(vector))
+        except ValueError as exc:
+            raise InputError(f"{where}: {exc}") from None
+    return out
+
+
+def sample_inputs(model: str, count: int, *arrays: ArrayLike) -> tuple[NDArray[np.float64], ...]:
+    """``arrays`` as floats broadcast to one ``(samples, count)`` shape (read-only views).
+
+    Raises:
+        InputError: They do not broadcast to such a shape.
+    """
+    arrays = tuple(np.asarray(a, dtype=np.float64) for a in arrays)
+    try:
+        shape = np.broadcast_shapes(*(a.shape for a in arrays), (count,))
+    except ValueError:
+        shape = ()
+    if len(shape) != 2 or shape[1] != count:
+        raise InputError(f"{model}: inputs must be (samples, {count}), got shapes "
+                         f"{', '.join(str(a.shape) for a in arrays)}")
+    return tuple(np.broadcast_to(a, shape) for a in arrays)
+
+
+def flat_entries(model: object, shape: tuple[int, int], **inputs: ArrayLike) -> SimpleNamespace:
+    """Every array field of the dataclass ``model`` (one entry per muscle) and every input
+    broadcast to ``shape`` ``(samples, m)`` and flattened in C order, with ``column``, the
+    muscle of each entry."""
+    arrays = {f.name: getattr(model, f.name) for f in fields(model)}
+    arrays = {k: v for k, v in arrays.items() if isinstance(v, np.ndarray)}
+    out = {k: np.broadcast_to(v, shape).ravel() for k, v in (arrays | inputs).items()}
+    out["column"] = np.broadcast_to(np.arange(shape[1]), shape).ravel()
+    return SimpleNamespace(**out)
