@@ -51,19 +51,45 @@ def register(sub) -> None:
         action="store_true",
         help="for .osim models: drop unsupported constraints instead of failing",
     )
+    parser.add_argument(
+        "--muscles",
+        action="store_true",
+        help="also write OpenSim's MuscleAnalysis outputs (fibre and tendon lengths, "
+        "velocities, pennation, active, passive and tendon forces) of the model's OpenSim "
+        "muscles at fibre-tendon equilibrium; needs --states or --activation",
+    )
+    parser.add_argument("--states", metavar="FILE", default=None,
+                        help="OpenSim states file with the muscles' activations")
+    parser.add_argument("--activation", type=float, default=None, metavar="A",
+                        help="one activation in [0, 1] for every muscle")
     add_format_option(parser)
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Analyze ``args.coordinates`` on ``args.model`` and write the files."""
+    from tsmc.errors import InputError
     from tsmc.model.loading import load_model_any
     from tsmc.pipelines.analyze import AnalyzeConfig, run_analyze
     from tsmc.pipelines.analyze_outputs import write_analyze
 
+    if args.muscles and (args.states is None) == (args.activation is None):
+        raise InputError("--muscles needs the activations: give exactly one of --states "
+                         "FILE or --activation A")
+    if not args.muscles and (args.states is not None or args.activation is not None):
+        raise InputError("--states and --activation need --muscles")
     model = load_model_any(args.model, lenient=args.lenient)
     config = AnalyzeConfig(allow_missing=args.allow_missing)
     result = run_analyze(model, args.coordinates, config=config)
+    muscles = None
+    if args.muscles:
+        from tsmc.muscles.muscle_set import MuscleSet
+        from tsmc.pipelines.muscle_analysis import muscle_activations, run_muscle_analysis
+
+        muscle_set = MuscleSet.from_mjmodel(model)
+        activation = (args.activation if args.states is None else
+                      muscle_activations(args.states, muscle_set.names, result.time))
+        muscles = run_muscle_analysis(muscle_set, result, activation=activation)
     if result.defaulted:
         print(
             "tsmc: warning: coordinates not in the file hold their default values: "
@@ -71,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     name = args.name or Path(args.coordinates).stem
-    for path in write_analyze(result, args.output, name=name, format=args.format):
+    for path in write_analyze(result, args.output, name=name, format=args.format,
+                              muscles=muscles):
         print(f"wrote {path}")
     return 0

@@ -10,6 +10,7 @@ from tsmc.defaults import (
     DEFAULT_BETA_MAX,
     DEFAULT_GAMMA,
     DEFAULT_KINEMATICS_LOWPASS_HZ,
+    MUSCLE_MODELS,
 )
 
 from ._common import add_format_option, add_json_option, add_subcommand, write_json
@@ -59,6 +60,10 @@ def register(sub) -> None:
                         help="OpenSim CMC actuator force set (residuals and reserves)")
     parser.add_argument("--actuation", choices=ACTUATIONS, default="muscles",
                         help="muscles (Eq. 43) or torque (ideal generalized forces)")
+    parser.add_argument("--muscle-model", choices=MUSCLE_MODELS, default=None,
+                        help="opensim: each muscle's OpenSim curves, compliant tendon and "
+                        "fibre state; mujoco: MuJoCo's <muscle> (rigid tendon); default: "
+                        "opensim for a model converted from .osim, else mujoco")
     parser.add_argument("--constraint-model", choices=("A", "B", "none"), default="A",
                         help="constraint model of the controller (default: %(default)s)")
     parser.add_argument("--t0", type=float, default=None, help="start time [s]")
@@ -112,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         kinematics_lowpass_hz=args.lowpass,
         loads_lowpass_hz=args.loads_lowpass,
         reserve_feedback=args.reserve_feedback,
+        muscle_model=args.muscle_model,
     )
     plant = Plant(load_model_any(args.model))
     run = run_cmc(plant, args.goals, config=config, tasks=args.tasks,

@@ -84,14 +84,15 @@ def control_step(
 
 class StagedForces(Protocol):
     """Forces re-evaluated at every RK4 stage, with a state of their own per step (e.g.
-    muscle activations): :meth:`begin` before each step, ``forces(plant)`` at each stage,
-    :meth:`end` after each step."""
+    muscle activations and fibre lengths): :meth:`begin` before each step with the plant
+    at its start, ``forces(plant)`` at each stage, :meth:`end` after each step with the
+    plant at its (projected) end."""
 
-    def begin(self) -> None: ...
+    def begin(self, plant: Plant) -> None: ...
 
     def __call__(self, plant: Plant) -> NDArray[np.float64]: ...
 
-    def end(self, h: float) -> None: ...
+    def end(self, plant: Plant, h: float) -> None: ...
 
 
 @dataclass
@@ -192,7 +193,7 @@ class StepLoop:
         for i in range(n):
             tick = _time.perf_counter()
             if staged is not None:
-                staged.begin()
+                staged.begin(plant)
             q, v = rk4_step(plant, q, v, forces, h, a0=a0 if i == 0 else None)
             tock = _time.perf_counter()
             end = float(self.times[k + 1]) if n == 1 else step.t + (i + 1) * h
@@ -201,7 +202,7 @@ class StepLoop:
                 max_iterations=self.max_iterations, t=end)
             tack = _time.perf_counter()
             if staged is not None:
-                staged.end(h)
+                staged.end(plant, h)
             self.drift[k + 1] = max(self.drift[k + 1], before)
             self.violation[k + 1] = max(self.violation[k + 1], after)
             self.timings["integration"] += (tock - tick) + (_time.perf_counter() - tack)

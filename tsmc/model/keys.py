@@ -34,6 +34,10 @@ CARRIERS_TEXT = "tsmc_carrier_bodies"
 that carry a path point moving with a coordinate; not OpenSim bodies; ``-`` when there
 are none)."""
 
+MUSCLE_PREFIX = "tsmc_muscle_"
+"""Prefix of the custom numeric ``tsmc_muscle_<muscle>``: ``[type code, parameters…]``, the
+exact OpenSim muscle model of that muscle actuator (:mod:`tsmc.muscles.muscle_set`)."""
+
 SCALE_PREFIX = "tsmc_scale_"
 """Prefix of the custom numeric ``tsmc_scale_<coordinate>``: the factor ``a`` where the
 joint of that coordinate holds ``a · q`` (absent: ``a = 1``); see

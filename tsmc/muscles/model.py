@@ -240,9 +240,28 @@ def sample_inputs(model: str, count: int, *arrays: ArrayLike) -> tuple[NDArray[n
 def flat_entries(model: object, shape: tuple[int, int], **inputs: ArrayLike) -> SimpleNamespace:
     """Every array field of the dataclass ``model`` (one entry per muscle) and every input
     broadcast to ``shape`` ``(samples, m)`` and flattened in C order, with ``column``, the
-    muscle of each entry."""
-    arrays = {f.name: getattr(model, f.name) for f in fields(model)}
-    arrays = {k: v for k, v in arrays.items() if isinstance(v, np.ndarray)}
-    out = {k: np.broadcast_to(v, shape).ravel() for k, v in (arrays | inputs).items()}
-    out["column"] = np.broadcast_to(np.arange(shape[1]), shape).ravel()
+    muscle of each entry. The float fields are tiled as one stacked ``(fields, m)`` array,
+    built once per model."""
+    names, stacked, others = _stacked_fields(model)
+    n = shape[0]
+    tiled = stacked if n == 1 else np.tile(stacked, (1, n))
+    out = dict(zip(names, tiled, strict=True))
+    out |= {k: v if n == 1 else np.tile(v, n) for k, v in others.items()}
+    out |= {k: np.broadcast_to(np.asarray(v), shape).reshape(-1) for k, v in inputs.items()}
+    out["column"] = np.tile(np.arange(shape[1]), n)
     return SimpleNamespace(**out)
+
+
+def _stacked_fields(model: object) -> tuple[tuple[str, ...], NDArray[np.float64], dict]:
+    """``(names, (fields, m) stacked float fields, other array fields)`` of ``model``,
+    cached on the (frozen) instance."""
+    cached = model.__dict__.get("_stacked")
+    if cached is None:
+        arrays = {f.name: getattr(model, f.name) for f in fields(model)}
+        arrays = {k: v for k, v in arrays.items() if isinstance(v, np.ndarray)}
+        floats = {k: v for k, v in arrays.items() if v.dtype == np.float64 and v.ndim == 1}
+        others = {k: v for k, v in arrays.items() if k not in floats}
+        stacked = np.array(list(floats.values())).reshape(len(floats), -1)
+        cached = (tuple(floats), stacked, others)
+        object.__setattr__(model, "_stacked", cached)
+    return cached

@@ -53,8 +53,10 @@ from tsmc.model.keys import (
     COUPLED_TEXT,
     DEPENDENT_GROUP,
     DEPENDENT_TEXT,
+    MUSCLE_PREFIX,
     SCALE_PREFIX,
 )
+from tsmc.muscles.muscle_set import MuscleSet
 from tsmc.osim.bodies import physical_inertia
 from tsmc.osim.constraints import Coupler, PointConstraint, WeldConstraint
 from tsmc.osim.frames import GROUND, Transform
@@ -68,6 +70,7 @@ from tsmc.osim.muscles import (
     SiteActuator,
     actuator_element,
     length_ranges,
+    muscle_properties,
     normalised_length_error,
     pennation_force_error,
     read_actuators,
@@ -162,6 +165,7 @@ class _Builder(PathBuilder):
         self._loop_constraints(body_elems)
         self.root.append(self.equality)  # carriers may add to it later
         custom = ET.SubElement(self.root, "custom")
+        self.custom = custom
         self.dependent_text = ET.SubElement(custom, "text", name=DEPENDENT_TEXT)
         self.carriers_text = ET.SubElement(custom, "text", name=CARRIERS_TEXT)
         self.list_derived()
@@ -332,6 +336,17 @@ class _Builder(PathBuilder):
                 world_site=world if isinstance(act, SiteActuator) and act.is_global else "",
             )
             self.actuators[act.name] = kinds[type(act).__name__]
+        self._muscle_models({a.name for a in muscles})
+
+    def _muscle_models(self, names: set[str]) -> None:
+        """Each muscle's exact OpenSim model as the custom numeric
+        ``tsmc_muscle_<name>`` (:mod:`tsmc.muscles.muscle_set`); bad muscle parameters
+        stop the conversion with a one-line error naming the muscle."""
+        items = [p for p in muscle_properties(self.doc) if p.name in names]
+        muscle_set = MuscleSet.from_properties(items)
+        for name, (code, row) in zip(muscle_set.names, muscle_set.rows(), strict=True):
+            ET.SubElement(self.custom, "numeric", name=f"{MUSCLE_PREFIX}{name}",
+                          data=mjcf_numbers(np.concatenate([[code], row])))
 
     def _site(self, body_elems, body: str, X: Transform, name: str) -> str:
         site = ET.SubElement(body_elems[body], "site", name=unique_name(name, self.site_names))

@@ -61,9 +61,14 @@ from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
 from tsmc.plant.mujoco_compat import tendon_jacobian
 
-MUSCLE_TYPES = ("Thelen2003Muscle", "Millard2012EquilibriumMuscle", "Schutte1993Muscle_Deprecated")
-MODELLED_MUSCLES = (*MUSCLE_TYPES, "DeGrooteFregly2016Muscle")
-"""Muscle classes whose own curves and tendon :mod:`tsmc.muscles` computes."""
+MUSCLE_TYPES = (
+    "Thelen2003Muscle",
+    "Millard2012EquilibriumMuscle",
+    "Schutte1993Muscle_Deprecated",
+    "DeGrooteFregly2016Muscle",
+)
+"""Muscle classes converted to ``<muscle>`` actuators; :mod:`tsmc.muscles` has each one's
+own curves and tendon."""
 _NOT_PROPERTIES = ("GeometryPath", "Appearance")
 _FUNCTIONS = ("SimmSpline", "NaturalCubicSpline", "GCVSpline", "PiecewiseLinearFunction",
               "PiecewiseConstantFunction", "LinearFunction", "Constant", "PolynomialFunction")
@@ -228,8 +233,9 @@ def _muscle(doc: OsimDocument, elem: ET.Element) -> Muscle:
         nested = elem.find("MuscleFirstOrderActivationDynamicModel")
         if elem.find("activation_time_constant") is None and nested is not None:
             holder = nested  # OpenSim 3 Millard2012EquilibriumMuscle
-        t_act = _positive(doc, holder, "activation_time_constant", 0.01)
-        t_deact = _positive(doc, holder, "deactivation_time_constant", 0.04)
+        fast = elem.tag == "DeGrooteFregly2016Muscle"  # its own defaults
+        t_act = _positive(doc, holder, "activation_time_constant", 0.015 if fast else 0.01)
+        t_deact = _positive(doc, holder, "deactivation_time_constant", 0.06 if fast else 0.04)
     return Muscle(
         name=name,
         force_type=elem.tag,
@@ -264,10 +270,10 @@ class MuscleProperties:
 
 
 def muscle_properties(doc: OsimDocument) -> tuple[MuscleProperties, ...]:
-    """The enabled muscles of :data:`MODELLED_MUSCLES` in the ForceSet, in file order."""
+    """The enabled muscles of :data:`MUSCLE_TYPES` in the ForceSet, in file order."""
     out = []
     for elem in named_children(doc, doc.model.find("ForceSet")):
-        if elem.tag not in MODELLED_MUSCLES:
+        if elem.tag not in MUSCLE_TYPES:
             continue
         if doc.flag(elem, "isDisabled", False) or not doc.flag(elem, "appliesForce", True):
             continue

@@ -23,6 +23,7 @@ from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.io.storage import resolve_format, write_storage
 from tsmc.io.trc import write_trc
 from tsmc.pipelines.analyze import AnalysisResult
+from tsmc.pipelines.muscle_analysis import MuscleAnalysis, write_muscle_analysis
 
 __all__ = ["output_names", "write_analyze"]
 
@@ -42,7 +43,8 @@ def output_names(result: AnalysisResult, name: str, *, format: str = "sto") -> t
 
 
 def write_analyze(
-    result: AnalysisResult, outdir: str | Path, *, name: str, format: str | None = None
+    result: AnalysisResult, outdir: str | Path, *, name: str, format: str | None = None,
+    muscles: MuscleAnalysis | None = None,
 ) -> tuple[Path, ...]:
     """Write every output of ``result`` to ``outdir``, all or nothing.
 
@@ -54,6 +56,8 @@ def write_analyze(
         outdir: Output folder (created).
         name: File name prefix, a plain file-name stem.
         format: ``'sto'`` or ``'csv'`` (default ``'sto'``).
+        muscles: The muscle analysis of the same motion, written beside
+            (:func:`tsmc.pipelines.muscle_analysis.write_muscle_analysis`).
 
     Returns:
         The files written, in the order of :func:`output_names`.
@@ -69,6 +73,8 @@ def write_analyze(
     staging = Path(tempfile.mkdtemp(prefix=".tsmc-analyze-", dir=outdir))
     try:
         written = _write_into(result, staging, name, fmt)
+        if muscles is not None:
+            written += write_muscle_analysis(muscles, staging, name, format=fmt)
         final = []
         for path in written:
             target = outdir / path.name

@@ -20,7 +20,9 @@ from tsmc.errors import UnknownNameError
 
 __all__ = [
     "MUJOCO_VERSION",
+    "actuator_generalized_force",
     "actuator_moment",
+    "actuator_moment_entries",
     "constraint_jacobian",
     "full_inertia",
     "object_id",
@@ -130,6 +132,30 @@ def actuator_moment(m: mujoco.MjModel, d: mujoco.MjData) -> NDArray[np.float64]:
     return _csr_to_dense(
         d.actuator_moment, d.moment_rownnz, d.moment_rowadr, d.moment_colind, int(m.nu), int(m.nv)
     )
+
+
+def actuator_moment_entries(d: mujoco.MjData, ids: NDArray[np.int64]
+                            ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """``(entries, owner)``: the positions in MuJoCo 4's compressed ``d.actuator_moment``
+    of the rows of actuators ``ids``, and the index into ``ids`` of each. The structure is
+    the same at every state of a model (:func:`tsmc.plant.muscles.moment_arm_support`)."""
+    adr = np.asarray(d.moment_rowadr, dtype=np.int64)[ids]
+    nnz = np.asarray(d.moment_rownnz, dtype=np.int64)[ids]
+    owner = np.repeat(np.arange(len(ids)), nnz)
+    entries = np.repeat(adr, nnz) + (np.arange(owner.size) - np.repeat(np.cumsum(nnz) - nnz, nnz))
+    return entries, owner
+
+
+def actuator_generalized_force(m: mujoco.MjModel, d: mujoco.MjData, entries: NDArray[np.int64],
+                               owner: NDArray[np.int64],
+                               force: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(nv,)`` Σ_k (∂L_k/∂q) F_k of actuators with MuJoCo forces ``force`` (negative
+    pulls), from the compressed rows of ``d.actuator_moment``
+    (:func:`actuator_moment_entries`) without forming the dense matrix: the generalized
+    force ``qfrc_actuator`` those forces give."""
+    values = np.asarray(d.actuator_moment)[entries] * force[owner]
+    return np.bincount(np.asarray(d.moment_colind)[entries], weights=values,
+                       minlength=int(m.nv))
 
 
 _KIND_NAMES = {

@@ -11,6 +11,7 @@ from tsmc.defaults import (
     DEFAULT_BETA_MAX,
     DEFAULT_GAMMA,
     DEFAULT_KINEMATICS_LOWPASS_HZ,
+    MUSCLE_MODELS,
 )
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.plant import ConstraintModel
@@ -53,6 +54,10 @@ class CmcConfig:
             stage, what the muscles fall short of their planned generalized force
             (:class:`tsmc.pipelines.cmc.loop.ReserveFeedback`); ``False``: β held over the
             interval.
+        muscle_model: ``'opensim'``: each muscle with its OpenSim class's curves, tendon
+            and fibre state (:mod:`tsmc.pipelines.cmc.fibers`); ``'mujoco'``: MuJoCo's
+            ``<muscle>`` (rigid tendon, MuJoCo's curves); ``None``: ``'opensim'`` when the
+            model records OpenSim muscles (converted from .osim), else ``'mujoco'``.
     """
 
     actuation: str = "muscles"
@@ -70,6 +75,7 @@ class CmcConfig:
     loads_lowpass_hz: float | None = None
     tau0: Literal["zero", "compensate"] = "zero"
     reserve_feedback: bool = True
+    muscle_model: str | None = None
 
     def __post_init__(self) -> None:
         if self.actuation not in ACTUATIONS:
@@ -89,5 +95,7 @@ class CmcConfig:
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):
                 raise InputError(f"{name} must be finite, got {value}")
+        if self.muscle_model is not None and self.muscle_model not in MUSCLE_MODELS:
+            raise UnknownNameError("muscle model", self.muscle_model, MUSCLE_MODELS)
         if self.tau0 not in ("zero", "compensate"):
             raise UnknownNameError("tau0", self.tau0, ("zero", "compensate"))

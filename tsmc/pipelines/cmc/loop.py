@@ -57,6 +57,7 @@ The measurements behind these choices are in ``examples/benchmarks/README.md``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time as _time
 from dataclasses import dataclass
@@ -70,6 +71,7 @@ from tsmc.control.loop import StepLoop, control_step
 from tsmc.model.coordinates import qpos_labels
 from tsmc.pipelines.cmc.actuators import residuals_as_actuators
 from tsmc.pipelines.cmc.config import PROJECTION_TOLERANCE
+from tsmc.pipelines.cmc.fibers import FiberMuscles
 from tsmc.pipelines.cmc.problem import CmcProblem
 from tsmc.pipelines.cmc.result import CmcResult
 from tsmc.plant import ConstraintModel, Plant
@@ -125,6 +127,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     ids = problem.muscles if muscles_on else np.zeros(0, dtype=np.int64)
     m = int(ids.size)
     dyn = ActivationDynamics.from_model(model, ids) if muscles_on else None
+    fibers = problem.fibers if muscles_on else None
     n_steps = cfg.steps_per_interval or default_steps(cfg.control_interval, dyn)
     h = cfg.control_interval / n_steps
     K = problem.intervals  # noqa: N806
@@ -196,18 +199,38 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             tau_r = tau[ind] if Z is None else Z.T @ tau
             R_r = state.R_m[ind] if Z is None else Z.T @ state.R_m  # noqa: N806
             reachable = dyn.reachable(act, h=h, steps=n_steps) if k else None
+            floor = 0.0 if fibers is None else fibers.minimum_activation
             if reachable is not None:  # the first interval starts in its own solution
-                qp.set_activation_bounds(*np.clip(reachable, 0.0, 1.0))
-            try:
-                solution = solve(qp, tau=tau_r, R_m=R_r, gain=state.gain, bias=state.bias)
-                target, beta = solution.activations, solution.reserves
-                widenings[k] = solution.widenings
-                interior_point_solves += solution.solver == "clarabel"
-            except RedundancyError:
+                lower, upper = np.clip(reachable, 0.0, 1.0)
+                qp.set_activation_bounds(np.maximum(lower, floor), np.maximum(upper, floor))
+            elif fibers is not None:
+                qp.set_activation_bounds(floor, np.ones(m))
+            # OpenSim's muscles start at their equilibrium with the first solution's
+            # activations: a few passes of equilibrium → plan → solve
+            guess = np.full(m, START_ACTIVATION)
+            for _ in range(START_PASSES if fibers is not None and k == 0 else 1):
+                if fibers is not None:
+                    if k == 0:
+                        fibers.equilibrate(plant, guess)
+                    gain, bias, _ = fibers.affine(plant, guess if k == 0 else act)
+                    state = dataclasses.replace(state, gain=gain, bias=bias)
+                try:
+                    solution = solve(qp, tau=tau_r, R_m=R_r, gain=state.gain, bias=state.bias)
+                    target, beta = solution.activations, solution.reserves
+                    widenings[k] = solution.widenings
+                    failed = False
+                except RedundancyError:
+                    failed = True
+                    target = act.copy() if k else np.zeros(m)
+                    remainder = tau_r - R_r @ state.forces(target)
+                    beta = remainder[reserve_rows]
+                guess = target
+            if failed:
                 failures.append(t)
-                target = act.copy() if k else np.zeros(m)
-                remainder = tau_r - R_r @ state.forces(target)
-                beta = remainder[reserve_rows]
+            else:
+                interior_point_solves += solution.solver == "clarabel"
+            if fibers is not None and k == 0:
+                fibers.equilibrate(plant, target)
             if k == 0:
                 act = target.copy()  # start in the activations of the first solution
             timing["redundancy"] += _time.perf_counter() - clock
@@ -216,8 +239,11 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                                     reachable=reachable).excitation
             timing["activation"] += _time.perf_counter() - clock
             rec_act[k], rec_exc[k] = act, excitation
-            muscle_generalized_force(plant, ids, act)  # the forces at (q_k, q̇_k)
-            rec_fm[k] = -plant.data.actuator_force[ids]
+            if fibers is not None:
+                rec_fm[k] = fibers.tendon_force(plant, act)
+            else:
+                muscle_generalized_force(plant, ids, act)  # the forces at (q_k, q̇_k)
+                rec_fm[k] = -plant.data.actuator_force[ids]
             rec_beta[k] = rec_plan[k] = beta
         else:
             beta = tau[acts.dofs]
@@ -237,7 +263,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                                            beta, bound, reserve_rows, S)
             held_forces = ext_force if feedback is not None else S @ beta + ext_force
             stage = StageForces(ids, held_forces, activation=act, excitation=excitation,
-                                dynamics=dyn, feedback=feedback)
+                                dynamics=dyn, feedback=feedback, fibers=fibers)
             step.drive(stage, substeps=n_steps)
         else:
             step.drive(tau + ext_force, substeps=n_steps)
@@ -256,6 +282,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         "steps_per_interval": str(n_steps),
         "gamma": repr(cfg.gamma),
         "reserve_feedback": str(bool(muscles_on and cfg.reserve_feedback)).lower(),
+        "muscle_model": "none" if not muscles_on else (
+            "opensim" if fibers is not None else "mujoco"),
         "goals": problem.source,
     }
     return CmcResult(
@@ -302,40 +330,52 @@ class StageForces:
     """τ(plant) of the muscles plus held (or fed-back) generalized forces, at each RK4 stage
     (:class:`~tsmc.control.loop.StagedForces`).
 
-    Muscle forces use the activation held over the step (MuJoCo's convention: the force of
-    a step uses the activation at its start) at the stage's state, and the activation
-    advances by MuJoCo's Euler step after each step under the interval's excitation; the
-    external loads are held over the control interval, and the reserves too unless
-    ``feedback`` is given. :attr:`applied` collects the reserves of each step's first
-    stage; :attr:`activation` is the activation reached.
+    MuJoCo's muscles use the activation held over the step (MuJoCo's convention: the force
+    of a step uses the activation at its start) at the stage's state; OpenSim's muscles
+    (``fibers``) hold the tendon force of the step's start, applied through the stage's
+    moment arms (:class:`~tsmc.pipelines.cmc.fibers.FiberMuscles`). After each step the
+    activation advances by MuJoCo's Euler step under the interval's excitation, and the
+    fibre lengths by their backward-Euler step. The external loads are held over the
+    control interval, and the reserves too unless ``feedback`` is given. :attr:`applied`
+    collects the reserves of each step's first stage; :attr:`activation` is the
+    activation reached.
     """
 
     def __init__(self, muscles: NDArray[np.int64], held: NDArray[np.float64], *,
                  activation: NDArray[np.float64], excitation: NDArray[np.float64],
-                 dynamics: ActivationDynamics,
-                 feedback: ReserveFeedback | None = None) -> None:
+                 dynamics: ActivationDynamics, feedback: ReserveFeedback | None = None,
+                 fibers: FiberMuscles | None = None) -> None:
         self._muscles = muscles
         self._held = held
         self._feedback = feedback
         self._excitation = excitation
         self._dynamics = dynamics
+        self._fibers = fibers
         self.activation = activation
         self._step_activation = activation
+        self._tension = np.zeros(muscles.size)
         self._first = False
         self.applied: list[NDArray[np.float64]] = []
 
-    def begin(self) -> None:
-        """Hold the current activation over the next step."""
+    def begin(self, plant: Plant) -> None:
+        """Hold the current activation (or tendon force) over the next step."""
         self._step_activation = self.activation.copy()
+        if self._fibers is not None:
+            self._tension = self._fibers.tendon_force(plant, self._step_activation)
         self._first = True
 
-    def end(self, h: float) -> None:
-        """Advance the activation over the step h [s] just taken."""
+    def end(self, plant: Plant, h: float) -> None:
+        """Advance the activation (and fibre lengths) over the step h [s] just taken."""
         self.activation = self._dynamics.step(self.activation, self._excitation, h)
+        if self._fibers is not None:
+            self._fibers.advance(plant, self.activation, self._excitation, h)
 
     def __call__(self, plant: Plant) -> NDArray[np.float64]:
-        force = self._held + muscle_generalized_force(plant, self._muscles,
-                                                      self._step_activation)
+        if self._fibers is not None:
+            muscle = self._fibers.generalized_force(plant, self._tension)
+        else:
+            muscle = muscle_generalized_force(plant, self._muscles, self._step_activation)
+        force = self._held + muscle
         if self._feedback is None:
             return force
         beta = self._feedback.reserves(force - self._held)
@@ -366,6 +406,10 @@ def midpoint_muscle_state(plant: Plant, ids: NDArray[np.int64], q: NDArray[np.fl
 
 
 _MAX_STEP = 5e-3  # [s] largest default integration step
+START_ACTIVATION = 0.05
+"""Activation at which OpenSim's muscles are first equilibrated, before the first solve."""
+START_PASSES = 3
+"""Passes of equilibrium → plan → solve at the first control time."""
 
 
 def default_steps(interval: float, dyn: ActivationDynamics | None) -> int:

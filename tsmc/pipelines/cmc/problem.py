@@ -26,8 +26,10 @@ from tsmc.io.loads import read_external_loads
 from tsmc.io.setups import read_actuator_set, read_cmc_tasks
 from tsmc.model.coordinates import HINGE, SLIDE
 from tsmc.model.coupling import default_qpos
+from tsmc.muscles.muscle_set import MuscleSet
 from tsmc.pipelines.cmc.actuators import Actuators, default_actuators, set_actuators
 from tsmc.pipelines.cmc.config import PROJECTION_TOLERANCE, CmcConfig
+from tsmc.pipelines.cmc.fibers import FiberMuscles
 from tsmc.plant import Plant
 from tsmc.plant.dofs import dof_layout
 from tsmc.plant.loads import AppliedLoads, apply_external_loads
@@ -54,6 +56,8 @@ class CmcProblem:
         intervals: Control intervals K.
         config: Settings.
         muscles: Muscle actuator ids.
+        fibers: OpenSim's models of those muscles (``muscle_model`` ``'opensim'``), or
+            ``None`` for MuJoCo's muscles.
         q0, v0: ``(nq,)``, ``(nv,)`` initial state, on the constraints.
         source: File name of the goals.
     """
@@ -70,6 +74,7 @@ class CmcProblem:
     intervals: int
     config: CmcConfig
     muscles: NDArray[np.int64]
+    fibers: FiberMuscles | None
     q0: NDArray[np.float64]
     v0: NDArray[np.float64]
     source: str
@@ -189,6 +194,7 @@ def prepare_cmc(
     if config.actuation == "muscles" and muscles.size == 0:
         raise InputError("the model has no muscle actuators; valid: --actuation torque, or "
                          "a model with <muscle> actuators")
+    fibers = _muscle_models(model, muscles, config) if config.actuation == "muscles" else None
     plant.set_state(model.qpos0, np.zeros(model.nv))
     dependent = dependent_dofs(plant)
     independent = np.setdiff1d(np.arange(model.nv), dependent)
@@ -215,4 +221,19 @@ def prepare_cmc(
         acts = set_actuators(plant, read_actuator_set(actuators), Path(actuators),
                               is_independent, labels, trans, root, n_muscles, config)
     return CmcProblem(plant, mode, levels, loads, acts, dependent, independent, tuple(labels),
-                    t0, intervals, config, muscles, q, v, goals.name)
+                    t0, intervals, config, muscles, fibers, q, v, goals.name)
+
+
+def _muscle_models(model: mujoco.MjModel, muscles: NDArray[np.int64],
+                   config: CmcConfig) -> FiberMuscles | None:
+    """OpenSim's muscle models of the muscle actuators, as ``config.muscle_model`` asks
+    (``None``: OpenSim's when the model records them, i.e. it was converted from .osim)."""
+    if config.muscle_model == "mujoco":
+        return None
+    records = MuscleSet.from_mjmodel(model)
+    if not records.m:
+        if config.muscle_model == "opensim":
+            raise InputError("the model records no OpenSim muscles (a model converted from "
+                             ".osim does); valid: --muscle-model mujoco")
+        return None
+    return FiberMuscles(records, model, muscles)

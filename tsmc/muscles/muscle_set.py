@@ -1,0 +1,234 @@
+"""Every muscle of a model with OpenSim's own curves and tendon, evaluated as one set.
+
+A :class:`MuscleSet` holds the muscles in ForceSet order, grouped by OpenSim class
+(:data:`MUSCLE_MODELS`, one module each), and scatters each group's results back into
+``(samples, muscles)`` arrays. It is built from a ``.osim`` file's properties (the
+converter does that) or from a converted MJCF model alone: the converter writes each
+muscle's exact parameters as the custom numeric ``tsmc_muscle_<name>`` =
+``[type code, row…]`` (:data:`tsmc.model.keys.MUSCLE_PREFIX`; the code indexes
+:data:`MUSCLE_MODELS`, the row is the model's ``rows()`` entry), so the model is rebuilt
+bit for bit from the ``.xml``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tsmc.errors import InputError
+from tsmc.model.keys import MUSCLE_PREFIX
+from tsmc.muscles.degroote2016 import DeGroote2016
+from tsmc.muscles.millard2012 import Millard2012
+from tsmc.muscles.schutte1993 import Schutte1993
+from tsmc.muscles.state import Derivatives, Equilibrium, FiberState
+from tsmc.muscles.thelen2003 import Thelen2003
+
+__all__ = ["MUSCLE_MODELS", "MuscleSet"]
+
+MUSCLE_MODELS = (Thelen2003, Millard2012, Schutte1993, DeGroote2016)
+"""The muscle model classes; a model's type code is its index here."""
+_BY_TYPE = {cls.TYPE: cls for cls in MUSCLE_MODELS}
+_COMMON = ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length",
+           "pennation_angle_at_optimal", "max_contraction_velocity")
+
+
+class TypedMuscleItem(Protocol):
+    """A muscle as a file gives it (:class:`~tsmc.muscles.properties.MuscleItem`), with
+    its OpenSim class."""
+
+    name: str
+    force_type: str
+    properties: Any
+    where: str
+
+
+@dataclass(frozen=True, eq=False)
+class MuscleSet:
+    """Muscles of several OpenSim classes, in one order.
+
+    Attributes:
+        names: ``(m,)`` muscle names (ForceSet order).
+        types: ``(m,)`` their OpenSim classes.
+        groups: ``(model, columns)`` per class present: the model of its muscles and their
+            ``(k,)`` columns in :attr:`names`.
+    """
+
+    names: tuple[str, ...]
+    types: tuple[str, ...]
+    groups: tuple[tuple[Any, NDArray[np.int64]], ...]
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def from_properties(cls, items: Iterable[TypedMuscleItem]) -> MuscleSet:
+        """The muscles of a file (e.g. :func:`tsmc.osim.muscles.muscle_properties`).
+
+        Raises:
+            FileFormatError: A bad parameter, naming the muscle and its line.
+            InputError: A muscle class without a model here.
+        """
+        items = list(items)
+        unknown = sorted({i.force_type for i in items} - set(_BY_TYPE))
+        if unknown:
+            raise InputError(f"muscle class {unknown[0]} has no model; valid: "
+                             + ", ".join(_BY_TYPE))
+        return cls._grouped([i.name for i in items], [i.force_type for i in items],
+                            lambda model_cls, chosen: model_cls.from_properties(chosen), items)
+
+    @classmethod
+    def from_rows(cls, names: Sequence[str], types: Sequence[str],
+                  rows: Sequence[ArrayLike]) -> MuscleSet:
+        """The muscles of :meth:`rows` (one parameter vector per muscle)."""
+        return cls._grouped(list(names), list(types),
+                            lambda model_cls, chosen: model_cls.from_rows(
+                                [n for n, _ in chosen], [r for _, r in chosen]),
+                            list(zip(names, rows, strict=True)))
+
+    @classmethod
+    def _grouped(cls, names, types, build, items) -> MuscleSet:
+        groups = []
+        for model_cls in MUSCLE_MODELS:
+            columns = np.array([i for i, t in enumerate(types) if t == model_cls.TYPE],
+                               dtype=np.int64)
+            if columns.size:
+                groups.append((build(model_cls, [items[i] for i in columns]), columns))
+        return cls(tuple(names), tuple(types), tuple(groups))
+
+    @classmethod
+    def from_mjmodel(cls, model: mujoco.MjModel) -> MuscleSet:
+        """The muscles recorded in a converted model's custom numerics (none: empty set).
+
+        Raises:
+            InputError: A record with an unknown type code or a malformed row.
+        """
+        names, types, rows = [], [], []
+        for i in range(model.nnumeric):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_NUMERIC, i) or ""
+            if not name.startswith(MUSCLE_PREFIX):
+                continue
+            start, size = int(model.numeric_adr[i]), int(model.numeric_size[i])
+            data = np.array(model.numeric_data[start : start + size], dtype=np.float64)
+            code = int(data[0]) if size and data[0] == int(data[0]) else -1
+            if not 0 <= code < len(MUSCLE_MODELS):
+                raise InputError(f"custom numeric '{name}': type code {data[:1]} is not one "
+                                 f"of 0..{len(MUSCLE_MODELS) - 1}")
+            names.append(name[len(MUSCLE_PREFIX):])
+            types.append(MUSCLE_MODELS[code].TYPE)
+            rows.append(data[1:])
+        return cls.from_rows(names, types, rows)
+
+    @classmethod
+    def from_model(cls, path: str | Path | mujoco.MjModel) -> MuscleSet:
+        """The muscles of a ``.osim`` file (converted and cached) or a converted MJCF file
+        (:func:`tsmc.model.loading.load_model_any`), or of a loaded model."""
+        if isinstance(path, mujoco.MjModel):
+            return cls.from_mjmodel(path)
+        from tsmc.model.loading import load_model_any
+
+        return cls.from_mjmodel(load_model_any(Path(path)))
+
+    def rows(self) -> tuple[tuple[int, NDArray[np.float64]], ...]:
+        """``(type code, parameter row)`` per muscle, in :attr:`names` order."""
+        out: list[tuple[int, NDArray[np.float64]]] = [(0, np.zeros(0))] * len(self.names)
+        for model, columns in self.groups:
+            code = MUSCLE_MODELS.index(type(model))
+            for column, row in zip(columns, model.rows(), strict=True):
+                out[int(column)] = (code, np.asarray(row, dtype=np.float64))
+        return tuple(out)
+
+    # ---------------------------------------------------------------- parameters
+    @property
+    def m(self) -> int:
+        """Number of muscles."""
+        return len(self.names)
+
+    def parameter(self, name: str) -> NDArray[np.float64]:
+        """A parameter every class has (``max_isometric_force``, ``optimal_fiber_length``,
+        ``tendon_slack_length``, ``pennation_angle_at_optimal``,
+        ``max_contraction_velocity``, ``compliant``), ``(m,)``."""
+        if name not in (*_COMMON, "compliant"):
+            raise InputError(f"muscle parameter '{name}' is not common to every class; "
+                             "valid: " + ", ".join((*_COMMON, "compliant")))
+        out = np.zeros(self.m)
+        for model, columns in self.groups:
+            out[columns] = np.asarray(getattr(model, name), dtype=np.float64)
+        return out
+
+    @property
+    def minimum_activation(self) -> NDArray[np.float64]:
+        """``(m,)`` the lowest activation each model allows (0 where it has no floor)."""
+        out = np.zeros(self.m)
+        for model, columns in self.groups:
+            floor = getattr(model, "minimum_activation", None)
+            if floor is None and hasattr(model, "parameter") and (
+                    "minimum_activation" in getattr(model, "PARAMETERS", ())):
+                floor = model.parameter("minimum_activation")
+            if floor is not None:
+                out[columns] = np.asarray(floor, dtype=np.float64)
+        return out
+
+    # ---------------------------------------------------------------- evaluation
+    def equilibrium(self, mt_length: ArrayLike, mt_speed: ArrayLike,
+                    activation: ArrayLike) -> Equilibrium:
+        """Fibre–tendon equilibrium of every muscle (each class's ``equilibrium``) at path
+        lengths [m], lengthening speeds [m/s] and activations, ``(samples, m)`` or
+        ``(m,)``; the fields have the inputs' shape."""
+        inputs, shape = self._inputs(mt_length, mt_speed, activation)
+        if self._single is not None:
+            eq = self._single.equilibrium(*inputs)
+            return Equilibrium(**{f.name: getattr(eq, f.name).reshape(shape)
+                                  for f in dataclasses.fields(Equilibrium)})
+        parts = [(model.equilibrium(*(x[:, c] for x in inputs)), c)
+                 for model, c in self.groups]
+        return Equilibrium(**self._scatter(parts, FiberState, shape))
+
+    def derivatives(self, mt_length: ArrayLike, mt_speed: ArrayLike, activation: ArrayLike,
+                    excitation: ArrayLike, fiber_length: ArrayLike) -> Derivatives:
+        """ȧ, l̇_m and the tendon force of every muscle at the given fibre lengths [m]
+        (each class's ``derivatives``), inputs ``(samples, m)`` or ``(m,)``."""
+        inputs, shape = self._inputs(mt_length, mt_speed, activation, excitation,
+                                     fiber_length)
+        if self._single is not None:
+            d = self._single.derivatives(*inputs)
+            state = FiberState(**{f.name: getattr(d.state, f.name).reshape(shape)
+                                  for f in dataclasses.fields(FiberState)})
+            return Derivatives(d.activation_derivative.reshape(shape),
+                               d.fiber_length_derivative.reshape(shape),
+                               d.tendon_force.reshape(shape), state)
+        parts = [(model.derivatives(*(x[:, c] for x in inputs)), c)
+                 for model, c in self.groups]
+        states = self._scatter([(p.state, c) for p, c in parts], FiberState, shape)
+        top = self._scatter(parts, Derivatives, shape, skip=("state",))
+        return Derivatives(**top, state=FiberState(**states))
+
+    @property
+    def _single(self) -> Any:
+        """The one model when every muscle is of one class (no gathering needed)."""
+        return self.groups[0][0] if len(self.groups) == 1 else None
+
+    def _inputs(self, *arrays: ArrayLike) -> tuple[list[NDArray[np.float64]], tuple]:
+        first = np.asarray(arrays[0], dtype=np.float64)
+        shape = first.shape
+        if shape[-1:] != (self.m,) or first.ndim > 2:
+            raise InputError(f"muscle inputs must be (samples, {self.m}) or ({self.m},), "
+                             f"got {shape}")
+        return [np.broadcast_to(np.asarray(a, dtype=np.float64), shape).reshape(-1, self.m)
+                for a in arrays], shape
+
+    def _scatter(self, parts, kind, shape, skip=()) -> dict[str, NDArray[np.float64]]:
+        rows = int(np.prod(shape[:-1], dtype=np.int64)) if len(shape) > 1 else 1
+        out = {}
+        for f in dataclasses.fields(kind):
+            if f.name in skip:
+                continue
+            values = np.full((rows, self.m), np.nan)
+            for part, columns in parts:
+                values[:, columns] = getattr(part, f.name)
+            out[f.name] = values.reshape(shape)
+        return out
