@@ -20,7 +20,10 @@ what it returned, atomically, and is what the subcommand calls next:
   ``write_convert(mjcf_xml, path) -> Path``;
 * ``inspect(model, *, source) -> ModelSummary``;
 * ``simulate(plant, tasks, *, config, q0, qd0) -> SimulationResult``, the torque-driven
-  task-space simulation of a :class:`Plant` with :class:`TrackedTask` goals,
+  task-space simulation of a :class:`Plant` with :class:`TrackedTask` goals;
+* ``MuscleSet.from_model(path)``: a model's OpenSim muscles with their own curves and
+  tendons, ``equilibrium(L, L̇, a)`` and ``derivatives(L, L̇, a, u, l_m)`` over
+  ``(samples, muscles)`` arrays,
 
 next to ``load_model`` (MJCF or ``.osim``), the settings and result dataclasses and the
 error types of :mod:`tsmc.errors`. Names other than the errors are loaded on first access
@@ -73,6 +76,7 @@ _LAZY = {
     "SimulationResult": "tsmc.pipelines.simulate:SimulationResult",
     "Plant": "tsmc.plant:Plant",
     "TrackedTask": "tsmc.control.tracked:TrackedTask",
+    "MuscleSet": "tsmc.muscles.muscle_set:MuscleSet",
     "inspect": "tsmc.model.summary:summarize_model",
     "ModelSummary": "tsmc.model.summary:ModelSummary",
 }

@@ -45,13 +45,14 @@ _SPREAD = np.array([-0.1, -0.03, -0.01, -3e-3, -1e-3, -3e-4, -1e-4, 0.0, 1e-4, 3
 """[l0] first trial lengths, around the length the last step's rate predicts."""
 _WIDE = np.array([-0.5, -0.3, -0.2, -0.15, 0.15, 0.2, 0.3, 0.5])
 """[l0] trial lengths around l_m where the first ones do not bracket the root."""
-_CLUSTER = np.array([-0.1, -0.01, -1e-3, -1e-4, 0.0, 1e-4, 1e-3, 0.01, 0.1])
+_CLUSTER = np.concatenate([-np.logspace(-0.5, -5, 10), [0.0], np.logspace(-5, -0.5, 10)])
 """Trial lengths around the interpolation estimate, as fractions of the bracket."""
-_EVEN = np.arange(1, 16) / 16.0
-"""Trial lengths spread evenly over the bracket (it shrinks at least 16-fold per call)."""
+_EVEN = np.arange(1, 8) / 8.0
+"""Trial lengths spread evenly over the bracket (it shrinks at least 8-fold per call)."""
 _SOLVE_CALLS = 12
-_TOLERANCE = 1e-7  # [l0] accepted backward-Euler residual (0.01 µm for l0 = 0.1 m)
-_WIDTH_TOLERANCE = 1e-6  # [l0] accepted bracket width
+_TOLERANCE = 1e-6  # [l0] accepted backward-Euler residual (0.1 µm for l0 = 0.1 m)
+_WIDTH_TOLERANCE = 1e-5  # [l0] accepted bracket width: 1e-5 l0 moves a tendon force by
+# at most about 5e-4 F0 (l0 ≈ l_s, Thelen's linear tendon stiffness 1.7 / 0.033 F0 per strain)
 _FLOOR = 0.01  # [l0] shortest fibre searched
 _MIN_ACTIVATION = 1e-3  # the planning gain divides by a_k: a floor for models without one
 
@@ -90,6 +91,9 @@ class FiberMuscles:
         self.fiber_length = np.full(self.ids.size, np.nan)
         self._entries: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None
         self._change = np.zeros(self.ids.size)  # [m] the last step's change of l_m
+        self.tension = np.full(self.ids.size, np.nan)
+        """``(m,)`` F_T [N] at the current fibre lengths and the path lengths they were
+        solved for (the plant's state after :meth:`equilibrate` or :meth:`advance`)."""
 
     @property
     def m(self) -> int:
@@ -131,6 +135,7 @@ class FiberMuscles:
             raise SolverError(f"muscle '{self.muscles.names[self.columns[bad][0]]}' has no "
                               "fibre-tendon equilibrium at the initial state")
         self.fiber_length, self._change = lm, np.zeros(self.m)
+        self.tension = eq.tendon_force[self.columns]
 
     def affine(self, plant: Plant, activation: NDArray[np.float64]
                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -143,10 +148,6 @@ class FiberMuscles:
         gain = np.maximum(state.active_fiber_force[c] * cos / a, 0.0)
         return gain, tendon - gain * activation, tendon
 
-    def tendon_force(self, plant: Plant, activation: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``(m,)`` F_T [N] at the plant's state and the current fibre lengths."""
-        L, V = self.paths(plant)
-        return self._derivatives(L, V, activation, activation, self.fiber_length)[1]
 
     def generalized_force(self, plant: Plant, tension: NDArray[np.float64]) -> NDArray[np.float64]:
         """``(nv,)`` R_m f of tensions ``(m,)`` [N] at the plant's state (Eq. 40)."""
@@ -166,9 +167,9 @@ class FiberMuscles:
         the last step's rate predicts, and l_m itself, to bracket the root (where they do
         not, a second spread up to ±0.5 l0 around l_m), then, inside the bracket, points
         clustered around the linear-interpolation estimate and spread evenly over it, so
-        the bracket shrinks at least 16-fold and usually by orders of magnitude per
+        the bracket shrinks at least 8-fold and usually by orders of magnitude per
         evaluation. The root is the linear interpolation in the final bracket, once its
-        width is below 1e-6 l0 or |r| below 1e-7 l0.
+        width is below 1e-5 l0 or |r| below 1e-6 l0.
 
         Raises:
             SolverError: No bracket within ±0.5 l0, or no convergence.
@@ -177,52 +178,55 @@ class FiberMuscles:
         start, l0 = self.fiber_length, self._l0
         tol, width_tol = _TOLERANCE * l0, _WIDTH_TOLERANCE * l0
 
-        def residual(x):  # x (K, m)
-            k = x.shape[0]
-            g = self.muscles.derivatives(
-                np.broadcast_to(self._full(L, 1.0), (k, self.muscles.m)),
-                np.broadcast_to(self._full(V, 0.0), (k, self.muscles.m)),
-                np.broadcast_to(self._full(activation, 0.5), (k, self.muscles.m)),
-                np.broadcast_to(self._full(excitation, 0.5), (k, self.muscles.m)),
-                self._full_rows(x)).fiber_length_derivative[:, self.columns]
-            return x - start - h * g
+        def evaluate(x):  # x (K, m) → (r, F_T), each (K, m)
+            k, full = x.shape[0], (x.shape[0], self.muscles.m)
+            d = self.muscles.derivatives(
+                np.broadcast_to(self._full(L, 1.0), full),
+                np.broadcast_to(self._full(V, 0.0), full),
+                np.broadcast_to(self._full(activation, 0.5), full),
+                np.broadcast_to(self._full(excitation, 0.5), full),
+                self._full_rows(x))
+            g = d.fiber_length_derivative[:, self.columns]
+            return x - start - h * g, d.tendon_force[:, self.columns].reshape(k, -1)
 
         predicted = start + self._change  # the last step's rate held
         x = np.maximum(np.vstack([predicted + np.outer(_SPREAD, l0), start]), _FLOOR * l0)
-        r = residual(x)
-        lo, hi, r_lo, r_hi = _bracket(x, r)
-        missing = ~(np.isfinite(lo) & np.isfinite(hi))
+        r, f = evaluate(x)
+        b = _bracket(x, r, f)
+        missing = ~(np.isfinite(b[0]) & np.isfinite(b[1]))
         if missing.any():
-            wide = np.maximum(np.vstack([x, start + np.outer(_WIDE, l0)]), _FLOOR * l0)
-            wider = _bracket(wide, np.vstack([r, residual(wide[x.shape[0]:])]))
-            lo, hi, r_lo, r_hi = (np.where(missing, w, old) for w, old in
-                                  zip(wider, (lo, hi, r_lo, r_hi), strict=True))
+            wide = np.maximum(start + np.outer(_WIDE, l0), _FLOOR * l0)
+            r_wide, f_wide = evaluate(wide)
+            wider = _bracket(np.vstack([x, wide]), np.vstack([r, r_wide]), np.vstack([f, f_wide]))
+            b = tuple(np.where(missing, w, old) for w, old in zip(wider, b, strict=True))
+        lo, hi, r_lo, r_hi, f_lo, f_hi = b
         if not np.all(np.isfinite(lo) & np.isfinite(hi)):
             worst = int(np.flatnonzero(~(np.isfinite(lo) & np.isfinite(hi)))[0])
             raise SolverError(f"muscle '{self.muscles.names[self.columns[worst]]}': no "
                               "fibre length within 0.5 l0 solves the fibre-length step")
-        for _ in range(_SOLVE_CALLS):
+        for _ in range(_SOLVE_CALLS + 1):
             done = (hi - lo <= width_tol) | (np.minimum(-r_lo, r_hi) <= tol)
             if np.all(done):
                 break
+            if _ == _SOLVE_CALLS:
+                worst = int(np.flatnonzero(~done)[0])
+                raise SolverError(f"muscle '{self.muscles.names[self.columns[worst]]}': "
+                                  "the fibre-length step did not converge")
             width = hi - lo
             estimate = lo - r_lo * width / (r_hi - r_lo)
             points = np.vstack([np.clip(estimate + np.outer(_CLUSTER, width), lo, hi),
                                 lo + np.outer(_EVEN, width)])
-            r = residual(points)
-            new = _bracket(np.vstack([lo, points, hi]), np.vstack([r_lo, r, r_hi]))
-            lo, hi, r_lo, r_hi = (np.where(done, old, n) for old, n in
-                                  zip((lo, hi, r_lo, r_hi), new, strict=True))
-        else:
-            done = (hi - lo <= width_tol) | (np.minimum(-r_lo, r_hi) <= tol)
-            if not np.all(done):
-                worst = int(np.flatnonzero(~done)[0])
-                raise SolverError(f"muscle '{self.muscles.names[self.columns[worst]]}': "
-                                  "the fibre-length step did not converge")
-        solution = np.where(r_hi - r_lo > 0.0,
-                            lo - r_lo * (hi - lo) / np.where(r_hi > r_lo, r_hi - r_lo, 1.0), lo)
+            r, f = evaluate(points)
+            new = _bracket(np.vstack([lo, points, hi]), np.vstack([r_lo, r, r_hi]),
+                           np.vstack([f_lo, f, f_hi]))
+            lo, hi, r_lo, r_hi, f_lo, f_hi = (
+                np.where(done, old, n) for old, n in
+                zip((lo, hi, r_lo, r_hi, f_lo, f_hi), new, strict=True))
+        weight = np.where(r_hi > r_lo, -r_lo / np.where(r_hi > r_lo, r_hi - r_lo, 1.0), 0.0)
+        solution = lo + weight * (hi - lo)
         self._change = solution - start
         self.fiber_length = solution
+        self.tension = f_lo + weight * (f_hi - f_lo)  # F_T at the solution, interpolated
 
     def _full_rows(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         out = np.ones((x.shape[0], self.muscles.m))
@@ -230,20 +234,19 @@ class FiberMuscles:
         return out
 
 
-def _bracket(x: NDArray[np.float64], r: NDArray[np.float64]):
-    """``(lo, hi, r(lo), r(hi))`` ``(m,)``: per column of the trial lengths ``x`` (K, m)
-    (increasing down each column), the adjacent pair where r turns from < 0 to ≥ 0
-    (NaN bounds where it does not); a point with r = 0 closes the bracket on itself."""
+def _bracket(x: NDArray[np.float64], r: NDArray[np.float64], f: NDArray[np.float64]):
+    """``(lo, hi, r(lo), r(hi), f(lo), f(hi))`` ``(m,)``: per column of the trial lengths
+    ``x`` (K, m) with residuals ``r`` and tendon forces ``f``, the adjacent pair (in
+    increasing x) where r turns from < 0 to ≥ 0 (NaN bounds where it does not); a point
+    with r = 0 closes the bracket on itself."""
     order = np.argsort(x, axis=0, kind="stable")
-    x, r = np.take_along_axis(x, order, 0), np.take_along_axis(r, order, 0)
+    x, r, f = (np.take_along_axis(v, order, 0) for v in (x, r, f))
     nonneg = np.where(np.isnan(r), False, r >= 0.0)
-    first = np.argmax(nonneg, axis=0)  # first r ≥ 0 (0 when none or the first)
-    found = nonneg[first, np.arange(x.shape[1])] & (first > 0)
-    exact = nonneg[0] & (r[0] == 0.0)
     columns = np.arange(x.shape[1])
-    below = np.maximum(first - 1, 0)
-    lo = np.where(found, x[below, columns], np.where(exact, x[0], np.nan))
-    hi = np.where(found | exact, x[first, columns], np.nan)
-    r_lo = np.where(found, r[below, columns], np.where(exact, 0.0, np.nan))
-    r_hi = np.where(found | exact, r[first, columns], np.nan)
-    return lo, hi, r_lo, r_hi
+    first = np.argmax(nonneg, axis=0)  # first r ≥ 0 (0 when none or the first)
+    found = nonneg[first, columns] & (first > 0)
+    exact = nonneg[0] & (r[0] == 0.0)
+    below = np.where(found, first - 1, 0)
+    closed = found | exact
+    pick = [(x, below), (x, first), (r, below), (r, first), (f, below), (f, first)]
+    return tuple(np.where(closed, v[rows, columns], np.nan) for v, rows in pick)

@@ -240,7 +240,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             timing["activation"] += _time.perf_counter() - clock
             rec_act[k], rec_exc[k] = act, excitation
             if fibers is not None:
-                rec_fm[k] = fibers.tendon_force(plant, act)
+                rec_fm[k] = fibers.tension
             else:
                 muscle_generalized_force(plant, ids, act)  # the forces at (q_k, q̇_k)
                 rec_fm[k] = -plant.data.actuator_force[ids]
@@ -361,7 +361,7 @@ class StageForces:
         """Hold the current activation (or tendon force) over the next step."""
         self._step_activation = self.activation.copy()
         if self._fibers is not None:
-            self._tension = self._fibers.tendon_force(plant, self._step_activation)
+            self._tension = self._fibers.tension.copy()
         self._first = True
 
     def end(self, plant: Plant, h: float) -> None:
@@ -408,7 +408,7 @@ def midpoint_muscle_state(plant: Plant, ids: NDArray[np.int64], q: NDArray[np.fl
 _MAX_STEP = 5e-3  # [s] largest default integration step
 START_ACTIVATION = 0.05
 """Activation at which OpenSim's muscles are first equilibrated, before the first solve."""
-START_PASSES = 3
+START_PASSES = 2
 """Passes of equilibrium → plan → solve at the first control time."""
 
 
