@@ -176,6 +176,29 @@ def _run(name: str, goals: Path, plant: Plant, out: Path, config: CmcConfig, *, 
     return record
 
 
+def _print_per_muscle(excitations: dict) -> None:
+    """One line per muscle, worst r first: r and RMS of tsmc's excitation against OpenSim's."""
+    rows = sorted(excitations["per_muscle"].items(),
+                  key=lambda item: -2.0 if item[1]["r"] is None else item[1]["r"])
+    print(f"excitations vs OpenSim CMC, median r {excitations['median_r']:.3f} over "
+          f"{excitations['muscles_compared']} muscles (worst first):")
+    for name, values in rows:
+        r = "  nan" if values["r"] is None else f"{values['r']:5.2f}"
+        print(f"  {name:<14} r {r}  rms {values['rms']:.3f}")
+
+
+def _muscle_checks(results: dict) -> dict:
+    """The joint-space muscle run against OpenSim's run in this command: median r, the
+    pelvis residual maxima (forces, moments) as ratios of OpenSim's, SO failures, speed-up."""
+    run = results["gait_joint_muscles"]
+    ours, theirs = run["residual_max"], results["opensim_run_residual_max"]
+    force = max(ours[k] for k in ("FX", "FY", "FZ")) / max(theirs[k] for k in ("FX", "FY", "FZ"))
+    moment = max(ours[k] for k in ("MX", "MY", "MZ")) / max(theirs[k] for k in ("MX", "MY", "MZ"))
+    return {"median_r": round(run["excitations_vs_opensim"]["median_r"], 3),
+            "residual_force_ratio": round(force, 3), "residual_moment_ratio": round(moment, 3),
+            "so_failures": run["so_failures"], "speedup": run.get("speedup_vs_opensim")}
+
+
 def _ik_goals(out: Path) -> Path:
     """Goals file of ``tsmc ik`` (opt, markers low-passed at 6 Hz) on walk1 (0.4-1.6 s)."""
     trial = DATA / "subject01_walk1.trc"
@@ -217,6 +240,9 @@ def main() -> None:
     parser.add_argument("--opensim", action="store_true", help="also time OpenSim's CMC")
     parser.add_argument("--repeat", type=int, default=3,
                         help="runs of each configuration; the median one is reported")
+    parser.add_argument("--plot", metavar="DIR", type=Path, default=None,
+                        help="draw the excitation grid of the joint-space muscle run against "
+                        "OpenSim's (needs matplotlib)")
     args = parser.parse_args()
     load_before = os.getloadavg()
     out = Path(tempfile.mkdtemp(prefix="bench_cmc_"))
@@ -241,6 +267,15 @@ def main() -> None:
             results[f"gait_task_{actuation}"] = _run(
                 f"gait_task_{actuation}", goals, plant, out, config, repeat=args.repeat, **inputs)
         if has_muscles:
+            _print_per_muscle(results["gait_joint_muscles"]["excitations_vs_opensim"])
+            if args.plot is not None:
+                from excitation_grid import excitation_grid  # noqa: PLC0415 - needs matplotlib
+
+                png = args.plot / "gait_joint_muscles_excitations.png"
+                excitation_grid(out / "gait_joint_muscles_controls.sto",
+                                DATA / "reference" / "ResultsCMC" / "subject01_walk1_controls.sto",
+                                png, title="joint-space CMC on RRA kinematics, tsmc vs OpenSim")
+                print(f"wrote {png}")
             config = CmcConfig(t0=args.t0, t1=args.t1)
             results["gait_joint_opensim_ik_muscles"] = _run(
                 "gait_joint_opensim_ik_muscles", IK_KINEMATICS, plant, out, config,
@@ -265,6 +300,9 @@ def main() -> None:
                 if (isinstance(record, dict) and "wall_s" in record and key.startswith("gait")
                         and abs(record["simulated_s"] - window) < 1e-9):
                     record["speedup_vs_opensim"] = round(wall / record["wall_s"], 1)
+            if has_muscles:
+                results["muscle_checks"] = _muscle_checks(results)
+                print("muscle checks", json.dumps(results["muscle_checks"]))
     results["peak_rss_MB"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     results["machine"] = {"cpus": os.cpu_count(), "load_average_1min_before": load_before[0],
                           "load_average_1min_after": os.getloadavg()[0]}
