@@ -32,8 +32,14 @@ Peak memory is the process's maximum resident set size. BLAS threads are limited
 (as the ``tsmc`` command does): multi-threaded BLAS on these small matrices makes the
 controller tens of times slower on a shared 2-core host (5.9 s instead of 0.12 s).
 
-Run: ``python examples/benchmarks/bench_cmc.py [--opensim] [--repeat N]``; the last stdout
-line is one JSON object.
+For the joint-space muscle run it prints every muscle's r (worst first); with ``--opensim``
+also ``muscle checks``: the median r, the pelvis residual maxima (forces, moments) over the
+times OpenSim's run records as ratios of its own, the SO failures and the speed-up.
+``--plot DIR`` draws that run's excitations against OpenSim's, one panel per muscle
+(``excitation_grid.py``, needs matplotlib).
+
+Run: ``python examples/benchmarks/bench_cmc.py [--opensim] [--repeat N] [--plot DIR]``; the
+last stdout line is one JSON object.
 """
 
 from __future__ import annotations
@@ -187,14 +193,20 @@ def _print_per_muscle(excitations: dict) -> None:
         print(f"  {name:<14} r {r}  rms {values['rms']:.3f}")
 
 
-def _muscle_checks(results: dict) -> dict:
+def _muscle_checks(results: dict, ours_path: Path, theirs_path: Path) -> dict:
     """The joint-space muscle run against OpenSim's run in this command: median r, the
-    pelvis residual maxima (forces, moments) as ratios of OpenSim's, SO failures, speed-up."""
+    pelvis residual maxima (forces, moments) as ratios of OpenSim's over the times OpenSim
+    records (its CMC starts recording 0.03 s after the start time), SO failures, speed-up."""
     run = results["gait_joint_muscles"]
-    ours, theirs = run["residual_max"], results["opensim_run_residual_max"]
+    recorded, _ = read_storage(theirs_path, rotational=lambda c: False)
+    first, last = float(recorded.index[0]), float(recorded.index[-1])
+    ours = residual_maxima(ours_path, first, last)
+    theirs = residual_maxima(theirs_path, first, last)
     force = max(ours[k] for k in ("FX", "FY", "FZ")) / max(theirs[k] for k in ("FX", "FY", "FZ"))
     moment = max(ours[k] for k in ("MX", "MY", "MZ")) / max(theirs[k] for k in ("MX", "MY", "MZ"))
-    return {"median_r": round(run["excitations_vs_opensim"]["median_r"], 3),
+    return {"window_s": [round(first, 4), round(last, 4)], "residual_max": ours,
+            "opensim_residual_max": theirs,
+            "median_r": round(run["excitations_vs_opensim"]["median_r"], 3),
             "residual_force_ratio": round(force, 3), "residual_moment_ratio": round(moment, 3),
             "so_failures": run["so_failures"], "speedup": run.get("speedup_vs_opensim")}
 
@@ -230,7 +242,8 @@ def _opensim_cmc(t0: float, t1: float, out: Path, *, kinematics: Path | None = N
     if not tool.run():
         raise RuntimeError("OpenSim's CMC failed")
     wall = time.perf_counter() - start
-    return wall, residual_maxima(results / "subject01_walk1_Actuation_force.sto", t0, t1)
+    forces = results / "subject01_walk1_Actuation_force.sto"
+    return wall, residual_maxima(forces, t0, t1), forces
 
 
 def main() -> None:
@@ -291,9 +304,10 @@ def main() -> None:
             DATA / "reference" / "ResultsCMC" / "subject01_walk1_Actuation_force.sto",
             args.t0, args.t1)
         if args.opensim:
-            wall, results["opensim_run_residual_max"] = _opensim_cmc(args.t0, args.t1, out)
+            wall, results["opensim_run_residual_max"], opensim_forces = _opensim_cmc(
+                args.t0, args.t1, out)
             results["opensim_cmc_wall_s"] = round(wall, 3)
-            _, results["opensim_on_ik_residual_max"] = _opensim_cmc(
+            _, results["opensim_on_ik_residual_max"], _ = _opensim_cmc(
                 args.t0, args.t1, out, kinematics=IK_KINEMATICS)
             window = args.t1 - args.t0
             for key, record in results.items():  # the runs over OpenSim's window
@@ -301,7 +315,8 @@ def main() -> None:
                         and abs(record["simulated_s"] - window) < 1e-9):
                     record["speedup_vs_opensim"] = round(wall / record["wall_s"], 1)
             if has_muscles:
-                results["muscle_checks"] = _muscle_checks(results)
+                results["muscle_checks"] = _muscle_checks(
+                    results, out / "gait_joint_muscles_actuation_force.sto", opensim_forces)
                 print("muscle checks", json.dumps(results["muscle_checks"]))
     results["peak_rss_MB"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     results["machine"] = {"cpus": os.cpu_count(), "load_average_1min_before": load_before[0],
