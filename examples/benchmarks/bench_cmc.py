@@ -59,6 +59,7 @@ from pathlib import Path  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from excitation_grid import excitation_correlations  # noqa: E402 - beside this file
 
 from tsmc.geometry.splines import PositionSpline  # noqa: E402
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals  # noqa: E402
@@ -134,17 +135,21 @@ def gait_task_goals(plant: Plant, path: Path, *, t0: float, t1: float, rate: flo
 
 
 def _excitations(run_dir: Path, trial: str) -> dict:
-    result = run_compare(DATA / "reference" / "ResultsCMC" / "subject01_walk1_controls.sto",
-                           run_dir / f"{trial}_controls.sto",
-                           config=CompareConfig(columns=r"_(r|l)$"))
+    """tsmc's excitations against OpenSim's shipped CMC controls: per muscle r (undefined
+    where a series is flat, :func:`excitation_grid.excitation_correlations`) and RMS."""
+    reference = DATA / "reference" / "ResultsCMC" / "subject01_walk1_controls.sto"
+    result = run_compare(reference, run_dir / f"{trial}_controls.sto",
+                         config=CompareConfig(columns=r"_(r|l)$"))
     muscles = [c for c in result.columns if "reserve" not in c.name]
-    r = np.array([c.r for c in muscles])
+    correlations = excitation_correlations(run_dir / f"{trial}_controls.sto", reference)
+    r = np.array([correlations.get(c.name, np.nan) for c in muscles])
     return {
         "muscles_compared": len(muscles),
+        "muscles_with_r": int(np.isfinite(r).sum()),
         "median_r": float(np.nanmedian(r)),
         "median_rms": float(np.median([c.rms for c in muscles])),
-        "per_muscle": {c.name: {"r": None if not np.isfinite(c.r) else round(c.r, 3),
-                                "rms": round(c.rms, 4)} for c in muscles},
+        "per_muscle": {c.name: {"r": None if not np.isfinite(v) else round(float(v), 3),
+                                "rms": round(c.rms, 4)} for c, v in zip(muscles, r, strict=True)},
     }
 
 
@@ -186,8 +191,9 @@ def _print_per_muscle(excitations: dict) -> None:
     """One line per muscle, worst r first: r and RMS of tsmc's excitation against OpenSim's."""
     rows = sorted(excitations["per_muscle"].items(),
                   key=lambda item: -2.0 if item[1]["r"] is None else item[1]["r"])
-    print(f"excitations vs OpenSim CMC, median r {excitations['median_r']:.3f} over "
-          f"{excitations['muscles_compared']} muscles (worst first):")
+    print(f"excitations vs OpenSim CMC, median r {excitations['median_r']:.3f} over the "
+          f"{excitations['muscles_with_r']} of {excitations['muscles_compared']} muscles "
+          "that vary (worst first; r undefined where a series is flat):")
     for name, values in rows:
         r = "  nan" if values["r"] is None else f"{values['r']:5.2f}"
         print(f"  {name:<14} r {r}  rms {values['rms']:.3f}")
@@ -282,7 +288,7 @@ def main() -> None:
         if has_muscles:
             _print_per_muscle(results["gait_joint_muscles"]["excitations_vs_opensim"])
             if args.plot is not None:
-                from excitation_grid import excitation_grid  # noqa: PLC0415 - needs matplotlib
+                from excitation_grid import excitation_grid  # noqa: PLC0415 - matplotlib
 
                 png = args.plot / "gait_joint_muscles_excitations.png"
                 excitation_grid(out / "gait_joint_muscles_controls.sto",
