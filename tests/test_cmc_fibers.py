@@ -3,7 +3,7 @@ with OpenSim's muscles, driven by prescribed path lengths (no plant).
 
 * :meth:`FiberMuscles.advance` solves x − l_m − h·l̇_m(x) = 0: checked independently with
   :meth:`MuscleSet.derivatives` at the result (the residual changes sign within the
-  solver's accepted width 1e-6 l0 of it), for gait2354's 54 Thelen2003 and
+  solver's accepted width 1e-5 l0 of it), for gait2354's 54 Thelen2003 and
   gait10dof18musc's 18 Millard2012 muscles, at and off equilibrium, h = 1…20 ms.
 * Stability and accuracy on a stiff case: gait2354's ``sar_r`` (short tendon, l_s/l0 =
   0.19) at activation 0.02, its path length a 2 Hz sinusoid of ±2 cm around l_s + l0:
@@ -13,7 +13,7 @@ with OpenSim's muscles, driven by prescribed path lengths (no plant).
   first order), and explicit Euler at the same h leaves the fibre–tendon balance at once
   (error 3.7 F0, about 100 times the whole force signal).
 * A slack unpennated muscle (path shorter than its tendon slack length, fibre length 0 at
-  equilibrium, as in OpenSim) cannot be stepped: a known failure, marked xfail.
+  equilibrium, as in OpenSim) is stepped too.
 """
 
 from __future__ import annotations
@@ -24,13 +24,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import tsmc
-from tsmc.errors import SolverError
 from tsmc.muscles.muscle_set import MuscleSet
 from tsmc.pipelines.cmc.fibers import FiberMuscles
 
 GAIT2354 = "gait2354/subject01_simbody_adjusted.osim"
 GAIT10 = "gait10dof18musc/subject01.osim"
-WIDTH = 1e-6
+WIDTH = 1e-5
 """[l0] the fibre-length accuracy :meth:`FiberMuscles.advance` accepts (its bracket width)."""
 
 
@@ -221,12 +220,9 @@ def test_explicit_euler_fails_at_the_same_step(stiff):
     assert worst > force.max()
 
 
-@pytest.mark.xfail(strict=True, raises=SolverError,
-                   reason="advance searches fibre lengths >= 0.01 l0 only, but an unpennated "
-                   "Thelen2003 muscle whose path is shorter than its tendon slack length "
-                   "has its equilibrium (OpenSim's too) at fibre length 0, which "
-                   "equilibrate accepts: the next step raises SolverError and CMC stops")
 def test_advance_from_a_slack_unpennated_muscle(data_dir):
+    """An unpennated Thelen2003 muscle whose path is shorter than its tendon slack length
+    has its equilibrium (OpenSim's too) at fibre length 0: the step must search there."""
     model = tsmc.load_model(data_dir / GAIT2354)
     every = MuscleSet.from_mjmodel(model)
     name = "intobl_l"

@@ -336,11 +336,9 @@ def test_mixed_set_rejects_inputs_of_the_wrong_width(mixed):
                             x["activation"][:, :-1])
 
 
-@pytest.mark.xfail(strict=True, reason="a NaN path length or fibre length yields a finite, "
-                   "plausible-looking fibre state (Thelen2003: fibre 0.0079 m and tendon "
-                   "force 0 at a NaN path length; a NaN fibre length gives tendon force 0) "
-                   "instead of NaN or an InputError")
 def test_nan_inputs_do_not_give_a_finite_state(data_dir):
+    """A NaN path length or fibre length gives NaN (not a plausible finite state), for
+    that muscle alone."""
     muscles = MuscleSet.from_model(data_dir / CASES["thelen"][0])
     m = muscles.m
     L = muscles.parameter("tendon_slack_length") + muscles.parameter("optimal_fiber_length")  # noqa: N806

@@ -10,9 +10,10 @@ METHODS = ("tsdik", "opt")
 """IK methods of :class:`tsmc.pipelines.ik.IkConfig`, the default first."""
 
 ACTUATIONS = ("muscles", "torque")
+"""Actuations of :class:`tsmc.pipelines.cmc.CmcConfig`: muscles (Eq. 43) or ideal torques."""
+
 MUSCLE_MODELS = ("opensim", "mujoco")
 """Muscle models of ``tsmc cmc --muscle-model`` (:class:`tsmc.pipelines.cmc.CmcConfig`)."""
-"""Actuations of :class:`tsmc.pipelines.cmc.CmcConfig`: muscles (Eq. 43) or ideal torques."""
 
 DEFAULT_KINEMATICS_LOWPASS_HZ = 15.0
 """Low-pass cutoff [Hz] of coordinate goals, whose accelerations come from a cubic spline:

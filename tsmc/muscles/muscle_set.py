@@ -178,33 +178,36 @@ class MuscleSet:
                     activation: ArrayLike) -> Equilibrium:
         """Fibre–tendon equilibrium of every muscle (each class's ``equilibrium``) at path
         lengths [m], lengthening speeds [m/s] and activations, ``(samples, m)`` or
-        ``(m,)``; the fields have the inputs' shape."""
+        ``(m,)``; the fields have the inputs' shape, NaN where an input is not finite."""
         inputs, shape = self._inputs(mt_length, mt_speed, activation)
+        bad = _not_finite(inputs)
         if self._single is not None:
             eq = self._single.equilibrium(*inputs)
-            return Equilibrium(**{f.name: getattr(eq, f.name).reshape(shape)
+            return Equilibrium(**{f.name: _masked(getattr(eq, f.name), bad).reshape(shape)
                                   for f in dataclasses.fields(Equilibrium)})
         parts = [(model.equilibrium(*(x[:, c] for x in inputs)), c)
                  for model, c in self.groups]
-        return Equilibrium(**self._scatter(parts, FiberState, shape))
+        return Equilibrium(**self._scatter(parts, FiberState, shape, bad))
 
     def derivatives(self, mt_length: ArrayLike, mt_speed: ArrayLike, activation: ArrayLike,
                     excitation: ArrayLike, fiber_length: ArrayLike) -> Derivatives:
         """ȧ, l̇_m and the tendon force of every muscle at the given fibre lengths [m]
-        (each class's ``derivatives``), inputs ``(samples, m)`` or ``(m,)``."""
+        (each class's ``derivatives``), inputs ``(samples, m)`` or ``(m,)``; NaN where an
+        input is not finite (the fibre length only where the tendon is compliant)."""
         inputs, shape = self._inputs(mt_length, mt_speed, activation, excitation,
                                      fiber_length)
+        # a fibre length matters only where the tendon is compliant
+        bad = _not_finite(inputs[:4]) | (~np.isfinite(inputs[4]) & self._compliant)
         if self._single is not None:
             d = self._single.derivatives(*inputs)
-            state = FiberState(**{f.name: getattr(d.state, f.name).reshape(shape)
+            state = FiberState(**{f.name: _masked(getattr(d.state, f.name), bad).reshape(shape)
                                   for f in dataclasses.fields(FiberState)})
-            return Derivatives(d.activation_derivative.reshape(shape),
-                               d.fiber_length_derivative.reshape(shape),
-                               d.tendon_force.reshape(shape), state)
+            return Derivatives(*(_masked(v, bad).reshape(shape) for v in (
+                d.activation_derivative, d.fiber_length_derivative, d.tendon_force)), state)
         parts = [(model.derivatives(*(x[:, c] for x in inputs)), c)
                  for model, c in self.groups]
-        states = self._scatter([(p.state, c) for p, c in parts], FiberState, shape)
-        top = self._scatter(parts, Derivatives, shape, skip=("state",))
+        states = self._scatter([(p.state, c) for p, c in parts], FiberState, shape, bad)
+        top = self._scatter(parts, Derivatives, shape, bad, skip=("state",))
         return Derivatives(**top, state=FiberState(**states))
 
     @property
@@ -221,7 +224,11 @@ class MuscleSet:
         return [np.broadcast_to(np.asarray(a, dtype=np.float64), shape).reshape(-1, self.m)
                 for a in arrays], shape
 
-    def _scatter(self, parts, kind, shape, skip=()) -> dict[str, NDArray[np.float64]]:
+    @property
+    def _compliant(self) -> NDArray[np.bool_]:
+        return self.parameter("compliant") != 0.0
+
+    def _scatter(self, parts, kind, shape, bad, skip=()) -> dict[str, NDArray[np.float64]]:
         rows = int(np.prod(shape[:-1], dtype=np.int64)) if len(shape) > 1 else 1
         out = {}
         for f in dataclasses.fields(kind):
@@ -230,5 +237,19 @@ class MuscleSet:
             values = np.full((rows, self.m), np.nan)
             for part, columns in parts:
                 values[:, columns] = getattr(part, f.name)
-            out[f.name] = values.reshape(shape)
+            out[f.name] = _masked(values, bad).reshape(shape)
         return out
+
+
+def _not_finite(inputs: list[NDArray[np.float64]]) -> NDArray[np.bool_]:
+    """``(samples, m)``: entries with a NaN or infinite input."""
+    bad = np.zeros(inputs[0].shape, dtype=bool)
+    for x in inputs:
+        bad |= ~np.isfinite(x)
+    return bad
+
+
+def _masked(values: NDArray[np.float64], bad: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """``values`` with NaN at the entries of non-finite inputs (each result is its
+    inputs' alone, so one bad entry leaves the others as they are)."""
+    return np.where(bad.reshape(np.shape(values)), np.nan, values) if bad.any() else values

@@ -177,6 +177,7 @@ class FiberMuscles:
         L, V = self.paths(plant)
         start, l0 = self.fiber_length, self._l0
         tol, width_tol = _TOLERANCE * l0, _WIDTH_TOLERANCE * l0
+        floor = np.minimum(_FLOOR * l0, start)  # a slack, unpennated fibre may sit at 0
 
         def evaluate(x):  # x (K, m) → (r, F_T), each (K, m)
             k, full = x.shape[0], (x.shape[0], self.muscles.m)
@@ -190,12 +191,12 @@ class FiberMuscles:
             return x - start - h * g, d.tendon_force[:, self.columns].reshape(k, -1)
 
         predicted = start + self._change  # the last step's rate held
-        x = np.maximum(np.vstack([predicted + np.outer(_SPREAD, l0), start]), _FLOOR * l0)
+        x = np.maximum(np.vstack([predicted + np.outer(_SPREAD, l0), start]), floor)
         r, f = evaluate(x)
         b = _bracket(x, r, f)
         missing = ~(np.isfinite(b[0]) & np.isfinite(b[1]))
         if missing.any():
-            wide = np.maximum(start + np.outer(_WIDE, l0), _FLOOR * l0)
+            wide = np.maximum(start + np.outer(_WIDE, l0), floor)
             r_wide, f_wide = evaluate(wide)
             wider = _bracket(np.vstack([x, wide]), np.vstack([r, r_wide]), np.vstack([f, f_wide]))
             b = tuple(np.where(missing, w, old) for w, old in zip(wider, b, strict=True))
