@@ -18,6 +18,7 @@ from tsmc.model.coupling import (
     qpos_from_coordinates,
 )
 from tsmc.osim.convert import convert_osim
+from tsmc.osim.mujoco_muscle import MuscleCurves
 from tsmc.osim.muscles import Muscle, normalised_length_error, pennation_force_error
 from tsmc.plant.mujoco_compat import actuator_moment, tendon_jacobian
 
@@ -55,7 +56,9 @@ def test_mapping_is_the_tangent_of_the_rigid_tendon_fibre_length(alpha):
 
 def test_range_keeps_the_line_when_the_shortest_length_is_below_zero_fibre():
     m = _muscle(0.3)
-    (lo, hi), (r0, r1) = m.mujoco_range((0.0, 0.5))
+    curves = MuscleCurves(m.optimal_path_length, m.length_scale, (0.0, 0.5), 0.5, 1.6, 10.0,
+                          1.3, 1.2)
+    (lo, hi), (r0, r1) = curves.ranges()
     assert r0 >= 0.01 - 1e-15
     for L, r in ((lo, r0), (hi, r1)):
         assert m.normalised_length(L) == pytest.approx(r, abs=1e-12)
@@ -72,8 +75,9 @@ def gait2354(data_dir):
 
 
 def test_gait2354_muscles_carry_the_opensim_parameters(data_dir, gait2354):
-    """F0, vmax, time constants, and MuJoCo's own curve (mju_muscleGain) giving -F0 at
-    L_opt; the mapping read back from MuJoCo's fields is ℓ(L)."""
+    """F0, time constants, and MuJoCo's own curve (mju_muscleGain) giving -F0 at the
+    fitted optimum; the mapping and curve shapes read back from MuJoCo's fields are the
+    fitted ones."""
     m, report, seconds = gait2354
     z = np.load(data_dir / "oracle" / "ORACLE_gait2354_subject01_simbody.npz")
     names = [str(n) for n in z["muscle_names"]]
@@ -81,33 +85,23 @@ def test_gait2354_muscles_carry_the_opensim_parameters(data_dir, gait2354):
     assert seconds[1] <= 5.0
     assert m.nu == 54 and set(report.actuators) == set(names)
     assert set(report.actuators.values()) == {"muscle"}
+    fits = {f.name: f for f in report.muscle_fits}
     for k, name in enumerate(names):
         a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
         assert m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_TENDON
         assert m.actuator_trnid[a, 0] == mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TENDON, name)
         prm = m.actuator_gainprm[a]
         assert prm[2] == z["muscle_max_isometric_force"][k]
-        assert prm[6] == z["muscle_max_contraction_velocity"][k]
-        muscle = Muscle(
-            name,
-            "Thelen2003Muscle",
-            prm[2],
-            float(z["muscle_optimal_fiber_length"][k]),
-            float(z["muscle_tendon_slack_length"][k]),
-            float(z["muscle_pennation_angle_at_optimal"][k]),
-            prm[6],
-            0.0,
-            0.0,
-            (0.0, 1.0),
-        )
+        curves = fits[name].curves
+        assert prm[4:9].tolist() == [curves.lmin, curves.lmax, curves.vmax, curves.fpmax,
+                                     curves.fvmax]
         lr = m.actuator_lengthrange[a]
         L0 = (lr[1] - lr[0]) / (prm[1] - prm[0])
         for L in np.linspace(lr[0], lr[1], 5):
-            assert prm[0] + (L - lr[0]) / L0 == pytest.approx(
-                float(muscle.normalised_length(L)), abs=1e-9
-            )
+            expected = 1.0 + (L - curves.optimal_path_length) / curves.length_scale
+            assert prm[0] + (L - lr[0]) / L0 == pytest.approx(expected, abs=1e-9)
         gain = mujoco.mju_muscleGain(
-            muscle.optimal_path_length, 0.0, lr, m.actuator_acc0[a], prm[:9]
+            curves.optimal_path_length, 0.0, lr, m.actuator_acc0[a], prm[:9]
         )
         assert gain == pytest.approx(-prm[2], rel=1e-9)
     np.testing.assert_array_equal(m.actuator_dynprm[:, :2], [[0.01, 0.04]] * 54)
@@ -156,8 +150,9 @@ def test_fibre_lengths_against_opensim_rigid_tendon(data_dir, opensim):
     """gait10dof18musc (Millard2012) with ``ignore_tendon_compliance``: where OpenSim's
     fibre is within MuJoCo's active range (0.5–1.6 l0; Millard clamps below 0.4441), its
     fibre length at the oracle poses equals the constant-height formula of its own path
-    length, and MuJoCo's normalised length (from the converted model) is within the
-    reported mapping error plus the path-length error."""
+    length, and the tangent line ℓ(L) at MuJoCo's path length (from the converted model)
+    is within the reported mapping error plus the path-length error. (The converted
+    model's own ℓ is fitted to the compliant-tendon force, :mod:`tsmc.osim.muscle_fit`.)"""
     path = data_dir / GAIT10
     xml, report = convert_osim(path)
     m = mujoco.MjModel.from_xml_string(xml)
@@ -195,9 +190,7 @@ def test_fibre_lengths_against_opensim_rigid_tendon(data_dir, opensim):
                 continue
             formula.append(abs(muscle.rigid_tendon_fiber_length(mus.getLength(state)) - expected))
             a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, mus.getName())
-            prm, lr = m.actuator_gainprm[a], m.actuator_lengthrange[a]
-            L0 = (lr[1] - lr[0]) / (prm[1] - prm[0])
-            ours.append(abs(prm[0] + (d.actuator_length[a] - lr[0]) / L0 - expected))
+            ours.append(abs(muscle.normalised_length(d.actuator_length[a]) - expected))
             mapping.append(
                 abs(muscle.normalised_length(mus.getLength(state)) - expected)
                 - report.muscle_errors[mus.getName()][0]
@@ -206,7 +199,8 @@ def test_fibre_lengths_against_opensim_rigid_tendon(data_dir, opensim):
     worst_reported = max(e[0] for e in report.muscle_errors.values())
     print(
         f"\ngait10dof18musc normalised fibre length vs OpenSim rigid tendon ({ours.size} "
-        f"pairs, 0.5-1.6 l0): formula max {max(formula):.1e}; MuJoCo median "
+        f"pairs, 0.5-1.6 l0): formula max {max(formula):.1e}; tangent line at MuJoCo's "
+        f"path length: median "
         f"{np.median(ours):.2e}, 95th percentile {np.percentile(ours, 95):.2e}, max "
         f"{ours.max():.2e} l0 (mapping alone at OpenSim's length: max "
         f"{max(mapping) + worst_reported:.2e}, reported bound {worst_reported:.2e} l0)"

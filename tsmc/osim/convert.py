@@ -64,6 +64,7 @@ from tsmc.osim.functions import affine_quartic, fit_quartic
 from tsmc.osim.joints import Decomposition, decompose
 from tsmc.osim.mjcf import mjcf_numbers, set_pose, unique_name
 from tsmc.osim.model import OsimModel, read_model
+from tsmc.osim.muscle_fit import MuscleFit, check_slack_lengths, fit_muscles
 from tsmc.osim.muscles import (
     Muscle,
     PathActuator,
@@ -100,6 +101,7 @@ class _Builder(PathBuilder):
         self.actuators: dict[str, str] = {}
         self.muscle_errors: dict[str, tuple[float, float]] = {}
         self.length_ranges: dict[str, tuple[float, float]] = {}
+        self.muscle_fits: tuple[MuscleFit, ...] = ()
         self.geom_names: set[str] = set()
         self.dropped: list[str] = list(model.dropped)
         coords = {c.name: c for c in model.coordinates}
@@ -278,8 +280,11 @@ class _Builder(PathBuilder):
                 )
 
     def add_actuators(self, compiled: mujoco.MjModel) -> None:
-        """``<actuator>``: muscles with ``lengthrange`` from :func:`length_ranges` on the
-        compiled model (tendons included), path and coordinate actuators."""
+        """``<actuator>``: muscles with curves fitted over the tendon's :func:`length_ranges`
+        on the compiled model (tendons included) by :func:`fit_muscles`, path, coordinate
+        and site actuators. Bad muscle parameters (:meth:`MuscleSet.from_properties`,
+        :func:`check_slack_lengths`) stop the conversion with a one-line error naming the
+        muscle."""
         actuators, dropped = read_actuators(
             self.doc, self.model.coordinates, tuple(b.name for b in self.model.bodies)
         )
@@ -291,13 +296,7 @@ class _Builder(PathBuilder):
             if isinstance(act, Muscle | PathActuator) and act.name not in paths:
                 raise self.doc.error(self.doc.model, f"actuator '{act.name}' has no GeometryPath")
         muscles = [a for a in actuators if isinstance(a, Muscle)]
-        tendon_ids = [
-            mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_TENDON, a.name) for a in muscles
-        ]
-        ranges = length_ranges(compiled, self.model.coordinates, tendon_ids) if muscles else []
-        range_of = {
-            a.name: (float(r[0]), float(r[1])) for a, r in zip(muscles, ranges, strict=True)
-        }
+        curves = self._fit_muscles(compiled, muscles)
         parent = ET.SubElement(self.root, "actuator")
         world = ""  # the refsite of site actuators in ground axes, made once
         kinds = {
@@ -307,19 +306,6 @@ class _Builder(PathBuilder):
             "SiteActuator": "site",
         }
         for act in actuators:
-            if isinstance(act, Muscle):
-                self.length_ranges[act.name] = range_of[act.name]
-                lengths = np.linspace(*range_of[act.name], 401)
-                fibre = act.rigid_tendon_fiber_length(lengths)
-                active = lengths[
-                    (fibre >= 0.5) & (fibre <= 1.6) & (lengths > act.tendon_slack_length)
-                ]
-                if active.size:
-                    self.muscle_errors[act.name] = (
-                        float(np.abs(normalised_length_error(act, active)).max()),
-                        float(pennation_force_error(act, active).max()),
-                    )
-                self.approximations.extend(f"muscle '{act.name}': {n}" for n in act.notes)
             site = ""
             if isinstance(act, SiteActuator):
                 site = self._site(
@@ -330,23 +316,44 @@ class _Builder(PathBuilder):
             actuator_element(
                 parent,
                 act,
-                length_range=range_of.get(act.name),
+                curves=curves.get(act.name),
                 scale=self.scales.get(getattr(act, "coordinate", ""), 1.0),
                 site=site,
                 world_site=world if isinstance(act, SiteActuator) and act.is_global else "",
             )
             self.actuators[act.name] = kinds[type(act).__name__]
-        self._muscle_models({a.name for a in muscles})
 
-    def _muscle_models(self, names: set[str]) -> None:
-        """Each muscle's exact OpenSim model as the custom numeric
-        ``tsmc_muscle_<name>`` (:mod:`tsmc.muscles.muscle_set`); bad muscle parameters
-        stop the conversion with a one-line error naming the muscle."""
-        items = [p for p in muscle_properties(self.doc) if p.name in names]
+    def _fit_muscles(self, compiled: mujoco.MjModel, muscles: list[Muscle]) -> dict:
+        """``{muscle: MuscleCurves}`` fitted to each muscle's exact OpenSim model, which is
+        also written as the custom numeric ``tsmc_muscle_<name>``
+        (:mod:`tsmc.muscles.muscle_set`); records the length ranges, the tangent-line
+        errors and the fits for the report."""
+        if not muscles:
+            return {}
+        tendon_ids = [
+            mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_TENDON, a.name) for a in muscles
+        ]
+        ranges = length_ranges(compiled, self.model.coordinates, tendon_ids)
+        by_name = {p.name: p for p in muscle_properties(self.doc)}
+        items = [by_name[a.name] for a in muscles]
         muscle_set = MuscleSet.from_properties(items)
+        check_slack_lengths(muscles, items, ranges)
+        for act, (lo, hi) in zip(muscles, ranges, strict=True):
+            self.length_ranges[act.name] = (float(lo), float(hi))
+            lengths = np.linspace(lo, hi, 401)
+            fibre = act.rigid_tendon_fiber_length(lengths)
+            active = lengths[(fibre >= 0.5) & (fibre <= 1.6) & (lengths > act.tendon_slack_length)]
+            if active.size:
+                self.muscle_errors[act.name] = (
+                    float(np.abs(normalised_length_error(act, active)).max()),
+                    float(pennation_force_error(act, active).max()),
+                )
+            self.approximations.extend(f"muscle '{act.name}': {n}" for n in act.notes)
+        self.muscle_fits = fit_muscles(muscles, muscle_set, ranges)
         for name, (code, row) in zip(muscle_set.names, muscle_set.rows(), strict=True):
             ET.SubElement(self.custom, "numeric", name=f"{MUSCLE_PREFIX}{name}",
                           data=mjcf_numbers(np.concatenate([[code], row])))
+        return {f.name: f.curves for f in self.muscle_fits}
 
     def _site(self, body_elems, body: str, X: Transform, name: str) -> str:
         site = ET.SubElement(body_elems[body], "site", name=unique_name(name, self.site_names))
@@ -439,6 +446,7 @@ def convert_osim(path: str | Path, *, lenient: bool = False) -> tuple[str, Conve
         actuators=dict(builder.actuators),
         length_ranges=dict(builder.length_ranges),
         muscle_errors=dict(builder.muscle_errors),
+        muscle_fits=builder.muscle_fits,
         dropped=tuple(builder.dropped),
         total_mass=float(sum(b.mass for b in model.bodies)),
         seconds=time.perf_counter() - start,

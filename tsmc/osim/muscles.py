@@ -2,12 +2,13 @@
 
 Read from the ForceSet (names kept):
 
-- ``Thelen2003Muscle``, ``Millard2012EquilibriumMuscle``, ``Schutte1993Muscle_Deprecated``
-  → ``<muscle>`` on the path's tendon: ``force`` = ``max_isometric_force`` F0, ``vmax`` =
-  ``max_contraction_velocity`` [l0/s], ``timeconst`` (``dynprm``) = activation and
-  deactivation time constants (Schutte: ``time_scale / (activation1 + activation2)`` and
-  ``time_scale / activation2``, the rates of its first-order dynamics at full and zero
-  excitation), ``ctrlrange`` = ``[min_control, max_control]``.
+- ``Thelen2003Muscle``, ``Millard2012EquilibriumMuscle``, ``Schutte1993Muscle_Deprecated``,
+  ``DeGrooteFregly2016Muscle`` → ``<muscle>`` on the path's tendon: ``force`` =
+  ``max_isometric_force`` F0, length mapping and curves fitted (below), ``timeconst``
+  (``dynprm``) = activation and deactivation time constants (Schutte:
+  ``time_scale / (activation1 + activation2)`` and ``time_scale / activation2``, the rates
+  of its first-order dynamics at full and zero excitation), ``ctrlrange`` =
+  ``[min_control, max_control]``.
 - ``PathActuator`` → ``<general>`` on the tendon, gain ``optimal_force``.
 - ``CoordinateActuator`` → ``<motor>`` on the coordinate's joint, gear ``optimal_force / a``
   when the joint holds ``a · q`` (the same power).
@@ -25,18 +26,22 @@ uses a normalised length affine in ``L``,
 ``ℓ = range0 + (L - lengthrange0) / L0``, ``L0 = (lengthrange1 - lengthrange0) /
 (range1 - range0)``. We take the tangent of ``l_m / l0`` at the optimum
 (``L_opt = ls + l0 cos α0``, where ``dl_m/dL = cos α0``):
-``ℓ(L) = 1 + cos α0 (L - L_opt) / l0``, i.e. ``L0 = l0 / cos α0``; ``lengthrange`` is the
-tendon's length range over the coordinate box (a sampled search,
-:func:`length_ranges`) and ``range`` its image under the line. Errors:
+``ℓ(L) = 1 + cos α0 (L - L_opt) / l0``, i.e. ``L0 = l0 / cos α0``, over the tendon's
+length range over the coordinate box (a sampled search, :func:`length_ranges`). Errors:
 ``ℓ - l_m/l0 ≤ 0`` (the square root is convex, so MuJoCo's fibre is never longer), about
 ``-(sin α0 (L - L_opt) / l0)² / 2`` near the optimum and zero without pennation
 (:func:`normalised_length_error`); MuJoCo also applies ``F`` along the tendon where OpenSim
 applies ``F cos α``, a relative force error ``1 - cos α(L)`` (:func:`pennation_force_error`).
-Both are reported per muscle over its length range. Since ``dℓ/dL = 1/L0`` equals OpenSim's
-normalised fibre velocity per tendon velocity at the optimum, ``vmax`` keeps its value in
-optimal lengths per second. The shapes of the force–length, force–velocity and passive
-curves are MuJoCo's (``lmin`` 0.5, ``lmax`` 1.6, ``fpmax`` 1.3, ``fvmax`` 1.2), not the
-OpenSim model's curves, and the tendon is rigid (no tendon compliance).
+Both are reported per muscle over its length range. The line is where
+:func:`tsmc.osim.muscle_fit.fit_muscles` starts: the converter writes a mapping and MuJoCo's
+curve shapes (``lmin``, ``lmax``, ``vmax``, ``fpmax``, ``fvmax``) fitted to OpenSim's own
+force (its curves and compliant tendon), :class:`~tsmc.osim.mujoco_muscle.MuscleCurves`;
+MuJoCo's tendon stays rigid.
+
+A function inside a muscle (a ``SimmSpline`` or other curve given as a function) is read
+only where the muscle's model evaluates it: the curves of ``Schutte1993Muscle_Deprecated``
+(:mod:`tsmc.muscles.schutte1993` checks their class); in any other muscle it stops the
+conversion (:func:`muscle_properties`).
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ from tsmc.model.coupling import (
 from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
+from tsmc.osim.mujoco_muscle import MuscleCurves
 from tsmc.plant.mujoco_compat import tendon_jacobian
 
 MUSCLE_TYPES = (
@@ -74,7 +80,7 @@ _FUNCTIONS = ("SimmSpline", "NaturalCubicSpline", "GCVSpline", "PiecewiseLinearF
               "PiecewiseConstantFunction", "LinearFunction", "Constant", "PolynomialFunction")
 DEFAULT_VMAX = 10.0
 """[l0/s] used when a file gives no positive ``max_contraction_velocity``."""
-_MIN_RANGE0 = 0.01
+_SCHUTTE = "Schutte1993Muscle_Deprecated"
 
 
 @dataclass(frozen=True)
@@ -126,21 +132,6 @@ class Muscle:
         h = self.optimal_fiber_length * math.sin(self.pennation_angle)
         along = np.asarray(path_length) - self.tendon_slack_length
         return np.sqrt(h * h + along * along) / self.optimal_fiber_length
-
-    def mujoco_range(self, length_range: tuple[float, float]) -> tuple[tuple[float, float], ...]:
-        """``(lengthrange, range)`` for MuJoCo: the path's ``length_range`` [m] and its
-        image under ℓ(L); when ℓ(Lmin) < 0.01 (MuJoCo needs range0 ≥ 0) the first point is
-        moved along the same line to ℓ = 0.01, which leaves the mapping unchanged."""
-        lo, hi = length_range
-        if hi - lo < 1e-9:  # a path no coordinate moves
-            lo, hi = lo - 1e-3 * self.length_scale, hi + 1e-3 * self.length_scale
-        r0, r1 = (float(self.normalised_length(v)) for v in (lo, hi))
-        if r0 < _MIN_RANGE0:
-            lo = self.optimal_path_length + (_MIN_RANGE0 - 1.0) * self.length_scale
-            r0 = _MIN_RANGE0
-            if hi <= lo:  # the whole range lies below ℓ = 0.01: any later point on the line
-                hi, r1 = lo + self.length_scale, r0 + 1.0
-        return (lo, hi), (r0, r1)
 
 
 @dataclass(frozen=True)
@@ -277,11 +268,29 @@ def muscle_properties(doc: OsimDocument) -> tuple[MuscleProperties, ...]:
             continue
         if doc.flag(elem, "isDisabled", False) or not doc.flag(elem, "appliesForce", True):
             continue
+        if elem.tag != _SCHUTTE:
+            _no_functions(doc, elem)
         flat: dict[str, str] = {}
         _flatten(elem, "", flat)
         out.append(MuscleProperties(elem.get("name", ""), elem.tag, flat,
                                     f"{doc.path}:{doc.line(elem)}"))
     return tuple(out)
+
+
+def _is_function(tag: str) -> bool:
+    return tag in _FUNCTIONS or tag.endswith(("Function", "Spline"))
+
+
+def _no_functions(doc: OsimDocument, muscle: ET.Element) -> None:
+    """Raise for a function among the properties of ``muscle`` (its path left out)."""
+    for child in muscle:
+        if not isinstance(child.tag, str) or child.tag in _NOT_PROPERTIES:
+            continue
+        for sub in child.iter():
+            if _is_function(sub.tag):
+                raise doc.error(sub, f"muscle '{muscle.get('name', '')}': a {sub.tag} curve; "
+                                f"{muscle.tag} has no curve given as a function (tsmc "
+                                f"evaluates function curves of {_SCHUTTE} only)")
 
 
 def _flatten(elem: ET.Element, prefix: str, out: dict[str, str]) -> None:
@@ -293,7 +302,7 @@ def _flatten(elem: ET.Element, prefix: str, out: dict[str, str]) -> None:
             continue
         if len(child):
             key = child.tag
-            if not prefix and child.tag in _FUNCTIONS and child.get("name"):
+            if not prefix and _is_function(child.tag) and child.get("name"):
                 key = f"{child.get('name')}/{child.tag}"
             _flatten(child, f"{prefix}{key}/", out)
         else:
@@ -418,7 +427,7 @@ def actuator_element(
     parent: ET.Element,
     actuator: Actuator,
     *,
-    length_range: tuple[float, float] | None = None,
+    curves: MuscleCurves | None = None,
     scale: float = 1.0,
     site: str = "",
     world_site: str = "",
@@ -428,23 +437,20 @@ def actuator_element(
     Args:
         parent: The ``<actuator>`` element.
         actuator: What to write.
-        length_range: Muscles: the tendon's length range [m] (:func:`length_ranges`).
+        curves: Muscles: the fitted MuJoCo curves (:func:`tsmc.osim.muscle_fit.fit_muscles`).
         scale: Coordinate actuators: ``a`` where the joint holds ``a · q``.
         site: Site actuators: the site at ``point`` on the body (body axes).
         world_site: Site actuators in ground axes: a site of the world body with identity
             orientation (the ``refsite``).
     """
     if isinstance(actuator, Muscle):
-        (lo, hi), (r0, r1) = actuator.mujoco_range(length_range)
         return ET.SubElement(
             parent,
             "muscle",
             name=actuator.name,
             tendon=actuator.name,
             force=f"{actuator.max_isometric_force:.17g}",
-            lengthrange=f"{lo:.17g} {hi:.17g}",
-            range=f"{r0:.17g} {r1:.17g}",
-            vmax=f"{actuator.max_contraction_velocity:.17g}",
+            **curves.attributes(),
             timeconst=f"{actuator.activation_time:.17g} {actuator.deactivation_time:.17g}",
             **_ctrl_attrs(actuator.control_range),
         )

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from tsmc.osim.functions import QuarticFit
+from tsmc.osim.muscle_fit import ACTIVATIONS, N_LENGTHS, SPEEDS, MuscleFit
 
 
 @dataclass(frozen=True)
@@ -78,9 +81,11 @@ class ConversionReport:
         length_ranges: ``{muscle: (min, max)}`` tendon length over the coordinate box [m]
             (MuJoCo's ``lengthrange`` starts later when the line ℓ(L) would go below 0.01).
         muscle_errors: ``{muscle: (max |ℓ - l_m/l0|, max 1 - cos α)}`` over the tendon's
-            length range where 0.5 ≤ l_m/l0 ≤ 1.6 (MuJoCo's active range) and L > ls: the
-            rigid-tendon mapping's normalised fibre length error and the relative force
-            MuJoCo adds by ignoring pennation (see :mod:`tsmc.osim.muscles`).
+            length range where 0.5 ≤ l_m/l0 ≤ 1.6 and L > ls: the normalised fibre length
+            error of the rigid-tendon tangent line (the fit's start) and the relative
+            force MuJoCo adds by ignoring pennation (see :mod:`tsmc.osim.muscles`).
+        muscle_fits: Every muscle's fitted MuJoCo curves with its largest force error
+            against OpenSim's equilibrium tendon force (:mod:`tsmc.osim.muscle_fit`).
         loop_constraints: ``"connect <name>"`` / ``"weld <name>"`` equalities.
         dropped: Components not converted.
         total_mass: [kg].
@@ -104,6 +109,7 @@ class ConversionReport:
     actuators: dict[str, str]
     length_ranges: dict[str, tuple[float, float]]
     muscle_errors: dict[str, tuple[float, float]]
+    muscle_fits: tuple[MuscleFit, ...]
     loop_constraints: tuple[str, ...]
     dropped: tuple[str, ...]
     total_mass: float
@@ -146,9 +152,11 @@ class ConversionReport:
             force = max(e[1] for e in self.muscle_errors.values())
             lines.append(
                 "  approximated: rigid-tendon muscles, normalised fibre length linear in the "
-                f"path length (max error {length:.3g} l0 where 0.5 ≤ l_m/l0 ≤ 1.6); pennation "
-                f"ignored in the force direction (up to {force * 100:.3g} % more force there)"
+                f"path length (tangent line: max error {length:.3g} l0 where 0.5 ≤ l_m/l0 ≤ "
+                f"1.6); pennation ignored in the force direction (up to {force * 100:.3g} % "
+                "more force there)"
             )
+        lines.extend(self._muscle_fit_lines())
         approx = [f for f in self.fits if not f.fit.exact]
         if approx:
             lines.append("  approximated (quartic joint equalities, max error over the range):")
@@ -167,3 +175,28 @@ class ConversionReport:
             lines.append("  dropped: " + "; ".join(self.dropped))
         lines.append(f"  time: {self.seconds:.3f} s")
         return "\n".join(lines)
+
+    def _muscle_fit_lines(self) -> list[str]:
+        """The fitted muscle curves' force errors: a summary line, then one per muscle."""
+        if not self.muscle_fits:
+            return []
+        errors = np.array([f.max_error for f in self.muscle_fits])
+        defaults = np.array([f.default_error for f in self.muscle_fits])
+        worst = self.muscle_fits[int(np.argmax(errors))]
+        speeds = ", ".join(f"{v:g}" for v in SPEEDS)
+        lines = [
+            f"  muscle curves fitted to OpenSim's equilibrium tendon force ({N_LENGTHS} path "
+            f"lengths x activations {', '.join(f'{a:g}' for a in ACTIVATIONS)} x speeds "
+            f"{speeds} vmax l0/s): largest |error| per muscle median "
+            f"{np.median(errors):.3g} F0, worst {errors.max():.3g} F0 ({worst.name}); "
+            f"MuJoCo's default curves: median {np.median(defaults):.3g} F0, worst "
+            f"{defaults.max():.3g} F0"
+        ]
+        for f in self.muscle_fits:
+            lo, hi = self.length_ranges[f.name]
+            lines.append(
+                f"    {f.name}: {f.max_error:.3g} F0 at L = {f.at_length:.4g} m (range "
+                f"{lo:.4g}-{hi:.4g} m), activation {f.at_activation:g}, speed "
+                f"{f.at_speed:g} vmax l0/s (default curves {f.default_error:.3g} F0)"
+            )
+        return lines
