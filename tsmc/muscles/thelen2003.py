@@ -207,10 +207,16 @@ class Thelen2003(MuscleArrays):
         """Every parameter and input broadcast to ``shape`` and flattened, with h, l_min
         and the equilibrium tolerance max(1e-8 F0, 10 SignificantReal) [N]."""
         p = flat_entries(self, shape, **inputs)
-        p.height = parallelogram_height(p.optimal_fiber_length, p.pennation_angle_at_optimal)
-        p.minimum_length = minimum_fiber_length(
-            p.optimal_fiber_length, p.pennation_angle_at_optimal, p.maximum_pennation_angle)
-        p.tolerance = np.maximum(1e-8 * p.max_isometric_force, 10.0 * SIGNIFICANT)
+        derived = self.__dict__.get("_derived")
+        if derived is None:  # per muscle, computed once per model
+            derived = np.array([
+                parallelogram_height(self.optimal_fiber_length, self.pennation_angle_at_optimal),
+                minimum_fiber_length(self.optimal_fiber_length, self.pennation_angle_at_optimal,
+                                     self.maximum_pennation_angle),
+                np.maximum(1e-8 * self.max_isometric_force, 10.0 * SIGNIFICANT)])
+            object.__setattr__(self, "_derived", derived)
+        tiled = derived if shape[0] == 1 else np.tile(derived, (1, shape[0]))
+        p.height, p.minimum_length, p.tolerance = tiled
         return p
 
     def _state(self, p: SimpleNamespace, fiber_length: NDArray[np.float64],

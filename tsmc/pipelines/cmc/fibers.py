@@ -30,12 +30,15 @@ solved by bracketing with many trial lengths per evaluation (:meth:`FiberMuscles
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.errors import InputError, SolverError
 from tsmc.muscles.muscle_set import MuscleSet
+from tsmc.muscles.state import FiberState
 from tsmc.plant import Plant, mujoco_compat
 
 __all__ = ["FiberMuscles"]
@@ -86,6 +89,9 @@ class FiberMuscles:
         self.muscles = muscles
         self._l0 = muscles.parameter("optimal_fiber_length")[self.columns]
         self._f0 = muscles.parameter("max_isometric_force")[self.columns]
+        single = len(muscles.groups) == 1 and np.array_equal(self.columns,
+                                                             np.arange(muscles.m))
+        self._direct = muscles.groups[0][0] if single else None
         self.minimum_activation = np.maximum(muscles.minimum_activation[self.columns],
                                              _MIN_ACTIVATION)
         self.fiber_length = np.full(self.ids.size, np.nan)
@@ -111,12 +117,23 @@ class FiberMuscles:
         out[self.columns] = values
         return out
 
-    def _derivatives(self, L, V, a, u, lm):  # noqa: N803
-        d = self.muscles.derivatives(self._full(L, 1.0), self._full(V, 0.0),
-                                     self._full(a, 0.5), self._full(u, 0.5),
-                                     self._full(lm, 1.0))
+    def _rows(self, L, V, a, u, x) -> tuple[NDArray, NDArray, FiberState]:  # noqa: N803
+        """``(l̇_m, F_T, state)`` ``(K, m)`` in this object's muscle order at trial fibre
+        lengths ``x`` (K, m), the other inputs ``(m,)``. When the muscles are one model
+        class in the set's own order, that model is called directly."""
+        k = x.shape[0]
+        if self._direct is not None:
+            shape = (k, self.m)
+            d = self._direct.derivatives(*(np.broadcast_to(v, shape) for v in (L, V, a, u)), x)
+            return d.fiber_length_derivative, d.tendon_force, d.state
+        full = (k, self.muscles.m)
+        d = self.muscles.derivatives(
+            *(np.broadcast_to(self._full(v, fill), full)
+              for v, fill in ((L, 1.0), (V, 0.0), (a, 0.5), (u, 0.5))), self._full_rows(x))
         c = self.columns
-        return d.fiber_length_derivative[c], d.tendon_force[c], d.state, c
+        state = FiberState(**{f.name: getattr(d.state, f.name)[:, c]
+                              for f in dataclasses.fields(FiberState)})
+        return d.fiber_length_derivative[:, c], d.tendon_force[:, c], state
 
     def equilibrate(self, plant: Plant, activation: NDArray[np.float64]) -> None:
         """Set the fibre lengths to the fibre–tendon equilibrium at the plant's state and
@@ -143,11 +160,10 @@ class FiberMuscles:
         lengths and ``activation``: the planning map of the module docstring."""
         L, V = self.paths(plant)
         a = np.maximum(activation, self.minimum_activation)
-        _, tendon, state, c = self._derivatives(L, V, a, a, self.fiber_length)
-        cos = np.cos(state.pennation_angle[c])
-        gain = np.maximum(state.active_fiber_force[c] * cos / a, 0.0)
-        return gain, tendon - gain * activation, tendon
-
+        _, tendon, state = self._rows(L, V, a, a, self.fiber_length[None, :])
+        cos = np.cos(state.pennation_angle[0])
+        gain = np.maximum(state.active_fiber_force[0] * cos / a, 0.0)
+        return gain, tendon[0] - gain * activation, tendon[0]
 
     def generalized_force(self, plant: Plant, tension: NDArray[np.float64]) -> NDArray[np.float64]:
         """``(nv,)`` R_m f of tensions ``(m,)`` [N] at the plant's state (Eq. 40)."""
@@ -180,15 +196,8 @@ class FiberMuscles:
         floor = np.minimum(_FLOOR * l0, start)  # a slack, unpennated fibre may sit at 0
 
         def evaluate(x):  # x (K, m) → (r, F_T), each (K, m)
-            k, full = x.shape[0], (x.shape[0], self.muscles.m)
-            d = self.muscles.derivatives(
-                np.broadcast_to(self._full(L, 1.0), full),
-                np.broadcast_to(self._full(V, 0.0), full),
-                np.broadcast_to(self._full(activation, 0.5), full),
-                np.broadcast_to(self._full(excitation, 0.5), full),
-                self._full_rows(x))
-            g = d.fiber_length_derivative[:, self.columns]
-            return x - start - h * g, d.tendon_force[:, self.columns].reshape(k, -1)
+            g, tendon, _ = self._rows(L, V, activation, excitation, x)
+            return x - start - h * g, tendon
 
         predicted = start + self._change  # the last step's rate held
         x = np.maximum(np.vstack([predicted + np.outer(_SPREAD, l0), start]), floor)
