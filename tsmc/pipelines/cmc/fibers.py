@@ -56,7 +56,7 @@ _SOLVE_CALLS = 12
 _TOLERANCE = 1e-6  # [l0] accepted backward-Euler residual (0.1 µm for l0 = 0.1 m)
 _WIDTH_TOLERANCE = 1e-5  # [l0] accepted bracket width: 1e-5 l0 moves a tendon force by
 # at most about 5e-4 F0 (l0 ≈ l_s, Thelen's linear tendon stiffness 1.7 / 0.033 F0 per strain)
-_FLOOR = 0.01  # [l0] shortest fibre searched
+_FLOOR = 0.01  # [l0] shortest fibre searched (or l_m itself when shorter: a slack fibre at 0)
 _MIN_ACTIVATION = 1e-3  # the planning gain divides by a_k: a floor for models without one
 
 
