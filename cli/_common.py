@@ -5,8 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Iterable
+from pathlib import Path
 
 from tsmc.io._atomic import atomic_text
+from tsmc.io.destinations import check_output_file, check_output_folder
+
+Destination = tuple[str | Path | None, str]
 
 
 def example_epilog(*lines: str) -> str:
@@ -38,6 +43,21 @@ def add_format_option(parser: argparse.ArgumentParser) -> None:
 def add_json_option(parser: argparse.ArgumentParser) -> None:
     """``--json FILE``: machine-readable result (``-`` for stdout)."""
     parser.add_argument("--json", metavar="FILE", default=None, help="write JSON ('-': stdout)")
+
+
+def check_outputs(*, folders: Iterable[Destination] = (),
+                  files: Iterable[Destination] = ()) -> None:
+    """Check every output destination, as ``(path, option)`` pairs, before any work.
+
+    ``None`` (not asked for) and ``-`` (stdout) are skipped; see
+    :func:`tsmc.io.destinations.check_output_folder` and ``check_output_file``.
+    """
+    for path, option in folders:
+        if path is not None:
+            check_output_folder(path, option=option)
+    for path, option in files:
+        if path is not None and path != "-":
+            check_output_file(path, option=option)
 
 
 def write_json(target: str, payload: dict) -> None:

@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import add_format_option, add_subcommand
+from ._common import add_format_option, add_subcommand, check_outputs
 
 _HELP = (
     "for each row of a coordinates file, assemble the model and write marker positions "
@@ -73,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
     from tsmc.pipelines.analyze import AnalyzeConfig, run_analyze
     from tsmc.pipelines.analyze_outputs import write_analyze
 
+    check_outputs(folders=[(args.output, "-o/--output")])
     if args.muscles and (args.states is None) == (args.activation is None):
         raise InputError("--muscles needs the activations: give exactly one of --states "
                          "FILE or --activation A")

@@ -13,7 +13,13 @@ from tsmc.defaults import (
     MUSCLE_MODELS,
 )
 
-from ._common import add_format_option, add_json_option, add_subcommand, write_json
+from ._common import (
+    add_format_option,
+    add_json_option,
+    add_subcommand,
+    check_outputs,
+    write_json,
+)
 
 _HELP = (
     "drive a model along task goals (a tsmc goals .sto: TSCMC) or coordinate goals "
@@ -104,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
     from tsmc.pipelines.cmc import CmcConfig, run_cmc, write_cmc
     from tsmc.plant import Plant
 
+    check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
     config = CmcConfig(
         actuation=args.actuation,
         constraint_model=args.constraint_model,

@@ -10,7 +10,13 @@ from typing import TYPE_CHECKING
 from tsmc.defaults import DEFAULT_ROTATIONAL
 from tsmc.errors import InputError
 
-from ._common import add_format_option, add_json_option, add_subcommand, write_json
+from ._common import (
+    add_format_option,
+    add_json_option,
+    add_subcommand,
+    check_outputs,
+    write_json,
+)
 
 if TYPE_CHECKING:
     from tsmc.reports.compare import ComparisonResult
@@ -76,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     """Compare ``args.a`` with ``args.b``; print a table (or JSON) and write the outputs."""
     from tsmc.reports.compare import CompareConfig, run_compare, write_compare
 
+    check_outputs(files=[(args.output, "--output"), (args.json, "--json")])
     config = CompareConfig(
         columns=args.columns,
         mapping=tuple(_parse_map(item) for item in args.map),

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from tsmc.errors import InputError
 
-from ._common import add_subcommand
+from ._common import add_subcommand, check_outputs
 
 _HELP = (
     "convert an OpenSim model (.osim, OpenSim 3 or 4 format) to MJCF: bodies, joints "
@@ -55,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
     output = Path(args.output) if args.output else source.with_suffix(".xml")
     if output.resolve() == source.resolve():
         raise InputError(f"{output}: the output would overwrite the input model")
+    check_outputs(files=[(output, "-o/--output")])
     xml, report = convert_osim(source, lenient=args.lenient)
     write_mjcf(xml, output)
     print(f"wrote {output}")

@@ -7,7 +7,13 @@ import sys
 
 from tsmc.defaults import METHODS
 
-from ._common import add_format_option, add_json_option, add_subcommand, write_json
+from ._common import (
+    add_format_option,
+    add_json_option,
+    add_subcommand,
+    check_outputs,
+    write_json,
+)
 
 _HELP = (
     "inverse kinematics of a marker trial (TRC): TSDIK (task-space tracking, default) or "
@@ -72,8 +78,12 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the IK and write the outputs."""
     from tsmc.pipelines.ik import IkConfig, run_ik
-    from tsmc.pipelines.ik_outputs import brief, write_ik
+    from tsmc.pipelines.ik_outputs import brief, output_paths, write_ik
 
+    option = "-o/--outdir" if args.outdir is not None else "output beside the trial"
+    paths = output_paths(args.trial, args.outdir, format=args.format or "sto")
+    check_outputs(folders=[(paths["motion"].parent, option)],
+                  files=[*((path, option) for path in paths.values()), (args.json, "--json")])
     config = IkConfig(method=args.method, t0=args.t0, t1=args.t1,
                       constraint_model=args.constraint_model, filter_hz=args.filter)
     progress = None if args.quiet else ProgressBar(f"ik {args.method}")

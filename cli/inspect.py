@@ -6,7 +6,7 @@ import argparse
 
 from tsmc.defaults import DEFAULT_MODEL
 
-from ._common import add_json_option, add_subcommand, write_json
+from ._common import add_json_option, add_subcommand, check_outputs, write_json
 
 
 def register(sub) -> None:
@@ -39,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from tsmc.model.summary import summarize_model
     from tsmc.model.summary_text import format_summary
 
+    check_outputs(files=[(args.json, "--json")])
     if args.model is None:
         model = load_default_model()
         source = f"bundled {DEFAULT_MODEL}"
