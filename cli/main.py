@@ -3,7 +3,7 @@
 Exit codes (:data:`EXIT_CODES`): 0 success, 1 internal failure (traceback with ``--debug``),
 2 input error (:class:`tsmc.errors.TsmcError` other than a numerical failure, or bad
 arguments), 3 numerical failure on valid input (:class:`tsmc.errors.NumericalError`),
-130 interrupted.
+130 interrupted, 141 stdout closed early (``tsmc ... --json - | head``; nothing printed).
 
 Building the parser imports only the subcommand modules, which load their pipelines inside
 their ``run`` functions, so ``tsmc --help`` does not import the numerical libraries.
@@ -29,7 +29,9 @@ EXIT_CODES = (
     (2, "input error: bad arguments, a missing or malformed file, an unknown name"),
     (3, "numerical failure on valid input (e.g. a solve or projection that failed)"),
     (130, "interrupted"),
+    (141, "stdout closed early (e.g. piped into head); quiet, like SIGPIPE"),
 )
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a process killed by it
 
 
 class _Parser(argparse.ArgumentParser):
@@ -76,7 +78,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         with threadpool_limits(limits=1):
-            return int(args.run(args) or 0)
+            code = int(args.run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return code
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
     except NumericalError as exc:
         if args.debug:
             traceback.print_exc()
@@ -98,6 +105,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
+
+
+def _silence_stdout() -> None:
+    """Point stdout at devnull, so that the interpreter's flush at exit does not report
+    the closed pipe again."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (e.g. captured in tests)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
 
 
 if __name__ == "__main__":
