@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -14,9 +15,44 @@ from tsmc.io.destinations import check_output_file, check_output_folder
 Destination = tuple[str | Path | None, str]
 
 
-def example_epilog(*lines: str) -> str:
-    """Format the 'example' section shown by ``--help``."""
-    return "example:\n" + "\n".join(f"  {line}" for line in lines)
+GAIT = "../shared/data/gait2354"  # the reference data's gait2354 folder, as examples name it
+EXAMPLES_NOTE = (
+    "examples run from the repository root (bundled files: models/, examples/data/); "
+    "../shared/data/... is the reference data, checked out beside the repository; "
+    "each example writes only under out/<its own folder>"
+)
+_EXAMPLE_WIDTH = 88
+
+
+def _wrap_example(command: str) -> list[str]:
+    """One example as lines of at most ``_EXAMPLE_WIDTH`` characters where it can, broken
+    before an argument (an option stays with its values) and continued by ``\\``, so that
+    a shell runs the lines as one command."""
+    if len(command) <= _EXAMPLE_WIDTH:
+        return [command]
+    program, subcommand, *words = command.split()
+    head = f"{program} {subcommand}"
+    chunks: list[str] = []
+    for word in words:
+        if chunks and chunks[-1].startswith("-") and not word.startswith("-"):
+            chunks[-1] += f" {word}"  # a value stays with its option
+        else:
+            chunks.append(word)
+    lines = [head]
+    for chunk in chunks:
+        if lines[-1] != head and len(lines[-1]) + 1 + len(chunk) > _EXAMPLE_WIDTH:
+            lines[-1] += " \\"
+            lines.append(f"    {chunk}")
+        else:
+            lines[-1] += f" {chunk}"
+    return lines
+
+
+def example_epilog(*commands: str) -> str:
+    """Format the 'example' section shown by ``--help``: the note on paths, then each
+    command (long ones continued on indented lines)."""
+    body = [f"  {line}" for command in commands for line in _wrap_example(command)]
+    return "\n".join(["example:", *body, "", textwrap.fill(EXAMPLES_NOTE, 88)])
 
 
 def add_subcommand(sub, name: str, *, help: str, examples: tuple[str, ...]):

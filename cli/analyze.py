@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import add_format_option, add_subcommand, check_outputs
+from ._common import GAIT, add_format_option, add_subcommand, check_outputs
 
 _HELP = (
     "for each row of a coordinates file, assemble the model and write marker positions "
@@ -23,8 +23,10 @@ def register(sub) -> None:
         "analyze",
         help=_HELP,
         examples=(
-            "tsmc analyze subject01_simbody.osim --coordinates subject01_walk1_ik.mot -o out",
-            "tsmc analyze model.xml --coordinates motion.sto -o out --name walk --format csv",
+            "tsmc analyze models/arm26.xml --coordinates examples/data/arm26_swing_rk4.mot "
+            "-o out/analyze --name swing --format csv",
+            f"tsmc analyze {GAIT}/subject01_simbody.osim "
+            f"--coordinates {GAIT}/reference/subject01_walk1_ik.mot -o out/analyze_walk1",
         ),
     )
     parser.add_argument("model", metavar="MODEL", help="MJCF file or OpenSim model (.osim)")

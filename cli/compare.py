@@ -11,6 +11,7 @@ from tsmc.defaults import DEFAULT_ROTATIONAL
 from tsmc.errors import InputError
 
 from ._common import (
+    GAIT,
     add_format_option,
     add_json_option,
     add_subcommand,
@@ -44,10 +45,12 @@ def register(sub) -> None:
         "compare",
         help=_HELP,
         examples=(
-            "tsmc compare ik.mot ResultsRRA/subject01_walk1_RRA_Kinematics_q.sto",
-            "tsmc compare a.sto b.sto --columns 'knee|hip' --json -",
-            "tsmc compare ref.sto new.sto --map soleus_r=/forceset/soleus_r/activation "
-            "--output diff.sto",
+            "tsmc compare examples/data/arm26_swing_rk4.mot examples/data/arm26_swing_implicit.mot",
+            "tsmc compare examples/data/arm26_swing_rk4.mot examples/data/arm26_swing_implicit.mot "
+            "--columns elbow --json -",
+            f"tsmc compare {GAIT}/reference/subject01_walk1_ik.mot "
+            f"{GAIT}/reference/ResultsRRA/subject01_walk1_RRA_Kinematics_q.sto "
+            "--columns 'knee|hip' --output out/compare/ik_minus_rra.sto",
         ),
     )
     parser.epilog = (parser.epilog or "") + "\n" + _EPILOG

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from tsmc.errors import InputError
 
-from ._common import add_subcommand, check_outputs
+from ._common import GAIT, add_subcommand, check_outputs
 
 _HELP = (
     "convert an OpenSim model (.osim, OpenSim 3 or 4 format) to MJCF: bodies, joints "
@@ -22,8 +22,8 @@ def register(sub) -> None:
         "convert",
         help=_HELP,
         examples=(
-            "tsmc convert subject01_simbody.osim",
-            "tsmc convert subject01_simbody.osim -o subject01.xml --report",
+            f"tsmc convert {GAIT}/subject01_simbody.osim -o out/convert/subject01_simbody.xml "
+            "--report",
         ),
     )
     parser.add_argument("model", metavar="MODEL.osim", help="OpenSim model file")

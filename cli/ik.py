@@ -8,6 +8,7 @@ import sys
 from tsmc.defaults import METHODS
 
 from ._common import (
+    GAIT,
     add_format_option,
     add_json_option,
     add_subcommand,
@@ -48,9 +49,9 @@ def register(sub) -> None:
         "ik",
         help=_HELP,
         examples=(
-            "tsmc ik examples/data/arm26_reach.trc --model models/arm26.xml",
-            "tsmc ik subject01_walk1.trc --model subject01_simbody.osim "
-            "--setup subject01_Setup_IK.xml --method opt -o out",
+            "tsmc ik examples/data/arm26_reach.trc --model models/arm26.xml -o out/ik",
+            f"tsmc ik {GAIT}/subject01_walk1.trc --model {GAIT}/subject01_simbody.osim "
+            f"--setup {GAIT}/subject01_Setup_IK.xml --method opt --filter 6 -o out/ik_walk1",
         ),
     )
     parser.add_argument("trial", metavar="TRIAL.trc", help="marker trial (TRC)")

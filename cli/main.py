@@ -14,12 +14,14 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import textwrap
 import traceback
 from collections.abc import Sequence
 
 from tsmc.errors import NumericalError, TsmcError
 
 from . import analyze, cmc, compare, convert, ik, inspect
+from ._common import EXAMPLES_NOTE
 
 SUBCOMMANDS = (analyze, cmc, compare, convert, ik, inspect)
 
@@ -45,7 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="tsmc",
         description="Task-space simulation of constrained musculoskeletal systems (MuJoCo).",
-        epilog="exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES),
+        epilog=textwrap.fill("every 'tsmc COMMAND --help' ends with examples; "
+                             + EXAMPLES_NOTE.replace("examples run", "they run", 1), 88)
+        + "\n\nexit codes:\n"
+        + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of failures")

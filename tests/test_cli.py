@@ -20,8 +20,11 @@ def test_every_subcommand_help_shows_an_example(command, capsys):
     assert cli_main.main([command, "--help"]) == 0
     out = capsys.readouterr().out
     assert "example:" in out
-    example_lines = out.split("example:", 1)[1].strip().split("\n\n")[0].splitlines()
-    assert example_lines and all(line.strip().startswith("tsmc ") for line in example_lines)
+    block = out.split("example:\n", 1)[1].split("\n\n")[0].splitlines()
+    for previous, line in zip(["", *block], block, strict=False):  # a command, or continued
+        assert line.startswith("  tsmc ") or (previous.endswith(" \\")
+                                               and line.startswith("      ")), line
+    example_lines = [line for line in block if line.startswith("  tsmc ")]
     assert any(f"tsmc {command}" in line for line in example_lines)
 
 
