@@ -1,4 +1,5 @@
-"""``tsmc inspect``: what an MJCF model contains (bodies, joints, markers, muscles, constraints)."""
+"""``tsmc inspect``: what a model (MJCF or ``.osim``) contains (bodies, joints, markers,
+muscles, constraints)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import argparse
 
 from tsmc.defaults import DEFAULT_MODEL
 
-from ._common import add_json_option, add_subcommand, check_outputs, write_json
+from ._common import GAIT, add_json_option, add_subcommand, check_outputs, write_json
 
 
 def register(sub) -> None:
@@ -14,12 +15,12 @@ def register(sub) -> None:
     parser = add_subcommand(
         sub,
         "inspect",
-        help="summarise an MJCF model: bodies and masses, joints, markers, tendons, "
-        "muscles, equality constraints",
+        help="summarise a model (MJCF, or .osim converted as every --model is): bodies and "
+        "masses, joints, markers, tendons, muscles, equality constraints",
         examples=(
             "tsmc inspect                      # the bundled arm26 model",
-            "tsmc inspect models/arm26.xml --json arm26.json",
-            "tsmc inspect my_model.xml --json - | python -m json.tool",
+            "tsmc inspect models/arm26.xml --json out/inspect/arm26.json",
+            f"tsmc inspect {GAIT}/subject01_simbody.osim --json -",
         ),
     )
     parser.add_argument(
@@ -27,7 +28,12 @@ def register(sub) -> None:
         nargs="?",
         metavar="MODEL",
         default=None,
-        help=f"MJCF file (default: the bundled {DEFAULT_MODEL})",
+        help=f"MJCF file or OpenSim model (.osim) (default: the bundled {DEFAULT_MODEL})",
+    )
+    parser.add_argument(
+        "--lenient",
+        action="store_true",
+        help="for .osim models: drop unsupported constraints instead of failing",
     )
     add_json_option(parser)
     parser.set_defaults(run=run)
@@ -35,7 +41,7 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary; with ``--json`` also write it as JSON (``-``: JSON only, to stdout)."""
-    from tsmc.model.loading import load_default_model, load_model
+    from tsmc.model.loading import load_default_model, load_model_any
     from tsmc.model.summary import summarize_model
     from tsmc.model.summary_text import format_summary
 
@@ -44,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         model = load_default_model()
         source = f"bundled {DEFAULT_MODEL}"
     else:
-        model = load_model(args.model)
+        model = load_model_any(args.model, lenient=args.lenient)
         source = args.model
     summary = summarize_model(model, source=source)
     if args.json is not None:

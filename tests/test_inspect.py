@@ -269,7 +269,15 @@ def test_invalid_mjcf_names_line(capsys, tmp_path):
     assert f"{path}:9:" in line and "missing" in line
 
 
-def test_opensim_model_gets_a_hint(capsys, tmp_path):
+def test_opensim_model_is_converted(capsys, data_dir):
+    """``tsmc inspect`` takes an ``.osim`` as every ``--model`` does (converted)."""
+    path = data_dir / "gait2354" / "subject01_simbody.osim"
+    summary = _json_of(capsys, ["inspect", str(path), "--json", "-"])
+    assert summary["source"] == str(path)
+    assert len(summary["muscles"]) == 54
+
+
+def test_malformed_opensim_model_is_one_error_line(capsys, tmp_path):
     path = tmp_path / "arm.osim"
     path.write_text(
         '<?xml version="1.0"?>\n<OpenSimDocument Version="40000">\n'
@@ -277,10 +285,11 @@ def test_opensim_model_gets_a_hint(capsys, tmp_path):
     )
     assert main(["inspect", str(path)]) == 2
     line = _one_error_line(capsys)
-    assert str(path) in line and "OpenSim model: convert it to MJCF first" in line
+    assert line.startswith(f"tsmc: error: {path}:3:") and "missing <BodySet>" in line
 
 
 def test_help_shows_examples(capsys):
     assert main(["inspect", "--help"]) == 0
     out = capsys.readouterr().out
-    assert "example:" in out and "tsmc inspect models/arm26.xml --json arm26.json" in out
+    assert "example:" in out
+    assert "tsmc inspect models/arm26.xml --json out/inspect/arm26.json" in out
