@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from tsmc.defaults import (
     ACTUATIONS,
@@ -14,6 +15,7 @@ from tsmc.defaults import (
 )
 
 from ._common import (
+    GAIT,
     add_format_option,
     add_json_option,
     add_subcommand,
@@ -40,6 +42,9 @@ outputs in OUTDIR: <trial>_controls, _states (q, u, activations), _actuation_for
 _task_errors (.sto, or .csv with --format csv), _summary.json and _report.md.
 wall_s counts from reading the inputs to writing the outputs (the model is loaded before)."""
 
+# the files write_cmc writes in OUTDIR: <trial>_<part>.sto|csv, then summary and report
+_STORAGE_PARTS = ("controls", "states", "actuation_force", "task_errors")
+
 
 def register(sub) -> None:
     """Add the ``cmc`` subcommand to the ``tsmc`` parser."""
@@ -48,10 +53,12 @@ def register(sub) -> None:
         "cmc",
         help=_HELP,
         examples=(
-            "tsmc cmc examples/data/arm26_reach_goals.sto --model models/arm26.xml -o out",
-            "tsmc cmc RRA_Kinematics_q.sto --model subject01_simbody_adjusted.osim "
-            "--tasks gait2354_CMC_Tasks.xml --actuators gait2354_CMC_Actuators.xml "
-            "--external-loads subject01_walk1_grf.xml --t0 0.83 --t1 1.19",
+            "tsmc cmc examples/data/arm26_reach_goals.sto --model models/arm26.xml -o out/cmc",
+            f"tsmc cmc {GAIT}/reference/ResultsRRA/subject01_walk1_RRA_Kinematics_q.sto "
+            f"--model {GAIT}/subject01_simbody_adjusted.osim "
+            f"--tasks {GAIT}/gait2354_CMC_Tasks.xml --actuators {GAIT}/gait2354_CMC_Actuators.xml "
+            f"--external-loads {GAIT}/subject01_walk1_grf.xml --t0 0.83 --t1 1.19 "
+            "-o out/cmc_rra_walk1",
         ),
     )
     parser.epilog = (parser.epilog or "") + "\n" + _EPILOG
@@ -107,7 +114,7 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Load the model, run CMC, print the summary."""
     from tsmc.model.loading import load_model_any
-    from tsmc.pipelines.cmc import CmcConfig, run_cmc, write_cmc
+    from tsmc.pipelines.cmc import CmcConfig, run_cmc, trial_name, write_cmc
     from tsmc.plant import Plant
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
@@ -132,6 +139,14 @@ def run(args: argparse.Namespace) -> int:
     summary = write_cmc(run, args.outdir, trial=args.trial, format=args.format or "sto")
     if args.json is not None:
         write_json(args.json, summary)
-    if not args.quiet and args.json != "-":
-        sys.stdout.write(run.result.stdout_summary(summary["wall_s"]))
+    if not args.quiet:
+        # with --json - stdout carries only the JSON; the lines go to stderr then
+        stream = sys.stderr if args.json == "-" else sys.stdout
+        stream.write(run.result.stdout_summary(summary["wall_s"]))
+        trial = args.trial or trial_name(run.goals)
+        suffix = "csv" if args.format == "csv" else "sto"
+        for part in _STORAGE_PARTS:
+            print(f"wrote {Path(args.outdir) / f'{trial}_{part}.{suffix}'}", file=stream)
+        for name in ("summary.json", "report.md"):
+            print(f"wrote {Path(args.outdir) / f'{trial}_{name}'}", file=stream)
     return 0
