@@ -455,7 +455,7 @@ def test_failed_write_leaves_no_output(tiny, tmp_path, monkeypatch):
     out = tmp_path / "out"
     with pytest.raises(OSError, match="disk full"):
         write_analyze(result, out, name="run")
-    assert list(out.iterdir()) == []
+    assert not out.exists()  # not even the folder it would have created
     with pytest.raises(InputError, match="file-name stem"):
         write_analyze(result, out, name="a/b")
 

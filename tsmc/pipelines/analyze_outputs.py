@@ -9,9 +9,6 @@ independent coordinate.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +16,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from tsmc.errors import InputError
+from tsmc.io._atomic import output_set
 from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.io.storage import resolve_format, write_storage
 from tsmc.io.trc import write_trc
@@ -48,8 +46,8 @@ def write_analyze(
 ) -> tuple[Path, ...]:
     """Write every output of ``result`` to ``outdir``, all or nothing.
 
-    Everything is written to a temporary folder inside ``outdir`` first and moved in only
-    when all files are complete.
+    A failure or an interrupt leaves ``outdir`` as it was
+    (:func:`tsmc.io._atomic.output_set`).
 
     Args:
         result: From :func:`tsmc.pipelines.analyze.run_analyze`.
@@ -69,20 +67,11 @@ def write_analyze(
     if not name or name != name.strip() or any(c in name for c in "/\\\0\t\r\n"):
         raise InputError(f"output name {name!r} must be a plain file-name stem")
     outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".tsmc-analyze-", dir=outdir))
-    try:
-        written = _write_into(result, staging, name, fmt)
+    with output_set():
+        written = _write_into(result, outdir, name, fmt)
         if muscles is not None:
-            written += write_muscle_analysis(muscles, staging, name, format=fmt)
-        final = []
-        for path in written:
-            target = outdir / path.name
-            os.replace(path, target)
-            final.append(target)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return tuple(final)
+            written += write_muscle_analysis(muscles, outdir, name, format=fmt)
+    return tuple(written)
 
 
 def _write_into(result: AnalysisResult, folder: Path, name: str, fmt: str) -> list[Path]:

@@ -1,7 +1,8 @@
 """The outputs of ``tsmc ik``: the run's result (:class:`IkRun`), its files and its report.
 
 :func:`tsmc.pipelines.ik.run_ik` returns an :class:`IkRun`; :func:`write_ik` writes its
-files (named by :func:`output_paths`), each atomically, the summary last.
+files (named by :func:`output_paths`), all or none (:func:`tsmc.io._atomic.output_set`),
+the summary last.
 
 Outputs (OUTDIR, default beside the trial; ``<trial>`` is the trial's file stem):
 ``<trial>_ik.mot`` (every OpenSim coordinate of the model by name, rotational ones in
@@ -27,7 +28,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from tsmc.errors import UnknownNameError
-from tsmc.io._atomic import atomic_text
+from tsmc.io._atomic import atomic_text, output_set
 from tsmc.io.goals import GoalSet, write_goals
 from tsmc.io.storage import FORMATS, write_storage
 from tsmc.reports.markers import MarkerErrors, marker_error_table
@@ -155,7 +156,9 @@ def output_paths(trial: str | Path, outdir: str | Path | None, *, format: str = 
 
 
 def write_ik(run: IkRun, outdir: str | Path | None = None, *, format: str = "sto") -> dict:
-    """Write every output of ``run`` into ``outdir``, each atomically, the summary last.
+    """Write every output of ``run`` into ``outdir``, all or none, the summary last.
+
+    A failure or an interrupt leaves the folder as it was (:func:`tsmc.io._atomic.output_set`).
 
     Args:
         run: From :func:`tsmc.pipelines.ik.run_ik`.
@@ -173,21 +176,22 @@ def write_ik(run: IkRun, outdir: str | Path | None = None, *, format: str = "sto
     if format not in FORMATS:
         raise UnknownNameError("storage format", str(format), FORMATS)
     paths = output_paths(run.trial, outdir, format=format)
-    write_storage(paths["motion"], run.coordinates, name="Coordinates", in_degrees=True,
-                  rotational=run.rotational, format=format,
-                  comments=("Units are S.I. units (second, meters, Newtons, ...)",
-                            "Angles are in degrees."),
-                  metadata={"tsmc_method": run.method})
-    write_storage(paths["marker_errors"], marker_error_table(run.errors),
-                  name="Model Marker Errors from IK", format=format)
-    write_goals(paths["goals"], run.goals, digits=GOALS_DIGITS)
-    with atomic_text(paths["report"]) as handle:
-        handle.write(format_report(run))
-    wall = _time.perf_counter() - run.started
-    summary = run.summary(wall)
-    summary["outputs"] = {k: str(v) for k, v in paths.items()}
-    with atomic_text(paths["summary"]) as handle:
-        handle.write(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    with output_set():
+        write_storage(paths["motion"], run.coordinates, name="Coordinates", in_degrees=True,
+                      rotational=run.rotational, format=format,
+                      comments=("Units are S.I. units (second, meters, Newtons, ...)",
+                                "Angles are in degrees."),
+                      metadata={"tsmc_method": run.method})
+        write_storage(paths["marker_errors"], marker_error_table(run.errors),
+                      name="Model Marker Errors from IK", format=format)
+        write_goals(paths["goals"], run.goals, digits=GOALS_DIGITS)
+        with atomic_text(paths["report"]) as handle:
+            handle.write(format_report(run))
+        wall = _time.perf_counter() - run.started
+        summary = run.summary(wall)
+        summary["outputs"] = {k: str(v) for k, v in paths.items()}
+        with atomic_text(paths["summary"]) as handle:
+            handle.write(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     return summary
 
 

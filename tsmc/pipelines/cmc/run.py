@@ -8,7 +8,7 @@ import time as _time
 from dataclasses import dataclass
 from pathlib import Path
 
-from tsmc.io._atomic import atomic_text
+from tsmc.io._atomic import atomic_text, output_set
 from tsmc.io.storage import write_storage
 from tsmc.pipelines.cmc.config import CmcConfig
 from tsmc.pipelines.cmc.loop import simulate_cmc
@@ -76,8 +76,8 @@ def write_cmc(
 
     Storage files are ``<outdir>/<trial>_{controls,states,actuation_force,task_errors}``
     (``.sto``, or ``.csv`` with ``format='csv'``), then ``<trial>_summary.json`` and
-    ``<trial>_report.md``; a failure while writing removes the files already written, so
-    that no partial output is left.
+    ``<trial>_report.md``, all or none: a failure or an interrupt leaves ``outdir`` as it was
+    (:func:`tsmc.io._atomic.output_set`).
 
     Args:
         run: From :func:`run_cmc`.
@@ -93,25 +93,14 @@ def write_cmc(
     outdir = Path(outdir)
     trial = trial or trial_name(run.goals)
     suffix = "csv" if format == "csv" else "sto"
-    written: list[Path] = []
-    try:
+    with output_set():
         for part, table in result.tables().items():
-            path = outdir / f"{trial}_{part}.{suffix}"
-            write_storage(path, table, name=f"{trial}_{part}", format=format,
-                          metadata=result.metadata)
-            written.append(path)
+            write_storage(outdir / f"{trial}_{part}.{suffix}", table, name=f"{trial}_{part}",
+                          format=format, metadata=result.metadata)
         wall = _time.perf_counter() - run.started
         summary = result.summary(wall)
-        path = outdir / f"{trial}_summary.json"
-        with atomic_text(path) as handle:
+        with atomic_text(outdir / f"{trial}_summary.json") as handle:
             handle.write(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        written.append(path)
-        path = outdir / f"{trial}_report.md"
-        with atomic_text(path) as handle:
+        with atomic_text(outdir / f"{trial}_report.md") as handle:
             handle.write(result.report(wall, trial))
-        written.append(path)
-    except BaseException:
-        for path in written:
-            path.unlink(missing_ok=True)
-        raise
     return summary
