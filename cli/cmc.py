@@ -12,6 +12,7 @@ from tsmc.defaults import (
     DEFAULT_KINEMATICS_LOWPASS_HZ,
     MUSCLE_MODELS,
 )
+from tsmc.io._atomic import output_set
 
 from ._common import (
     add_format_option,
@@ -129,9 +130,10 @@ def run(args: argparse.Namespace) -> int:
     plant = Plant(load_model_any(args.model))
     run = run_cmc(plant, args.goals, config=config, tasks=args.tasks,
                   external_loads=args.external_loads, actuators=args.actuators)
-    summary = write_cmc(run, args.outdir, trial=args.trial, format=args.format or "sto")
-    if args.json is not None:
-        write_json(args.json, summary)
+    with output_set():  # the outputs and the --json file: all or none
+        summary = write_cmc(run, args.outdir, trial=args.trial, format=args.format or "sto")
+        if args.json is not None:
+            write_json(args.json, summary)
     if not args.quiet and args.json != "-":
         sys.stdout.write(run.result.stdout_summary(summary["wall_s"]))
     return 0

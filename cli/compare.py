@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 from tsmc.defaults import DEFAULT_ROTATIONAL
 from tsmc.errors import InputError
+from tsmc.io._atomic import output_set
 
 from ._common import (
     add_format_option,
@@ -89,10 +90,11 @@ def run(args: argparse.Namespace) -> int:
         rotational=args.rotational,
     )
     result = run_compare(args.a, args.b, config=config)
-    if args.output is not None:
-        write_compare(result, args.output, format=args.format)
-    if args.json is not None:
-        write_json(args.json, result.to_dict())
+    with output_set():  # --output and the --json file: all or none
+        if args.output is not None:
+            write_compare(result, args.output, format=args.format)
+        if args.json is not None:
+            write_json(args.json, result.to_dict())
     if args.json != "-":
         sys.stdout.write(format_table(result))
     return 0

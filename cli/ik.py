@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from tsmc.defaults import METHODS
+from tsmc.io._atomic import output_set
 
 from ._common import (
     add_format_option,
@@ -89,9 +90,10 @@ def run(args: argparse.Namespace) -> int:
     progress = None if args.quiet else ProgressBar(f"ik {args.method}")
     result = run_ik(args.model, args.trial, setup=args.setup, config=config,
                     progress=progress)
-    summary = write_ik(result, args.outdir, format=args.format or "sto")
-    if args.json is not None:
-        write_json(args.json, summary)
+    with output_set():  # the outputs and the --json file: all or none
+        summary = write_ik(result, args.outdir, format=args.format or "sto")
+        if args.json is not None:
+            write_json(args.json, summary)
     if not args.quiet:
         # with --json - stdout carries only the JSON; the lines go to stderr then
         stream = sys.stderr if args.json == "-" else sys.stdout

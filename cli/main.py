@@ -3,7 +3,11 @@
 Exit codes (:data:`EXIT_CODES`): 0 success, 1 internal failure (traceback with ``--debug``),
 2 input error (:class:`tsmc.errors.TsmcError` other than a numerical failure, or bad
 arguments), 3 numerical failure on valid input (:class:`tsmc.errors.NumericalError`),
-130 interrupted, 141 stdout closed early (``tsmc ... --json - | head``; nothing printed).
+130 interrupted (SIGINT), 141 stdout closed early (``tsmc ... --json - | head``; nothing
+printed), 143 terminated (SIGTERM). An interrupt or a termination at any point, start-up
+included, prints only ``tsmc: interrupted`` and leaves the outputs as they were
+(:func:`tsmc.io._atomic.output_set`): SIGTERM raises :class:`Terminated`, so the same
+clean-up runs as for SIGINT's ``KeyboardInterrupt``.
 
 Building the parser imports only the subcommand modules, which load their pipelines inside
 their ``run`` functions, so ``tsmc --help`` does not import the numerical libraries.
@@ -12,10 +16,13 @@ their ``run`` functions, so ``tsmc --help`` does not import the numerical librar
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
+import threading
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 from tsmc.errors import NumericalError, TsmcError
 
@@ -28,10 +35,18 @@ EXIT_CODES = (
     (1, "internal failure (rerun with --debug for the traceback)"),
     (2, "input error: bad arguments, a missing or malformed file, an unknown name"),
     (3, "numerical failure on valid input (e.g. a solve or projection that failed)"),
-    (130, "interrupted"),
+    (130, "interrupted (SIGINT, Ctrl-C)"),
     (141, "stdout closed early (e.g. piped into head); quiet, like SIGPIPE"),
+    (143, "terminated (SIGTERM)"),
 )
+EXIT_INTERRUPTED = 130  # 128 + SIGINT
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a process killed by it
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+class Terminated(BaseException):
+    """Raised by the SIGTERM handler :func:`main` installs, so that writers clean up as for
+    ``KeyboardInterrupt`` (a ``BaseException``: ``except Exception`` does not swallow it)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -57,6 +72,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``tsmc`` with ``argv`` (default: ``sys.argv[1:]``) and return the exit code."""
+    try:
+        with _sigterm_raises():
+            return _main(argv)
+    except KeyboardInterrupt:
+        code = EXIT_INTERRUPTED
+    except Terminated:
+        code = EXIT_TERMINATED
+    print("tsmc: interrupted", file=sys.stderr)
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -94,9 +121,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             traceback.print_exc()
         print(f"tsmc: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("tsmc: interrupted", file=sys.stderr)
-        return 130
     except Exception as exc:  # internal failure: say so, traceback on request
         if args.debug:
             traceback.print_exc()
@@ -105,6 +129,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """Make SIGTERM raise :class:`Terminated` inside the block (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated
 
 
 def _silence_stdout() -> None:

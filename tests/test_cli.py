@@ -45,7 +45,7 @@ def test_help_lists_the_exit_codes(capsys):
     assert cli_main.main(["--help"]) == 0
     epilog = capsys.readouterr().out.split("exit codes:", 1)[1]
     codes = [int(line.split()[0]) for line in epilog.strip().splitlines()]
-    assert codes == [code for code, _ in cli_main.EXIT_CODES] == [0, 1, 2, 3, 130, 141]
+    assert codes == [code for code, _ in cli_main.EXIT_CODES] == [0, 1, 2, 3, 130, 141, 143]
 
 
 def test_user_error_is_one_line_exit_2(tmp_path, capsys):
