@@ -8,7 +8,7 @@ import sys
 from collections.abc import Iterable
 from pathlib import Path
 
-from tsmc.io._atomic import atomic_text
+from tsmc.io.atomic import atomic_text
 from tsmc.io.destinations import check_output_file, check_output_folder
 
 Destination = tuple[str | Path | None, str]

@@ -12,7 +12,7 @@ from tsmc.defaults import (
     DEFAULT_KINEMATICS_LOWPASS_HZ,
     MUSCLE_MODELS,
 )
-from tsmc.io._atomic import output_set
+from tsmc.io.atomic import output_set
 
 from ._common import (
     add_format_option,

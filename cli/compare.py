@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 from tsmc.defaults import DEFAULT_ROTATIONAL
 from tsmc.errors import InputError
-from tsmc.io._atomic import output_set
+from tsmc.io.atomic import output_set
 
 from ._common import (
     add_format_option,

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from tsmc.defaults import METHODS
-from tsmc.io._atomic import output_set
+from tsmc.io.atomic import output_set
 
 from ._common import (
     add_format_option,

@@ -6,7 +6,7 @@ arguments), 3 numerical failure on valid input (:class:`tsmc.errors.NumericalErr
 130 interrupted (SIGINT), 141 stdout closed early (``tsmc ... --json - | head``; nothing
 printed), 143 terminated (SIGTERM). An interrupt or a termination at any point, start-up
 included, prints only ``tsmc: interrupted`` and leaves the outputs as they were
-(:func:`tsmc.io._atomic.output_set`): SIGTERM raises :class:`Terminated`, so the same
+(:func:`tsmc.io.atomic.output_set`): SIGTERM raises :class:`Terminated`, so the same
 clean-up runs as for SIGINT's ``KeyboardInterrupt``.
 
 Building the parser imports only the subcommand modules, which load their pipelines inside

@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from tsmc.geometry import rotation_from_quat_wxyz
-from tsmc.io._atomic import atomic_binary
+from tsmc.io.atomic import atomic_binary
 
 STYLES: Mapping[str, Mapping[str, object]] = {
     "A": {"color": "tab:red", "linestyle": ":", "linewidth": 2.0},

@@ -18,8 +18,8 @@ from tsmc.cli import main as cli_main
 import tsmc.pipelines.analyze as analyze_pipeline
 import tsmc.pipelines.cmc as cmc_pipeline
 import tsmc.pipelines.ik as ik_pipeline
-from tsmc.io import _atomic
-from tsmc.io._atomic import OutputSet, output_set
+from tsmc.io import atomic
+from tsmc.io.atomic import OutputSet, atomic_text, output_set
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = str(REPO / "models" / "arm26.xml")
@@ -94,7 +94,7 @@ def _failing(monkeypatch, *, step: str, at: int, action) -> list[int]:
                     action()
             return real(src, dst)
 
-        monkeypatch.setattr(_atomic.os, "replace", replace)
+        monkeypatch.setattr(atomic.os, "replace", replace)
     else:
         real_stage = OutputSet.stage
 
@@ -164,11 +164,11 @@ def test_a_failure_or_interrupt_at_any_write_leaves_the_folder_as_it_was(
 
 def test_nested_sets_publish_once_at_the_end(tmp_path):
     with output_set() as outer:
-        with _atomic.atomic_text(tmp_path / "a.txt") as handle:
+        with atomic_text(tmp_path / "a.txt") as handle:
             handle.write("a")
         with output_set() as inner:
             assert inner is outer
-            with _atomic.atomic_text(tmp_path / "b.txt") as handle:
+            with atomic_text(tmp_path / "b.txt") as handle:
                 handle.write("b")
         assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == []
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt"]
@@ -176,10 +176,10 @@ def test_nested_sets_publish_once_at_the_end(tmp_path):
 
 def test_a_writer_that_fails_is_not_published(tmp_path):
     with output_set():
-        with pytest.raises(ValueError), _atomic.atomic_text(tmp_path / "half.txt") as handle:
+        with pytest.raises(ValueError), atomic_text(tmp_path / "half.txt") as handle:
             handle.write("half")
             raise ValueError("caught by its caller")
-        with _atomic.atomic_text(tmp_path / "whole.txt") as handle:
+        with atomic_text(tmp_path / "whole.txt") as handle:
             handle.write("whole")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["whole.txt"]
 

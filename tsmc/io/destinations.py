@@ -1,8 +1,8 @@
 """Output destinations checked before any work: a folder to write into, a file to replace.
 
-The writers (:func:`tsmc.io._atomic.atomic_text` and those built on it) create missing
+The writers (:func:`tsmc.io.atomic.atomic_text` and those built on it) create missing
 folders and replace files by renaming a file staged in a hidden folder beside them
-(:func:`tsmc.io._atomic.output_set`), so a destination is usable when its folder exists,
+(:func:`tsmc.io.atomic.output_set`), so a destination is usable when its folder exists,
 or can be created, and accepts a new file. These checks
 create nothing: a probe file is created and removed in the deepest existing folder.
 """

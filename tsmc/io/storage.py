@@ -39,7 +39,7 @@ import numpy as np
 import pandas as pd
 
 from tsmc.errors import InputError, UnknownNameError
-from tsmc.io._atomic import atomic_text
+from tsmc.io.atomic import atomic_text
 from tsmc.io.labels import check_labels
 from tsmc.io.storage_parser import StorageHeader, parse_csv, parse_sto, read_text
 

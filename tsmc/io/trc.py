@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.errors import FileFormatError, UnknownNameError
-from tsmc.io._atomic import atomic_text
+from tsmc.io.atomic import atomic_text
 from tsmc.io.marker_trajectory import METRES_PER_UNIT, MarkerTrajectory, TrcHeader
 
 _HEADER_KEYS = (

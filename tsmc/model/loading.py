@@ -32,7 +32,7 @@ import numpy as np
 
 from tsmc.defaults import DEFAULT_MODEL
 from tsmc.errors import FileFormatError
-from tsmc.io._atomic import atomic_binary
+from tsmc.io.atomic import atomic_binary
 
 OSIM_SUFFIX = ".osim"
 

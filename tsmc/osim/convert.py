@@ -46,7 +46,7 @@ import mujoco
 import numpy as np
 
 from tsmc.errors import FileFormatError
-from tsmc.io._atomic import atomic_text
+from tsmc.io.atomic import atomic_text
 from tsmc.model.coupling import complete_qpos
 from tsmc.model.keys import (
     CARRIERS_TEXT,

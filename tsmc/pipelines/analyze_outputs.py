@@ -16,7 +16,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from tsmc.errors import InputError
-from tsmc.io._atomic import output_set
+from tsmc.io.atomic import output_set
 from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.io.storage import resolve_format, write_storage
 from tsmc.io.trc import write_trc
@@ -47,7 +47,7 @@ def write_analyze(
     """Write every output of ``result`` to ``outdir``, all or nothing.
 
     A failure or an interrupt leaves ``outdir`` as it was
-    (:func:`tsmc.io._atomic.output_set`).
+    (:func:`tsmc.io.atomic.output_set`).
 
     Args:
         result: From :func:`tsmc.pipelines.analyze.run_analyze`.

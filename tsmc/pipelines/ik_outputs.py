@@ -1,7 +1,7 @@
 """The outputs of ``tsmc ik``: the run's result (:class:`IkRun`), its files and its report.
 
 :func:`tsmc.pipelines.ik.run_ik` returns an :class:`IkRun`; :func:`write_ik` writes its
-files (named by :func:`output_paths`), all or none (:func:`tsmc.io._atomic.output_set`),
+files (named by :func:`output_paths`), all or none (:func:`tsmc.io.atomic.output_set`),
 the summary last.
 
 Outputs (OUTDIR, default beside the trial; ``<trial>`` is the trial's file stem):
@@ -28,7 +28,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from tsmc.errors import UnknownNameError
-from tsmc.io._atomic import atomic_text, output_set
+from tsmc.io.atomic import atomic_text, output_set
 from tsmc.io.goals import GoalSet, write_goals
 from tsmc.io.storage import FORMATS, write_storage
 from tsmc.reports.markers import MarkerErrors, marker_error_table
@@ -158,7 +158,7 @@ def output_paths(trial: str | Path, outdir: str | Path | None, *, format: str = 
 def write_ik(run: IkRun, outdir: str | Path | None = None, *, format: str = "sto") -> dict:
     """Write every output of ``run`` into ``outdir``, all or none, the summary last.
 
-    A failure or an interrupt leaves the folder as it was (:func:`tsmc.io._atomic.output_set`).
+    A failure or an interrupt leaves the folder as it was (:func:`tsmc.io.atomic.output_set`).
 
     Args:
         run: From :func:`tsmc.pipelines.ik.run_ik`.

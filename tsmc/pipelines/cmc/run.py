@@ -8,7 +8,7 @@ import time as _time
 from dataclasses import dataclass
 from pathlib import Path
 
-from tsmc.io._atomic import atomic_text, output_set
+from tsmc.io.atomic import atomic_text, output_set
 from tsmc.io.storage import write_storage
 from tsmc.pipelines.cmc.config import CmcConfig
 from tsmc.pipelines.cmc.loop import simulate_cmc
@@ -77,7 +77,7 @@ def write_cmc(
     Storage files are ``<outdir>/<trial>_{controls,states,actuation_force,task_errors}``
     (``.sto``, or ``.csv`` with ``format='csv'``), then ``<trial>_summary.json`` and
     ``<trial>_report.md``, all or none: a failure or an interrupt leaves ``outdir`` as it was
-    (:func:`tsmc.io._atomic.output_set`).
+    (:func:`tsmc.io.atomic.output_set`).
 
     Args:
         run: From :func:`run_cmc`.
