@@ -13,6 +13,7 @@ from tsmc.defaults import (
     DEFAULT_KINEMATICS_LOWPASS_HZ,
     MUSCLE_MODELS,
 )
+from tsmc.io.atomic import output_set
 
 from ._common import (
     GAIT,
@@ -136,9 +137,10 @@ def run(args: argparse.Namespace) -> int:
     plant = Plant(load_model_any(args.model))
     run = run_cmc(plant, args.goals, config=config, tasks=args.tasks,
                   external_loads=args.external_loads, actuators=args.actuators)
-    summary = write_cmc(run, args.outdir, trial=args.trial, format=args.format or "sto")
-    if args.json is not None:
-        write_json(args.json, summary)
+    with output_set():  # the outputs and the --json file: all or none
+        summary = write_cmc(run, args.outdir, trial=args.trial, format=args.format or "sto")
+        if args.json is not None:
+            write_json(args.json, summary)
     if not args.quiet:
         # with --json - stdout carries only the JSON; the lines go to stderr then
         stream = sys.stderr if args.json == "-" else sys.stdout
