@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from tsmc.defaults import (
     ACTUATIONS,
@@ -42,9 +41,6 @@ coordinates and gains; --kp/--kd replace the gains of every goal (task set or go
 outputs in OUTDIR: <trial>_controls, _states (q, u, activations), _actuation_force,
 _task_errors (.sto, or .csv with --format csv), _summary.json and _report.md.
 wall_s counts from reading the inputs to writing the outputs (the model is loaded before)."""
-
-# the files write_cmc writes in OUTDIR: <trial>_<part>.sto|csv, then summary and report
-_STORAGE_PARTS = ("controls", "states", "actuation_force", "task_errors")
 
 
 def register(sub) -> None:
@@ -115,7 +111,7 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Load the model, run CMC, print the summary."""
     from tsmc.model.loading import load_model_any
-    from tsmc.pipelines.cmc import CmcConfig, run_cmc, trial_name, write_cmc
+    from tsmc.pipelines.cmc import CmcConfig, output_paths, run_cmc, write_cmc
     from tsmc.plant import Plant
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
@@ -145,10 +141,7 @@ def run(args: argparse.Namespace) -> int:
         # with --json - stdout carries only the JSON; the lines go to stderr then
         stream = sys.stderr if args.json == "-" else sys.stdout
         stream.write(run.result.stdout_summary(summary["wall_s"]))
-        trial = args.trial or trial_name(run.goals)
-        suffix = "csv" if args.format == "csv" else "sto"
-        for part in _STORAGE_PARTS:
-            print(f"wrote {Path(args.outdir) / f'{trial}_{part}.{suffix}'}", file=stream)
-        for name in ("summary.json", "report.md"):
-            print(f"wrote {Path(args.outdir) / f'{trial}_{name}'}", file=stream)
+        for path in output_paths(run, args.outdir, trial=args.trial,
+                                 format=args.format or "sto").values():
+            print(f"wrote {path}", file=stream)
     return 0

@@ -24,7 +24,7 @@ from tsmc.pipelines.cmc.config import CmcConfig
 from tsmc.pipelines.cmc.loop import simulate_cmc
 from tsmc.pipelines.cmc.problem import CmcProblem, prepare_cmc
 from tsmc.pipelines.cmc.result import CmcResult
-from tsmc.pipelines.cmc.run import CmcRun, run_cmc, trial_name, write_cmc
+from tsmc.pipelines.cmc.run import CmcRun, output_paths, run_cmc, trial_name, write_cmc
 
 __all__ = [
     "Actuators",
@@ -32,6 +32,7 @@ __all__ = [
     "CmcProblem",
     "CmcResult",
     "CmcRun",
+    "output_paths",
     "prepare_cmc",
     "run_cmc",
     "simulate_cmc",

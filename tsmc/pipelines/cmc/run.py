@@ -69,6 +69,23 @@ def run_cmc(
     return CmcRun(simulate_cmc(problem), Path(goals), started)
 
 
+STORAGE_PARTS = ("controls", "states", "actuation_force", "task_errors")
+"""The storage outputs of a CMC run, in the order they are written."""
+
+
+def output_paths(run: CmcRun, outdir: str | Path, *, trial: str | None = None,
+                 format: str = "sto") -> dict[str, Path]:
+    """The files :func:`write_cmc` writes, in its order: each of :data:`STORAGE_PARTS`
+    (``<trial>_<part>.sto`` or ``.csv``), then ``summary`` and ``report``."""
+    outdir = Path(outdir)
+    trial = trial or trial_name(run.goals)
+    suffix = "csv" if format == "csv" else "sto"
+    paths = {part: outdir / f"{trial}_{part}.{suffix}" for part in STORAGE_PARTS}
+    paths["summary"] = outdir / f"{trial}_summary.json"
+    paths["report"] = outdir / f"{trial}_report.md"
+    return paths
+
+
 def write_cmc(
     run: CmcRun, outdir: str | Path, *, trial: str | None = None, format: str = "sto",
 ) -> dict:
@@ -90,17 +107,17 @@ def write_cmc(
         summary is written [s].
     """
     result = run.result
-    outdir = Path(outdir)
     trial = trial or trial_name(run.goals)
-    suffix = "csv" if format == "csv" else "sto"
+    paths = output_paths(run, outdir, trial=trial, format=format)
+    tables = result.tables()
     with output_set():
-        for part, table in result.tables().items():
-            write_storage(outdir / f"{trial}_{part}.{suffix}", table, name=f"{trial}_{part}",
-                          format=format, metadata=result.metadata)
+        for part in STORAGE_PARTS:
+            write_storage(paths[part], tables[part], name=f"{trial}_{part}", format=format,
+                          metadata=result.metadata)
         wall = _time.perf_counter() - run.started
         summary = result.summary(wall)
-        with atomic_text(outdir / f"{trial}_summary.json") as handle:
+        with atomic_text(paths["summary"]) as handle:
             handle.write(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        with atomic_text(outdir / f"{trial}_report.md") as handle:
+        with atomic_text(paths["report"]) as handle:
             handle.write(result.report(wall, trial))
     return summary
