@@ -48,6 +48,7 @@ class MuscleModel(Protocol):
         max_contraction_velocity: v_max ``(m,)`` [l0/s].
         compliant: ``(m,)`` bool, the muscle has a fibre-length state (its tendon is not
             rigid).
+        minimum_activation: ``(m,)`` the activation floor (0 where the model has none).
     """
 
     TYPE: ClassVar[str]
@@ -92,6 +93,9 @@ class MuscleModel(Protocol):
 
     @property
     def compliant(self) -> NDArray[np.bool_]: ...
+
+    @property
+    def minimum_activation(self) -> NDArray[np.float64]: ...
 
     def equilibrium(self, mt_length: ArrayLike, mt_speed: ArrayLike,
                     activation: ArrayLike) -> Equilibrium:
@@ -168,6 +172,14 @@ class ParameterTable:
     def compliant(self) -> NDArray[np.bool_]:
         """``(m,)``: not ``ignore_tendon_compliance``."""
         return self.parameter("ignore_tendon_compliance") == 0.0
+
+    @property
+    def minimum_activation(self) -> NDArray[np.float64]:
+        """``(m,)`` the activation floor: the ``minimum_activation`` column, 0 for a model
+        without one (its activation spans [0, 1])."""
+        if "minimum_activation" in self.PARAMETERS:
+            return self.parameter("minimum_activation")
+        return np.zeros(len(self.parameters))
 
 
 def read_items(items: Iterable[MuscleItem],

@@ -36,7 +36,7 @@ MUSCLE_MODELS = (Thelen2003, Millard2012, Schutte1993, DeGroote2016)
 """The muscle model classes; a model's type code is its index here."""
 _BY_TYPE = {cls.TYPE: cls for cls in MUSCLE_MODELS}
 _COMMON = ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length",
-           "pennation_angle_at_optimal", "max_contraction_velocity")
+           "pennation_angle_at_optimal", "max_contraction_velocity", "minimum_activation")
 
 
 class TypedMuscleItem(Protocol):
@@ -151,7 +151,7 @@ class MuscleSet:
     def parameter(self, name: str) -> NDArray[np.float64]:
         """A parameter every class has (``max_isometric_force``, ``optimal_fiber_length``,
         ``tendon_slack_length``, ``pennation_angle_at_optimal``,
-        ``max_contraction_velocity``, ``compliant``), ``(m,)``."""
+        ``max_contraction_velocity``, ``minimum_activation``, ``compliant``), ``(m,)``."""
         if name not in (*_COMMON, "compliant"):
             raise InputError(f"muscle parameter '{name}' is not common to every class; "
                              "valid: " + ", ".join((*_COMMON, "compliant")))
@@ -163,15 +163,7 @@ class MuscleSet:
     @property
     def minimum_activation(self) -> NDArray[np.float64]:
         """``(m,)`` the lowest activation each model allows (0 where it has no floor)."""
-        out = np.zeros(self.m)
-        for model, columns in self.groups:
-            floor = getattr(model, "minimum_activation", None)
-            if floor is None and hasattr(model, "parameter") and (
-                    "minimum_activation" in getattr(model, "PARAMETERS", ())):
-                floor = model.parameter("minimum_activation")
-            if floor is not None:
-                out[columns] = np.asarray(floor, dtype=np.float64)
-        return out
+        return self.parameter("minimum_activation")
 
     # ---------------------------------------------------------------- evaluation
     def equilibrium(self, mt_length: ArrayLike, mt_speed: ArrayLike,

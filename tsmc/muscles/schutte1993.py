@@ -246,6 +246,11 @@ class Schutte1993(MuscleArrays):
         """``(m,)``: every muscle has a fibre-length state."""
         return np.ones(len(self.names), dtype=bool)
 
+    @property
+    def minimum_activation(self) -> NDArray[np.float64]:
+        """``(m,)`` zeros: Schutte's activation has no floor."""
+        return np.zeros(len(self.names))
+
     def active(self, normalized_length: ArrayLike, column: NDArray) -> NDArray:
         """f_L(l̃) (flat entries on muscle ``column``)."""
         return self.active_force_length_curve.value_on(normalized_length, column)
