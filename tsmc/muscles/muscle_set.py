@@ -13,6 +13,7 @@ bit for bit from the ``.xml``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -216,8 +217,9 @@ class MuscleSet:
         return [np.broadcast_to(np.asarray(a, dtype=np.float64), shape).reshape(-1, self.m)
                 for a in arrays], shape
 
-    @property
+    @functools.cached_property
     def _compliant(self) -> NDArray[np.bool_]:
+        """``(m,)`` muscles with a fibre-length state, gathered once."""
         return self.parameter("compliant") != 0.0
 
     def _scatter(self, parts, kind, shape, bad, skip=()) -> dict[str, NDArray[np.float64]]:

@@ -231,10 +231,8 @@ def moment_arm_support(
     if ids is None:
         ids = muscle_ids(model)
     support = np.zeros((model.nv, len(ids)), dtype=bool)
-    # Reads MuJoCo 4's compressed layout of actuator_moment directly (version-sensitive).
-    for k, i in enumerate(ids):
-        start = int(data.moment_rowadr[i])
-        support[data.moment_colind[start : start + int(data.moment_rownnz[i])], k] = True
+    entries, owner = mujoco_compat.actuator_moment_entries(data, np.asarray(ids))
+    support[np.asarray(data.moment_colind)[entries], owner] = True
     return support
 
 
