@@ -133,26 +133,30 @@ class LevelRows:
         rows = np.repeat(keep, 3)
         return self.site_ids[keep], *(a[rows] for a in arrays)
 
-    def term(self, plant: Plant, t: float) -> tuple[TaskTerm | None, NDArray[np.float64]]:
-        """``(TaskTerm, error (n,))`` at the plant's state and time t; the term is ``None``
-        when no task of the level is defined at t."""
+    def _evaluate(self, plant: Plant, t: float) -> tuple[NDArray[np.float64], ...]:
+        """``(J, b, feedforward, feedback, error)`` of every row at the plant's state and t:
+        the desired acceleration of Eq. (35) is ``feedforward + feedback``, √weight ẍ_d and
+        √weight (k_p (x_d − x) + k_d (v_d − J q̇)); rows of undefined tasks hold zeros."""
         defined = self.defined(t)
-        jac, bias, acc, error = self.J.copy(), np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
+        jac, bias = self.J.copy(), np.zeros(self.n)
+        ff, fb, error = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
         qvel = plant.data.qvel
         if self.rows.size or self.site_ids.size:
             x, v, a = self.source.arrays(t)
         if self.rows.size:
             e = x[self.x_cols] - plant.data.qpos[self.qpos]
             error[self.rows] = e
-            acc[self.rows] = self.scale * (a[self.v_cols] + self.kp * e
-                                           + self.kd * (v[self.v_cols] - qvel[self.dofs]))
+            ff[self.rows] = self.scale * a[self.v_cols]
+            fb[self.rows] = self.scale * (self.kp * e + self.kd * (v[self.v_cols]
+                                                                   - qvel[self.dofs]))
         site_ids, rows, site_x, site_v, scale, kp, kd = self._site_arrays(defined)
         if site_ids.size:
             j, jdq = plant.site_position_jacobians(site_ids)
             e = x[site_x] - plant.data.site_xpos[site_ids].reshape(-1)
             jac[rows] = scale[:, None] * j
             bias[rows] = -scale * jdq
-            acc[rows] = scale * (a[site_v] + kp * e + kd * (v[site_v] - j @ qvel))
+            ff[rows] = scale * a[site_v]
+            fb[rows] = scale * (kp * e + kd * (v[site_v] - j @ qvel))
             error[rows] = e
         for i, tr, lo, hi in self.others:
             if defined is not None and not defined[i]:
@@ -167,9 +171,31 @@ class LevelRows:
             scale = math.sqrt(tr.weight)
             jac[lo:hi] = scale * j
             bias[lo:hi] = scale * b
-            acc[lo:hi] = scale * (a_d + np.asarray(tr.kp) * e
-                                  + np.asarray(tr.kd) * (v_d - j @ qvel))
+            ff[lo:hi] = scale * a_d
+            fb[lo:hi] = scale * (np.asarray(tr.kp) * e + np.asarray(tr.kd) * (v_d - j @ qvel))
             error[lo:hi] = e
+        return defined, jac, bias, ff, fb, error
+
+    def feedback(self, plant: Plant, t: float) -> NDArray[np.float64]:
+        """``(n,)`` the feedback part of Eq. (35), √weight (k_p e + k_d ė), at the plant's
+        state and t (zeros for undefined tasks): what :meth:`term` takes as
+        ``feedback`` to plan at another state with the errors of this one."""
+        return self._evaluate(plant, t)[4]
+
+    def term(self, plant: Plant, t: float, *, feedback: NDArray[np.float64] | None = None
+             ) -> tuple[TaskTerm | None, NDArray[np.float64]]:
+        """``(TaskTerm, error (n,))`` at the plant's state and time t; the term is ``None``
+        when no task of the level is defined at t.
+
+        Args:
+            plant: The plant at the state of the term's J and J̇ q̇.
+            t: Time [s] of the goals.
+            feedback: ``(n,)`` feedback rows (:meth:`feedback`) to use in place of those
+                at the plant's state: the desired acceleration is then ẍ_d(t) plus the
+                feedback of the state they came from (OpenSim CMC's target-time plan).
+        """
+        defined, jac, bias, ff, fb, error = self._evaluate(plant, t)
+        acc = ff + (fb if feedback is None else feedback)
         name = self.name
         if defined is not None and not defined.all():
             keep = np.repeat(defined, self.dims)

@@ -58,6 +58,7 @@ def control_step(
     selection: ArrayLike | None = None,
     tau0: Literal["zero", "compensate"] | ArrayLike = "zero",
     rtol: float = PINV_RTOL,
+    feedback: Sequence[NDArray[np.float64]] | None = None,
 ) -> ControlStep:
     """Evaluate every level at the plant's state and time t and solve Algorithm 1.
 
@@ -70,11 +71,13 @@ def control_step(
         selection: Optional ``(nv,)`` actuated DoFs (Eq. S-50).
         tau0: The controller's null-space force (:func:`~tsmc.control.priority.solve_priority`).
         rtol: Relative cut-off of the pseudo-inverses.
+        feedback: Per level, the feedback rows of Eq. (35) to use in place of those at the
+            plant's state (:meth:`~tsmc.control.levels.LevelRows.term`).
     """
     projection = project(plant, constraint_model, rtol=rtol)
     terms, errors = [], []
-    for rows in levels:
-        term, error = rows.term(plant, t)
+    for index, rows in enumerate(levels):
+        term, error = rows.term(plant, t, feedback=None if feedback is None else feedback[index])
         if term is not None:
             terms.append(term)
         errors.append(error)
