@@ -139,3 +139,22 @@ def test_unknown_muscle_model_lists_the_choices(tmp_path, capsys):
     assert code == 2
     assert "bogus" in err and "opensim" in err and "mujoco" in err
     assert not out.exists()
+
+
+RESIDUAL_MARGIN = 1.05
+"""Allowed ratio of our pelvis residual maxima to those of OpenSim's shipped CMC results
+(the issue's gate; measured 0.79 for the forces, 0.89 for the moments)."""
+
+
+def test_residuals_within_opensims(runs, data_dir):
+    """The residuals planned for each interval's target time (OpenSim CMC's timing): their
+    maxima over the window, forces and moments, within 1.05× those of OpenSim's
+    ``ResultsCMC/subject01_walk1_Actuation_force.sto`` on the same inputs and window."""
+    reference, _ = read_storage(data_dir / "gait2354/reference/ResultsCMC"
+                                / "subject01_walk1_Actuation_force.sto")
+    ours, _ = read_storage(runs["opensim"] / f"{TRIAL}_actuation_force.sto")
+    inside = (ours.index >= reference.index[0] - 1e-9) & (ours.index <= reference.index[-1] + 1e-9)
+    for columns in (["FX", "FY", "FZ"], ["MX", "MY", "MZ"]):
+        mine = float(ours.loc[inside, columns].abs().to_numpy().max())
+        theirs = float(reference[columns].abs().to_numpy().max())
+        assert mine <= RESIDUAL_MARGIN * theirs, (columns, mine, theirs)

@@ -3,12 +3,20 @@
 Every control interval Δ (default 10 ms) starting at t_k, on a
 :class:`~tsmc.pipelines.cmc.problem.CmcProblem`:
 
-1. the plant is set to (q_k, q̇_k) with the external loads of the interval in f (Eq. 8),
-   and the tracking law, Eq. (35), gives every task its desired acceleration
-   (:class:`~tsmc.control.levels.LevelRows`);
-2. the prioritized constrained controller (Algorithm 1, Eqs. 31–33; tasks of equal
-   priority stacked into one level, :func:`~tsmc.control.priority.solve_priority`) gives
-   the required generalized forces τ on every DoF, the root (pelvis) included;
+1. the plant is set to (q_k, q̇_k) with the external loads of t_k in f (Eq. 8), and the
+   tracking law, Eq. (35), with the prioritized constrained controller (Algorithm 1,
+   Eqs. 31–33; tasks of equal priority stacked into one level,
+   :func:`~tsmc.control.priority.solve_priority`) gives the tracking errors of t_k and
+   the accelerations q̈_k (:func:`~tsmc.control.loop.control_step`);
+2. **look-ahead**: the plant is set to the state predicted for the interval's end,
+   (q̂, q̂̇) = (q_k ⊕ (q̇_k Δ + q̈_k Δ²/2), q̇_k + q̈_k Δ) (:func:`predicted_state`), with
+   the external loads of t_k + Δ, and the controller evaluated there at t_k + Δ gives the
+   generalized forces τ of the interval on every DoF, the root (pelvis) included. This is
+   OpenSim CMC's timing: its static optimisation meets the desired accelerations of the
+   target time t_k + Δ, at the state and loads of that time, with the tracking errors of
+   t_k (under the coordinates' Eq. (35) the errors at (q̂, q̂̇) are those of t_k to first
+   order). Planned at t_k with loads of another instant, the residuals carry the loads'
+   change over the interval, which at heel strike is tens of newtons;
 3. *muscles*: the redundancy problem, Eq. (43), splits τ into muscle activations a* and
    reserve/residual forces β (:mod:`tsmc.solvers.redundancy`, built once, warm-started),
    written in independent coordinates, Zᵀ (R_m f + S β) = Zᵀ τ
@@ -17,20 +25,27 @@ Every control interval Δ (default 10 ms) starting at t_k, on a
    (:meth:`~tsmc.plant.activation.ActivationDynamics.reachable`: with [0, 1] instead the
    plan asks for activations that are not delivered and the model drifts from its goals),
    and the muscles' gains, biases and moment arms are taken at the state predicted for the
-   interval's midpoint (:func:`midpoint_muscle_state`);
+   interval's midpoint (:func:`midpoint_muscle_state`) with the fibre state of t_k;
    *torque*: τ is applied as ideal generalized forces;
 4. the excitations that take the activations to a* by t_k + Δ are found by inverting
    MuJoCo's activation dynamics (:mod:`tsmc.plant.activation`);
-5. the plant is stepped ``steps_per_interval`` times with the hard-constrained RK4 stepper
-   (:mod:`tsmc.plant.stepping`): muscle forces R_m(q) (gain(L, V) ∘ a + bias(L)) are
-   re-evaluated at every stage with the step's activation (MuJoCo's convention,
-   :class:`StageForces`); the reserves add, at every stage, what the muscles fall short of
-   their plan (:class:`ReserveFeedback`; ``reserve_feedback=False`` holds β* instead); τ
-   (torque actuation) and the generalized force of the external loads are held over the
-   interval; the activation advances by MuJoCo's Euler step after each step.
+5. the plant is stepped ``steps_per_interval`` times from (q_k, q̇_k) with the
+   hard-constrained RK4 stepper (:mod:`tsmc.plant.stepping`): muscle forces
+   R_m(q) (gain(L, V) ∘ a + bias(L)) are re-evaluated at every stage with the step's
+   activation (MuJoCo's convention, :class:`StageForces`); the reserves add, at every
+   stage, what the muscles fall short of their plan (:class:`ReserveFeedback`;
+   ``reserve_feedback=False`` holds β* instead); τ (torque actuation) and the generalized
+   force of the external loads are held over the interval; the activation advances by
+   MuJoCo's Euler step after each step.
+
+Records. The state, tracking errors, activations and excitations are those of t_k. The
+forces (τ, reserves, residuals) of t_k + Δ are those planned for it (the interval's
+means of the reserves applied, with feedback), as OpenSim records the controls it
+computes for its target time; those of t_0 are the controller's at the initial state,
+where the run starts in the activations that meet them.
 
 Reserve feedback. Over an interval the muscles do not deliver the generalized force that
-Eq. (43) planned at t_k: their activations move from a(t_k) towards a* with the activation
+Eq. (43) planned: their activations move from a(t_k) towards a* with the activation
 dynamics (deactivation takes tens of ms), and with MuJoCo's rigid tendons the whole path
 velocity reaches the fibres, so the force–velocity curve changes the force as soon as the
 joints accelerate. Holding β* then lets the tracking errors grow although every solve
@@ -38,12 +53,10 @@ meets Zᵀ τ exactly. Per stage the shortfall Zᵀ (R_m f_planned − R_m f(a(t
 reserve DoF is therefore added to β* (clipped to βᵐᵃˣ, or to the widened bound): muscles
 stay the prime movers and the reserves take only the within-interval shortfall, which the
 report gives (``reserve_feedback_max_Nm``: largest interval mean of applied − planned).
-The recorded reserves are the interval means of those applied.
-
 Held loads. Measured loads are data, sampled once per interval like the goals: their
-generalized force Jᵀ(q) [M; F] is taken from the data at the interval's midpoint
-t_k + Δ/2 (the midpoint rule of the time-varying load), with the point and Jacobian at the
-state of t_k, and held over the interval. Re-evaluated at every stage, a ground reaction
+generalized force Jᵀ(q) [M; F] is taken from the data at the interval's end t_k + Δ, with
+the point and Jacobian at the predicted state (q̂, q̂̇), the loads the interval's forces
+were planned with, and held over the interval. Re-evaluated at every stage, a ground reaction
 whose point stays fixed in the ground acts as a spring on the light foot segments, and
 with held actuation the stance foot diverges.
 
@@ -174,96 +187,118 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                     durations=np.full(K, cfg.control_interval), tolerance=PROJECTION_TOLERANCE)
     stage: StageForces | None = None  # the forces of the interval just integrated
 
+    def plan(tau_r, R_r, state, activation):  # noqa: N803
+        """Eq. (43) for the reduced forces ``tau_r``: (a*, β*, failed, widenings); a failed
+        solve keeps ``activation`` and gives the reserves the remainder."""
+        nonlocal interior_point_solves
+        try:
+            solution = solve(qp, tau=tau_r, R_m=R_r, gain=state.gain, bias=state.bias)
+        except RedundancyError:
+            remainder = tau_r - R_r @ state.forces(activation)
+            return activation.copy(), remainder[reserve_rows], True, 0
+        interior_point_solves += solution.solver == "clarabel"
+        return solution.activations, solution.reserves, False, solution.widenings
+
+    dt = cfg.control_interval
     for step in loop:
         k, t, q, v = step.k, step.t, step.q, step.v
         if stage is not None:
             act = stage.activation
-            if stage.applied:
-                rec_beta[k - 1] = np.mean(stage.applied, axis=0)
+            if stage.applied:  # interval k - 1, planned for t_k
+                rec_beta[k] = np.mean(stage.applied, axis=0)
         clock = _time.perf_counter()
-        t_loads = t + 0.5 * cfg.control_interval if k < K else t  # the interval's midpoint
-        ext = None if loads is None else loads.generalized_force(plant, t_loads)
+        # the state of t_k: its tracking errors, and q̈ to predict the state of t_k + Δ
+        ext = None if loads is None else loads.generalized_force(plant, t)
         if ext is not None:
             plant.update(qfrc_external=ext)
         control = control_step(plant, level_rows, c_model, t, tau0=cfg.tau0)
-        result = control.result
-        tau = result.tau
-        rec_q[k], rec_u[k], rec_tau[k] = q, v, tau
+        feedback = [rows.feedback(plant, t) for rows in level_rows]
+        rec_q[k], rec_u[k] = q, v
         rec_err[k] = np.concatenate(control.errors)
+        if k == 0:
+            rec_tau[0] = control.result.tau
+            rec_beta[0] = rec_plan[0] = control.result.tau[acts.dofs]
+        timing["controller"] += _time.perf_counter() - clock
+        if step.last:
+            if muscles_on:
+                rec_act[k], rec_exc[k] = act, rec_exc[k - 1]
+                rec_fm[k] = _muscle_tension(plant, ids, act, fibers)
+            continue
+
+        clock = _time.perf_counter()
+        q_next, v_next = predicted_state(plant, q, v, control.result.qdd, dt)
+        plant.set_state(q_next, v_next)
+        ext = None if loads is None else loads.generalized_force(plant, t + dt)
+        if ext is not None:
+            plant.update(qfrc_external=ext)
+        result = control_step(plant, level_rows, c_model, t + dt, tau0=cfg.tau0,
+                              feedback=feedback).result
+        tau = result.tau
+        plant.set_state(q, v)
+        rec_tau[k + 1] = tau
         timing["controller"] += _time.perf_counter() - clock
 
         if muscles_on:
             clock = _time.perf_counter()
-            state = midpoint_muscle_state(plant, ids, q, v, result.qdd, cfg.control_interval)
+            state = midpoint_muscle_state(plant, ids, q, v, control.result.qdd, dt)
             Z = null_basis(np.array(plant.J_c), dep, ind) if dep.size else None  # noqa: N806
-            tau_r = tau[ind] if Z is None else Z.T @ tau
             R_r = state.R_m[ind] if Z is None else Z.T @ state.R_m  # noqa: N806
-            reachable = dyn.reachable(act, h=h, steps=n_steps) if k else None
+
             floor = 0.0 if fibers is None else fibers.minimum_activation
-            if reachable is not None:  # the first interval starts in its own solution
-                lower, upper = np.clip(reachable, 0.0, 1.0)
-                qp.set_activation_bounds(np.maximum(lower, floor), np.maximum(upper, floor))
-            elif fibers is not None:
-                qp.set_activation_bounds(floor, np.ones(m))
-            # OpenSim's muscles start at their equilibrium with the first solution's
-            # activations: a few passes of equilibrium → plan → solve
-            guess = np.full(m, START_ACTIVATION)
-            for _ in range(START_PASSES if fibers is not None and k == 0 else 1):
+            if k == 0:
+                # the start: OpenSim's muscles at the equilibrium of the first solution's
+                # activations (a few passes of equilibrium → plan → solve); the run starts
+                # in the activations that meet τ of t_0
                 if fibers is not None:
-                    if k == 0:
+                    qp.set_activation_bounds(floor, np.ones(m))
+                guess = np.full(m, START_ACTIVATION)
+                for _ in range(START_PASSES if fibers is not None else 1):
+                    start_state = state
+                    if fibers is not None:
                         fibers.equilibrate(plant, guess)
-                    gain, bias, _ = fibers.affine(plant, guess if k == 0 else act)
-                    state = dataclasses.replace(state, gain=gain, bias=bias)
-                try:
-                    solution = solve(qp, tau=tau_r, R_m=R_r, gain=state.gain, bias=state.bias)
-                    target, beta = solution.activations, solution.reserves
-                    widenings[k] = solution.widenings
-                    failed = False
-                except RedundancyError:
-                    failed = True
-                    target = act.copy() if k else np.zeros(m)
-                    remainder = tau_r - R_r @ state.forces(target)
-                    beta = remainder[reserve_rows]
-                guess = target
+                        gain, bias, _ = fibers.affine(plant, guess)
+                        start_state = dataclasses.replace(state, gain=gain, bias=bias)
+                    guess, beta0, failed0, _ = plan(_reduced(control.result.tau, Z, ind), R_r,
+                                                    start_state, np.zeros(m))
+                if failed0:
+                    failures.append(t)
+                if fibers is not None:
+                    fibers.equilibrate(plant, guess)
+                act = guess.copy()
+                rec_beta[0] = rec_plan[0] = beta0
+            reachable = dyn.reachable(act, h=h, steps=n_steps)
+            lower, upper = np.clip(reachable, 0.0, 1.0)
+            qp.set_activation_bounds(np.maximum(lower, floor), np.maximum(upper, floor))
+            if fibers is not None:
+                gain, bias, _ = fibers.affine(plant, act)
+                state = dataclasses.replace(state, gain=gain, bias=bias)
+            target, beta, failed, widenings[k + 1] = plan(_reduced(tau, Z, ind), R_r, state, act)
             if failed:
                 failures.append(t)
-            else:
-                interior_point_solves += solution.solver == "clarabel"
-            if fibers is not None and k == 0:
-                fibers.equilibrate(plant, target)
-            if k == 0:
-                act = target.copy()  # start in the activations of the first solution
             timing["redundancy"] += _time.perf_counter() - clock
             clock = _time.perf_counter()
             excitation = dyn.invert(act, target, h=h, steps=n_steps, tolerance=1e-10,
                                     reachable=reachable).excitation
             timing["activation"] += _time.perf_counter() - clock
             rec_act[k], rec_exc[k] = act, excitation
-            if fibers is not None:
-                rec_fm[k] = fibers.tension
-            else:
-                muscle_generalized_force(plant, ids, act)  # the forces at (q_k, q̇_k)
-                rec_fm[k] = -plant.data.actuator_force[ids]
-            rec_beta[k] = rec_plan[k] = beta
+            rec_fm[k] = _muscle_tension(plant, ids, act, fibers)
+            rec_beta[k + 1] = rec_plan[k + 1] = beta
         else:
-            beta = tau[acts.dofs]
-            rec_beta[k] = rec_plan[k] = beta
-        if step.last:
-            continue
+            rec_beta[k + 1] = rec_plan[k + 1] = tau[acts.dofs]
 
         ext_force = np.zeros(nv) if ext is None else ext
         stage = None
         if muscles_on:
-            feedback = None
+            shortfall = None
             if cfg.reserve_feedback:
-                planned = tau_r.copy()  # the muscles' share of Zᵀ τ (Eq. 43's equality)
+                planned = _reduced(tau, Z, ind)  # the muscles' share of Zᵀ τ (Eq. 43's equality)
                 planned[reserve_rows] -= beta
                 bound = np.maximum(acts.beta_max, np.abs(beta))  # widened bounds stay widened
-                feedback = ReserveFeedback(independent_basis if Z is None else Z, planned,
-                                           beta, bound, reserve_rows, S)
-            held_forces = ext_force if feedback is not None else S @ beta + ext_force
+                shortfall = ReserveFeedback(independent_basis if Z is None else Z, planned,
+                                            beta, bound, reserve_rows, S)
+            held_forces = ext_force if shortfall is not None else S @ beta + ext_force
             stage = StageForces(ids, held_forces, activation=act, excitation=excitation,
-                                dynamics=dyn, feedback=feedback, fibers=fibers)
+                                dynamics=dyn, feedback=shortfall, fibers=fibers)
             step.drive(stage, substeps=n_steps)
         else:
             step.drive(tau + ext_force, substeps=n_steps)
@@ -297,6 +332,32 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         so_failures=tuple(failures), widenings=widenings,
         interior_point_solves=interior_point_solves, timings=timing, metadata=metadata,
     )
+
+
+def predicted_state(plant: Plant, q: NDArray[np.float64], v: NDArray[np.float64],
+                    qdd: NDArray[np.float64], interval: float
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(q, q̇) one interval Δ ahead with q̈ held: q ⊕ (q̇ Δ + q̈ Δ²/2) and q̇ + q̈ Δ
+    (``mj_integratePos``, so ball and free joints stay unit quaternions)."""
+    q_next = np.array(q, dtype=np.float64)
+    mujoco.mj_integratePos(plant.model, q_next, v + 0.5 * interval * qdd, interval)
+    return q_next, v + interval * qdd
+
+
+def _reduced(tau: NDArray[np.float64], Z: NDArray[np.float64] | None,  # noqa: N803
+             ind: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Zᵀ τ, or τ on the independent DoFs when there are no constraints (a new array)."""
+    return tau[ind] if Z is None else Z.T @ tau
+
+
+def _muscle_tension(plant: Plant, ids: NDArray[np.int64], activation: NDArray[np.float64],
+                    fibers: FiberMuscles | None) -> NDArray[np.float64]:
+    """Muscle forces [N] at the plant's state: the tendon forces of OpenSim's muscles, or
+    MuJoCo's muscle forces at ``activation``."""
+    if fibers is not None:
+        return fibers.tension.copy()
+    muscle_generalized_force(plant, ids, activation)
+    return -plant.data.actuator_force[ids]
 
 
 @dataclass(frozen=True)
