@@ -197,25 +197,43 @@ def test_interrupt_during_start_up_prints_no_traceback(monkeypatch, capsys):
     assert capsys.readouterr().err == "tsmc: interrupted\n"
 
 
-def test_real_sigint_during_start_up_prints_no_traceback(tmp_path):
+def test_real_sigint_during_start_up_prints_no_traceback(data_dir, tmp_path):
     """SIGINT as soon as the entry point's module is imported (``-X importtime`` reports
-    it on stderr), while ``main`` loads the numerical libraries."""
-    code = "import sys; from tsmc.cli.main import main; sys.exit(main(['inspect']))"
-    process = subprocess.Popen([PYTHON, "-X", "importtime", "-c", code], cwd=tmp_path,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines = []
-    for line in process.stderr:
-        lines.append(line)
-        if line.rstrip().endswith(" tsmc.cli.main"):
-            process.send_signal(signal.SIGINT)
-            break
-    out, err = process.communicate(timeout=60)
-    err = "".join(line for line in [*lines, *err.splitlines(True)]
-                  if not line.startswith("import time:"))
-    # 130 from main, or killed by SIGINT (what a shell reports as 130) when the interrupt
-    # arrives before main's first line
-    assert process.returncode in (130, -signal.SIGINT)
-    assert (err, out) == ("tsmc: interrupted\n", "")
+    it on stderr), while ``main`` loads the numerical libraries and converts a model.
+
+    The child inspects gait2354's ``.osim`` with an empty model cache, so that after the
+    import it still has a second or more of work (the conversion) during which the
+    interrupt lands. The interrupt still races the child: on a starved machine it can
+    arrive after ``inspect`` has finished (exit 0, the summary on stdout). Such an attempt
+    proves nothing either way, so up to three are made; at least one must be interrupted,
+    and the interrupted one must end with the one line and no traceback."""
+    model = data_dir / "gait2354" / "subject01_simbody.osim"
+    code = ("import sys; from tsmc.cli.main import main; "
+            f"sys.exit(main(['inspect', {str(model)!r}]))")
+    interrupted = 0
+    for attempt in range(3):
+        env = {**os.environ, "TSMC_CACHE_DIR": str(tmp_path / f"cache{attempt}")}
+        process = subprocess.Popen([PYTHON, "-X", "importtime", "-c", code], cwd=tmp_path,
+                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   text=True)
+        lines = []
+        for line in process.stderr:
+            lines.append(line)
+            if line.rstrip().endswith(" tsmc.cli.main"):
+                process.send_signal(signal.SIGINT)
+                break
+        out, err = process.communicate(timeout=120)
+        err = "".join(line for line in [*lines, *err.splitlines(True)]
+                      if not line.startswith("import time:"))
+        if process.returncode == 0 and err == "" and out:
+            continue  # the interrupt came after the command had finished
+        # 130 from main, or killed by SIGINT (what a shell reports as 130) when the
+        # interrupt arrives before main's first line
+        assert process.returncode in (130, -signal.SIGINT)
+        assert (err, out) == ("tsmc: interrupted\n", "")
+        interrupted += 1
+        break
+    assert interrupted == 1
 
 
 def test_real_sigterm_during_a_gait_cmc_leaves_nothing(data_dir, tmp_path):
