@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import textwrap
 from collections.abc import Iterable
@@ -64,6 +65,19 @@ def add_subcommand(sub, name: str, *, help: str, examples: tuple[str, ...]):
         epilog=example_epilog(*examples),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+
+
+def cutoff_or_none(text: str) -> float | None:
+    """``--filter`` value: a cutoff [Hz] > 0, or ``none`` (``None``: not filtered)."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"expected a cutoff > 0 [Hz] or 'none', got {text!r}")
+    return value
 
 
 def add_format_option(parser: argparse.ArgumentParser) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tsmc.defaults import METHODS
+from tsmc.defaults import DEFAULT_FILTER_HZ, METHODS, TIMES
 from tsmc.io.atomic import output_set
 
 from ._common import (
@@ -14,6 +14,7 @@ from ._common import (
     add_json_option,
     add_subcommand,
     check_outputs,
+    cutoff_or_none,
     write_json,
 )
 
@@ -52,7 +53,7 @@ def register(sub) -> None:
         examples=(
             "tsmc ik examples/data/arm26_reach.trc --model models/arm26.xml -o out/ik",
             f"tsmc ik {GAIT}/subject01_walk1.trc --model {GAIT}/subject01_simbody.osim "
-            f"--setup {GAIT}/subject01_Setup_IK.xml --method opt --filter 6 -o out/ik_walk1",
+            f"--setup {GAIT}/subject01_Setup_IK.xml --method opt -o out/ik_walk1",
         ),
     )
     parser.add_argument("trial", metavar="TRIAL.trc", help="marker trial (TRC)")
@@ -67,8 +68,16 @@ def register(sub) -> None:
                         help="tsdik (default) or opt")
     parser.add_argument("--constraint-model", choices=("A", "B", "none"), default="A",
                         help="TSDIK controller constraint model (default A)")
-    parser.add_argument("--filter", type=float, default=None, metavar="HZ",
-                        help="zero-lag low-pass cutoff of the markers [Hz] (e.g. 6)")
+    parser.add_argument("--filter", type=cutoff_or_none, default=DEFAULT_FILTER_HZ,
+                        metavar="HZ|none",
+                        help="zero-lag low-pass cutoff of the markers the solvers track [Hz], "
+                        "below the trial's Nyquist frequency, or none; marker errors are "
+                        "always against the markers as recorded (default: %(default)g)")
+    parser.add_argument("--times", choices=TIMES, default=TIMES[0],
+                        help="frame times: auto (exact times from DataRate and Frame# when "
+                        "the time column is a rounding of them, else the column), rate "
+                        "(always from DataRate; needs consecutive frames) or column (as "
+                        "written) (default: %(default)s)")
     parser.add_argument("-o", "--outdir", metavar="OUTDIR", default=None,
                         help="output folder (default: beside the trial)")
     add_format_option(parser)
@@ -87,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(folders=[(paths["motion"].parent, option)],
                   files=[*((path, option) for path in paths.values()), (args.json, "--json")])
     config = IkConfig(method=args.method, t0=args.t0, t1=args.t1,
-                      constraint_model=args.constraint_model, filter_hz=args.filter)
+                      constraint_model=args.constraint_model, filter_hz=args.filter,
+                      times=args.times)
     progress = None if args.quiet else ProgressBar(f"ik {args.method}")
     result = run_ik(args.model, args.trial, setup=args.setup, config=config,
                     progress=progress)

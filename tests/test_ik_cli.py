@@ -18,7 +18,7 @@ from tsmc.io.goals import read_goals
 from tsmc.io.storage import read_storage
 from tsmc.io.trc import read_trc, write_trc
 from tsmc.pipelines.ik import output_coordinates
-from tsmc.pipelines.ik_outputs import SUMMARY_KEYS
+from tsmc.pipelines.ik_outputs import SUMMARY_KEYS, format_report
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "models" / "arm26.xml"
@@ -296,9 +296,10 @@ def test_json_to_stdout_is_pure_json(tmp_path, capsys):
 
 
 def test_filter_is_applied_and_errors_use_the_recorded_markers(tmp_path):
-    raw = tsmc.ik(ARM, TRIAL, config=tsmc.IkConfig(method="opt"))
+    raw = tsmc.ik(ARM, TRIAL, config=tsmc.IkConfig(method="opt", filter_hz=None))
     smooth = tsmc.ik(ARM, TRIAL, config=tsmc.IkConfig(method="opt", filter_hz=4.0))
-    assert any("filtered at 4 Hz" in note for note in smooth.notes)
+    assert smooth.filter_hz == 4.0 and raw.filter_hz is None
+    assert "low-pass 4 Hz" in format_report(smooth) and "not filtered" in format_report(raw)
     # the least-squares fit to the recorded markers is the raw solve: filtering can only
     # increase the error to the recorded markers, and smooths the motion
     assert np.nanmean(smooth.errors.rms) >= np.nanmean(raw.errors.rms) - 1e-9

@@ -15,6 +15,17 @@ ACTUATIONS = ("muscles", "torque")
 MUSCLE_MODELS = ("opensim", "mujoco")
 """Muscle models of ``tsmc cmc --muscle-model`` (:class:`tsmc.pipelines.cmc.CmcConfig`)."""
 
+TIMES = ("auto", "rate", "column")
+"""Frame-time modes of a marker trial (:func:`tsmc.io.frame_times.frame_times`), the
+default first: exact times from ``DataRate`` when the time column is a rounding of them,
+always from ``DataRate``, or the time column as written."""
+
+DEFAULT_FILTER_HZ = 6.0
+"""Zero-lag low-pass cutoff [Hz] of measured data that tsmc differentiates: the markers of
+``tsmc ik`` and the measured coordinates of ``tsmc cmc`` (:mod:`tsmc.io.kinematics_filter`).
+6 Hz is the cutoff of OpenSim's shipped RRA and inverse-dynamics setups for gait, above
+the few hertz that walking kinematics hold and below the soft-tissue and marker noise."""
+
 DEFAULT_KINEMATICS_LOWPASS_HZ = 15.0
 """Low-pass cutoff [Hz] of coordinate goals, whose accelerations come from a cubic spline:
 without a filter, measurement noise would dominate them; a lower cutoff starts to cut the

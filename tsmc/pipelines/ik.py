@@ -34,13 +34,21 @@ add terms to ``opt``, and ``time_range`` the frames; explicit ``t0``/``t1`` over
 
 The output files and their formats: :mod:`tsmc.pipelines.ik_outputs`.
 
-Marker errors are always measured against the trial's markers as recorded (also when
-``filter_hz`` low-passes the markers the solvers track).
+Frame times: :func:`tsmc.io.frame_times.frame_times` with ``times`` (default ``'auto'``:
+exact times from ``DataRate`` when the TRC time column is a rounding of them); every output
+is at the times chosen, and the report says which.
+
+Filtering: the markers the solvers track are low-passed at ``filter_hz`` (zero lag,
+default :data:`tsmc.defaults.DEFAULT_FILTER_HZ`: a TRC is measured data). Marker errors are
+always measured against the trial's markers as recorded (unfiltered), as OpenSim's IK
+reports them.
 
 Bad input (each an error before any output): the trial and the model share no marker,
 the time range lies outside the data, a used marker is missing in every frame of the
 range, the model has no marker sites, the setup names markers the model does not have,
-a TRC in an unknown unit (:func:`tsmc.io.trc.read_trc`).
+a TRC in an unknown unit (:func:`tsmc.io.trc.read_trc`), ``times='rate'`` on a trial
+without a positive ``DataRate`` or consecutive frames, a filter cutoff at or above the
+Nyquist frequency of the frames.
 """
 
 from __future__ import annotations
@@ -58,10 +66,12 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from tsmc.control.tasks import OrientationTask, PositionTask
-from tsmc.defaults import METHODS
+from tsmc.defaults import DEFAULT_FILTER_HZ, METHODS, TIMES
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import OrientationSpline, PositionSpline
+from tsmc.io.frame_times import frame_times
 from tsmc.io.goals import GoalSet, TaskGoals
+from tsmc.io.kinematics_filter import check_cutoff, sampling_rate
 from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.io.setups import IkSetup, read_ik_setup
 from tsmc.io.trc import read_trc
@@ -98,7 +108,9 @@ class IkConfig:
         t0: Start time [s]; ``None``: the setup's, else the trial's first frame.
         t1: End time [s]; ``None``: the setup's, else the trial's last frame.
         constraint_model: TSDIK's controller constraint model ``'A'``, ``'B'`` or ``'none'``.
-        filter_hz: Zero-lag low-pass cutoff of the markers [Hz] (both methods), or ``None``.
+        filter_hz: Zero-lag low-pass cutoff of the markers [Hz] (both methods), or ``None``
+            (not filtered); below the Nyquist frequency of the frames.
+        times: Frame times (:data:`tsmc.defaults.TIMES`, :func:`tsmc.io.frame_times.frame_times`).
         max_gap: Longest marker gap bridged by splines [s] (goals, filtering).
         opt: Settings of the optimisation solver (also the first frame of TSDIK).
     """
@@ -107,13 +119,16 @@ class IkConfig:
     t0: float | None = None
     t1: float | None = None
     constraint_model: str = "A"
-    filter_hz: float | None = None
+    filter_hz: float | None = DEFAULT_FILTER_HZ
+    times: str = "auto"
     max_gap: float = 0.1
     opt: OptIkConfig = field(default_factory=OptIkConfig)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise UnknownNameError("IK method", str(self.method), METHODS)
+        if self.times not in TIMES:
+            raise UnknownNameError("frame-time mode", str(self.times), TIMES)
         for name in ("t0", "t1"):
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):
@@ -204,7 +219,7 @@ def _filtered(time: NDArray, targets: NDArray, cutoff: float, max_gap: float) ->
 
 def _kinematic_goals(
     problem, model: mujoco.MjModel, plans, tsdik_config: TsdikConfig, time: NDArray,
-    qpos: NDArray, max_gap: float, source: str, method: str,
+    qpos: NDArray, max_gap: float, source: str, method: str, frame_source: str,
 ) -> GoalSet:
     """Goals of the marker and coordinate tasks from the solved kinematics (splines → v, a).
 
@@ -256,7 +271,8 @@ def _kinematic_goals(
     for k, spec in enumerate(coordinate_tasks):
         col = slice(first + k, first + k + 1)
         tasks.append(TaskGoals(spec, px[:, col], pv[:, col], pa[:, col]))
-    metadata = {"source": source, "method": method, "goals": "task values of the solved motion"}
+    metadata = {"source": source, "method": method, "goals": "task values of the solved motion",
+                "frame_times": frame_source}
     if tsdik_config.filter_hz is not None:
         metadata["filter_hz"] = repr(tsdik_config.filter_hz)
     return GoalSet(time.copy(), tuple(tasks), metadata)
@@ -307,6 +323,8 @@ def run_ik(
     else:
         trial = Path(trial)
         markers = read_trc(trial)
+    timing = frame_times(markers, mode=config.times)
+    markers = timing.apply(markers)
     ik_setup = read_ik_setup(setup) if setup is not None else None
     source = trial.name
     model_markers = model_marker_sites(model)
@@ -329,15 +347,13 @@ def run_ik(
             f"{source}: markers missing in every frame of [{time[0]:g}, {time[-1]:g}] s: "
             f"{', '.join(never)} (give them weight 0 in a setup, or choose another range)"
         )
+    check_cutoff(config.filter_hz, sampling_rate(time), source=source)
     terms = _coordinate_terms(ik_setup, model)
     problem = build_problem(model, sites=match.names, weights=match.weights,
                             coordinate_terms=terms)
     notes = match.notes()
-    if config.filter_hz is not None:
-        targets_used = _filtered(time, targets, config.filter_hz, config.max_gap)
-        notes.append(f"markers low-pass filtered at {config.filter_hz:g} Hz (zero lag)")
-    else:
-        targets_used = targets
+    targets_used = targets if config.filter_hz is None else _filtered(
+        time, targets, config.filter_hz, config.max_gap)
     for k, name in enumerate(match.names):
         missing = int((~np.isfinite(targets[:, k]).all(1)).sum())
         if missing:
@@ -367,7 +383,7 @@ def run_ik(
         notes += tsdik_notes
         timings.update({f"tsdik_{k}": v for k, v in tsdik_timings.items()})
     goals = _kinematic_goals(problem, model, plans, tsdik_config, time, qpos, config.max_gap,
-                             source, config.method)
+                             source, config.method, timing.used)
     if task_errors is None:
         task_errors = {t.spec.name: 0.0 for t in goals.tasks}
         notes.append("opt tracks markers, not tasks: its task errors are zero by construction")
@@ -403,6 +419,7 @@ def run_ik(
         task_errors=MappingProxyType(dict(task_errors)), notes=tuple(notes),
         constraint_violation_max=float(violation), timings=MappingProxyType(timings),
         iterations=np.asarray(iterations, dtype=np.int64), started=started,
+        frame_times=timing, filter_hz=config.filter_hz,
     )
 
 

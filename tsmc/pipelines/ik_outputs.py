@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from tsmc.errors import UnknownNameError
 from tsmc.io.atomic import atomic_text, output_set
+from tsmc.io.frame_times import FrameTimes
 from tsmc.io.goals import GoalSet, write_goals
 from tsmc.io.storage import FORMATS, write_storage
 from tsmc.reports.markers import MarkerErrors, marker_error_table
@@ -54,6 +55,8 @@ SUMMARY_KEYS = (
     "marker_error_max_m",
     "constraint_violation_max",
     "wall_s",
+    "filter_hz",
+    "frame_times",
 )
 """Keys every ``_summary.json`` has (more may follow)."""
 
@@ -90,6 +93,9 @@ class IkRun:
             frame only, the rest 0).
         started: ``time.perf_counter()`` when :func:`tsmc.pipelines.ik.run_ik` began to
             read the inputs [s]; :func:`write_ik` measures ``wall_s`` from it.
+        frame_times: Where the frame times came from (:func:`tsmc.io.frame_times.frame_times`);
+            ``None``: not recorded.
+        filter_hz: Low-pass cutoff of the markers the solvers tracked [Hz], or ``None``.
     """
 
     method: str
@@ -107,6 +113,8 @@ class IkRun:
     timings: Mapping[str, float]
     iterations: NDArray[np.int64]
     started: float
+    frame_times: FrameTimes | None = None
+    filter_hz: float | None = None
 
     def summary(self, wall_s: float) -> dict:
         """The ``_summary.json`` content (:data:`SUMMARY_KEYS` first), JSON-ready."""
@@ -122,6 +130,8 @@ class IkRun:
             "marker_error_max_m": _finite(np.nanmax(self.errors.max)),
             "constraint_violation_max": float(self.constraint_violation_max),
             "wall_s": float(wall_s),
+            "filter_hz": self.filter_hz,
+            "frame_times": None if self.frame_times is None else self.frame_times.summary(),
             "t0": float(self.time[0]),
             "t1": float(self.time[-1]),
             "timings_s": {k: float(v) for k, v in self.timings.items()},
@@ -181,7 +191,7 @@ def write_ik(run: IkRun, outdir: str | Path | None = None, *, format: str = "sto
                       rotational=run.rotational, format=format,
                       comments=("Units are S.I. units (second, meters, Newtons, ...)",
                                 "Angles are in degrees."),
-                      metadata={"tsmc_method": run.method})
+                      metadata=_motion_metadata(run))
         write_storage(paths["marker_errors"], marker_error_table(run.errors),
                       name="Model Marker Errors from IK", format=format)
         write_goals(paths["goals"], run.goals, digits=GOALS_DIGITS)
@@ -193,6 +203,18 @@ def write_ik(run: IkRun, outdir: str | Path | None = None, *, format: str = "sto
         with atomic_text(paths["summary"]) as handle:
             handle.write(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     return summary
+
+
+def _motion_metadata(run: IkRun) -> dict[str, str]:
+    """Header lines of ``_ik.mot``: the method, the frame times' source and the markers'
+    cutoff (``filter_hz``, only when filtered), which ``tsmc cmc`` reads
+    (:func:`tsmc.io.kinematics_filter.cmc_filter`)."""
+    metadata = {"tsmc_method": run.method}
+    if run.frame_times is not None:
+        metadata["frame_times"] = run.frame_times.used
+    if run.filter_hz is not None:
+        metadata["filter_hz"] = repr(run.filter_hz)
+    return metadata
 
 
 # ----------------------------------------------------------------------------- report
@@ -219,6 +241,10 @@ def format_report(run: IkRun) -> str:
         f"- method: `{run.method}`",
         f"- model: `{run.model}`",
         f"- frames: {run.time.size} ({run.time[0]:.4g}–{run.time[-1]:.4g} s)",
+        f"- {run.frame_times.note if run.frame_times is not None else 'frame times: as given'}",
+        "- markers tracked: " + ("not filtered" if run.filter_hz is None else
+                                 f"low-pass {run.filter_hz:g} Hz (zero lag); marker errors "
+                                 "against the markers as recorded"),
         f"- markers used: {len(e.names)}",
         f"- marker RMS per frame: mean {np.nanmean(e.rms) * 1e3:.3f} mm, "
         f"max {np.nanmax(e.rms) * 1e3:.3f} mm",
