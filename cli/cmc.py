@@ -8,8 +8,8 @@ import sys
 from tsmc.defaults import (
     ACTUATIONS,
     DEFAULT_BETA_MAX,
+    DEFAULT_FILTER_HZ,
     DEFAULT_GAMMA,
-    DEFAULT_KINEMATICS_LOWPASS_HZ,
     MUSCLE_MODELS,
 )
 from tsmc.io.atomic import output_set
@@ -20,6 +20,7 @@ from ._common import (
     add_json_option,
     add_subcommand,
     check_outputs,
+    cutoff_or_none,
     write_json,
 )
 
@@ -41,6 +42,11 @@ coordinates and gains; --kp/--kd replace the gains of every goal (task set or go
 outputs in OUTDIR: <trial>_controls, _states (q, u, activations), _actuation_force,
 _task_errors (.sto, or .csv with --format csv), _summary.json and _report.md.
 wall_s counts from reading the inputs to writing the outputs (the model is loaded before)."""
+
+
+def _cutoff(text: str) -> float | str | None:
+    """``--filter`` value: a cutoff [Hz], ``none``, or ``auto`` (decided by the file)."""
+    return "auto" if text.strip().lower() == "auto" else cutoff_or_none(text)
 
 
 def register(sub) -> None:
@@ -69,15 +75,18 @@ def register(sub) -> None:
     parser.add_argument("--actuators", metavar="FORCESET", default=None,
                         help="OpenSim CMC actuator force set (residuals and reserves)")
     parser.add_argument("--actuation", choices=ACTUATIONS, default="muscles",
-                        help="muscles (Eq. 43) or torque (ideal generalized forces)")
+                        help="muscles (Eq. 43) or torque (ideal generalized forces) "
+                        "(default: %(default)s)")
     parser.add_argument("--muscle-model", choices=MUSCLE_MODELS, default=None,
                         help="opensim: each muscle's OpenSim curves, compliant tendon and "
                         "fibre state; mujoco: MuJoCo's <muscle> (rigid tendon); default: "
                         "opensim for a model converted from .osim, else mujoco")
     parser.add_argument("--constraint-model", choices=("A", "B", "none"), default="A",
                         help="constraint model of the controller (default: %(default)s)")
-    parser.add_argument("--t0", type=float, default=None, help="start time [s]")
-    parser.add_argument("--t1", type=float, default=None, help="end time [s]")
+    parser.add_argument("--t0", type=float, default=None,
+                        help="start time [s] (default: the first goal time)")
+    parser.add_argument("--t1", type=float, default=None,
+                        help="end time [s] (default: the last goal time)")
     parser.add_argument("--control-interval", type=float, default=0.01, metavar="S",
                         help="control interval [s] (default: %(default)s)")
     parser.add_argument("--steps", type=int, default=None, metavar="N",
@@ -91,11 +100,15 @@ def register(sub) -> None:
                         help="velocity gain of every goal [1/s] (default: likewise; 20)")
     parser.add_argument("--gamma", type=float, default=DEFAULT_GAMMA,
                         help="reserve penalty of Eq. 43 (default: %(default)g)")
-    parser.add_argument("--lowpass", type=float, default=DEFAULT_KINEMATICS_LOWPASS_HZ,
-                        metavar="HZ", help="low-pass cutoff of coordinate goals [Hz] (joint "
-                        "mode; 0: none; default: %(default)s)")
+    parser.add_argument("--filter", type=_cutoff, default="auto", metavar="HZ|none",
+                        help="zero-lag low-pass cutoff of coordinate goals [Hz] (joint mode), "
+                        "or none (default: auto, by the file: "
+                        f"{DEFAULT_FILTER_HZ:g} Hz for measured kinematics such as IK "
+                        "results; none for task goals, for files whose header records "
+                        "filter_hz (tsmc ik outputs), for simulation outputs (tsmc cmc's, "
+                        "OpenSim's *_Kinematics_q.sto and *_states.sto))")
     parser.add_argument("--loads-lowpass", type=float, default=None, metavar="HZ",
-                        help="low-pass cutoff of the external loads [Hz]")
+                        help="low-pass cutoff of the external loads [Hz] (default: none)")
     parser.add_argument("--reserve-feedback", action=argparse.BooleanOptionalAction,
                         default=True, help="muscles: reserves also supply the muscles' "
                         "shortfall within each interval (default: on)")
@@ -125,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         gamma=args.gamma,
         kp=args.kp,
         kd=args.kd,
-        kinematics_lowpass_hz=args.lowpass,
+        kinematics_lowpass_hz=args.filter,
         loads_lowpass_hz=args.loads_lowpass,
         reserve_feedback=args.reserve_feedback,
         muscle_model=args.muscle_model,

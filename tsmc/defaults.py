@@ -26,12 +26,6 @@ DEFAULT_FILTER_HZ = 6.0
 6 Hz is the cutoff of OpenSim's shipped RRA and inverse-dynamics setups for gait, above
 the few hertz that walking kinematics hold and below the soft-tissue and marker noise."""
 
-DEFAULT_KINEMATICS_LOWPASS_HZ = 15.0
-"""Low-pass cutoff [Hz] of coordinate goals, whose accelerations come from a cubic spline:
-without a filter, measurement noise would dominate them; a lower cutoff starts to cut the
-motion itself. OpenSim's CMC interpolates its goals with quintic splines (GCVSpline with
-error variance 0, which fits the samples exactly) and filters them only when asked."""
-
 DEFAULT_GAMMA = 1.0e4
 """Default reserve penalty γ of Eq. (43) (see :mod:`tsmc.solvers.redundancy`)."""
 

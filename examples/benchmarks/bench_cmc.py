@@ -6,11 +6,13 @@ outputs written, the model loaded before, as OpenSim's ``CMCTool.run()``):
 * ``arm26``: the bundled arm along the bundled hand path (muscles), 0-1 s;
 * ``gait_joint_{torque,muscles}``: gait2354 (converted ``subject01_simbody_adjusted.osim``)
   on OpenSim's RRA kinematics with ``gait2354_CMC_Tasks.xml``,
-  ``gait2354_CMC_Actuators.xml`` and the GRF of ``subject01_walk1_grf.xml``;
+  ``gait2354_CMC_Actuators.xml`` and the GRF of ``subject01_walk1_grf.xml``, the
+  coordinates low-passed at :data:`JOINT_LOWPASS_HZ`;
 * ``gait_joint_opensim_ik_muscles``: the same on OpenSim's IK kinematics
   (``reference/subject01_walk1_ik.mot``: no RRA), with muscles;
 * ``gait_ik_goals_{cmc_window,whole}``: TSCMC with muscles on the goals file of ``tsmc ik``
-  (``--method opt --filter 6``, walk1 0.4-1.6 s; the task values of the solved motion),
+  (``--method opt --filter 6 --times column``, walk1 0.4-1.6 s; the task values of the
+  solved motion),
   over OpenSim's CMC window and the whole 0.4-1.6 s, gains 900 and 60 (critically damped);
 * ``gait_task_{torque,muscles}``: the same with task goals: a spatial task per body (its
   pose, velocity and acceleration by forward kinematics of the low-passed RRA
@@ -78,6 +80,10 @@ OPENSIM_RESIDUALS = {"FX": 2.3, "FY": 9.3, "FZ": 1.7, "MX": 9.3, "MY": 5.3, "MZ"
 (the maxima of the shipped ``reference/ResultsCMC`` forces are printed beside them)."""
 RESIDUALS = tuple(OPENSIM_RESIDUALS)
 IK_KINEMATICS = DATA / "reference" / "subject01_walk1_ik.mot"
+JOINT_LOWPASS_HZ = 15.0
+"""Low-pass cutoff [Hz] of the coordinate goals of the joint-space runs (RRA and OpenSim IK
+kinematics), fixed so that these runs stay comparable over time (``tsmc cmc``'s default
+decides by the file: none for RRA kinematics, 6 Hz for IK results)."""
 """OpenSim's own IK of walk1: kinematics without RRA's adjustments, for CMC on IK results."""
 
 
@@ -218,10 +224,11 @@ def _muscle_checks(results: dict, ours_path: Path, theirs_path: Path) -> dict:
 
 
 def _ik_goals(out: Path) -> Path:
-    """Goals file of ``tsmc ik`` (opt, markers low-passed at 6 Hz) on walk1 (0.4-1.6 s)."""
+    """Goals file of ``tsmc ik`` (opt, markers low-passed at 6 Hz, the TRC's time column) on
+    walk1 (0.4-1.6 s)."""
     trial = DATA / "subject01_walk1.trc"
     run = run_ik(DATA / "subject01_simbody.osim", trial, setup=DATA / "subject01_Setup_IK.xml",
-                 config=IkConfig(method="opt", filter_hz=6.0))
+                 config=IkConfig(method="opt", filter_hz=6.0, times="column"))
     return Path(write_ik(run, out / "ik")["outputs"]["goals"])
 
 
@@ -279,7 +286,8 @@ def main() -> None:
         goals = write_goals(out / "walk1_goals.sto",
                             gait_task_goals(plant, rra, t0=args.t0, t1=args.t1))
         for actuation in ("torque", "muscles") if has_muscles else ("torque",):
-            config = CmcConfig(actuation=actuation, t0=args.t0, t1=args.t1)
+            config = CmcConfig(actuation=actuation, t0=args.t0, t1=args.t1,
+                               kinematics_lowpass_hz=JOINT_LOWPASS_HZ)
             results[f"gait_joint_{actuation}"] = _run(
                 f"gait_joint_{actuation}", rra, plant, out, config, repeat=args.repeat,
                 tasks=DATA / "gait2354_CMC_Tasks.xml", **inputs)
@@ -295,7 +303,7 @@ def main() -> None:
                                 DATA / "reference" / "ResultsCMC" / "subject01_walk1_controls.sto",
                                 png, title="joint-space CMC on RRA kinematics, tsmc vs OpenSim")
                 print(f"wrote {png}")
-            config = CmcConfig(t0=args.t0, t1=args.t1)
+            config = CmcConfig(t0=args.t0, t1=args.t1, kinematics_lowpass_hz=JOINT_LOWPASS_HZ)
             results["gait_joint_opensim_ik_muscles"] = _run(
                 "gait_joint_opensim_ik_muscles", IK_KINEMATICS, plant, out, config,
                 repeat=args.repeat, tasks=DATA / "gait2354_CMC_Tasks.xml", **inputs)

@@ -31,6 +31,9 @@ solve phase (reading this 39-marker TRC alone takes tens of milliseconds, the sa
 every model). The trial was generated on ``gait2354_simbody_scaled_5.osim``: on that model
 the optimisation IK fits it to about 0.06 mm.
 
+tsmc solves OpenSim's problem: the markers as recorded (no low-pass, ``filter_hz=None``) at
+the file's times (``times='column'``), as OpenSim's IK reads them (:data:`SAME_AS_OPENSIM`).
+
 ``--profile`` adds a cProfile of the opt solve on the walk (where the time goes).
 ``--skip-tsdik`` leaves TSDIK out. OpenSim is used only when ``opensim`` is importable.
 
@@ -61,6 +64,8 @@ from tsmc.pipelines.ik import IkConfig, run_ik  # noqa: E402
 from tsmc.pipelines.ik_outputs import write_ik  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
+SAME_AS_OPENSIM = {"filter_hz": None, "times": "column"}
+"""IK settings of OpenSim's IK tool: markers not filtered, the TRC's time column."""
 
 
 def _data_dir(explicit: str | None) -> Path:
@@ -126,7 +131,8 @@ def tsmc_ik(trc: Path, model: Path, out: Path, *, setup: Path | None, method: st
             t0: float | None = None, t1: float | None = None) -> dict:
     """One in-process ``tsmc ik`` run; the summary plus the solve time and the CPU time."""
     cpu = time.process_time()
-    run = run_ik(model, trc, setup=setup, config=IkConfig(method=method, t0=t0, t1=t1))
+    run = run_ik(model, trc, setup=setup,
+                 config=IkConfig(method=method, t0=t0, t1=t1, **SAME_AS_OPENSIM))
     summary = write_ik(run, out)
     summary["cpu_s"] = time.process_time() - cpu
     summary["solve_s"] = float(run.timings["solve"])
@@ -205,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.profile:
         profiler = cProfile.Profile()
         profiler.enable()
-        run_ik(model, trc, setup=setup, config=IkConfig(method="opt"))
+        run_ik(model, trc, setup=setup, config=IkConfig(method="opt", **SAME_AS_OPENSIM))
         profiler.disable()
         text = io.StringIO()
         pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(12)

@@ -10,10 +10,10 @@ from tsmc.defaults import (
     ACTUATIONS,
     DEFAULT_BETA_MAX,
     DEFAULT_GAMMA,
-    DEFAULT_KINEMATICS_LOWPASS_HZ,
     MUSCLE_MODELS,
 )
 from tsmc.errors import InputError, UnknownNameError
+from tsmc.io.kinematics_filter import AUTO
 from tsmc.plant import ConstraintModel
 
 __all__ = ["PROJECTION_TOLERANCE", "CmcConfig"]
@@ -46,8 +46,10 @@ class CmcConfig:
             :data:`tsmc.control.tracked.DEFAULT_JOINT_GAINS` for coordinates without a task
             set.
         kd: Velocity gain [1/s], likewise.
-        kinematics_lowpass_hz: Low-pass cutoff of coordinate goals [Hz] (joint mode);
-            ``None`` or ≤ 0: not filtered.
+        kinematics_lowpass_hz: Zero-lag low-pass cutoff of coordinate goals [Hz] (joint
+            mode); ``None`` or ≤ 0: not filtered; ``'auto'`` (default): by the file,
+            :func:`tsmc.io.kinematics_filter.cmc_filter` (6 Hz for measured kinematics,
+            none for task goals, simulation outputs and files already filtered).
         loads_lowpass_hz: Low-pass cutoff of the external loads [Hz].
         tau0: Null-space forces of Eq. (31): ``'zero'`` or ``'compensate'``.
         reserve_feedback: *muscles*: the reserves also supply, at every integration
@@ -71,7 +73,7 @@ class CmcConfig:
     residual_max: float = DEFAULT_BETA_MAX
     kp: float | None = None
     kd: float | None = None
-    kinematics_lowpass_hz: float | None = DEFAULT_KINEMATICS_LOWPASS_HZ
+    kinematics_lowpass_hz: float | str | None = AUTO
     loads_lowpass_hz: float | None = None
     tau0: Literal["zero", "compensate"] = "zero"
     reserve_feedback: bool = True
@@ -97,5 +99,10 @@ class CmcConfig:
                 raise InputError(f"{name} must be finite, got {value}")
         if self.muscle_model is not None and self.muscle_model not in MUSCLE_MODELS:
             raise UnknownNameError("muscle model", self.muscle_model, MUSCLE_MODELS)
+        cutoff = self.kinematics_lowpass_hz
+        if isinstance(cutoff, str) and cutoff != AUTO or (
+                not isinstance(cutoff, str) and cutoff is not None and math.isnan(cutoff)):
+            raise InputError(f"kinematics_lowpass_hz must be a cutoff [Hz], None or "
+                             f"'{AUTO}', got {cutoff!r}")
         if self.tau0 not in ("zero", "compensate"):
             raise UnknownNameError("tau0", self.tau0, ("zero", "compensate"))

@@ -286,6 +286,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             "opensim" if fibers is not None else "mujoco"),
         "goals": problem.source,
     }
+    if problem.kinematics_filter.cutoff_hz is not None:
+        metadata["filter_hz"] = repr(problem.kinematics_filter.cutoff_hz)
     return CmcResult(
         mode=problem.mode, actuation=cfg.actuation, time=times, qpos_labels=coordinate_labels,
         dof_labels=problem.dof_labels, q=rec_q, u=rec_u, muscle_names=muscle_names,
@@ -296,6 +298,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         task_parts=parts, constraint_violation=violation, constraint_drift_max=drift_max,
         so_failures=tuple(failures), widenings=widenings,
         interior_point_solves=interior_point_solves, timings=timing, metadata=metadata,
+        kinematics_filter=problem.kinematics_filter,
     )
 
 

@@ -22,8 +22,10 @@ from numpy.typing import NDArray
 from tsmc.control.tracked import TrackedTask, coordinate_levels, task_levels
 from tsmc.errors import InputError
 from tsmc.io.goals import is_goals_file, read_goals
+from tsmc.io.kinematics_filter import KinematicsFilter, cmc_filter
 from tsmc.io.loads import read_external_loads
 from tsmc.io.setups import read_actuator_set, read_cmc_tasks
+from tsmc.io.storage import read_storage
 from tsmc.model.coordinates import HINGE, SLIDE
 from tsmc.model.coupling import default_qpos
 from tsmc.muscles.muscle_set import MuscleSet
@@ -60,6 +62,8 @@ class CmcProblem:
             ``None`` for MuJoCo's muscles.
         q0, v0: ``(nq,)``, ``(nv,)`` initial state, on the constraints.
         source: File name of the goals.
+        kinematics_filter: The cutoff applied to the goals and why
+            (:func:`tsmc.io.kinematics_filter.cmc_filter`).
     """
 
     plant: Plant
@@ -78,6 +82,7 @@ class CmcProblem:
     q0: NDArray[np.float64]
     v0: NDArray[np.float64]
     source: str
+    kinematics_filter: KinematicsFilter = KinematicsFilter(None, "")
 
 
 def _initial_task_state(plant: Plant, levels: Sequence[Sequence[TrackedTask]], t: float,
@@ -168,12 +173,18 @@ def prepare_cmc(
             raise InputError(f"{tasks}: a CMC task set applies to coordinate goals only; "
                              f"{goals} is a task goals file")
         goal_set = read_goals(goals)
+        kinematics_filter = cmc_filter(goals, config.kinematics_lowpass_hz,
+                                       metadata=goal_set.metadata, times=None)
         levels = task_levels(plant, goal_set, str(goals), (config.kp, config.kd))
         mode, times = "task", goal_set.time
     else:
         cmc_tasks = None if tasks is None else read_cmc_tasks(tasks)
+        data, header = read_storage(goals, to_radians=False)
+        kinematics_filter = cmc_filter(goals, config.kinematics_lowpass_hz,
+                                       metadata=header.metadata,
+                                       times=data.index.to_numpy(dtype=np.float64))
         levels, times = coordinate_levels(plant, goals, cmc_tasks, (config.kp, config.kd),
-                                          config.kinematics_lowpass_hz)
+                                          kinematics_filter.cutoff_hz)
         mode = "joint"
     t0 = float(times[0]) if config.t0 is None else config.t0
     t1 = float(times[-1]) if config.t1 is None else config.t1
@@ -221,7 +232,7 @@ def prepare_cmc(
         acts = set_actuators(plant, read_actuator_set(actuators), Path(actuators),
                               is_independent, labels, trans, root, n_muscles, config)
     return CmcProblem(plant, mode, levels, loads, acts, dependent, independent, tuple(labels),
-                    t0, intervals, config, muscles, fibers, q, v, goals.name)
+                    t0, intervals, config, muscles, fibers, q, v, goals.name, kinematics_filter)
 
 
 def _muscle_models(model: mujoco.MjModel, muscles: NDArray[np.int64],

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from tsmc.io.kinematics_filter import KinematicsFilter
 from tsmc.pipelines.cmc.actuators import Actuators
 
 __all__ = ["CmcResult"]
@@ -50,6 +51,7 @@ class CmcResult:
             Clarabel (it did not converge within its step limit).
         timings: Wall time per phase [s].
         metadata: Settings, for file headers.
+        kinematics_filter: The low-pass cutoff applied to the goals and why.
     """
 
     mode: str
@@ -78,6 +80,7 @@ class CmcResult:
     interior_point_solves: int = 0
     timings: dict[str, float] = field(default_factory=dict)
     metadata: dict[str, str] = field(default_factory=dict)
+    kinematics_filter: KinematicsFilter = KinematicsFilter(None, "")
 
     # -------------------------------------------------------------- summaries
 
@@ -142,6 +145,7 @@ class CmcResult:
             "wall_s": float(wall_s),
             "sim_t0": float(self.time[0]),
             "sim_t1": float(self.time[-1]),
+            **self.kinematics_filter.summary(),
             "residual_force_rms_N": {r[0]: r[2] for r in forces},
             "residual_force_max_N": {r[0]: r[3] for r in forces},
             "residual_moment_rms_Nm": {r[0]: r[2] for r in moments},
@@ -184,6 +188,7 @@ class CmcResult:
                  f"- mode: {self.mode}, actuation: {self.actuation}, "
                  f"{self.time[0]:.4g}..{self.time[-1]:.4g} s, "
                  f"{self.time.size - 1} control intervals",
+                 f"- goals filter: {self.kinematics_filter.reason or 'none'}",
                  f"- wall time: {wall_s:.3f} s (" + ", ".join(
                      f"{k} {v:.3f} s" for k, v in self.timings.items()) + ")",
                  f"- SO failures: {len(self.so_failures)}" + (
