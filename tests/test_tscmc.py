@@ -331,7 +331,7 @@ def test_constrained_model_tracks_and_stays_assembled(constraint_model: str,
 
 @pytest.mark.parametrize(
     "case", ["unknown_site", "time_range", "no_muscles", "actuator_coordinate",
-             "loads_body", "missing_goals"])
+             "loads_body", "loads_window", "missing_goals"])
 def test_bad_input_exits_2_without_output(case: str, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     goals, model, extra = REACH, ARM, []
@@ -368,6 +368,17 @@ def test_bad_input_exits_2_without_output(case: str, tmp_path: Path, capsys) -> 
             "<force_identifier>f_</force_identifier></ExternalForce></objects>"
             "<datafile>grf.mot</datafile></ExternalLoads></OpenSimDocument>")
         extra = ["--external-loads", str(xml)]
+    elif case == "loads_window":  # the goals run 0-1 s, the loads only 0-0.5 s
+        (tmp_path / "grf.mot").write_text(
+            "grf\nversion=1\ninDegrees=no\nendheader\ntime\tf_x\tf_y\tf_z\n"
+            + "".join(f"{0.05 * k:.2f}\t1\t2\t3\n" for k in range(11)))
+        xml = tmp_path / "grf.xml"
+        xml.write_text(
+            '<OpenSimDocument Version="40000"><ExternalLoads name="g"><objects>'
+            '<ExternalForce name="hand_push"><applied_to_body>r_ulna_radius_hand'
+            "</applied_to_body><force_identifier>f_</force_identifier></ExternalForce>"
+            "</objects><datafile>grf.mot</datafile></ExternalLoads></OpenSimDocument>")
+        extra = ["--external-loads", str(xml)]
     elif case == "missing_goals":
         goals = tmp_path / "none_goals.sto"
     code = main(["cmc", str(goals), "--model", str(model), "-o", str(out), *extra])
@@ -376,7 +387,9 @@ def test_bad_input_exits_2_without_output(case: str, tmp_path: Path, capsys) -> 
     assert err.startswith("tsmc: error:") and err.count("\n") == 1
     expected = {"unknown_site": "r_wrist", "time_range": "outside the goals",
                 "no_muscles": "no muscle", "actuator_coordinate": "wrist",
-                "loads_body": "hand", "missing_goals": "no such goals file"}[case]
+                "loads_body": "hand", "missing_goals": "no such goals file",
+                "loads_window": "grf.mot: the external loads cover 0..0.5 s but the simulated "
+                                "window 0..1 s is outside them"}[case]
     assert expected in err
     assert not out.exists() or not any(out.iterdir())
 

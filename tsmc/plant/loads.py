@@ -70,12 +70,14 @@ class AppliedLoads:
                 min(f.series.time_range[1] for f in self.forces))
 
     def check_time_range(self, t0: float, t1: float) -> None:
-        """Raise :class:`InputError` unless [t0, t1] lies inside :attr:`time_range`."""
+        """Raise :class:`InputError` unless [t0, t1] [s] lies inside :attr:`time_range`;
+        the one-line message names the file and both ranges."""
         first, last = self.time_range
         if t0 < first or t1 > last:
             raise InputError(
-                f"{self.source}: the simulated time {t0:.6g}..{t1:.6g} s is outside the "
-                f"external loads' data {first:.6g}..{last:.6g} s"
+                f"{self.source}: the external loads cover {first:.6g}..{last:.6g} s but the "
+                f"simulated window {t0:.6g}..{t1:.6g} s is outside them; valid: a window "
+                f"inside {first:.6g}..{last:.6g} s (--t0/--t1), or loads that cover the window"
             )
 
     def wrenches(
