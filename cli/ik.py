@@ -62,8 +62,10 @@ def register(sub) -> None:
     parser.add_argument("--setup", metavar="IK_SETUP.xml", default=None,
                         help="OpenSim IK setup: marker weights and apply, coordinate tasks, "
                         "time range (explicit flags override it)")
-    parser.add_argument("--t0", type=float, default=None, help="start time [s]")
-    parser.add_argument("--t1", type=float, default=None, help="end time [s]")
+    parser.add_argument("--t0", type=float, default=None,
+                        help="start time [s] (default: the setup's, else the first frame)")
+    parser.add_argument("--t1", type=float, default=None,
+                        help="end time [s] (default: the setup's, else the last frame)")
     parser.add_argument("--method", choices=METHODS, default=METHODS[0],
                         help="tsdik (default) or opt")
     parser.add_argument("--constraint-model", choices=("A", "B", "none"), default="A",

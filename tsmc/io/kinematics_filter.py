@@ -5,29 +5,25 @@ samples are already smooth, and filtering them would only cut the motion itself.
 
 ``tsmc ik`` filters the markers of every trial (a TRC is measured) at ``filter_hz``
 (default :data:`tsmc.defaults.DEFAULT_FILTER_HZ`). ``tsmc cmc`` decides per goals file
-with :func:`cmc_filter`; asked for ``'auto'`` (its default):
+with :func:`cmc_filter`; asked for :data:`AUTO` (its default), it takes:
 
-============================================  ============================================
-goals file                                    cutoff
-============================================  ============================================
-task goals (``tsmc_goals=1``, ``write_goals``)  none: the file holds the velocities and
-                                              accelerations; nothing is differentiated
-coordinates whose header has ``tsmc_mode=``     none: a tsmc simulation output (every
-                                              storage file of ``tsmc cmc``)
-coordinates whose header has ``filter_hz=``     none: already filtered (``tsmc ik`` writes
-                                              its cutoff into ``_ik.mot`` and the goals)
-``*_Kinematics_q.sto``, ``*_states.sto``        none: OpenSim simulation output (its
-                                              Kinematics analysis and the states of its
-                                              CMC, RRA and forward tools; OpenSim's shipped
-                                              CMC setup does not filter its RRA kinematics)
-any other coordinates (IK ``.mot``, ...)        :data:`~tsmc.defaults.DEFAULT_FILTER_HZ`
-                                              (none when that is at or above the Nyquist
-                                              frequency of the samples)
-============================================  ============================================
+* task goals (``tsmc_goals=1``, written by :func:`tsmc.io.goals.write_goals`): none; the
+  file holds the velocities and accelerations, nothing is differentiated;
+* coordinates whose header has ``tsmc_mode=``: none, a tsmc simulation output (every
+  storage file of ``tsmc cmc``);
+* coordinates whose header has ``filter_hz=``: none, already filtered (``tsmc ik`` writes
+  its markers' cutoff into ``_ik.mot`` and the goals);
+* ``*_Kinematics_q.sto`` and ``*_states.sto`` (:data:`OPENSIM_SIMULATION_SUFFIXES`): none,
+  OpenSim simulation outputs (its Kinematics analysis and the states of its CMC, RRA and
+  forward tools; OpenSim's shipped CMC setup does not filter its RRA kinematics either,
+  ``lowpass_cutoff_frequency -10``);
+* any other coordinates (an IK ``.mot``, ...): measured,
+  :data:`~tsmc.defaults.DEFAULT_FILTER_HZ`, or none when that is at or above the Nyquist
+  frequency of the samples.
 
 A cutoff given explicitly applies to any coordinates file, and one at or above the Nyquist
-frequency is an error; task goals take none (their derivatives are in the file). Every cutoff must lie below the Nyquist frequency of the
-samples, ``(T − 1) / (2 (t_last − t_first))`` (:func:`check_cutoff`).
+frequency ``(T − 1) / (2 (t_last − t_first))`` is an error (:func:`check_cutoff`); task
+goals take none (their derivatives are in the file).
 """
 
 from __future__ import annotations
