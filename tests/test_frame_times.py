@@ -188,3 +188,24 @@ def test_ik_times_rate_without_consecutive_frames(tmp_path: Path, capsys) -> Non
     assert code == 2 and err.startswith("tsmc: error: gapped.trc:") and err.count("\n") == 1
     assert "frame 12 follows frame 10" in err
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_ik_keeps_irregular_times_and_says_so(tmp_path: Path) -> None:
+    markers = read_trc(ARM_TRIAL)
+    rng = np.random.default_rng(5)
+    time = markers.time + rng.uniform(-0.2e-3, 0.2e-3, markers.time.size)
+    jittered = MarkerTrajectory(time=time, frames=markers.frames, labels=markers.labels,
+                                positions=markers.positions, units=markers.units,
+                                header=markers.header)
+    write_trc(tmp_path / "jittered.trc", jittered)
+    out = tmp_path / "out"
+    assert main(["ik", str(tmp_path / "jittered.trc"), "--model", str(ARM), "--method", "opt",
+                 "-o", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "jittered_summary.json").read_text())
+    assert summary["frame_times"]["used"] == "column"
+    # jitter of ±0.2 ms on every frame, the first one included (t₀ as written)
+    assert 0.1e-3 < summary["frame_times"]["max_difference_s"] <= 0.4e-3
+    report = (out / "jittered_report.md").read_text()
+    assert "disagrees with DataRate by more than rounding" in report
+    motion, _ = read_storage(out / "jittered_ik.mot")
+    np.testing.assert_array_equal(motion.index.to_numpy(), time)
