@@ -34,6 +34,7 @@ from tsmc.control.tasks import CoordinateTask, Task
 from tsmc.control.tracking import Goal
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import PositionSpline
+from tsmc.io.filters import lowpass_iir
 from tsmc.io.goals import GoalSet
 from tsmc.io.setups import CmcJointTask
 from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
@@ -139,8 +140,9 @@ def coordinate_levels(
             :data:`DEFAULT_JOINT_GAINS` and weight 1.
         gains: ``(kp, kd)`` replacing the gains of every task; ``None``: the task set's
             (or the defaults).
-        lowpass_hz: Low-pass cutoff of the coordinates [Hz]; ``None`` or ≤ 0: not
-            filtered.
+        lowpass_hz: Cutoff [Hz] of OpenSim's kinematics filter
+            (:func:`tsmc.io.filters.lowpass_iir`) applied to the coordinates before they
+            are splined; ``None`` or ≤ 0: not filtered.
 
     Returns:
         ``((level,), times)``: one level of coordinate tasks and the ``(T,)`` sample
@@ -194,9 +196,9 @@ def coordinate_levels(
             raise InputError("the CMC task set has no task that is on and active")
     names = [name for name, _, _, _ in chosen]
     values = data.iloc[:, [columns[n] for n in names]].to_numpy(dtype=np.float64)
-    spline = CachedSpline(PositionSpline(
-        times, values,
-        cutoff_hz=lowpass_hz if lowpass_hz is not None and lowpass_hz > 0 else None))
+    if lowpass_hz is not None and lowpass_hz > 0:
+        values = lowpass_iir(times, values, lowpass_hz)
+    spline = CachedSpline(PositionSpline(times, values))
     level = tuple(
         TrackedTask(CoordinateTask(plant, joint=name, name=name), SplineGoal(spline, i), kp, kd,
                     weight)
