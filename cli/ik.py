@@ -53,7 +53,7 @@ def register(sub) -> None:
         examples=(
             "tsmc ik examples/data/arm26_reach.trc --model models/arm26.xml -o out/ik",
             f"tsmc ik {GAIT}/subject01_walk1.trc --model {GAIT}/subject01_simbody.osim "
-            f"--setup {GAIT}/subject01_Setup_IK.xml --method opt -o out/ik_walk1",
+            f"--setup {GAIT}/subject01_Setup_IK.xml --method opt -o out/ik_walk1_opt",
         ),
     )
     parser.add_argument("trial", metavar="TRIAL.trc", help="marker trial (TRC)")
@@ -72,9 +72,15 @@ def register(sub) -> None:
                         help="TSDIK controller constraint model (default A)")
     parser.add_argument("--filter", type=cutoff_or_none, default=DEFAULT_FILTER_HZ,
                         metavar="HZ|none",
+                        help="cutoff [Hz] of OpenSim's kinematics filter (3rd-order "
+                        "Butterworth, forward and backward) applied to the solved coordinates "
+                        "before the goals are derived, below the trial's Nyquist frequency, or "
+                        "none; _ik.mot holds the coordinates unfiltered (default: %(default)g)")
+    parser.add_argument("--marker-filter", type=cutoff_or_none, default=None,
+                        metavar="HZ|none",
                         help="zero-lag low-pass cutoff of the markers the solvers track [Hz], "
-                        "below the trial's Nyquist frequency, or none; marker errors are "
-                        "always against the markers as recorded (default: %(default)g)")
+                        "or none; marker errors are always against the markers as recorded "
+                        "(default: none)")
     parser.add_argument("--times", choices=TIMES, default=TIMES[0],
                         help="frame times: auto (exact times from DataRate and Frame# when "
                         "the time column is a rounding of them, else the column), rate "
@@ -99,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
                   files=[*((path, option) for path in paths.values()), (args.json, "--json")])
     config = IkConfig(method=args.method, t0=args.t0, t1=args.t1,
                       constraint_model=args.constraint_model, filter_hz=args.filter,
+                      marker_filter_hz=args.marker_filter,
                       times=args.times)
     progress = None if args.quiet else ProgressBar(f"ik {args.method}")
     result = run_ik(args.model, args.trial, setup=args.setup, config=config,

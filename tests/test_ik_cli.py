@@ -14,6 +14,7 @@ from examples_loader import load_example
 from tsmc.cli.main import main
 
 import tsmc
+from tsmc.io.filters import lowpass_iir
 from tsmc.io.goals import read_goals
 from tsmc.io.storage import read_storage
 from tsmc.io.trc import read_trc, write_trc
@@ -84,8 +85,9 @@ def test_embedded_example_tracks_the_planned_motion(tmp_path, method, planned, c
 
 @pytest.mark.parametrize("method", ["opt", "tsdik"])
 def test_goals_are_the_solved_kinematics(tmp_path, method):
+    """With ``--filter none`` the goals are the task values of ``_ik``'s motion itself."""
     code = main(["ik", str(TRIAL), "--model", str(ARM), "--method", method, "-o",
-                 str(tmp_path), "--quiet", "--format", "csv"])
+                 str(tmp_path), "--quiet", "--format", "csv", "--filter", "none"])
     assert code == 0
     for name in ("arm26_reach_ik.csv", "arm26_reach_marker_errors.csv",
                  "arm26_reach_goals.sto"):  # goals are always .sto
@@ -112,6 +114,28 @@ def test_goals_are_the_solved_kinematics(tmp_path, method):
             # (trapezoid rule over the 91 frames: TSDIK's start transient bends v more)
             np.testing.assert_allclose(travelled, task.x[-1] - task.x[0], rtol=0, atol=2e-3)
             assert np.linalg.norm(task.x[-1] - task.x[0]) > 0.05
+
+
+def test_default_goals_are_the_filtered_solved_kinematics(tmp_path):
+    """By default the goals are the task values of ``_ik``'s motion low-passed at 6 Hz by
+    OpenSim's kinematics filter (:func:`tsmc.io.filters.lowpass_iir`, checked against
+    OpenSim itself in test_filters), and that filter smooths the motion."""
+    assert main(["ik", str(TRIAL), "--model", str(ARM), "--method", "opt", "-o",
+                 str(tmp_path), "--quiet"]) == 0
+    motion, _ = read_storage(tmp_path / "arm26_reach_ik.mot")
+    goals = read_goals(tmp_path / "arm26_reach_goals.sto")
+    time = motion.index.to_numpy()
+    q = np.radians(motion[["r_shoulder_elev", "r_elbow_flex"]].to_numpy())
+    smooth = lowpass_iir(time, q, 6.0)
+    assert np.abs(np.diff(smooth, 3, axis=0)).mean() < 0.5 * np.abs(np.diff(q, 3, axis=0)).mean()
+    model = mujoco.MjModel.from_xml_path(str(ARM))
+    data = mujoco.MjData(model)
+    (hand,) = [t for t in goals.tasks if t.spec.target == "r_hand"]
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "r_hand")
+    for k in (0, 45, 90):
+        data.qpos[:] = smooth[k]
+        mujoco.mj_kinematics(model, data)
+        np.testing.assert_allclose(hand.x[k], data.site_xpos[sid], atol=1e-12)
 
 
 def test_quiet_prints_nothing(tmp_path, capsys):
@@ -296,10 +320,11 @@ def test_json_to_stdout_is_pure_json(tmp_path, capsys):
 
 
 def test_filter_is_applied_and_errors_use_the_recorded_markers(tmp_path):
-    raw = tsmc.ik(ARM, TRIAL, config=tsmc.IkConfig(method="opt", filter_hz=None))
-    smooth = tsmc.ik(ARM, TRIAL, config=tsmc.IkConfig(method="opt", filter_hz=4.0))
-    assert smooth.filter_hz == 4.0 and raw.filter_hz is None
-    assert "low-pass 4 Hz" in format_report(smooth) and "not filtered" in format_report(raw)
+    raw = tsmc.ik(ARM, TRIAL, config=tsmc.IkConfig(method="opt", marker_filter_hz=None))
+    smooth = tsmc.ik(ARM, TRIAL, config=tsmc.IkConfig(method="opt", marker_filter_hz=4.0))
+    assert smooth.marker_filter_hz == 4.0 and raw.marker_filter_hz is None
+    assert "markers tracked: low-pass 4 Hz" in format_report(smooth)
+    assert "markers tracked: as recorded" in format_report(raw)
     # the least-squares fit to the recorded markers is the raw solve: filtering can only
     # increase the error to the recorded markers, and smooths the motion
     assert np.nanmean(smooth.errors.rms) >= np.nanmean(raw.errors.rms) - 1e-9

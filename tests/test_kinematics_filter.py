@@ -13,6 +13,7 @@ from tsmc.cli.main import main
 
 from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
+from tsmc.io.goals import read_goals
 from tsmc.io.kinematics_filter import AUTO, check_cutoff, cmc_filter, sampling_rate
 from tsmc.io.storage import read_storage, write_storage
 
@@ -80,22 +81,31 @@ def _ik(tmp_path: Path, *extra: str) -> tuple[int, dict | None]:
     return code, json.loads(summary.read_text()) if summary.exists() else None
 
 
-def test_ik_filters_at_6_hz_by_default_and_records_it(tmp_path: Path) -> None:
+def test_ik_filters_the_goals_at_6_hz_by_default_and_records_it(tmp_path: Path) -> None:
+    """By default the goals come from the coordinates low-passed at 6 Hz (OpenSim's
+    kinematics filter); the markers are tracked as recorded and ``_ik.mot`` holds the
+    unfiltered solution, with no ``filter_hz`` so that ``tsmc cmc`` filters it."""
     code, summary = _ik(tmp_path)
     assert code == 0 and summary["filter_hz"] == DEFAULT_FILTER_HZ
+    assert summary["marker_filter_hz"] is None
     report = (tmp_path / "ik" / "arm26_reach_report.md").read_text()
-    assert "markers tracked: low-pass 6 Hz" in report
+    assert "goals: from the solved coordinates low-passed at 6 Hz" in report
+    assert "markers tracked: as recorded" in report
     _, header = read_storage(tmp_path / "ik" / "arm26_reach_ik.mot")
-    assert header.metadata["filter_hz"] == "6.0"
+    assert "filter_hz" not in header.metadata and "marker_filter_hz" not in header.metadata
+    goals = read_goals(tmp_path / "ik" / "arm26_reach_goals.sto")
+    assert goals.metadata["filter_hz"] == "6.0"
 
 
 def test_ik_filter_none(tmp_path: Path) -> None:
-    code, summary = _ik(tmp_path, "--filter", "none")
-    assert code == 0 and summary["filter_hz"] is None
-    assert "markers tracked: not filtered" in (tmp_path / "ik" / "arm26_reach_report.md"
-                                               ).read_text()
+    code, summary = _ik(tmp_path, "--filter", "none", "--marker-filter", "4")
+    assert code == 0 and summary["filter_hz"] is None and summary["marker_filter_hz"] == 4.0
+    report = (tmp_path / "ik" / "arm26_reach_report.md").read_text()
+    assert "goals: from the solved coordinates as solved (not filtered)" in report
+    assert "markers tracked: low-pass 4 Hz" in report
     _, header = read_storage(tmp_path / "ik" / "arm26_reach_ik.mot")
-    assert "filter_hz" not in header.metadata
+    assert "filter_hz" not in header.metadata and header.metadata["marker_filter_hz"] == "4.0"
+    assert "filter_hz" not in read_goals(tmp_path / "ik" / "arm26_reach_goals.sto").metadata
 
 
 @pytest.mark.parametrize(("value", "expected"), [

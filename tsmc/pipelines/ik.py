@@ -38,10 +38,15 @@ Frame times: :func:`tsmc.io.frame_times.frame_times` with ``times`` (default ``'
 exact times from ``DataRate`` when the TRC time column is a rounding of them); every output
 is at the times chosen, and the report says which.
 
-Filtering: the markers the solvers track are low-passed at ``filter_hz`` (zero lag,
-default :data:`tsmc.defaults.DEFAULT_FILTER_HZ`: a TRC is measured data). Marker errors are
-always measured against the trial's markers as recorded (unfiltered), as OpenSim's IK
-reports them.
+Filtering, as OpenSim's pipeline filters measured kinematics where it differentiates
+them: the goals are derived from the solved coordinates low-passed at ``filter_hz`` by
+OpenSim's kinematics filter (:func:`tsmc.io.filters.lowpass_iir`, default
+:data:`tsmc.defaults.DEFAULT_FILTER_HZ`), the filter OpenSim's CMC and RRA apply to IK
+coordinates at ``lowpass_cutoff_frequency`` 6 Hz. The coordinates written to ``_ik.mot``
+are the solution itself, unfiltered as OpenSim's IK writes them (``tsmc cmc`` filters them
+by default). ``marker_filter_hz`` optionally low-passes the markers the solvers track
+(:func:`tsmc.io.loads.lowpass`); marker errors are always measured against the trial's
+markers as recorded (unfiltered), as OpenSim's IK reports them.
 
 Bad input (each an error before any output): the trial and the model share no marker,
 the time range lies outside the data, a used marker is missing in every frame of the
@@ -69,6 +74,7 @@ from tsmc.control.tasks import OrientationTask, PositionTask
 from tsmc.defaults import DEFAULT_FILTER_HZ, METHODS, TIMES
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import OrientationSpline, PositionSpline
+from tsmc.io.filters import lowpass_iir
 from tsmc.io.frame_times import frame_times
 from tsmc.io.goals import GoalSet, TaskGoals
 from tsmc.io.kinematics_filter import check_cutoff, sampling_rate
@@ -108,8 +114,11 @@ class IkConfig:
         t0: Start time [s]; ``None``: the setup's, else the trial's first frame.
         t1: End time [s]; ``None``: the setup's, else the trial's last frame.
         constraint_model: TSDIK's controller constraint model ``'A'``, ``'B'`` or ``'none'``.
-        filter_hz: Zero-lag low-pass cutoff of the markers [Hz] (both methods), or ``None``
-            (not filtered); below the Nyquist frequency of the frames.
+        filter_hz: Cutoff [Hz] of OpenSim's kinematics filter applied to the solved
+            coordinates before the goals are derived (module notes), or ``None`` (not
+            filtered); below the Nyquist frequency of the frames.
+        marker_filter_hz: Zero-lag low-pass cutoff of the markers the solvers track [Hz]
+            (both methods), or ``None`` (default: tracked as recorded).
         times: Frame times (:data:`tsmc.defaults.TIMES`, :func:`tsmc.io.frame_times.frame_times`).
         max_gap: Longest marker gap bridged by splines [s] (goals, filtering).
         opt: Settings of the optimisation solver (also the first frame of TSDIK).
@@ -120,6 +129,7 @@ class IkConfig:
     t1: float | None = None
     constraint_model: str = "A"
     filter_hz: float | None = DEFAULT_FILTER_HZ
+    marker_filter_hz: float | None = None
     times: str = "auto"
     max_gap: float = 0.1
     opt: OptIkConfig = field(default_factory=OptIkConfig)
@@ -133,10 +143,10 @@ class IkConfig:
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):
                 raise InputError(f"{name} must be a finite time [s], got {value!r}")
-        if self.filter_hz is not None and not (
-            math.isfinite(self.filter_hz) and self.filter_hz > 0.0
-        ):
-            raise InputError(f"the filter cutoff must be > 0 Hz, got {self.filter_hz!r}")
+        for name in ("filter_hz", "marker_filter_hz"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0.0):
+                raise InputError(f"the {name} cutoff must be > 0 Hz, got {value!r}")
         if not (math.isfinite(self.max_gap) and self.max_gap >= 0.0):
             raise InputError(f"max_gap must be >= 0 s, got {self.max_gap!r}")
 
@@ -217,11 +227,33 @@ def _filtered(time: NDArray, targets: NDArray, cutoff: float, max_gap: float) ->
 # ----------------------------------------------------------------------------- goals
 
 
+def filtered_motion(model: mujoco.MjModel, time: NDArray[np.float64],
+                    qpos: NDArray[np.float64], cutoff_hz: float) -> NDArray[np.float64]:
+    """``(T, nq)`` the motion ``qpos`` low-passed by OpenSim's kinematics filter
+    (:func:`tsmc.io.filters.lowpass_iir`) column by column, the four components of each
+    ball or free joint's quaternion renormalised (hemisphere-aligned to the previous
+    frame first, so that q and −q do not cancel)."""
+    qpos = np.array(qpos, dtype=np.float64)
+    free, ball = mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL
+    quaternions = [int(model.jnt_qposadr[j]) + (3 if model.jnt_type[j] == free else 0)
+                   for j in range(model.njnt) if model.jnt_type[j] in (free, ball)]
+    for adr in quaternions:
+        quat = qpos[:, adr:adr + 4]
+        flips = np.cumprod(np.where(np.sum(quat[1:] * quat[:-1], axis=1) < 0.0, -1.0, 1.0))
+        quat[1:] *= flips[:, None]
+    out = lowpass_iir(time, qpos, cutoff_hz)
+    for adr in quaternions:
+        out[:, adr:adr + 4] /= np.linalg.norm(out[:, adr:adr + 4], axis=1, keepdims=True)
+    return out
+
+
 def _kinematic_goals(
     problem, model: mujoco.MjModel, plans, tsdik_config: TsdikConfig, time: NDArray,
     qpos: NDArray, max_gap: float, source: str, method: str, frame_source: str,
+    filter_hz: float | None,
 ) -> GoalSet:
-    """Goals of the marker and coordinate tasks from the solved kinematics (splines → v, a).
+    """Goals of the marker and coordinate tasks from the solved kinematics (splines → v, a),
+    low-passed first at ``filter_hz`` (:func:`filtered_motion`; ``None``: as solved).
 
     The tasks are TSDIK's (:func:`tsmc.pipelines.tsdik_goals.task_spec`,
     :func:`~tsmc.pipelines.tsdik_goals.coordinate_specs`): the marker task plans, then one
@@ -232,6 +264,8 @@ def _kinematic_goals(
     body_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in bodies]
     site_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in sites]
     n = time.size
+    if filter_hz is not None:
+        qpos = filtered_motion(model, time, qpos, filter_hz)
     site_pos = np.empty((n, len(sites), 3))
     body_pos = np.empty((n, len(bodies), 3))
     body_quat = np.empty((n, len(bodies), 4))
@@ -273,8 +307,10 @@ def _kinematic_goals(
         tasks.append(TaskGoals(spec, px[:, col], pv[:, col], pa[:, col]))
     metadata = {"source": source, "method": method, "goals": "task values of the solved motion",
                 "frame_times": frame_source}
+    if filter_hz is not None:
+        metadata["filter_hz"] = repr(filter_hz)
     if tsdik_config.filter_hz is not None:
-        metadata["filter_hz"] = repr(tsdik_config.filter_hz)
+        metadata["marker_filter_hz"] = repr(tsdik_config.filter_hz)
     return GoalSet(time.copy(), tuple(tasks), metadata)
 
 
@@ -347,13 +383,14 @@ def run_ik(
             f"{source}: markers missing in every frame of [{time[0]:g}, {time[-1]:g}] s: "
             f"{', '.join(never)} (give them weight 0 in a setup, or choose another range)"
         )
-    check_cutoff(config.filter_hz, sampling_rate(time), source=source)
+    for cutoff in (config.filter_hz, config.marker_filter_hz):
+        check_cutoff(cutoff, sampling_rate(time), source=source)
     terms = _coordinate_terms(ik_setup, model)
     problem = build_problem(model, sites=match.names, weights=match.weights,
                             coordinate_terms=terms)
     notes = match.notes()
-    targets_used = targets if config.filter_hz is None else _filtered(
-        time, targets, config.filter_hz, config.max_gap)
+    targets_used = targets if config.marker_filter_hz is None else _filtered(
+        time, targets, config.marker_filter_hz, config.max_gap)
     for k, name in enumerate(match.names):
         missing = int((~np.isfinite(targets[:, k]).all(1)).sum())
         if missing:
@@ -362,7 +399,7 @@ def run_ik(
 
     tick = _time.perf_counter()
     tsdik_config = TsdikConfig(constraint_model=config.constraint_model,
-                               filter_hz=config.filter_hz, max_gap=config.max_gap,
+                               filter_hz=config.marker_filter_hz, max_gap=config.max_gap,
                                coordinates={t.joint: (t.target, t.weight) for t in terms})
     # the task set TSDIK uses: both methods write its goals
     plans = task_plans(model, group_markers(model, match), tsdik_config)
@@ -383,7 +420,7 @@ def run_ik(
         notes += tsdik_notes
         timings.update({f"tsdik_{k}": v for k, v in tsdik_timings.items()})
     goals = _kinematic_goals(problem, model, plans, tsdik_config, time, qpos, config.max_gap,
-                             source, config.method, timing.used)
+                             source, config.method, timing.used, config.filter_hz)
     if task_errors is None:
         task_errors = {t.spec.name: 0.0 for t in goals.tasks}
         notes.append("opt tracks markers, not tasks: its task errors are zero by construction")
@@ -420,6 +457,7 @@ def run_ik(
         constraint_violation_max=float(violation), timings=MappingProxyType(timings),
         iterations=np.asarray(iterations, dtype=np.int64), started=started,
         frame_times=timing, filter_hz=config.filter_hz,
+        marker_filter_hz=config.marker_filter_hz,
     )
 
 

@@ -56,6 +56,7 @@ SUMMARY_KEYS = (
     "constraint_violation_max",
     "wall_s",
     "filter_hz",
+    "marker_filter_hz",
     "frame_times",
 )
 """Keys every ``_summary.json`` has (more may follow)."""
@@ -95,7 +96,10 @@ class IkRun:
             read the inputs [s]; :func:`write_ik` measures ``wall_s`` from it.
         frame_times: Where the frame times came from (:func:`tsmc.io.frame_times.frame_times`);
             ``None``: not recorded.
-        filter_hz: Low-pass cutoff of the markers the solvers tracked [Hz], or ``None``.
+        filter_hz: Cutoff [Hz] of the kinematics filter of the coordinates the goals come
+            from, or ``None``.
+        marker_filter_hz: Low-pass cutoff of the markers the solvers tracked [Hz], or
+            ``None``.
     """
 
     method: str
@@ -115,6 +119,7 @@ class IkRun:
     started: float
     frame_times: FrameTimes | None = None
     filter_hz: float | None = None
+    marker_filter_hz: float | None = None
 
     def summary(self, wall_s: float) -> dict:
         """The ``_summary.json`` content (:data:`SUMMARY_KEYS` first), JSON-ready."""
@@ -131,6 +136,7 @@ class IkRun:
             "constraint_violation_max": float(self.constraint_violation_max),
             "wall_s": float(wall_s),
             "filter_hz": self.filter_hz,
+            "marker_filter_hz": self.marker_filter_hz,
             "frame_times": None if self.frame_times is None else self.frame_times.summary(),
             "t0": float(self.time[0]),
             "t1": float(self.time[-1]),
@@ -207,13 +213,14 @@ def write_ik(run: IkRun, outdir: str | Path | None = None, *, format: str = "sto
 
 def _motion_metadata(run: IkRun) -> dict[str, str]:
     """Header lines of ``_ik.mot``: the method, the frame times' source and the markers'
-    cutoff (``filter_hz``, only when filtered), which ``tsmc cmc`` reads
-    (:func:`tsmc.io.kinematics_filter.cmc_filter`)."""
+    cutoff (``marker_filter_hz``, only when the markers were filtered). The coordinates
+    are the solution, not low-passed: no ``filter_hz``, so that ``tsmc cmc`` filters them
+    as measured kinematics (:func:`tsmc.io.kinematics_filter.cmc_filter`)."""
     metadata = {"tsmc_method": run.method}
     if run.frame_times is not None:
         metadata["frame_times"] = run.frame_times.used
-    if run.filter_hz is not None:
-        metadata["filter_hz"] = repr(run.filter_hz)
+    if run.marker_filter_hz is not None:
+        metadata["marker_filter_hz"] = repr(run.marker_filter_hz)
     return metadata
 
 
@@ -242,9 +249,13 @@ def format_report(run: IkRun) -> str:
         f"- model: `{run.model}`",
         f"- frames: {run.time.size} ({run.time[0]:.4g}–{run.time[-1]:.4g} s)",
         f"- {run.frame_times.note if run.frame_times is not None else 'frame times: as given'}",
-        "- markers tracked: " + ("not filtered" if run.filter_hz is None else
-                                 f"low-pass {run.filter_hz:g} Hz (zero lag); marker errors "
-                                 "against the markers as recorded"),
+        "- goals: from the solved coordinates " + (
+            "as solved (not filtered)" if run.filter_hz is None else
+            f"low-passed at {run.filter_hz:g} Hz by OpenSim's kinematics filter (3rd-order "
+            "Butterworth, forward and backward); `_ik.mot` holds them unfiltered"),
+        "- markers tracked: " + ("as recorded (not filtered)" if run.marker_filter_hz is None
+                                 else f"low-pass {run.marker_filter_hz:g} Hz (zero lag)")
+        + "; marker errors against the markers as recorded",
         f"- markers used: {len(e.names)}",
         f"- marker RMS per frame: mean {np.nanmean(e.rms) * 1e3:.3f} mm, "
         f"max {np.nanmax(e.rms) * 1e3:.3f} mm",
