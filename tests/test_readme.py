@@ -14,9 +14,13 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def _main_job() -> list[list[str]]:
+    """The Main job's commands (continued lines joined) on the files shipped with tsmc;
+    those on the reference data run in test_documented_commands."""
     text = (REPO_ROOT / "README.md").read_text()
     section = text.split("## Main job", 1)[1].split("\n## ", 1)[0]
-    return [shlex.split(line) for line in section.splitlines() if line.startswith("    tsmc ")]
+    lines = [line for line in section.replace("\\\n", " ").splitlines()
+             if line.startswith("    tsmc ")]
+    return [shlex.split(line) for line in lines if "../shared/" not in line]
 
 
 def test_readme_main_job_runs(tmp_path, monkeypatch, capsys):
