@@ -197,6 +197,13 @@ def test_interrupt_during_start_up_prints_no_traceback(monkeypatch, capsys):
     assert capsys.readouterr().err == "tsmc: interrupted\n"
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT's default action, as in a terminal. (A background
+    job of a non-interactive shell, such as a test run started with ``&``, ignores SIGINT,
+    and its children inherit that.)"""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_real_sigint_during_start_up_prints_no_traceback(data_dir, tmp_path):
     """SIGINT as soon as the entry point's module is imported (``-X importtime`` reports
     it on stderr), while ``main`` loads the numerical libraries and converts a model.
@@ -215,7 +222,7 @@ def test_real_sigint_during_start_up_prints_no_traceback(data_dir, tmp_path):
         env = {**os.environ, "TSMC_CACHE_DIR": str(tmp_path / f"cache{attempt}")}
         process = subprocess.Popen([PYTHON, "-X", "importtime", "-c", code], cwd=tmp_path,
                                    env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                   text=True)
+                                   text=True, preexec_fn=_default_sigint)
         lines = []
         for line in process.stderr:
             lines.append(line)
@@ -237,12 +244,14 @@ def test_real_sigint_during_start_up_prints_no_traceback(data_dir, tmp_path):
 
 
 def test_real_sigterm_during_a_gait_cmc_leaves_nothing(data_dir, tmp_path):
+    """SIGTERM once the CMC pipeline is imported (``-X importtime`` reports it; ``main``
+    imports it after installing its handler), then 0.5 s into the run."""
     gait = data_dir / "gait2354"
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_text("earlier file")
     argv = [
-        str(Path(PYTHON).with_name("tsmc")), "cmc",
+        "cmc",
         str(gait / "reference" / "ResultsRRA" / "subject01_walk1_RRA_Kinematics_q.sto"),
         "--model", str(gait / "subject01_simbody_adjusted.osim"),
         "--tasks", str(gait / "gait2354_CMC_Tasks.xml"),
@@ -250,10 +259,15 @@ def test_real_sigterm_during_a_gait_cmc_leaves_nothing(data_dir, tmp_path):
         "--external-loads", str(gait / "subject01_walk1_grf.xml"),
         "-o", str(out), "--quiet",
     ]
-    process = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)
+    code = f"import sys; from tsmc.cli.main import main; sys.exit(main({argv!r}))"
+    process = subprocess.Popen([PYTHON, "-X", "importtime", "-c", code], cwd=tmp_path,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in process.stderr:
+        if line.rstrip().endswith(" tsmc.pipelines.cmc"):
+            break
+    time.sleep(0.5)
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
+    err = "".join(line for line in err.splitlines(True) if not line.startswith("import time:"))
     assert (process.returncode, err) == (143, "tsmc: interrupted\n")
     assert _snapshot(out) == {"keep.txt": b"earlier file"}
