@@ -7,12 +7,13 @@ outputs written, the model loaded before, as OpenSim's ``CMCTool.run()``):
 * ``gait_joint_{torque,muscles}``: gait2354 (converted ``subject01_simbody_adjusted.osim``)
   on OpenSim's RRA kinematics with ``gait2354_CMC_Tasks.xml``,
   ``gait2354_CMC_Actuators.xml`` and the GRF of ``subject01_walk1_grf.xml``, the
-  coordinates low-passed at :data:`JOINT_LOWPASS_HZ`;
+  coordinates not filtered (:data:`JOINT_LOWPASS_HZ`), as OpenSim's shipped CMC setup
+  does not filter them;
 * ``gait_joint_opensim_ik_muscles``: the same on OpenSim's IK kinematics
   (``reference/subject01_walk1_ik.mot``: no RRA), with muscles;
 * ``gait_ik_goals_{cmc_window,whole}``: TSCMC with muscles on the goals file of ``tsmc ik``
   (``--method opt --filter 6 --times column``, walk1 0.4-1.6 s; the task values of the
-  solved motion),
+  solved motion low-passed at 6 Hz),
   over OpenSim's CMC window and the whole 0.4-1.6 s, gains 900 and 60 (critically damped);
 * ``gait_task_{torque,muscles}``: the same with task goals: a spatial task per body (its
   pose, velocity and acceleration by forward kinematics of the low-passed RRA
@@ -79,11 +80,11 @@ OPENSIM_RESIDUALS = {"FX": 2.3, "FY": 9.3, "FZ": 1.7, "MX": 9.3, "MY": 5.3, "MZ"
 """Pelvis residual maxima of OpenSim's CMC on this trial as quoted for the targets [N, N m]
 (the maxima of the shipped ``reference/ResultsCMC`` forces are printed beside them)."""
 RESIDUALS = tuple(OPENSIM_RESIDUALS)
-IK_KINEMATICS = DATA / "reference" / "subject01_walk1_ik.mot"
-JOINT_LOWPASS_HZ = 15.0
+JOINT_LOWPASS_HZ = -1.0
 """Low-pass cutoff [Hz] of the coordinate goals of the joint-space runs (RRA and OpenSim IK
-kinematics), fixed so that these runs stay comparable over time (``tsmc cmc``'s default
-decides by the file: none for RRA kinematics, 6 Hz for IK results)."""
+kinematics), fixed so that these runs stay comparable over time: none (a value ≤ 0), as
+in OpenSim's shipped CMC setup (``lowpass_cutoff_frequency -10``)."""
+IK_KINEMATICS = DATA / "reference" / "subject01_walk1_ik.mot"
 """OpenSim's own IK of walk1: kinematics without RRA's adjustments, for CMC on IK results."""
 
 
@@ -224,7 +225,7 @@ def _muscle_checks(results: dict, ours_path: Path, theirs_path: Path) -> dict:
 
 
 def _ik_goals(out: Path) -> Path:
-    """Goals file of ``tsmc ik`` (opt, markers low-passed at 6 Hz, the TRC's time column) on
+    """Goals file of ``tsmc ik`` (opt, goals low-passed at 6 Hz, the TRC's time column) on
     walk1 (0.4-1.6 s)."""
     trial = DATA / "subject01_walk1.trc"
     run = run_ik(DATA / "subject01_simbody.osim", trial, setup=DATA / "subject01_Setup_IK.xml",
