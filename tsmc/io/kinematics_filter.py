@@ -1,18 +1,20 @@
 """Which kinematics tsmc low-pass filters before differentiating them, and at what cutoff.
 
 Measured data are filtered, data that a planner or a simulation wrote are not: their
-samples are already smooth, and filtering them would only cut the motion itself.
+samples are already smooth, and filtering them would only cut the motion itself. The
+filter is OpenSim's kinematics filter (:func:`tsmc.io.filters.lowpass_iir`).
 
-``tsmc ik`` filters the markers of every trial (a TRC is measured) at ``filter_hz``
-(default :data:`tsmc.defaults.DEFAULT_FILTER_HZ`). ``tsmc cmc`` decides per goals file
-with :func:`cmc_filter`; asked for :data:`AUTO` (its default), it takes:
+``tsmc ik`` derives its goals from the solved coordinates filtered at ``filter_hz``
+(default :data:`tsmc.defaults.DEFAULT_FILTER_HZ`; the markers themselves are tracked as
+recorded unless ``marker_filter_hz`` is given). ``tsmc cmc`` decides per goals file with
+:func:`cmc_filter`; asked for :data:`AUTO` (its default), it takes:
 
 * task goals (``tsmc_goals=1``, written by :func:`tsmc.io.goals.write_goals`): none; the
   file holds the velocities and accelerations, nothing is differentiated;
 * coordinates whose header has ``tsmc_mode=``: none, a tsmc simulation output (every
   storage file of ``tsmc cmc``);
-* coordinates whose header has ``filter_hz=``: none, already filtered (``tsmc ik`` writes
-  its markers' cutoff into ``_ik.mot`` and the goals);
+* coordinates whose header has ``filter_hz=``: none, already filtered (``tsmc ik``'s
+  ``_ik.mot`` holds the unfiltered solution and has none);
 * ``*_Kinematics_q.sto`` and ``*_states.sto`` (:data:`OPENSIM_SIMULATION_SUFFIXES`): none,
   OpenSim simulation outputs (its Kinematics analysis and the states of its CMC, RRA and
   forward tools; OpenSim's shipped CMC setup does not filter its RRA kinematics either,
@@ -68,7 +70,8 @@ class KinematicsFilter:
 
 def sampling_rate(times: NDArray[np.float64]) -> float:
     """Mean sampling rate ``(T − 1) / (t_last − t_first)`` [Hz] of ``times`` (T,) [s],
-    the rate of the uniform grid :func:`tsmc.io.loads.lowpass` filters on."""
+    the rate of the uniform grid the filters run on (:func:`tsmc.io.filters.lowpass_iir`,
+    :func:`tsmc.io.loads.lowpass`)."""
     times = np.asarray(times, dtype=np.float64)
     span = float(times[-1] - times[0]) if times.size > 1 else 0.0
     return (times.size - 1) / span if span > 0.0 else math.inf
