@@ -217,6 +217,11 @@ class CachedSpline:
         self._time: float | None = None
         self._value: tuple[NDArray[np.float64], ...] = ()
 
+    @property
+    def spline(self) -> PositionSpline:
+        """The spline of all coordinates (evaluate it at many times at once)."""
+        return self._spline
+
     def arrays(self, t: float) -> tuple[NDArray[np.float64], ...]:
         """``(x, v, a)`` of all coordinates at time t [s] (read-only use)."""
         if t != self._time:

@@ -32,7 +32,7 @@ import numpy as np
 
 from tsmc.defaults import DEFAULT_MODEL
 from tsmc.errors import FileFormatError
-from tsmc.io.atomic import atomic_binary
+from tsmc.io.atomic import atomic_binary, atomic_text
 
 OSIM_SUFFIX = ".osim"
 
@@ -143,13 +143,44 @@ def load_model_any(path: str | Path, *, lenient: bool = False) -> mujoco.MjModel
             return _read_binary(cached)
         except (ValueError, mujoco.FatalError, OSError):
             pass  # a damaged cache entry: convert again and replace it
-    from tsmc.osim.convert import convert_osim  # the one place a .osim model is converted
-
-    xml, _ = convert_osim(path, lenient=lenient)
-    model = mujoco.MjModel.from_xml_string(xml)
+    model = mujoco.MjModel.from_xml_string(_convert(path, raw, lenient))
     with contextlib.suppress(OSError, ValueError):  # caching is an optimisation: a cache
         _save_binary(model, cached)  # folder that cannot be written is not an error
     return model
+
+
+def load_mjcf_text(path: str | Path, *, lenient: bool = False) -> str:
+    """The MJCF text of ``path``: the file itself, or an ``.osim``'s conversion (cached as
+    ``<key>.xml`` beside the compiled model, so the converter runs once per model).
+
+    Raises:
+        FileFormatError: The file is missing or unreadable, or the ``.osim`` cannot be
+            converted.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileFormatError(path, "no such file" if not path.exists() else "not a file")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise FileFormatError(path, f"cannot read the file: {exc.strerror or exc}") from None
+    if path.suffix.lower() != OSIM_SUFFIX:
+        return raw.decode("utf-8")
+    return _convert(path, raw, lenient)
+
+
+def _convert(path: Path, raw: bytes, lenient: bool) -> str:
+    """The converted MJCF of an ``.osim`` (``raw``: its bytes), from the cache when there."""
+    cached = cache_dir() / f"{_cache_key(raw, lenient)}.xml"
+    if cached.is_file():
+        with contextlib.suppress(OSError, UnicodeDecodeError):
+            return cached.read_text(encoding="utf-8")
+    from tsmc.osim.convert import convert_osim  # the one place a .osim model is converted
+
+    xml, _ = convert_osim(path, lenient=lenient)
+    with contextlib.suppress(OSError, ValueError), atomic_text(cached) as handle:
+        handle.write(xml)
+    return xml
 
 
 def _read_binary(path: Path) -> mujoco.MjModel:

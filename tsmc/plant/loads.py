@@ -15,6 +15,7 @@ when wanted, is done when the file is read (``read_external_loads(lowpass_hz=...
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -27,6 +28,9 @@ from tsmc.plant.mujoco_compat import object_names
 from tsmc.plant.plant import Plant
 
 __all__ = ["AppliedForce", "AppliedLoads", "apply_external_loads"]
+
+Sample = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+"""One force's data at one time: ``(force (3,), point (3,), torque (3,))`` in its frames."""
 
 GROUND_NAMES = ("ground", "world")
 """Frame names that mean the ground (OpenSim's ``ground``, MuJoCo's ``world``)."""
@@ -79,13 +83,15 @@ class AppliedLoads:
             )
 
     def wrenches(
-        self, plant: Plant, t: float
+        self, plant: Plant, t: float, *, sampled: Sequence[Sample] | None = None
     ) -> list[tuple[int, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]:
-        """Ground-frame ``(body_id, force [N], torque [N m], point [m])`` of every force at t."""
+        """Ground-frame ``(body_id, force [N], torque [N m], point [m])`` of every force at t
+        (``sampled``: each force's ``(force, point, torque)`` data at t, e.g. a row of
+        :meth:`samples`, instead of interpolating them)."""
         data = plant.data
         out = []
-        for applied in self.forces:
-            force, point, torque = applied.series.at(t)
+        for i, applied in enumerate(self.forces):
+            force, point, torque = applied.series.at(t) if sampled is None else sampled[i]
             if applied.force_frame_id:
                 R = data.xmat[applied.force_frame_id].reshape(3, 3)  # noqa: N806
                 force, torque = R @ force, R @ torque
@@ -95,14 +101,26 @@ class AppliedLoads:
             out.append((applied.body_id, force, torque, point))
         return out
 
-    def generalized_force(self, plant: Plant, t: float) -> NDArray[np.float64]:
-        """``(nv,)`` [N, N m] generalized force of all loads at time t and the plant's state.
+    def samples(self, t: NDArray[np.float64]) -> list[list[Sample]]:
+        """Each force's data ``(force, point, torque)`` at each of the ``(T,)`` times t,
+        interpolated at once: ``[k][i]`` is force i at t_k (for ``sampled``).
+
+        Raises:
+            InputError: A time is outside the data of a force.
+        """
+        at = [applied.series.at(t) for applied in self.forces]
+        return [[(f[k], p[k], m[k]) for f, p, m in at] for k in range(t.size)]
+
+    def generalized_force(self, plant: Plant, t: float, *,
+                          sampled: Sequence[Sample] | None = None) -> NDArray[np.float64]:
+        """``(nv,)`` [N, N m] generalized force of all loads at time t and the plant's state
+        (``sampled``: as for :meth:`wrenches`).
 
         Raises:
             InputError: t is outside the data of a force.
         """
         total = np.zeros(plant.nv)
-        for body_id, force, torque, point in self.wrenches(plant, t):
+        for body_id, force, torque, point in self.wrenches(plant, t, sampled=sampled):
             total += plant.wrench_to_generalized(body_id, force=force, torque=torque,
                                                  point=point)
         return total

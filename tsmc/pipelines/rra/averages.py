@@ -1,0 +1,81 @@
+"""Average residuals: of the motion by inverse dynamics (before the COM adjustment, as
+OpenSim's ``RRATool`` computes them) and of the tracked run.
+
+Inverse dynamics: at each sample time of the motion in the window of the averages, the
+model is set to the splined (filtered) coordinates and velocities, the dependent DoFs
+assembled on the constraints, and the actuator forces f solve the tracked rows of
+q̈ = A f + a₀ (:func:`~tsmc.pipelines.rra.dynamics.affine_dynamics`) for the splined
+accelerations, with the least stress Σ (f / F_opt)² when the rows do not fix f (exact when
+every independent DoF is tracked and actuated). The ground-frame averages are
+
+    F̄ = Σ_point residuals d_j f̄_j,    M̄ = Σ_torque residuals e_j f̄_j,
+
+with f̄_j the trapezoidal time average (:func:`~tsmc.pipelines.rra.adjustment.time_average`)
+and d_j, e_j the actuators' ground directions and axes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tsmc.errors import InputError
+from tsmc.pipelines.cmc.actuators import Actuators
+from tsmc.pipelines.cmc.config import PROJECTION_TOLERANCE
+from tsmc.pipelines.rra.adjustment import time_average
+from tsmc.pipelines.rra.dynamics import ActuatorMatrix, affine_dynamics
+from tsmc.pipelines.rra.problem import RraProblem
+from tsmc.plant import Plant
+from tsmc.plant.reduction import assemble_dependent
+
+__all__ = ["ground_axes", "inverse_dynamics_forces", "wrench_averages"]
+
+
+def ground_axes(acts: Actuators) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(k, 3)`` unit ground directions of the point residuals and ``(k, 3)`` unit ground
+    axes of the torque residuals (zero rows for the other actuators).
+
+    Raises:
+        InputError: A residual whose direction or axis is not global.
+    """
+    forces, moments = np.zeros((acts.dofs.size, 3)), np.zeros((acts.dofs.size, 3))
+    for j in np.flatnonzero(acts.residual):
+        spec = acts.specs[j]
+        point = spec.kind == "point"
+        if not (spec.force_is_global if point else spec.torque_is_global):
+            raise InputError(f"residual actuator '{spec.name}': the COM adjustment needs its "
+                             f"{'direction' if point else 'axis'} in the ground frame")
+        axis = np.asarray(spec.direction if point else spec.axis, dtype=np.float64)
+        (forces if point else moments)[j] = axis / np.linalg.norm(axis)
+    return forces, moments
+
+
+def wrench_averages(acts: Actuators, t: NDArray[np.float64], force: NDArray[np.float64]
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(F̄ (3,) [N], M̄ (3,) [N m])`` of ``(T, k)`` actuator forces at ``(T,)`` times."""
+    mean = time_average(t, force)
+    forces, moments = ground_axes(acts)
+    return forces.T @ mean, moments.T @ mean
+
+
+def inverse_dynamics_forces(problem: RraProblem, plant: Plant) -> NDArray[np.float64]:
+    """``(F, k)`` actuator forces [N, N m] at :attr:`RraProblem.frames` (module docstring);
+    the plant is left at the last frame."""
+    cmc = problem.cmc
+    model = plant.model
+    acts = cmc.actuators
+    scale = 1.0 / acts.optimal_force
+    matrix = ActuatorMatrix(plant, acts)
+    x, v, a = problem.spline(problem.frames)
+    out = np.zeros((problem.frames.size, acts.dofs.size))
+    for i, t in enumerate(problem.frames):
+        q, qd = model.qpos0.copy(), np.zeros(model.nv)
+        q[problem.tracked_qpos], qd[problem.tracked] = x[i], v[i]
+        q, qd = assemble_dependent(plant, q, qd, cmc.dependent, cmc.independent,
+                                   tolerance=PROJECTION_TOLERANCE)
+        plant.set_state(q, qd)
+        dyn = affine_dynamics(plant, matrix, cmc.loads, float(t), cmc.dependent,
+                              cmc.independent, None)
+        rows = dyn.A[problem.tracked] * scale
+        out[i] = scale * np.linalg.lstsq(rows, a[i] - dyn.a0[problem.tracked], rcond=None)[0]
+    return out

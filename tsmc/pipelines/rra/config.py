@@ -1,0 +1,55 @@
+"""Settings of an RRA run (:class:`RraConfig`), shared by the library and ``tsmc rra``."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from tsmc.errors import InputError
+
+__all__ = ["DEFAULT_FILTER_HZ", "DEFAULT_TIME_WINDOW", "RraConfig"]
+
+DEFAULT_FILTER_HZ = 6.0
+"""Low-pass cutoff of measured kinematics without a setup [Hz] (OpenSim's usual 6 Hz)."""
+
+DEFAULT_TIME_WINDOW = 0.001
+"""OpenSim's recommended ``cmc_time_window`` for RRA [s]."""
+
+
+@dataclass(frozen=True)
+class RraConfig:
+    """Settings of an RRA run.
+
+    Attributes:
+        t0, t1: The window [s] (default: the motion's first and last times); t1 is rounded
+            down to whole control intervals.
+        time_window: Δ [s], OpenSim's ``cmc_time_window``: the controls are recomputed
+            every Δ, for the desired accelerations at t + Δ (> 0).
+        filter_hz: Low-pass cutoff of the motion [Hz] (zero-lag Butterworth, 4th order
+            combined); ``None``: not filtered.
+        com_body: The body whose centre of mass is adjusted; ``None``: no adjustment.
+        com_t0, com_t1: Window of the averages of the adjustment [s] (default: t0, t1).
+        apply_mass_changes: Whether the recommended mass changes are applied to the
+            adjusted model (its files and the tracking run) or only reported.
+    """
+
+    t0: float | None = None
+    t1: float | None = None
+    time_window: float = DEFAULT_TIME_WINDOW
+    filter_hz: float | None = DEFAULT_FILTER_HZ
+    com_body: str | None = None
+    com_t0: float | None = None
+    com_t1: float | None = None
+    apply_mass_changes: bool = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.time_window) and self.time_window > 0.0):
+            raise InputError(f"time_window must be a positive number, got {self.time_window}")
+        if self.filter_hz is not None and not (math.isfinite(self.filter_hz)
+                                               and self.filter_hz > 0.0):
+            raise InputError(f"filter_hz must be a positive number or none, got "
+                             f"{self.filter_hz}")
+        for name in ("t0", "t1", "com_t0", "com_t1"):
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise InputError(f"{name} must be finite, got {value}")

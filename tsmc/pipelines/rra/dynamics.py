@@ -1,0 +1,140 @@
+"""The accelerations as an affine function of the actuator forces: q̈ = A f + a₀.
+
+At a state (q, q̇) with the external loads' generalized force τ_e, the equations of motion
+M q̈ + c = τ_e + B f + J_cᵀ λ with the constraints J_c q̈ = b (Eqs. 8–11) give, in the
+independent DoFs (q̇ = Z q̇_ind, Z[ind] = I, Z[dep] = −J_c,d⁻¹ J_c,i as
+:func:`~tsmc.plant.reduction.null_basis` builds it, here by one solve with the square
+J_c,d):
+
+    H q̈_ind = Zᵀ (B f + τ_e − c − M ζ),   H = Zᵀ M Z,   q̈ = Z q̈_ind + ζ,
+
+where ζ (zero on the independent DoFs) takes the dependent accelerations to
+J_c,d ζ_d = b − 2 J_c q̇ / τ − φ / τ² (Baumgarte's stabilisation with time constant
+τ = :data:`BAUMGARTE_STEPS` steps, which holds the integrated state on the constraints).
+B is ``(nv, k)``: a coordinate actuator is a unit column on its DoF; a residual is the
+root generalized force its OpenSim point or torque actuator applies at unit force
+(:meth:`~tsmc.pipelines.cmc.actuators.Actuators.residual_wrench_basis`), so f is in the
+actuators' own convention (forces along ground axes at their points, torques about
+ground axes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from tsmc.errors import InputError
+from tsmc.pipelines.cmc.actuators import Actuators
+from tsmc.plant import Plant
+from tsmc.plant.loads import AppliedLoads, Sample
+
+__all__ = ["BAUMGARTE_STEPS", "ActuatorMatrix", "AffineDynamics", "affine_dynamics"]
+
+BAUMGARTE_STEPS = 10.0
+"""Time constant of the constraint stabilisation, in integration steps."""
+
+
+@dataclass(frozen=True)
+class AffineDynamics:
+    """q̈ = A f + a₀ at one state.
+
+    Attributes:
+        A: ``(nv, k)`` [1/kg, 1/(kg m²), ...] acceleration per unit actuator force.
+        a0: ``(nv,)`` [m/s², rad/s²] acceleration without actuator forces.
+    """
+
+    A: NDArray[np.float64]  # noqa: N815 - the map's symbol
+    a0: NDArray[np.float64]
+
+
+class ActuatorMatrix:
+    """B at any state of the plant, for one actuator set (module docstring).
+
+    The residuals' geometry is read once: a point actuator's column is J_p(p)ᵀ d with the
+    point Jacobian J_p of its body at its point p and its unit direction d, a torque
+    actuator's J_r ᵀ e with the body's rotational Jacobian J_r and its unit axis e (in the
+    ground frame, or rotated from the body's), one Jacobian per body and point, as
+    :meth:`~tsmc.pipelines.cmc.actuators.Actuators.residual_wrench_basis` applies them.
+
+    Raises:
+        InputError: The residuals are not all point or torque actuators of a set.
+    """
+
+    def __init__(self, plant: Plant, acts: Actuators) -> None:
+        model = plant.model
+        self._nv, self._k = plant.nv, acts.dofs.size
+        reserves = np.flatnonzero(~acts.residual)
+        self._reserve_dofs, self._reserves = acts.dofs[reserves], reserves
+        self._groups: dict[tuple, list[tuple[int, NDArray[np.float64], bool]]] = {}
+        for j in np.flatnonzero(acts.residual):
+            spec = acts.specs[j] if acts.specs else None
+            if spec is None or spec.kind == "coordinate":
+                raise InputError("RRA needs residuals that are point and torque actuators "
+                                 "of an actuator set (--actuators), as OpenSim's RRA "
+                                 "actuators")
+            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, spec.target)
+            if spec.kind == "point":
+                key = ("point", body, tuple(spec.point), bool(spec.point_is_global))
+                axis, is_global = spec.direction, spec.force_is_global
+            else:
+                key, axis, is_global = ("torque", body), spec.axis, spec.torque_is_global
+            unit = np.asarray(axis, dtype=np.float64)
+            self._groups.setdefault(key, []).append((int(j), unit / np.linalg.norm(unit),
+                                                     bool(is_global)))
+        self._jac = np.zeros((3, self._nv))
+
+    def __call__(self, plant: Plant) -> NDArray[np.float64]:
+        """``(nv, k)`` B at the plant's state."""
+        model, data = plant.model, plant.data
+        B = np.zeros((self._nv, self._k))  # noqa: N806
+        B[self._reserve_dofs, self._reserves] = 1.0
+        for key, columns in self._groups.items():
+            body = key[1]
+            frame = data.xmat[body].reshape(3, 3)
+            if key[0] == "point":
+                point = np.asarray(key[2])
+                world = point if key[3] else data.xpos[body] + frame @ point
+                mujoco.mj_jac(model, data, self._jac, None, world, body)
+            else:
+                mujoco.mj_jacBody(model, data, None, self._jac, body)
+            for j, unit, is_global in columns:
+                B[:, j] = self._jac.T @ (unit if is_global else frame @ unit)
+        return B
+
+
+def affine_dynamics(plant: Plant, matrix: ActuatorMatrix, loads: AppliedLoads | None,
+                    t: float,
+                    dep: NDArray[np.int64], ind: NDArray[np.int64], h: float | None, *,
+                    sampled: Sequence[Sample] | None = None) -> AffineDynamics:
+    """q̈ = A f + a₀ at the plant's state with the external loads at time t [s] and the
+    actuators of ``matrix`` (module docstring); h [s] is the integration step that sets
+    Baumgarte's time constant
+    (``None``: no stabilisation, ζ_d = J_c,d⁻¹ b, for a state on the constraints);
+    ``sampled``: the loads' data at t (:meth:`~tsmc.plant.loads.AppliedLoads.samples`)."""
+    M = plant.M  # noqa: N806
+    tau_e = -plant.f
+    if loads is not None:
+        tau_e = tau_e + loads.generalized_force(plant, t, sampled=sampled)
+    B = matrix(plant)  # noqa: N806
+    if not dep.size:
+        solved = plant.solve_M(np.column_stack([B, tau_e]))
+        return AffineDynamics(solved[:, :-1], solved[:, -1])
+    J_c = plant.J_c  # noqa: N806
+    J_dep = J_c[:, dep]  # noqa: N806
+    Z = np.zeros((plant.nv, ind.size))  # noqa: N806 - null_basis, J_c,d square
+    Z[ind, np.arange(ind.size)] = 1.0
+    rhs = np.array(plant.b)
+    if h is not None:
+        tau_s = BAUMGARTE_STEPS * h
+        rhs -= 2.0 * (J_c @ plant.data.qvel) / tau_s + plant.phi / tau_s**2
+    solved = np.linalg.solve(J_dep, np.column_stack([J_c[:, ind], rhs]))
+    Z[dep] = -solved[:, :-1]
+    zeta = np.zeros(plant.nv)
+    zeta[dep] = solved[:, -1]
+    MZ = M @ Z  # noqa: N806
+    reduced = np.linalg.solve(Z.T @ MZ, Z.T @ np.column_stack([B, tau_e - M @ zeta]))
+    return AffineDynamics(Z @ reduced[:, :-1], Z @ reduced[:, -1] + zeta)
