@@ -26,8 +26,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
-from tsmc.errors import InputError
+from tsmc.errors import InputError, SolverError
 from tsmc.pipelines.cmc.actuators import Actuators
 from tsmc.plant import Plant
 from tsmc.plant.loads import AppliedLoads, Sample
@@ -124,17 +125,21 @@ def affine_dynamics(plant: Plant, matrix: ActuatorMatrix, loads: AppliedLoads | 
         solved = plant.solve_M(np.column_stack([B, tau_e]))
         return AffineDynamics(solved[:, :-1], solved[:, -1])
     J_c = plant.J_c  # noqa: N806
-    J_dep = J_c[:, dep]  # noqa: N806
     Z = np.zeros((plant.nv, ind.size))  # noqa: N806 - null_basis, J_c,d square
     Z[ind, np.arange(ind.size)] = 1.0
     rhs = np.array(plant.b)
     if h is not None:
         tau_s = BAUMGARTE_STEPS * h
         rhs -= 2.0 * (J_c @ plant.data.qvel) / tau_s + plant.phi / tau_s**2
-    solved = np.linalg.solve(J_dep, np.column_stack([J_c[:, ind], rhs]))
+    _, _, solved, info = lapack.dgesv(J_c[:, dep], np.column_stack([J_c[:, ind], rhs]))
+    if info:
+        raise SolverError(f"the dependent DoFs' constraint Jacobian is singular (dgesv "
+                          f"info {info})")
     Z[dep] = -solved[:, :-1]
     zeta = np.zeros(plant.nv)
     zeta[dep] = solved[:, -1]
-    MZ = M @ Z  # noqa: N806
-    reduced = np.linalg.solve(Z.T @ MZ, Z.T @ np.column_stack([B, tau_e - M @ zeta]))
+    _, reduced, info = lapack.dposv(Z.T @ M @ Z, Z.T @ np.column_stack([B, tau_e - M @ zeta]))
+    if info:
+        raise SolverError(f"the reduced inertia matrix is not positive definite (dposv "
+                          f"info {info})")
     return AffineDynamics(Z @ reduced[:, :-1], Z @ reduced[:, -1] + zeta)

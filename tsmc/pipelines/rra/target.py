@@ -8,7 +8,7 @@ task weights w and the actuators' optimal forces F_opt, the actuator forces mini
 
 the squared stresses plus the weighted squared acceleration errors. Unconstrained, the
 minimiser solves the normal equations (A_Tᵀ W A_T + D²) f = A_Tᵀ W (q̈*_T − a₀,T) with
-D = diag(1 / F_opt) (a Cholesky solve of a k × k matrix); when it leaves the bounds, the
+D = diag(1 / F_opt) (one solve of a k × k matrix); when it leaves the bounds, the
 bounded linear least-squares problem of the stacked rows [√W A_T; D] is solved by
 ``scipy.optimize.lsq_linear`` (BVLS).
 """
@@ -19,7 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import linalg, optimize
+from scipy import optimize
+from scipy.linalg import lapack
+
+from tsmc.errors import SolverError
 
 __all__ = ["ForceTarget", "TargetSolution", "solve_target"]
 
@@ -69,9 +72,12 @@ def solve_target(target: ForceTarget) -> TargetSolution:
     root_w = np.sqrt(target.weight)
     weighted = root_w[:, None] * target.A
     normal = weighted.T @ weighted
-    normal[np.diag_indices_from(normal)] += 1.0 / target.optimal_force**2
+    normal.flat[:: normal.shape[0] + 1] += target.optimal_force**-2.0
     rhs = weighted.T @ (root_w * (target.desired - target.a0))
-    force = linalg.cho_solve(linalg.cho_factor(normal), rhs)
+    _, force, info = lapack.dposv(normal, rhs)  # symmetric positive definite: D² > 0
+    if info:
+        raise SolverError(f"the target's normal matrix is not positive definite (dposv "
+                          f"info {info})")
     if np.all(force >= target.lower) and np.all(force <= target.upper):
         return TargetSolution(force, False)
     rows = np.vstack([weighted, np.diag(1.0 / target.optimal_force)])
