@@ -25,8 +25,8 @@ class RraConfig:
             down to whole control intervals.
         time_window: Δ [s], OpenSim's ``cmc_time_window``: the controls are recomputed
             every Δ, for the desired accelerations at t + Δ (> 0).
-        filter_hz: Low-pass cutoff of the motion [Hz] (zero-lag Butterworth, 4th order
-            combined); ``None``: not filtered.
+        filter_hz: Low-pass cutoff of the motion [Hz] (OpenSim's padded FIR filter,
+            :func:`tsmc.io.fir.lowpass_fir`); ``None``: not filtered.
         com_body: The body whose centre of mass is adjusted; ``None``: no adjustment.
         com_t0, com_t1: Window of the averages of the adjustment [s] (default: t0, t1).
         apply_mass_changes: Whether the recommended mass changes are applied to the

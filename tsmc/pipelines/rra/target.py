@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import optimize
 from scipy.linalg import lapack
 
 from tsmc.errors import SolverError
@@ -80,6 +79,8 @@ def solve_target(target: ForceTarget) -> TargetSolution:
                           f"info {info})")
     if np.all(force >= target.lower) and np.all(force <= target.upper):
         return TargetSolution(force, False)
+    from scipy import optimize  # only for an active bound: its import takes ~0.5 s
+
     rows = np.vstack([weighted, np.diag(1.0 / target.optimal_force)])
     values = np.concatenate([root_w * (target.desired - target.a0),
                              np.zeros(target.optimal_force.size)])
