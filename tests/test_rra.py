@@ -4,6 +4,7 @@ gait2354 walk1 against OpenSim's RRA (its shipped results, and OpenSim 4.6 as or
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 from pathlib import Path
@@ -479,3 +480,24 @@ def test_rra_setup_naming_an_unknown_body_is_a_one_line_error(data_dir, tmp_path
         rra_inputs_run = rra_inputs(setup=setup,
                                     motion=gait / "reference" / "subject01_walk1_ik.mot")
         run_rra(rra_inputs_run)
+
+
+def test_cli_without_adjustment_or_filter_writes_no_model(data_dir, tmp_path, capsys):
+    gait = data_dir / "gait2354"
+    out = tmp_path / "out"
+    code = cli_main(["rra", str(gait / "reference" / "subject01_walk1_ik.mot"),
+                     "--setup", str(gait / "subject01_Setup_RRA.xml"), "--com-body", "none",
+                     "--filter", "none", "--t1", "0.85", "-o", str(out), "--json", "-"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["adjusted_body"] is None and summary["filter_hz"] is None
+    assert summary["com_shift_m"] == [0.0, 0.0, 0.0] and summary["mass_change_total_kg"] is None
+    assert summary["sim_t1"] == pytest.approx(0.849)
+    assert sorted(p.name for p in out.iterdir()) == [
+        f"subject01_walk1_ik_{part}" for part in (
+            "actuation_force.sto", "avg_residuals.txt", "report.md", "rra_kinematics_q.sto",
+            "summary.json")]
+    assert cli_main(["rra", str(gait / "reference" / "subject01_walk1_ik.mot"), "--setup",
+                     str(gait / "subject01_Setup_RRA.xml"), "--filter", "40",
+                     "-o", str(tmp_path / "x")]) == 2
+    assert "Nyquist" in capsys.readouterr().err

@@ -22,7 +22,8 @@ class RraConfig:
 
     Attributes:
         t0, t1: The window [s] (default: the motion's first and last times); t1 is rounded
-            down to whole control intervals.
+            down to whole control intervals, and the run ends one interval before it (as
+            OpenSim's, whose last controls aim at t1).
         time_window: Δ [s], OpenSim's ``cmc_time_window``: the controls are recomputed
             every Δ, for the desired accelerations at t + Δ (> 0).
         filter_hz: Low-pass cutoff of the motion [Hz] (OpenSim's padded FIR filter,
