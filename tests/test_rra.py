@@ -298,9 +298,10 @@ def test_adjustment_of_a_static_model_moves_the_com_over_the_load(tmp_path):
                                                after)[1], 0.0, atol=1e-8)
 
 
-def test_actuator_matrix_matches_the_residual_wrench_basis(tmp_path):
-    """The RRA actuator matrix against the CMC actuators' own residual basis, at a
-    random pose."""
+def test_actuator_matrix_against_mujocos_applied_wrenches(tmp_path):
+    """B's residual columns against MuJoCo's ``mj_applyFT`` of each actuator's unit force
+    (along its ground direction at its point) or unit torque (about its ground axis), and
+    unit columns for the coordinate actuators, at a random pose."""
     plant = Plant.from_xml_string(_STATIC_MJCF)
     folder = _static_case(tmp_path, np.zeros(3), 1.0)
     problem = prepare_rra(folder / "still.mot", plant, config=RraConfig(filter_hz=None),
@@ -309,10 +310,17 @@ def test_actuator_matrix_matches_the_residual_wrench_basis(tmp_path):
     rng = np.random.default_rng(5)
     plant.set_state(rng.uniform(-0.5, 0.5, plant.nq), np.zeros(plant.nv))
     B = ActuatorMatrix(plant, acts)(plant)  # noqa: N806
-    rows = np.flatnonzero(acts.residual)
-    basis = acts.residual_wrench_basis(plant.model, plant.data)
-    np.testing.assert_allclose(B[np.ix_(acts.dofs[rows], rows)], basis, atol=1e-12)
-    np.testing.assert_allclose(np.delete(B, acts.dofs[rows], axis=0)[:, rows], 0.0, atol=1e-12)
+    model, data = plant.model, plant.data
+    for j, spec in enumerate(acts.specs):
+        expected = np.zeros(plant.nv)
+        if spec.kind == "coordinate":
+            expected[acts.dofs[j]] = 1.0
+        else:
+            force = np.array(spec.direction if spec.kind == "point" else (0.0, 0.0, 0.0))
+            torque = np.array(spec.axis if spec.kind == "torque" else (0.0, 0.0, 0.0))
+            point = data.xpos[1] + data.xmat[1].reshape(3, 3) @ np.zeros(3)
+            mujoco.mj_applyFT(model, data, force, torque, point, 1, expected)
+        np.testing.assert_allclose(B[:, j], expected, atol=1e-12, err_msg=spec.name)
 
 
 def test_target_closed_form_and_bounds_against_scipy():

@@ -23,7 +23,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lapack
@@ -53,57 +52,33 @@ class AffineDynamics:
 
 
 class ActuatorMatrix:
-    """B at any state of the plant, for one actuator set (module docstring).
-
-    The residuals' geometry is read once: a point actuator's column is J_p(p)ᵀ d with the
-    point Jacobian J_p of its body at its point p and its unit direction d, a torque
-    actuator's J_r ᵀ e with the body's rotational Jacobian J_r and its unit axis e (in the
-    ground frame, or rotated from the body's), one Jacobian per body and point, as
-    :meth:`~tsmc.pipelines.cmc.actuators.Actuators.residual_wrench_basis` applies them.
+    """B at any state of the plant, for one actuator set (module docstring): unit columns
+    for the coordinate actuators, and for the residuals the root generalized forces of
+    :meth:`~tsmc.pipelines.cmc.actuators.Actuators.residual_wrench_basis`.
 
     Raises:
         InputError: The residuals are not all point or torque actuators of a set.
     """
 
     def __init__(self, plant: Plant, acts: Actuators) -> None:
-        model = plant.model
-        self._nv, self._k = plant.nv, acts.dofs.size
+        self._acts = acts
+        self._nv = plant.nv
         reserves = np.flatnonzero(~acts.residual)
         self._reserve_dofs, self._reserves = acts.dofs[reserves], reserves
-        self._groups: dict[tuple, list[tuple[int, NDArray[np.float64], bool]]] = {}
-        for j in np.flatnonzero(acts.residual):
-            spec = acts.specs[j] if acts.specs else None
-            if spec is None or spec.kind == "coordinate":
-                raise InputError("RRA needs residuals that are point and torque actuators "
-                                 "of an actuator set (--actuators), as OpenSim's RRA "
-                                 "actuators")
-            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, spec.target)
-            if spec.kind == "point":
-                key = ("point", body, tuple(spec.point), bool(spec.point_is_global))
-                axis, is_global = spec.direction, spec.force_is_global
-            else:
-                key, axis, is_global = ("torque", body), spec.axis, spec.torque_is_global
-            unit = np.asarray(axis, dtype=np.float64)
-            self._groups.setdefault(key, []).append((int(j), unit / np.linalg.norm(unit),
-                                                     bool(is_global)))
-        self._jac = np.zeros((3, self._nv))
+        rows = np.flatnonzero(acts.residual)
+        self._block = np.ix_(acts.dofs[rows], rows)
+        specs = [acts.specs[j] if acts.specs else None for j in rows]
+        if any(spec is None or spec.kind == "coordinate" for spec in specs):
+            raise InputError("RRA needs residuals that are point and torque actuators of an "
+                             "actuator set (--actuators), as OpenSim's RRA actuators")
 
     def __call__(self, plant: Plant) -> NDArray[np.float64]:
         """``(nv, k)`` B at the plant's state."""
-        model, data = plant.model, plant.data
-        B = np.zeros((self._nv, self._k))  # noqa: N806
+        B = np.zeros((self._nv, self._acts.dofs.size))  # noqa: N806
         B[self._reserve_dofs, self._reserves] = 1.0
-        for key, columns in self._groups.items():
-            body = key[1]
-            frame = data.xmat[body].reshape(3, 3)
-            if key[0] == "point":
-                point = np.asarray(key[2])
-                world = point if key[3] else data.xpos[body] + frame @ point
-                mujoco.mj_jac(model, data, self._jac, None, world, body)
-            else:
-                mujoco.mj_jacBody(model, data, None, self._jac, body)
-            for j, unit, is_global in columns:
-                B[:, j] = self._jac.T @ (unit if is_global else frame @ unit)
+        basis = self._acts.residual_wrench_basis(plant.model, plant.data)
+        if basis is not None:
+            B[self._block] = basis
         return B
 
 
