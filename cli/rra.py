@@ -82,6 +82,8 @@ def register(sub) -> None:
     parser.add_argument("--time-window", type=float, default=None, metavar="S",
                         help="control interval and look-ahead [s] (default: the setup's "
                         "cmc_time_window, else 0.001)")
+    parser.add_argument("--steps", type=int, default=None, metavar="N",
+                        help="integration steps per time window (default: 1)")
     parser.add_argument("--filter", type=_hz_or_none, default=_FROM_SETUP, metavar="HZ|none",
                         help="low-pass cutoff of the motion [Hz] (OpenSim's FIR filter) or "
                         "none (default: the setup's lowpass_cutoff_frequency, else 6)")
@@ -108,6 +110,8 @@ def run(args: argparse.Namespace) -> int:
     given = {} if args.filter is _FROM_SETUP else {"filter_hz": args.filter}
     if args.com_body is not _FROM_SETUP:
         given["com_body"] = args.com_body
+    if args.steps is not None:
+        given["steps"] = args.steps
     inputs = rra_inputs(
         setup=args.setup, model=args.model, motion=args.motion, tasks=args.tasks,
         actuators=args.actuators, external_loads=args.external_loads,

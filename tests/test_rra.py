@@ -495,7 +495,8 @@ def test_cli_without_adjustment_or_filter_writes_no_model(data_dir, tmp_path, ca
     out = tmp_path / "out"
     code = cli_main(["rra", str(gait / "reference" / "subject01_walk1_ik.mot"),
                      "--setup", str(gait / "subject01_Setup_RRA.xml"), "--com-body", "none",
-                     "--filter", "none", "--t1", "0.85", "-o", str(out), "--json", "-"])
+                     "--filter", "none", "--t1", "0.85", "--steps", "2", "-o", str(out),
+                     "--json", "-"])
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["adjusted_body"] is None and summary["filter_hz"] is None

@@ -74,8 +74,10 @@ def inverse_dynamics_forces(problem: RraProblem, plant: Plant) -> NDArray[np.flo
         q, qd = assemble_dependent(plant, q, qd, cmc.dependent, cmc.independent,
                                    tolerance=PROJECTION_TOLERANCE)
         plant.set_state(q, qd)
-        dyn = affine_dynamics(plant, matrix, cmc.loads, float(t), cmc.dependent,
-                              cmc.independent, None)
+        external = (np.zeros(plant.nv) if cmc.loads is None
+                    else cmc.loads.generalized_force(plant, float(t)))
+        dyn = affine_dynamics(plant, matrix(plant), external, cmc.dependent, cmc.independent,
+                              None)
         rows = dyn.A[problem.tracked] * scale
         out[i] = scale * np.linalg.lstsq(rows, a[i] - dyn.a0[problem.tracked], rcond=None)[0]
     return out

@@ -7,13 +7,16 @@ from dataclasses import dataclass
 
 from tsmc.errors import InputError
 
-__all__ = ["DEFAULT_FILTER_HZ", "DEFAULT_TIME_WINDOW", "RraConfig"]
+__all__ = ["DEFAULT_FILTER_HZ", "DEFAULT_STEPS", "DEFAULT_TIME_WINDOW", "RraConfig"]
 
 DEFAULT_FILTER_HZ = 6.0
 """Low-pass cutoff of measured kinematics without a setup [Hz] (OpenSim's usual 6 Hz)."""
 
 DEFAULT_TIME_WINDOW = 0.001
 """OpenSim's recommended ``cmc_time_window`` for RRA [s]."""
+
+DEFAULT_STEPS = 1
+"""Integration steps per time window (:func:`tsmc.pipelines.rra.loop.simulate_rra`)."""
 
 
 @dataclass(frozen=True)
@@ -26,6 +29,7 @@ class RraConfig:
             OpenSim's, whose last controls aim at t1).
         time_window: Δ [s], OpenSim's ``cmc_time_window``: the controls are recomputed
             every Δ, for the desired accelerations at t + Δ (> 0).
+        steps: Integration steps per time window (≥ 1).
         filter_hz: Low-pass cutoff of the motion [Hz] (OpenSim's padded FIR filter,
             :func:`tsmc.io.fir.lowpass_fir`); ``None``: not filtered.
         com_body: The body whose centre of mass is adjusted; ``None``: no adjustment.
@@ -37,6 +41,7 @@ class RraConfig:
     t0: float | None = None
     t1: float | None = None
     time_window: float = DEFAULT_TIME_WINDOW
+    steps: int = DEFAULT_STEPS
     filter_hz: float | None = DEFAULT_FILTER_HZ
     com_body: str | None = None
     com_t0: float | None = None
@@ -46,6 +51,8 @@ class RraConfig:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_window) and self.time_window > 0.0):
             raise InputError(f"time_window must be a positive number, got {self.time_window}")
+        if self.steps < 1:
+            raise InputError(f"steps must be >= 1, got {self.steps}")
         if self.filter_hz is not None and not (math.isfinite(self.filter_hz)
                                                and self.filter_hz > 0.0):
             raise InputError(f"filter_hz must be a positive number or none, got "

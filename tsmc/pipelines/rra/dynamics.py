@@ -20,7 +20,6 @@ ground axes).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,9 +29,9 @@ from scipy.linalg import lapack
 from tsmc.errors import InputError, SolverError
 from tsmc.pipelines.cmc.actuators import Actuators
 from tsmc.plant import Plant
-from tsmc.plant.loads import AppliedLoads, Sample
 
-__all__ = ["BAUMGARTE_STEPS", "ActuatorMatrix", "AffineDynamics", "affine_dynamics"]
+__all__ = ["BAUMGARTE_STEPS", "ActuatorMatrix", "AffineDynamics", "accelerations",
+           "affine_dynamics"]
 
 BAUMGARTE_STEPS = 10.0
 """Time constant of the constraint stabilisation, in integration steps."""
@@ -82,23 +81,13 @@ class ActuatorMatrix:
         return B
 
 
-def affine_dynamics(plant: Plant, matrix: ActuatorMatrix, loads: AppliedLoads | None,
-                    t: float,
-                    dep: NDArray[np.int64], ind: NDArray[np.int64], h: float | None, *,
-                    sampled: Sequence[Sample] | None = None) -> AffineDynamics:
-    """q̈ = A f + a₀ at the plant's state with the external loads at time t [s] and the
-    actuators of ``matrix`` (module docstring); h [s] is the integration step that sets
-    Baumgarte's time constant
-    (``None``: no stabilisation, ζ_d = J_c,d⁻¹ b, for a state on the constraints);
-    ``sampled``: the loads' data at t (:meth:`~tsmc.plant.loads.AppliedLoads.samples`)."""
+def _forward(plant: Plant, forces: NDArray[np.float64], dep: NDArray[np.int64],
+             ind: NDArray[np.int64], h: float | None) -> NDArray[np.float64]:
+    """``(nv, m)`` q̈ of each column of ``forces`` ``(nv, m)`` [N, N m] acting alone (the
+    last column with the bias: it holds −c), ζ added to the last column only."""
     M = plant.M  # noqa: N806
-    tau_e = -plant.f
-    if loads is not None:
-        tau_e = tau_e + loads.generalized_force(plant, t, sampled=sampled)
-    B = matrix(plant)  # noqa: N806
     if not dep.size:
-        solved = plant.solve_M(np.column_stack([B, tau_e]))
-        return AffineDynamics(solved[:, :-1], solved[:, -1])
+        return plant.solve_M(forces)
     J_c = plant.J_c  # noqa: N806
     Z = np.zeros((plant.nv, ind.size))  # noqa: N806 - null_basis, J_c,d square
     Z[ind, np.arange(ind.size)] = 1.0
@@ -113,8 +102,37 @@ def affine_dynamics(plant: Plant, matrix: ActuatorMatrix, loads: AppliedLoads | 
     Z[dep] = -solved[:, :-1]
     zeta = np.zeros(plant.nv)
     zeta[dep] = solved[:, -1]
-    _, reduced, info = lapack.dposv(Z.T @ M @ Z, Z.T @ np.column_stack([B, tau_e - M @ zeta]))
+    forces = forces.copy()
+    forces[:, -1] -= M @ zeta
+    _, reduced, info = lapack.dposv(Z.T @ M @ Z, Z.T @ forces)
     if info:
         raise SolverError(f"the reduced inertia matrix is not positive definite (dposv "
                           f"info {info})")
-    return AffineDynamics(Z @ reduced[:, :-1], Z @ reduced[:, -1] + zeta)
+    out = Z @ reduced
+    out[:, -1] += zeta
+    return out
+
+
+def affine_dynamics(plant: Plant, actuators: NDArray[np.float64],
+                    external: NDArray[np.float64], dep: NDArray[np.int64],
+                    ind: NDArray[np.int64], h: float | None) -> AffineDynamics:
+    """q̈ = A f + a₀ at the plant's state (module docstring).
+
+    Args:
+        plant: The plant at the state.
+        actuators: ``(nv, k)`` B at the state (:class:`ActuatorMatrix`).
+        external: ``(nv,)`` τ_e, the external loads' generalized force [N, N m].
+        dep, ind: Dependent and independent DoFs.
+        h: The integration step [s] that sets Baumgarte's time constant; ``None``: no
+            stabilisation (ζ_d = J_c,d⁻¹ b, for a state on the constraints).
+    """
+    solved = _forward(plant, np.column_stack([actuators, external - plant.f]), dep, ind, h)
+    return AffineDynamics(solved[:, :-1], solved[:, -1])
+
+
+def accelerations(plant: Plant, applied: NDArray[np.float64], dep: NDArray[np.int64],
+                  ind: NDArray[np.int64], h: float) -> NDArray[np.float64]:
+    """``(nv,)`` q̈ at the plant's state under the generalized force ``applied`` ``(nv,)``
+    [N, N m] (actuators and external loads, e.g. held from the start of an interval), as
+    :func:`affine_dynamics` gives it, in one solve."""
+    return _forward(plant, (applied - plant.f)[:, None], dep, ind, h)[:, 0]

@@ -12,9 +12,14 @@ Every control interval [t_k, t_k + Δ] (Δ = ``cmc_time_window``), at the state 
    (:func:`~tsmc.pipelines.rra.target.solve_target`): unlike joint-space CMC, where the
    root's residuals are whatever the tracked accelerations need, weak residuals (small
    F_opt) are expensive, so the kinematics deviate a little from the motion instead;
-4. the state advances by one semi-implicit Euler step with the forces held,
-   q̇_{k+1} = q̇_k + Δ q̈, q_{k+1} = q_k ⊕ Δ q̇_{k+1} (Baumgarte's stabilisation keeps it
-   on the constraints).
+4. the state advances by ``steps`` steps of h = Δ / steps with the generalized forces of
+   step 2 held, B f + τ_e (as the CMC loop holds the loads: re-evaluated at each step, a
+   ground reaction whose point stays fixed in the ground acts as a spring on the light
+   foot segments): q ← q ⊕ h (q̇ + h q̈ / 2), then q̇ ← q̇ + h q̈, with q̈(q, q̇)
+   re-evaluated at each later step's state
+   (:func:`~tsmc.pipelines.rra.dynamics.accelerations`; Baumgarte's stabilisation keeps
+   it on the constraints). OpenSim integrates with an error-controlled Runge–Kutta–Merson
+   method; the measured effect of ``steps`` is in ``examples/benchmarks/README.md``.
 
 OpenSim evaluates step 2 at a state predicted for t_k + Δ and ramps the controls linearly
 over the interval; with RRA's Δ = 1 ms both are O(Δ) differences.
@@ -28,7 +33,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.pipelines.rra.dynamics import ActuatorMatrix, affine_dynamics
+from tsmc.pipelines.rra.dynamics import ActuatorMatrix, accelerations, affine_dynamics
 from tsmc.pipelines.rra.problem import RraProblem
 from tsmc.pipelines.rra.target import ForceTarget, solve_target
 from tsmc.plant import Plant
@@ -69,6 +74,8 @@ def simulate_rra(problem: RraProblem, plant: Plant) -> TrackedRun:
     cmc = problem.cmc
     acts, loads = cmc.actuators, cmc.loads
     dt = problem.config.time_window
+    steps = problem.config.steps
+    h = dt / steps
     K = cmc.intervals  # noqa: N806
     times = cmc.t0 + dt * np.arange(K + 1)
     x, v, _ = problem.spline(times)
@@ -86,8 +93,10 @@ def simulate_rra(problem: RraProblem, plant: Plant) -> TrackedRun:
     q, qd = cmc.q0.copy(), cmc.v0.copy()
     for k in range(K + 1):
         plant.set_state(q, qd)
-        dyn = affine_dynamics(plant, matrix, loads, float(t_loads[k]), cmc.dependent,
-                              cmc.independent, dt, sampled=None if loads is None else sampled[k])
+        B = matrix(plant)  # noqa: N806
+        external = np.zeros(plant.nv) if loads is None else loads.generalized_force(
+            plant, float(t_loads[k]), sampled=sampled[k])
+        dyn = affine_dynamics(plant, B, external, cmc.dependent, cmc.independent, h)
         error = x[k] - q[problem.tracked_qpos]
         desired = a_ahead[k] + problem.kv * (v[k] - qd[problem.tracked]) + problem.kp * error
         solution = solve_target(ForceTarget(
@@ -98,7 +107,13 @@ def simulate_rra(problem: RraProblem, plant: Plant) -> TrackedRun:
         violation[k] = float(np.max(np.abs(plant.phi), initial=0.0))
         if k == K:
             break
-        qd = qd + dt * (dyn.A @ solution.force + dyn.a0)
-        q = q.copy()
-        mujoco.mj_integratePos(plant.model, q, qd, dt)
+        qdd = dyn.A @ solution.force + dyn.a0
+        applied = B @ solution.force + external
+        for i in range(steps):
+            if i:
+                plant.set_state(q, qd)
+                qdd = accelerations(plant, applied, cmc.dependent, cmc.independent, h)
+            q = q.copy()
+            mujoco.mj_integratePos(plant.model, q, qd + 0.5 * h * qdd, h)
+            qd = qd + h * qdd
     return TrackedRun(times, rec_q, rec_u, rec_f, rec_e, bounded, violation)

@@ -39,7 +39,12 @@ from tsmc.pipelines.rra.adjusted_model import (
 )
 from tsmc.pipelines.rra.adjustment import com_adjustment
 from tsmc.pipelines.rra.averages import inverse_dynamics_forces, wrench_averages
-from tsmc.pipelines.rra.config import DEFAULT_FILTER_HZ, DEFAULT_TIME_WINDOW, RraConfig
+from tsmc.pipelines.rra.config import (
+    DEFAULT_FILTER_HZ,
+    DEFAULT_STEPS,
+    DEFAULT_TIME_WINDOW,
+    RraConfig,
+)
 from tsmc.pipelines.rra.loop import simulate_rra
 from tsmc.pipelines.rra.problem import prepare_rra
 from tsmc.pipelines.rra.result import RraResult
@@ -83,7 +88,7 @@ def rra_inputs(
     motion: str | Path | None = None, tasks: str | Path | None = None,
     actuators: str | Path | None = None, external_loads: str | Path | None = None,
     constraints: str | Path | None = None, t0: float | None = None,
-    t1: float | None = None, time_window: float | None = None,
+    t1: float | None = None, time_window: float | None = None, steps: int = DEFAULT_STEPS,
     filter_hz: float | None | object = _UNSET, com_body: str | None | object = _UNSET,
     apply_mass_changes: bool = False,
 ) -> RraInputs:
@@ -127,7 +132,7 @@ def rra_inputs(
         t1=pick(t1, None if rra is None else rra.final_time),
         time_window=time_window if time_window is not None else (
             DEFAULT_TIME_WINDOW if rra is None else rra.cmc_time_window),
-        filter_hz=filter_hz, com_body=com_body,
+        steps=steps, filter_hz=filter_hz, com_body=com_body,
         com_t0=rra.initial_time_for_com_adjustment if use_setup_com_window else None,
         com_t1=rra.final_time_for_com_adjustment if use_setup_com_window else None,
         apply_mass_changes=apply_mass_changes)
