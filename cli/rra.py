@@ -14,10 +14,11 @@ _HELP = ("residual reduction (OpenSim's RRA): shift a body's centre of mass, rec
 _EPILOG = """
 steps: (1) average residuals of the filtered motion by inverse dynamics -> the adjusted
 body's centre-of-mass shift (dx = -MZ/W, dz = +MX/W in its frame, W its weight) and the
-recommended total mass change FY/g, distributed over the bodies by mass; (2) the motion is
-tracked on the adjusted model: every control interval (the time window) the actuator forces
-minimise sum (f/F_opt)^2 + sum w (qdd - qdd*)^2 within their control bounds, so weak
-residuals (small optimal forces) let the kinematics deviate instead.
+recommended total mass change FY/g_y (g_y = -9.81 m/s^2), distributed over the bodies by
+mass; (2) the motion is tracked on the adjusted model: every control interval (the time
+window) the actuator forces minimise sum (f/F_opt)^2 + sum w (qdd - qdd*)^2 within their
+control bounds, so weak residuals (small optimal forces) let the kinematics deviate
+instead.
 --setup (an OpenSim RRATool setup) supplies every input, resolved relative to the setup
 file; a flag given overrides it. Defaults without a setup: --time-window 0.001, --filter 6
 (OpenSim's FIR low-pass), --com-body the heaviest body.

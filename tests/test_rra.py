@@ -510,3 +510,16 @@ def test_cli_without_adjustment_or_filter_writes_no_model(data_dir, tmp_path, ca
                      str(gait / "subject01_Setup_RRA.xml"), "--filter", "40",
                      "-o", str(tmp_path / "x")]) == 2
     assert "Nyquist" in capsys.readouterr().err
+
+
+def test_inputs_without_a_setup_take_the_defaults(data_dir):
+    gait = data_dir / "gait2354"
+    inputs = rra_inputs(model=gait / "subject01_simbody.osim",
+                        motion=gait / "reference" / "subject01_walk1_ik.mot",
+                        actuators=gait / "gait2354_RRA_Actuators.xml")
+    config = inputs.config
+    assert config.com_body == "torso"  # the heaviest body
+    assert (config.filter_hz, config.time_window, config.steps) == (6.0, 0.001, 1)
+    assert inputs.tasks is None and inputs.constraints is None
+    with pytest.raises(InputError, match="no model"):
+        rra_inputs(motion=gait / "reference" / "subject01_walk1_ik.mot")
