@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -523,3 +524,25 @@ def test_inputs_without_a_setup_take_the_defaults(data_dir):
     assert inputs.tasks is None and inputs.constraints is None
     with pytest.raises(InputError, match="no model"):
         rra_inputs(motion=gait / "reference" / "subject01_walk1_ik.mot")
+
+
+def test_applied_mass_changes_reach_the_written_models(data_dir, tmp_path):
+    """With --apply-mass-changes each body of the .osim and of the MJCF gets its share
+    Δm m_i / Σ m, so the total mass changes by Δm (gait2354 subject01: 72.6 kg); the torso
+    COM is shifted as without."""
+    gait = data_dir / "gait2354"
+    inputs = rra_inputs(setup=gait / "subject01_Setup_RRA.xml",
+                        motion=gait / "reference" / "subject01_walk1_ik.mot", t1=0.8,
+                        apply_mass_changes=True)
+    run = run_rra(inputs)
+    summary = write_rra(run, tmp_path)
+    total = summary["mass_change_total_kg"]
+    assert summary["mass_changes_applied"] and abs(total) > 0.1
+    written = mujoco.MjModel.from_xml_path(
+        str(tmp_path / "subject01_walk1_ik_adjusted_model.xml"))
+    np.testing.assert_allclose(np.sum(written.body_mass), 72.6 + total, atol=1e-3)
+    np.testing.assert_allclose(written.body_ipos[written.body("torso").id],
+                               summary["com_adjusted_m"], atol=1e-12)
+    osim = (tmp_path / "subject01_walk1_ik_adjusted_model.osim").read_text()
+    masses = [float(m) for m in re.findall(r"<mass>([^<]+)</mass>", osim)]
+    assert sum(masses) == pytest.approx(72.6 + total, abs=1e-3)
