@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from tsmc.errors import UnknownNameError
 from tsmc.io.atomic import atomic_text, output_set
+from tsmc.io.frame_times import FrameTimes
 from tsmc.io.goals import GoalSet, write_goals
 from tsmc.io.storage import FORMATS, write_storage
 from tsmc.reports.markers import MarkerErrors, marker_error_table
@@ -54,6 +55,9 @@ SUMMARY_KEYS = (
     "marker_error_max_m",
     "constraint_violation_max",
     "wall_s",
+    "filter_hz",
+    "marker_filter_hz",
+    "frame_times",
 )
 """Keys every ``_summary.json`` has (more may follow)."""
 
@@ -90,6 +94,12 @@ class IkRun:
             frame only, the rest 0).
         started: ``time.perf_counter()`` when :func:`tsmc.pipelines.ik.run_ik` began to
             read the inputs [s]; :func:`write_ik` measures ``wall_s`` from it.
+        frame_times: Where the frame times came from (:func:`tsmc.io.frame_times.frame_times`);
+            ``None``: not recorded.
+        filter_hz: Cutoff [Hz] of the kinematics filter of the coordinates the goals come
+            from, or ``None``.
+        marker_filter_hz: Low-pass cutoff of the markers the solvers tracked [Hz], or
+            ``None``.
     """
 
     method: str
@@ -107,6 +117,9 @@ class IkRun:
     timings: Mapping[str, float]
     iterations: NDArray[np.int64]
     started: float
+    frame_times: FrameTimes | None = None
+    filter_hz: float | None = None
+    marker_filter_hz: float | None = None
 
     def summary(self, wall_s: float) -> dict:
         """The ``_summary.json`` content (:data:`SUMMARY_KEYS` first), JSON-ready."""
@@ -122,6 +135,9 @@ class IkRun:
             "marker_error_max_m": _finite(np.nanmax(self.errors.max)),
             "constraint_violation_max": float(self.constraint_violation_max),
             "wall_s": float(wall_s),
+            "filter_hz": self.filter_hz,
+            "marker_filter_hz": self.marker_filter_hz,
+            "frame_times": None if self.frame_times is None else self.frame_times.summary(),
             "t0": float(self.time[0]),
             "t1": float(self.time[-1]),
             "timings_s": {k: float(v) for k, v in self.timings.items()},
@@ -181,7 +197,7 @@ def write_ik(run: IkRun, outdir: str | Path | None = None, *, format: str = "sto
                       rotational=run.rotational, format=format,
                       comments=("Units are S.I. units (second, meters, Newtons, ...)",
                                 "Angles are in degrees."),
-                      metadata={"tsmc_method": run.method})
+                      metadata=_motion_metadata(run))
         write_storage(paths["marker_errors"], marker_error_table(run.errors),
                       name="Model Marker Errors from IK", format=format)
         write_goals(paths["goals"], run.goals, digits=GOALS_DIGITS)
@@ -193,6 +209,19 @@ def write_ik(run: IkRun, outdir: str | Path | None = None, *, format: str = "sto
         with atomic_text(paths["summary"]) as handle:
             handle.write(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     return summary
+
+
+def _motion_metadata(run: IkRun) -> dict[str, str]:
+    """Header lines of ``_ik.mot``: the method, the frame times' source and the markers'
+    cutoff (``marker_filter_hz``, only when the markers were filtered). The coordinates
+    are the solution, not low-passed: no ``filter_hz``, so that ``tsmc cmc`` filters them
+    as measured kinematics (:func:`tsmc.io.kinematics_filter.cmc_filter`)."""
+    metadata = {"tsmc_method": run.method}
+    if run.frame_times is not None:
+        metadata["frame_times"] = run.frame_times.used
+    if run.marker_filter_hz is not None:
+        metadata["marker_filter_hz"] = repr(run.marker_filter_hz)
+    return metadata
 
 
 # ----------------------------------------------------------------------------- report
@@ -219,6 +248,14 @@ def format_report(run: IkRun) -> str:
         f"- method: `{run.method}`",
         f"- model: `{run.model}`",
         f"- frames: {run.time.size} ({run.time[0]:.4g}–{run.time[-1]:.4g} s)",
+        f"- {run.frame_times.note if run.frame_times is not None else 'frame times: as given'}",
+        "- goals: from the solved coordinates " + (
+            "as solved (not filtered)" if run.filter_hz is None else
+            f"low-passed at {run.filter_hz:g} Hz by OpenSim's kinematics filter (3rd-order "
+            "Butterworth, forward and backward); `_ik.mot` holds them unfiltered"),
+        "- markers tracked: " + ("as recorded (not filtered)" if run.marker_filter_hz is None
+                                 else f"low-pass {run.marker_filter_hz:g} Hz (zero lag)")
+        + "; marker errors against the markers as recorded",
         f"- markers used: {len(e.names)}",
         f"- marker RMS per frame: mean {np.nanmean(e.rms) * 1e3:.3f} mm, "
         f"max {np.nanmax(e.rms) * 1e3:.3f} mm",
