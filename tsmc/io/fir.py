@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError
+from tsmc.io.kinematics_filter import check_cutoff
 
 __all__ = ["FIR_ORDER", "FIR_PAD", "lowpass_fir", "reflect_pad"]
 
@@ -41,7 +42,8 @@ def reflect_pad(x: NDArray[np.float64], pad: int) -> NDArray[np.float64]:
 
 
 def lowpass_fir(t: ArrayLike, x: ArrayLike, cutoff_hz: float, *, order: int = FIR_ORDER,
-                pad: int = FIR_PAD) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                pad: int = FIR_PAD, source: str = "the samples"
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Pad and filter uniformly sampled data as OpenSim does (module docstring).
 
     Args:
@@ -49,26 +51,26 @@ def lowpass_fir(t: ArrayLike, x: ArrayLike, cutoff_hz: float, *, order: int = FI
         x: ``(N,)`` or ``(N, d)`` samples.
         cutoff_hz: Cutoff f [Hz], below the Nyquist frequency 1 / (2 T).
         order: M; pad: P (≥ 0).
+        source: Names the data in the messages (e.g. the file).
 
     Returns:
         ``(t_padded (N + 2P,), x_filtered (N + 2P, ...))``.
 
     Raises:
         InputError: Fewer than ``max(P, M) + 1`` samples, non-uniform times, or a cutoff
-            not in (0, Nyquist).
+            not in (0, Nyquist) (:func:`~tsmc.io.kinematics_filter.check_cutoff`).
     """
     t = np.asarray(t, dtype=np.float64)
     x = np.asarray(x, dtype=np.float64)
     if t.size < max(pad, order) + 1:
-        raise InputError(f"the low-pass FIR filter needs at least {max(pad, order) + 1} "
-                         f"samples, got {t.size}")
+        raise InputError(f"{source}: the low-pass FIR filter needs at least "
+                         f"{max(pad, order) + 1} samples, got {t.size}")
     step = (t[-1] - t[0]) / (t.size - 1)
     if np.max(np.abs(np.diff(t) - step)) > UNIFORM_TOLERANCE * step:
-        raise InputError("the low-pass FIR filter needs uniformly spaced times")
-    nyquist = 0.5 / step
-    if not 0.0 < cutoff_hz < nyquist:
-        raise InputError(f"filter cutoff {cutoff_hz:g} Hz must be in (0, {nyquist:g}) Hz, "
-                         "the Nyquist frequency of the samples")
+        raise InputError(f"{source}: the low-pass FIR filter needs uniformly spaced times")
+    if not cutoff_hz > 0.0:
+        raise InputError(f"{source}: the low-pass cutoff must be positive, got {cutoff_hz:g}")
+    check_cutoff(cutoff_hz, 1.0 / step, source=source)
     padded = reflect_pad(x, pad) if pad else x
     s = reflect_pad(padded, order)
     k = np.arange(-order, order + 1)

@@ -5,12 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
 
-__all__ = ["DEFAULT_FILTER_HZ", "DEFAULT_STEPS", "DEFAULT_TIME_WINDOW", "RraConfig"]
-
-DEFAULT_FILTER_HZ = 6.0
-"""Low-pass cutoff of measured kinematics without a setup [Hz] (OpenSim's usual 6 Hz)."""
+__all__ = ["DEFAULT_STEPS", "DEFAULT_TIME_WINDOW", "RraConfig"]
 
 DEFAULT_TIME_WINDOW = 0.001
 """OpenSim's recommended ``cmc_time_window`` for RRA [s]."""

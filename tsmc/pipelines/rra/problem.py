@@ -104,7 +104,7 @@ def _filtered_spline(motion: str | Path, plant: Plant, names: list[str],
     values = data.iloc[:, [columns[n] for n in names]].to_numpy(dtype=np.float64)
     if cutoff_hz is None:
         return times, QuinticSpline(times, values)
-    padded_t, filtered = lowpass_fir(times, values, cutoff_hz)
+    padded_t, filtered = lowpass_fir(times, values, cutoff_hz, source=str(motion))
     return times, QuinticSpline(padded_t, filtered)
 
 

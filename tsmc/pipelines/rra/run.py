@@ -25,6 +25,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
 from tsmc.io.rra_setup import read_rra_setup
@@ -39,12 +40,7 @@ from tsmc.pipelines.rra.adjusted_model import (
 )
 from tsmc.pipelines.rra.adjustment import com_adjustment
 from tsmc.pipelines.rra.averages import inverse_dynamics_forces, wrench_averages
-from tsmc.pipelines.rra.config import (
-    DEFAULT_FILTER_HZ,
-    DEFAULT_STEPS,
-    DEFAULT_TIME_WINDOW,
-    RraConfig,
-)
+from tsmc.pipelines.rra.config import DEFAULT_STEPS, DEFAULT_TIME_WINDOW, RraConfig
 from tsmc.pipelines.rra.loop import simulate_rra
 from tsmc.pipelines.rra.problem import prepare_rra
 from tsmc.pipelines.rra.result import RraResult
@@ -96,7 +92,7 @@ def rra_inputs(
     the setup file, as OpenSim resolves them), else the default.
 
     Defaults without a setup: Δ = :data:`~tsmc.pipelines.rra.config.DEFAULT_TIME_WINDOW`,
-    filter :data:`~tsmc.pipelines.rra.config.DEFAULT_FILTER_HZ`, the heaviest body
+    filter :data:`tsmc.defaults.DEFAULT_FILTER_HZ`, the heaviest body
     adjusted. ``filter_hz=None`` and ``com_body=None`` mean none (not the default).
 
     Raises:
@@ -220,7 +216,7 @@ def run_rra(inputs: RraInputs) -> RraRun:
         for d in ind if int(model.jnt_type[model.dof_jntid[d]]) in (HINGE, SLIDE))
     joints = object_names(model, mujoco.mjtObj.mjOBJ_JOINT)
     tracked = tuple(joints[model.dof_jntid[d]] for d in problem.tracked)
-    metadata = {"time_window": repr(config.time_window),
+    metadata = {"tsmc_mode": "rra", "time_window": repr(config.time_window),
                 "filter_hz": "none" if config.filter_hz is None else repr(config.filter_hz),
                 "adjusted_body": config.com_body or "none",
                 "motion": inputs.motion.name}
