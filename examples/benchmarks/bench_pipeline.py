@@ -13,6 +13,11 @@ On gait2354 walk1 (``../shared/data/gait2354``):
   (forces, moments), the median Pearson r of the 54 excitations against OpenSim's run,
   the SO failures, the residuals and reserves of the first and last control intervals
   against twice their maxima over the rest (no transients at the window's ends);
+* **IK → RRA → CMC, defaults.** ``tsmc ik`` (TSDIK), ``tsmc rra`` on its ``_ik.mot`` with
+  the shipped RRA setup, then joint-space ``tsmc cmc`` on the adjusted kinematics with the
+  adjusted model and the shipped CMC tasks and actuators; with ``--opensim`` against
+  OpenSim's RRA (its setup) on OpenSim's IK then OpenSim's CMC from its shipped setup on
+  that RRA's model and kinematics: residual maxima and ratios, median r, SO failures;
 * **the paper's pairing** (Sec. III-C): TSCMC on TSDIK's goals against joint-space CMC on
   opt IK's coordinates, both through tsmc with the defaults: their residual maxima and
   the median r between their excitations.
@@ -47,6 +52,7 @@ from tsmc.model.loading import load_model_any  # noqa: E402
 from tsmc.pipelines.cmc import CmcConfig, run_cmc, write_cmc  # noqa: E402
 from tsmc.pipelines.ik import IkConfig, run_ik  # noqa: E402
 from tsmc.pipelines.ik_outputs import write_ik  # noqa: E402
+from tsmc.pipelines.rra import rra_inputs, run_rra, write_rra  # noqa: E402
 from tsmc.plant import Plant  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -113,7 +119,8 @@ def tsmc_cmc(plant: Plant, goals: Path, out: Path, name: str, t0: float, t1: flo
 
 def opensim_ik_cmc(t0: float, t1: float, out: Path) -> dict:
     """OpenSim's IK from its setup, then its CMC on that IK with the 6 Hz filter and the
-    IK's model: wall times, residual maxima and the controls file."""
+    IK's model, and its RRA on that IK then its CMC on the RRA's model and kinematics: wall
+    times, and per CMC run the recorded window, residual maxima and controls file."""
     import opensim  # noqa: PLC0415 - optional oracle
 
     opensim.Logger.removeFileSink()  # else opensim.log lands beside the setup it loads
@@ -140,13 +147,30 @@ def opensim_ik_cmc(t0: float, t1: float, out: Path) -> dict:
     if not cmc.run():
         raise RuntimeError("OpenSim's CMC failed")
     cmc_wall = time.perf_counter() - start
+    # RRA on that IK from its shipped setup (it writes the adjusted model and ResultsRRA/
+    # where the shipped CMC setup reads them), then CMC from the shipped setup
+    rra = opensim.RRATool(str(work / "subject01_Setup_RRA.xml"))
+    rra.setDesiredKinematicsFileName(str(work / "opensim_ik.mot"))
+    start = time.perf_counter()
+    if not rra.run():
+        raise RuntimeError("OpenSim's RRA failed")
+    rra_wall = time.perf_counter() - start
+    after_rra = opensim.CMCTool(str(work / "subject01_Setup_CMC.xml"))
+    after_rra.setInitialTime(t0)
+    after_rra.setFinalTime(t1)
+    after_rra.setResultsDir(str(work / "cmc_rra"))
+    if not after_rra.run():
+        raise RuntimeError("OpenSim's CMC after RRA failed")
     os.chdir(ROOT)
-    forces = work / "cmc" / "subject01_walk1_Actuation_force.sto"
-    recorded, _ = read_storage(forces, rotational=lambda c: False)
+    runs = {}
+    for key, folder in (("ik_cmc", work / "cmc"), ("rra_cmc", work / "cmc_rra")):
+        forces = folder / "subject01_walk1_Actuation_force.sto"
+        recorded, _ = read_storage(forces, rotational=lambda c: False)
+        runs[key] = {"window_s": [float(recorded.index[0]), float(recorded.index[-1])],
+                     "residual_max": residual_maxima(forces, t0, t1),
+                     "controls": str(folder / "subject01_walk1_controls.sto")}
     return {"ik_wall_s": round(ik_wall, 3), "cmc_wall_s": round(cmc_wall, 3),
-            "window_s": [float(recorded.index[0]), float(recorded.index[-1])],
-            "residual_max": residual_maxima(forces, t0, t1),
-            "controls": str(work / "cmc" / "subject01_walk1_controls.sto")}
+            "rra_wall_s": round(rra_wall, 3), **runs}
 
 
 def main() -> None:
@@ -182,6 +206,19 @@ def main() -> None:
         "reserve_max_Nm": task["reserve_max_Nm"],
         "window_ends": end_intervals(task_dir / "tscmc_actuation_force.sto")}
     pairing_r = median_r(task_dir / "tscmc_controls.sto", joint_dir / "joint_opt_controls.sto")
+    rra_run = run_rra(rra_inputs(setup=DATA / "subject01_Setup_RRA.xml",
+                                 motion=Path(ik["tsdik"]["outputs"]["motion"])))
+    rra_summary = write_rra(rra_run, out / "rra")
+    adjusted = out / "rra" / "subject01_walk1_ik_adjusted_model.osim"
+    after, after_dir = tsmc_cmc(Plant(load_model_any(adjusted)),
+                                out / "rra" / "subject01_walk1_ik_rra_kinematics_q.sto", out,
+                                "rra_cmc", args.t0, args.t1,
+                                tasks=DATA / "gait2354_CMC_Tasks.xml")
+    results["rra_cmc"] = {
+        "rra_wall_s": round(rra_summary["wall_s"], 3), "so_failures": after["so_failures"],
+        "residual_max": {**after["residual_force_max_N"], **after["residual_moment_max_Nm"]},
+        "reserve_max_Nm": after["reserve_max_Nm"],
+        "window_ends": end_intervals(after_dir / "rra_cmc_actuation_force.sto")}
     results["paper_pairing"] = {
         "tscmc_on_tsdik_goals": results["ik_cmc"]["residual_max"],
         "joint_cmc_on_opt_coordinates": {**joint["residual_force_max_N"],
@@ -190,16 +227,20 @@ def main() -> None:
         "so_failures": [task["so_failures"], joint["so_failures"]]}
     if args.opensim:
         theirs = opensim_ik_cmc(args.t0, args.t1, out)
-        lo, hi = theirs["window_s"]
-        ours = residual_maxima(task_dir / "tscmc_actuation_force.sto", lo, hi)
-        r, count = median_r(task_dir / "tscmc_controls.sto", Path(theirs["controls"]))
-        results["opensim_ik_cmc"] = {k: v for k, v in theirs.items() if k != "controls"}
-        results["ik_cmc"].update({
-            "residual_max_over_opensims_window": ours,
-            "ratio_to_opensim": ratios(ours, theirs["residual_max"]),
-            "median_r_vs_opensim": r, "muscles_with_r": count,
-            "speedup_vs_opensim": round(theirs["cmc_wall_s"] / task_wall, 1)})
+        results["opensim"] = {k: v if not isinstance(v, dict) else
+                              {kk: vv for kk, vv in v.items() if kk != "controls"}
+                              for k, v in theirs.items()}
+        for key, folder in (("ik_cmc", task_dir / "tscmc"), ("rra_cmc", after_dir / "rra_cmc")):
+            lo, hi = theirs[key]["window_s"]
+            ours = residual_maxima(Path(f"{folder}_actuation_force.sto"), lo, hi)
+            r, count = median_r(Path(f"{folder}_controls.sto"), Path(theirs[key]["controls"]))
+            results[key].update({
+                "residual_max_over_opensims_window": ours,
+                "ratio_to_opensim": ratios(ours, theirs[key]["residual_max"]),
+                "median_r_vs_opensim": r, "muscles_with_r": count})
+        results["ik_cmc"]["speedup_vs_opensim"] = round(theirs["cmc_wall_s"] / task_wall, 1)
     print("ik -> cmc", json.dumps(results["ik_cmc"]))
+    print("ik -> rra -> cmc", json.dumps(results["rra_cmc"]))
     shutil.rmtree(out, ignore_errors=True)
     print(json.dumps(results))
 
