@@ -90,6 +90,14 @@ def add_format_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_rotate_option(parser: argparse.ArgumentParser, *, what: str) -> None:
+    """``--rotate AXIS:DEG[,AXIS:DEG]``: rotation of ``what`` from a C3D's lab frame."""
+    parser.add_argument("--rotate", default=None, metavar="AXIS:DEG[,AXIS:DEG]",
+                        help=f"rotate {what} from the lab frame, about fixed lab axes in the "
+                        "order given, e.g. x:-90 from a Z-up lab to OpenSim's Y-up "
+                        "(default: as recorded)")
+
+
 def add_json_option(parser: argparse.ArgumentParser) -> None:
     """``--json FILE``: machine-readable result (``-`` for stdout)."""
     parser.add_argument("--json", metavar="FILE", default=None, help="write JSON ('-': stdout)")

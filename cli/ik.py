@@ -12,6 +12,7 @@ from ._common import (
     GAIT,
     add_format_option,
     add_json_option,
+    add_rotate_option,
     add_subcommand,
     check_outputs,
     cutoff_or_none,
@@ -56,7 +57,8 @@ def register(sub) -> None:
             f"--setup {GAIT}/subject01_Setup_IK.xml --method opt -o out/ik_walk1_opt",
         ),
     )
-    parser.add_argument("trial", metavar="TRIAL.trc", help="marker trial (TRC)")
+    parser.add_argument("trial", metavar="TRIAL.trc", help="marker trial (TRC, or C3D with "
+                        "tsmc[c3d])")
     parser.add_argument("--model", required=True, metavar="MODEL",
                         help="MJCF model (.xml) or OpenSim model (.osim, converted)")
     parser.add_argument("--setup", metavar="IK_SETUP.xml", default=None,
@@ -86,6 +88,7 @@ def register(sub) -> None:
                         "the time column is a rounding of them, else the column), rate "
                         "(always from DataRate; needs consecutive frames) or column (as "
                         "written) (default: %(default)s)")
+    add_rotate_option(parser, what="a C3D trial's markers")
     parser.add_argument("-o", "--outdir", metavar="OUTDIR", default=None,
                         help="output folder (default: beside the trial)")
     add_format_option(parser)
@@ -106,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     config = IkConfig(method=args.method, t0=args.t0, t1=args.t1,
                       constraint_model=args.constraint_model, filter_hz=args.filter,
                       marker_filter_hz=args.marker_filter,
-                      times=args.times)
+                      times=args.times, rotate=args.rotate)
     progress = None if args.quiet else ProgressBar(f"ik {args.method}")
     result = run_ik(args.model, args.trial, setup=args.setup, config=config,
                     progress=progress)

@@ -19,6 +19,9 @@ what it returned, atomically, and is what the subcommand calls next:
 * ``convert(osim_path, *, lenient) -> (mjcf_xml, ConversionReport)``;
   ``write_convert(mjcf_xml, path) -> Path``;
 * ``inspect(model, *, source) -> ModelSummary``;
+* ``read_c3d(path, *, rotation, cop_threshold) -> C3dTrial`` (markers and force-plate
+  wrenches, needs ``tsmc[c3d]``); ``export_c3d(path, outdir, *, config) -> dict`` writes
+  the ``.trc``, GRF ``.mot`` and ExternalLoads ``.xml`` of ``tsmc c3d``;
 * ``simulate(plant, tasks, *, config, q0, qd0) -> SimulationResult``, the torque-driven
   task-space simulation of a :class:`Plant` with :class:`TrackedTask` goals;
 * ``MuscleSet.from_model(path)``: a model's OpenSim muscles with their own curves and
@@ -50,6 +53,9 @@ __version__ = "0.1.0"
 _LAZY = {
     "load_model": "tsmc.model.loading:load_model_any",
     "read_trc": "tsmc.io.trc:read_trc",
+    "read_c3d": "tsmc.io.c3d:read_c3d",
+    "export_c3d": "tsmc.pipelines.c3d_export:export_c3d",
+    "C3dConfig": "tsmc.pipelines.c3d_export:C3dConfig",
     "MarkerTrajectory": "tsmc.io.marker_trajectory:MarkerTrajectory",
     "ik": "tsmc.pipelines.ik:run_ik",
     "write_ik": "tsmc.pipelines.ik_outputs:write_ik",

@@ -38,6 +38,7 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import FileFormatError, InputError
+from tsmc.io.atomic import atomic_text
 from tsmc.io.storage import read_storage
 from tsmc.io.storage_parser import StorageHeader
 from tsmc.io.xml import XmlDocument
@@ -389,3 +390,53 @@ def read_external_loads(
         forces=tuple(series), datafile=source, lowpass_cutoff_hz=cutoff,
         name=loads.get("name", ""),
     )
+
+
+def write_external_loads(path: str | Path, specs: tuple[ExternalForceSpec, ...], *,
+                         datafile: str, name: str = "ExternalLoads") -> Path:
+    """Write an OpenSim 4 ``ExternalLoads`` XML file, atomically.
+
+    Every spec becomes an ``<ExternalForce>`` with its body, frames and identifiers
+    (``appliesForce`` false for a disabled one); ``datafile`` is written as given
+    (:func:`read_external_loads` and OpenSim resolve it against the XML's folder).
+
+    Args:
+        path: the ``.xml`` file.
+        specs: the forces, with unique names.
+        datafile: the storage file of the forces, relative to ``path``'s folder.
+        name: the ``ExternalLoads`` element's ``name``.
+
+    Returns:
+        The path written.
+
+    Raises:
+        InputError: no spec, or two with the same name.
+    """
+    path = Path(path)
+    names = [spec.name for spec in specs]
+    if not specs or len(set(names)) != len(names):
+        raise InputError(f"{path}: external loads need forces with unique names, got "
+                         f"{names}")
+    root = ET.Element("OpenSimDocument", Version="40000")
+    loads = ET.SubElement(root, "ExternalLoads", name=name)
+    objects = ET.SubElement(loads, "objects")
+    for spec in specs:
+        node = ET.SubElement(objects, "ExternalForce", name=spec.name)
+        for tag, text in (
+            ("appliesForce", "false" if spec.disabled else "true"),
+            ("applied_to_body", spec.applied_to_body),
+            ("force_expressed_in_body", spec.force_expressed_in_body),
+            ("point_expressed_in_body", spec.point_expressed_in_body),
+            ("force_identifier", spec.force_identifier),
+            ("point_identifier", spec.point_identifier),
+            ("torque_identifier", spec.torque_identifier),
+            ("data_source_name", spec.data_source_name),
+        ):
+            ET.SubElement(node, tag).text = text
+    ET.SubElement(loads, "groups")
+    ET.SubElement(loads, "datafile").text = datafile
+    ET.indent(root, space="\t")
+    with atomic_text(path) as handle:
+        handle.write('<?xml version="1.0" encoding="UTF-8" ?>\n')
+        handle.write(ET.tostring(root, encoding="unicode") + "\n")
+    return path

@@ -74,6 +74,7 @@ from tsmc.control.tasks import OrientationTask, PositionTask
 from tsmc.defaults import DEFAULT_FILTER_HZ, METHODS, TIMES
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import OrientationSpline, PositionSpline
+from tsmc.io.c3d import parse_rotation, read_c3d_markers
 from tsmc.io.filters import lowpass_iir
 from tsmc.io.frame_times import frame_times
 from tsmc.io.goals import GoalSet, TaskGoals
@@ -121,6 +122,8 @@ class IkConfig:
             (both methods), or ``None`` (default: tracked as recorded).
         times: Frame times (:data:`tsmc.defaults.TIMES`, :func:`tsmc.io.frame_times.frame_times`).
         max_gap: Longest marker gap bridged by splines [s] (goals, filtering).
+        rotate: Lab-to-model rotation of a ``.c3d`` trial's markers
+            (:func:`tsmc.io.c3d.parse_rotation`, e.g. ``x:-90``); ``None``: as recorded.
         opt: Settings of the optimisation solver (also the first frame of TSDIK).
     """
 
@@ -132,6 +135,7 @@ class IkConfig:
     marker_filter_hz: float | None = None
     times: str = "auto"
     max_gap: float = 0.1
+    rotate: str | None = None
     opt: OptIkConfig = field(default_factory=OptIkConfig)
 
     def __post_init__(self) -> None:
@@ -330,7 +334,7 @@ def run_ik(
     Args:
         model_path: MJCF or ``.osim`` model (:func:`tsmc.model.loading.load_model_any`),
             or a loaded MuJoCo model (named ``<MjModel>`` in the outputs).
-        trial: The ``.trc`` file, or markers already read (positions in metres; named by
+        trial: The ``.trc`` or ``.c3d`` file, or markers already read (positions in metres; named by
             their header's file name, as OpenSim writes it into a TRC file).
         setup: Optional OpenSim IK setup (weights, coordinate tasks, time range).
         config: Settings; ``config.t0``/``t1`` override the setup's time range.
@@ -358,7 +362,8 @@ def run_ik(
                              f"'{markers.units}' (read_trc converts them)")
     else:
         trial = Path(trial)
-        markers = read_trc(trial)
+        markers = (read_c3d_markers(trial, rotation=parse_rotation(config.rotate))
+                   if trial.suffix.lower() == ".c3d" else read_trc(trial))
     timing = frame_times(markers, mode=config.times)
     markers = timing.apply(markers)
     ik_setup = read_ik_setup(setup) if setup is not None else None
