@@ -27,10 +27,10 @@ from collections.abc import Iterator, Sequence
 
 from tsmc.errors import NumericalError, TsmcError
 
-from . import analyze, c3d, cmc, compare, convert, ik, inspect, rra
+from . import analyze, c3d, cmc, compare, convert, ik, inspect, rra, scale
 from ._common import EXAMPLES_NOTE
 
-SUBCOMMANDS = (analyze, c3d, cmc, compare, convert, ik, inspect, rra)
+SUBCOMMANDS = (analyze, c3d, cmc, compare, convert, ik, inspect, rra, scale)
 
 EXIT_CODES = (
     (0, "success"),

@@ -236,6 +236,33 @@ def read_ik_setup(path: str | Path) -> IkSetup:
     constraint_weight = doc.number(tool, "constraint_weight", default=math.inf, finite=False)
     accuracy = doc.number(tool, "accuracy", default=1e-5, positive=True)
 
+    marker_tasks, coordinate_tasks = read_ik_tasks(doc, tool)
+    return IkSetup(
+        source=doc.path,
+        name=tool.get("name", ""),
+        model_file=doc.resolve(model_raw),
+        model_file_raw=model_raw,
+        marker_file=doc.resolve(marker_raw),
+        marker_file_raw=marker_raw,
+        output_motion_file=doc.resolve_optional(output_raw),
+        output_motion_file_raw=output_raw,
+        time_range=(time_range[0], time_range[1]),
+        constraint_weight=constraint_weight,
+        accuracy=accuracy,
+        marker_tasks=marker_tasks,
+        coordinate_tasks=coordinate_tasks,
+    )
+
+
+def read_ik_tasks(doc: XmlDocument, tool: ET.Element
+                  ) -> tuple[tuple[IKMarkerTask, ...], tuple[IKCoordinateTask, ...]]:
+    """The marker and coordinate tasks of ``tool``'s ``<IKTaskSet>`` (inline or in the
+    file it names); none when it has no task set.
+
+    Raises:
+        FileFormatError: a malformed value, an unknown ``value_type`` or a task name given
+            twice.
+    """
     marker_tasks: list[IKMarkerTask] = []
     coordinate_tasks: list[IKCoordinateTask] = []
     task_set = tool.find("IKTaskSet")
@@ -270,21 +297,7 @@ def read_ik_setup(path: str | Path) -> IkSetup:
                     value=task_doc.number(task, "value", defaults, default=0.0),
                 )
             )
-    return IkSetup(
-        source=doc.path,
-        name=tool.get("name", ""),
-        model_file=doc.resolve(model_raw),
-        model_file_raw=model_raw,
-        marker_file=doc.resolve(marker_raw),
-        marker_file_raw=marker_raw,
-        output_motion_file=doc.resolve_optional(output_raw),
-        output_motion_file_raw=output_raw,
-        time_range=(time_range[0], time_range[1]),
-        constraint_weight=constraint_weight,
-        accuracy=accuracy,
-        marker_tasks=tuple(marker_tasks),
-        coordinate_tasks=tuple(coordinate_tasks),
-    )
+    return tuple(marker_tasks), tuple(coordinate_tasks)
 
 
 def read_cmc_setup(path: str | Path) -> CmcSetup:

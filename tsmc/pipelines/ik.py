@@ -325,7 +325,7 @@ def run_ik(
     model_path: str | Path | mujoco.MjModel,
     trial: str | Path | MarkerTrajectory,
     *,
-    setup: str | Path | None = None,
+    setup: str | Path | IkSetup | None = None,
     config: IkConfig = IkConfig(),
     progress: Progress | None = None,
 ) -> IkRun:
@@ -336,7 +336,8 @@ def run_ik(
             or a loaded MuJoCo model (named ``<MjModel>`` in the outputs).
         trial: The ``.trc`` or ``.c3d`` file, or markers already read (positions in metres; named by
             their header's file name, as OpenSim writes it into a TRC file).
-        setup: Optional OpenSim IK setup (weights, coordinate tasks, time range).
+        setup: Optional OpenSim IK setup file, or one read (weights, coordinate tasks,
+            time range).
         config: Settings; ``config.t0``/``t1`` override the setup's time range.
         progress: Optional ``progress(done, total)`` over the frames.
 
@@ -366,7 +367,7 @@ def run_ik(
                    if trial.suffix.lower() == ".c3d" else read_trc(trial))
     timing = frame_times(markers, mode=config.times)
     markers = timing.apply(markers)
-    ik_setup = read_ik_setup(setup) if setup is not None else None
+    ik_setup = setup if isinstance(setup, IkSetup) or setup is None else read_ik_setup(setup)
     source = trial.name
     model_markers = model_marker_sites(model)
     if not model_markers:
