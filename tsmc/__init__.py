@@ -22,6 +22,8 @@ what it returned, atomically, and is what the subcommand calls next:
 * ``read_c3d(path, *, rotation, cop_threshold) -> C3dTrial`` (markers and force-plate
   wrenches, needs ``tsmc[c3d]``); ``export_c3d(path, outdir, *, config) -> dict`` writes
   the ``.trc``, GRF ``.mot`` and ExternalLoads ``.xml`` of ``tsmc c3d``;
+* ``scale(setup) -> ScaleRun`` (OpenSim's ScaleTool from its setup file);
+  ``write_scale(run, outdir, *, format) -> dict`` (the ``_summary.json`` written);
 * ``simulate(plant, tasks, *, config, q0, qd0) -> SimulationResult``, the torque-driven
   task-space simulation of a :class:`Plant` with :class:`TrackedTask` goals;
 * ``MuscleSet.from_model(path)``: a model's OpenSim muscles with their own curves and
@@ -56,6 +58,9 @@ _LAZY = {
     "read_c3d": "tsmc.io.c3d:read_c3d",
     "export_c3d": "tsmc.pipelines.c3d_export:export_c3d",
     "C3dConfig": "tsmc.pipelines.c3d_export:C3dConfig",
+    "scale": "tsmc.pipelines.scale:run_scale",
+    "write_scale": "tsmc.pipelines.scale_outputs:write_scale",
+    "ScaleRun": "tsmc.pipelines.scale:ScaleRun",
     "MarkerTrajectory": "tsmc.io.marker_trajectory:MarkerTrajectory",
     "ik": "tsmc.pipelines.ik:run_ik",
     "write_ik": "tsmc.pipelines.ik_outputs:write_ik",

@@ -175,10 +175,7 @@ def read_scale_setup(path: str | Path) -> ScaleSetup:
                                                        default=-1.0)
 
     def text(owner: ET.Element | None, tag: str) -> str:
-        if owner is None:
-            return ""
-        raw = doc.text(owner, tag)
-        return "" if raw.lower() == "unassigned" else raw
+        return "" if owner is None else doc.text(owner, tag)
 
     return ScaleSetup(
         source=doc.path,

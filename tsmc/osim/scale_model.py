@@ -163,18 +163,18 @@ def scale_masses(root: ET.Element, factors: Mapping[str, NDArray[np.float64]], *
         total = sum(masses.values())
         ratio = 1.0 if mass is None or total <= 0.0 else mass / total
         for body in nodes.values():
-            _scale_inertia(body, ratio, _ONE)
+            scale_inertia(body, ratio, _ONE)
         return
     for name, body in nodes.items():
         s = _factor(factors, name)
-        _scale_inertia(body, float(np.prod(s)), s)
+        scale_inertia(body, float(np.prod(s)), s)
     if mass is not None:
         total = sum(float(b.findtext("mass") or 0.0) for b in nodes.values())
         for body in nodes.values():
-            _scale_inertia(body, mass / total if total > 0.0 else 1.0, _ONE)
+            scale_inertia(body, mass / total if total > 0.0 else 1.0, _ONE)
 
 
-def _scale_inertia(body: ET.Element, ratio: float, s: NDArray[np.float64]) -> None:
+def scale_inertia(body: ET.Element, ratio: float, s: NDArray[np.float64]) -> None:
     """Mass times ``ratio``; inertia of the distribution stretched by ``s``."""
     node = body.find("mass")
     if node is not None:
@@ -274,6 +274,17 @@ def scale_muscle_lengths(root: ET.Element, ratios: Mapping[str, float]) -> None:
                 field.text = repr(float(field.text) * ratio)
 
 
-__all__ = ["GROUND", "MarkerSpec", "bodies", "frame_body", "muscles", "read_marker_set",
-           "replace_markers", "scale_geometry", "scale_masses", "scale_muscle_lengths",
-           "set_marker_locations"]
+__all__ = [
+    "GROUND",
+    "MarkerSpec",
+    "bodies",
+    "frame_body",
+    "muscles",
+    "read_marker_set",
+    "replace_markers",
+    "scale_geometry",
+    "scale_inertia",
+    "scale_masses",
+    "scale_muscle_lengths",
+    "set_marker_locations",
+]

@@ -197,7 +197,7 @@ def body_scale_factors(setup: ScaleSetup, body_names: list[str], measured: dict[
     return factors
 
 
-def _static_frame(setup: ScaleSetup) -> MarkerTrajectory:
+def static_markers(setup: ScaleSetup) -> MarkerTrajectory:
     """The placer's markers averaged over its time range, as a two-frame trajectory
     (both frames the mean)."""
     source = setup.placer_marker_file or setup.scaling_marker_file
@@ -272,7 +272,7 @@ def run_scale(setup_path: str | Path) -> ScaleRun:
 def _place_markers(setup: ScaleSetup, model: mujoco.MjModel,
                    markers: tuple[MarkerSpec, ...], root: ET.Element):
     """Fit the static pose and move the unfixed markers (changes ``root``)."""
-    frame = _static_frame(setup)
+    frame = static_markers(setup)
     ik_setup = IkSetup(source=setup.source, name=setup.name, model_file=setup.model_file,
                        model_file_raw="", marker_file=frame.header.file_name and Path(
                            frame.header.file_name), marker_file_raw="",
@@ -316,4 +316,5 @@ def _scaled_location(root: ET.Element, name: str) -> NDArray[np.float64]:
     raise UnknownNameError("marker", name, [n.get("name", "") for n in root.iter("Marker")])
 
 
-__all__ = ["ScaleRun", "body_scale_factors", "measurement_factors", "run_scale"]
+__all__ = ["ScaleRun", "body_scale_factors", "measurement_factors", "run_scale",
+           "static_markers"]
