@@ -12,7 +12,7 @@ from tsmc.cli.main import main
 
 from tsmc.errors import FileFormatError, InputError
 from tsmc.io.c3d import parse_rotation, read_c3d, read_c3d_markers
-from tsmc.io.loads import read_external_loads
+from tsmc.io.loads import ExternalForceSpec, read_external_loads, write_external_loads
 from tsmc.io.trc import read_trc
 
 ezc3d = pytest.importorskip("ezc3d", reason="ezc3d (the tsmc[c3d] extra) is not installed")
@@ -244,3 +244,12 @@ def test_ik_takes_a_c3d(walking2, tmp_path):
     errors = pd.read_csv(out / "walking2_marker_errors.sto", sep="\t", skiprows=6)
     assert errors.shape[0] == 3
     assert errors.iloc[0, 1:].abs().max() < 1e-4  # metres; the rigid fit is exact here
+
+
+def test_external_loads_writer_refuses_duplicate_or_no_forces(tmp_path):
+    spec = ExternalForceSpec("plate1", "calcn_r", "ground", "ground", "ground_force_v",
+                             "ground_force_p", "ground_torque_", "Unassigned", False)
+    for specs in ((), (spec, spec)):
+        with pytest.raises(InputError, match="unique names"):
+            write_external_loads(tmp_path / "loads.xml", specs, datafile="grf.mot")
+    assert not (tmp_path / "loads.xml").exists()
