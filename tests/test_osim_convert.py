@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import warnings
 
 import mujoco
@@ -20,9 +21,10 @@ from tsmc.model.coupling import (
     joint_equalities,
     qpos_from_coordinates,
 )
-from tsmc.model.keys import DEPENDENT_TEXT
+from tsmc.model.keys import COUPLING_PREFIX, DEPENDENT_TEXT
 from tsmc.osim.bodies import MIN_MOMENT, physical_inertia
 from tsmc.osim.convert import convert_osim
+from tsmc.plant import Plant
 
 # ---- inline OpenSim 4 model with every supported joint type ---------------------------------
 
@@ -231,12 +233,31 @@ def test_every_joint_type_is_exact_against_opensim(opensim, tmp_path):
     }
 
 
+def test_spline_couplings_are_exact_against_opensim(opensim, tmp_path):
+    """With the recorded exact functions the spline-driven translation and the spline
+    coupler match OpenSim as the affine model does (1e-12 m on ~1 m positions: the spline
+    values agree with OpenSim's to 1e-15, test_osim_functions)."""
+    path = _write(tmp_path, synthetic_osim(nonlinear=True))
+    xml, report = convert_osim(path)
+    fitted = {f.joint for f in report.fits if not f.fit.exact}
+    assert fitted == {"j_custom_translation2_ca", "u2"}
+    assert xml.count(f'name="{COUPLING_PREFIX}') == 2
+    e_pos, e_rot = kinematic_errors(opensim, path, xml)
+    print(f"synthetic (splines, exact couplings): position {e_pos:.2e} m, rotation {e_rot:.2e}")
+    assert e_pos < 1e-12 and e_rot < 1e-12
+
+
 def test_fitted_functions_stay_within_their_reported_error(opensim, tmp_path):
+    """Without the exact-coupling records (a plain MJCF) the quartics of ``polycoef`` set
+    the dependent joints, within the reported fit errors."""
     path = _write(tmp_path, synthetic_osim(nonlinear=True))
     xml, report = convert_osim(path)
     fitted = {f.joint: f.fit.max_error for f in report.fits if not f.fit.exact}
     assert set(fitted) == {"j_custom_translation2_ca", "u2"}
+    xml, records = re.subn(rf'\s*<numeric name="{COUPLING_PREFIX}[^>]*/>', "", xml)
+    assert records == 2
     e_pos, e_rot = kinematic_errors(opensim, path, xml)
+    assert e_pos > 1e-3 * fitted["j_custom_translation2_ca"]  # the quartic, not the spline
     # translation error ≤ its fit; the u2 angle error moves the points of b6, b7 by at most
     # that angle times their distance from the joint (< 0.6 m here).
     bound = fitted["j_custom_translation2_ca"] + 0.6 * fitted["u2"]
@@ -312,9 +333,11 @@ def test_weld_constraint_frames(opensim, tmp_path):
 
 
 def test_assembly_satisfies_mujoco_equalities_and_coupling_matches_finite_differences(tmp_path):
-    xml, _ = convert_osim(_write(tmp_path, synthetic_osim(nonlinear=True)))
+    xml, report = convert_osim(_write(tmp_path, synthetic_osim(nonlinear=True)))
+    worst_fit = max(f.fit.max_error for f in report.fits)
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
+    plant = Plant(m)
     rng = np.random.default_rng(3)
     ind = independent_dofs(m)
     for _ in range(5):
@@ -324,7 +347,10 @@ def test_assembly_satisfies_mujoco_equalities_and_coupling_matches_finite_differ
         d.qpos[:] = qpos
         mujoco.mj_forward(m, d)
         rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
-        assert np.abs(d.efc_pos[rows]).max() < 1e-12  # MuJoCo's own residuals
+        # MuJoCo's own residuals: its quartics against the exact functions tsmc completes with
+        assert np.abs(d.efc_pos[rows]).max() <= 1.01 * worst_fit
+        plant.set_state(qpos, np.zeros(m.nv))
+        assert np.abs(plant.phi).max() < 1e-12  # tsmc's residuals
         G = coupling_matrix(m, qpos)
         h = 1e-6
         G_fd = np.zeros_like(G)

@@ -6,16 +6,15 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from tsmc.osim.functions import (
+from tsmc.model.functions import (
     Constant,
     Knotted,
     Linear,
     Multiplier,
     Polynomial,
-    affine_quartic,
-    fit_quartic,
     spline_second_derivatives,
 )
+from tsmc.osim.functions import affine_quartic, fit_quartic
 
 # gait2354 knee translation knots (x [rad], y [m]).
 KNOTS_X = np.array(

@@ -7,6 +7,7 @@ Figures are printed per model (run with ``-s``).
 
 from __future__ import annotations
 
+import re
 import time
 
 import mujoco
@@ -103,6 +104,8 @@ def test_against_oracle(data_dir, key):
         for k, b in enumerate(bodies):
             e_rot = max(e_rot, rotation_angle(d.xmat[b].reshape(3, 3), z["body_rot"][pose, k]))
         rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+        # joint equalities hold MuJoCo's quartic where tsmc evaluates the exact function
+        rows &= m.eq_type[d.efc_id] != mujoco.mjtEq.mjEQ_JOINT
         if rows.any():  # OpenSim closed the loops: MuJoCo's connect residuals must vanish
             e_loop = max(e_loop, np.abs(d.efc_pos[rows]).max())
         M = full_inertia(m, d)
@@ -170,10 +173,15 @@ def test_other_models_convert_and_match_opensim(data_dir, opensim, relpath):
 
 
 def test_gait2354_passive_simulation_keeps_constraints(data_dir):
+    """MuJoCo's own soft equalities hold its quartics (``polycoef``): the model without the
+    exact-coupling records (which only tsmc reads) steps within 1e-5 of them."""
     xml, _ = convert_osim(data_dir / "gait2354" / "subject01_simbody.osim")
+    xml, records = re.subn(r'\s*<numeric name="tsmc_coupling_[^>]*/>', "", xml)
+    assert records == 4  # the knee translations
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
+    d.qpos[:] = complete_qpos(m, d.qpos)  # the keyframe holds the exact knee translations
     rng = np.random.default_rng(1)
     G = coupling_matrix(m, d.qpos)
     d.qvel[:] = G @ rng.normal(0.0, 1.0, G.shape[1])  # consistent initial velocities

@@ -2,10 +2,15 @@
 
 A MuJoCo joint equality reads ``y - y0 = P(x - x0)`` with ``P(x) = Σ_k c_k x^k`` (k = 0…4),
 ``y`` the value of ``joint1``, ``x`` that of ``joint2`` (absent: ``y = y0 + c_0``) and
-``y0``, ``x0`` their ``qpos0``. Evaluating the equalities in dependency order sets every
-dependent joint exactly, without stepping; differentiating them gives the coupling matrix
-``G = ∂q/∂q_ind`` that reduces the tree mass matrix to the independent coordinates
-(``Gᵀ M G``). :func:`polynomial_rise`, :func:`polynomial_slope` and
+``y0``, ``x0`` their ``qpos0``. When the model records the exact function F of the
+equality's first joint (the custom numeric ``tsmc_coupling_<joint1>``,
+:data:`tsmc.model.keys.COUPLING_PREFIX`, which the converter writes for every joint that
+is a nonlinear OpenSim function of a coordinate), tsmc uses ``y - y0 = F(x - x0)`` instead,
+and ``P`` (MuJoCo's quartic fit of F) only serves MuJoCo's own solver:
+:func:`coupling_functions` reads those records. Evaluating the equalities in dependency
+order sets every dependent joint exactly, without stepping; differentiating them gives the
+coupling matrix ``G = ∂q/∂q_ind`` that reduces the tree mass matrix to the independent
+coordinates (``Gᵀ M G``). :func:`polynomial_rise`, :func:`polynomial_slope` and
 :func:`polynomial_curvature` are the one evaluation of ``P``, ``P′`` and ``P″`` (Horner
 form), shared with the constraint rows of :class:`tsmc.plant.Plant`.
 """
@@ -21,7 +26,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError, UnknownNameError
-from tsmc.model.keys import DEFAULT_KEYFRAME, SCALE_PREFIX
+from tsmc.model.functions import Function, function_from_record
+from tsmc.model.keys import COUPLING_PREFIX, DEFAULT_KEYFRAME, SCALE_PREFIX
 
 _X = TypeVar("_X", float, NDArray[np.float64])
 
@@ -48,19 +54,60 @@ def polynomial_curvature(c: Sequence[float], x: _X) -> _X:
 
 @dataclass(frozen=True)
 class JointEquality:
-    """An active joint equality: ``joint1 = poly(joint2)`` (``joint2 = -1``: constant)."""
+    """An active joint equality: ``joint1 = poly(joint2)`` (``joint2 = -1``: constant), or
+    ``joint1 = function(joint2)`` when the model records the exact function (offsets as in
+    the module docstring).
+
+    Attributes:
+        joint1: The joint the equality sets.
+        joint2: The joint it is a function of (-1: a constant).
+        coefficients: ``(5,)`` ``c_0…c_4`` of ``polycoef``.
+        function: The recorded exact function F, or ``None`` (``P`` of ``polycoef``).
+    """
 
     joint1: int
     joint2: int
     coefficients: NDArray[np.float64]
+    function: Function | None = None
+
+
+def coupling_functions(model: mujoco.MjModel) -> dict[int, Function]:
+    """``{equality index: F}`` of the joint equalities whose first joint has a recorded
+    exact function (custom numeric ``tsmc_coupling_<joint1>``, module docstring).
+
+    Raises:
+        InputError: A record that names no joint set by a joint equality with a second
+            joint, or a malformed record
+            (:func:`tsmc.model.functions.function_from_record`).
+    """
+    found: dict[int, Function] = {}
+    for i in range(model.nnumeric):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_NUMERIC, i) or ""
+        if not name.startswith(COUPLING_PREFIX):
+            continue
+        where = f"custom numeric '{name}'"
+        start, size = int(model.numeric_adr[i]), int(model.numeric_size[i])
+        function = function_from_record(model.numeric_data[start : start + size], where=where)
+        joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                  name.removeprefix(COUPLING_PREFIX))
+        equalities = [e for e in range(model.neq) if model.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT
+                      and joint >= 0 and int(model.eq_obj1id[e]) == joint]
+        if not equalities or any(model.eq_obj2id[e] < 0 for e in equalities):
+            raise InputError(f"{where} records the function of joint "
+                             f"'{name.removeprefix(COUPLING_PREFIX)}', which no joint equality "
+                             "sets from a second joint")
+        found.update(dict.fromkeys(equalities, function))
+    return found
 
 
 def joint_equalities(model: mujoco.MjModel) -> tuple[JointEquality, ...]:
-    """Active joint equalities in dependency order (drivers before the joints they set).
+    """Active joint equalities in dependency order (drivers before the joints they set),
+    with their recorded exact functions (:func:`coupling_functions`).
 
     Raises:
-        InputError: A joint set by two equalities, or a cycle of equalities.
+        InputError: A joint set by two equalities, a cycle of equalities, or a bad record.
     """
+    functions = coupling_functions(model)
     found: dict[int, JointEquality] = {}
     for eq in range(model.neq):
         if model.eq_type[eq] != mujoco.mjtEq.mjEQ_JOINT or not model.eq_active0[eq]:
@@ -68,7 +115,8 @@ def joint_equalities(model: mujoco.MjModel) -> tuple[JointEquality, ...]:
         j1 = int(model.eq_obj1id[eq])
         if j1 in found:
             raise InputError(f"joint '{_joint_name(model, j1)}' is set by two equalities")
-        found[j1] = JointEquality(j1, int(model.eq_obj2id[eq]), model.eq_data[eq, :5].copy())
+        found[j1] = JointEquality(j1, int(model.eq_obj2id[eq]), model.eq_data[eq, :5].copy(),
+                                  functions.get(eq))
     ordered: list[JointEquality] = []
     done: set[int] = set()
     while len(ordered) < len(found):
@@ -123,15 +171,14 @@ class Coupling:
             ],
             dtype=np.float64,
         )
-        # (qpos adr, dof of joint1; qpos adr, dof of joint2 or -1; c_0…c_4)
-        self._rows: list[tuple[int, int, int, int, list[float]]] = []
+        # (qpos adr, dof of joint1; qpos adr, dof of joint2 or -1; c_0…c_4; F or None)
+        self._rows: list[tuple[int, int, int, int, list[float], Function | None]] = []
         for e in joint_equalities(model):
             c = [float(v) for v in e.coefficients]
             a2 = -1 if e.joint2 < 0 else int(model.jnt_qposadr[e.joint2])
             d2 = -1 if e.joint2 < 0 else int(model.jnt_dofadr[e.joint2])
-            self._rows.append(
-                (int(model.jnt_qposadr[e.joint1]), int(model.jnt_dofadr[e.joint1]), a2, d2, c)
-            )
+            self._rows.append((int(model.jnt_qposadr[e.joint1]), int(model.jnt_dofadr[e.joint1]),
+                               a2, d2, c, e.function))
         self._qpos0: list[float] = model.qpos0.tolist()
         self._G_base = np.zeros((model.nv, self.independent.size))
         self._G_base[self.independent, np.arange(self.independent.size)] = self.scale
@@ -139,8 +186,9 @@ class Coupling:
     def complete(self, qpos: ArrayLike) -> NDArray[np.float64]:
         """``qpos`` (…, nq) with every joint set by a joint equality recomputed from it.
 
-        ``y = y0 + (c_0 + polynomial_rise(c, x))`` with ``x = q_2 − x0`` (the module
-        docstring), drivers first; a batch (one configuration per row) at once.
+        ``y = y0 + (c_0 + polynomial_rise(c, x))``, or ``y = y0 + F(x)`` with a recorded
+        function, with ``x = q_2 − x0`` (the module docstring), drivers first; a batch (one
+        configuration per row) at once.
         Returns a new array.
         """
         out = np.array(qpos, dtype=np.float64, copy=True)
@@ -154,18 +202,23 @@ class Coupling:
     def _evaluate(self, q: list[float] | NDArray[np.float64]) -> None:
         """Set the dependent entries of ``q`` (nq, …) in place, drivers first."""
         q0 = self._qpos0
-        for a1, _, a2, _, c in self._rows:
+        for a1, _, a2, _, c, function in self._rows:
             if a2 < 0:
                 q[a1] = q0[a1] + c[0]
                 continue
             x = q[a2] - q0[a2]
-            q[a1] = q0[a1] + (c[0] + polynomial_rise(c, x))
+            if function is None:
+                q[a1] = q0[a1] + (c[0] + polynomial_rise(c, x))
+            elif isinstance(x, float):
+                q[a1] = q0[a1] + function.at(x)[0]
+            else:
+                q[a1] = q0[a1] + function(x)
 
     def matrix(self, qpos: ArrayLike) -> NDArray[np.float64]:
         """``G = ∂q̇/∂q̇_ind`` (…, nv, n_ind) at ``qpos`` (…, nq); see :func:`coupling_matrix`.
 
-        A dependent row is ``dy/dx = P′(x)`` (:func:`polynomial_slope`) times its driver's
-        row, drivers first.
+        A dependent row is ``dy/dx = P′(x)`` (:func:`polynomial_slope`), or ``F′(x)`` with a
+        recorded function, times its driver's row, drivers first.
         """
         qpos = np.asarray(qpos, dtype=np.float64)
         if qpos.ndim == 1:
@@ -175,11 +228,17 @@ class Coupling:
             G = np.array(np.broadcast_to(self._G_base, (*qpos.shape[:-1], *self._G_base.shape)))
             rows, q = np.moveaxis(G, (-2, -1), (0, 1)), np.moveaxis(qpos, -1, 0)  # views
         q0 = self._qpos0
-        for _, d1, a2, d2, c in self._rows:
+        for _, d1, a2, d2, c, function in self._rows:
             if a2 < 0:  # a constant: its row stays zero
                 continue
             x = q[a2] - q0[a2]
-            rows[d1] = polynomial_slope(c, x) * rows[d2]
+            if function is None:
+                slope = polynomial_slope(c, x)
+            elif isinstance(x, float):
+                slope = function.at(x)[1]
+            else:
+                slope = function.derivatives(x)[1]
+            rows[d1] = slope * rows[d2]
         return G
 
 

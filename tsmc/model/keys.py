@@ -38,6 +38,13 @@ MUSCLE_PREFIX = "tsmc_muscle_"
 """Prefix of the custom numeric ``tsmc_muscle_<muscle>``: ``[type code, parameters…]``, the
 exact OpenSim muscle model of that muscle actuator (:mod:`tsmc.muscles.muscle_set`)."""
 
+COUPLING_PREFIX = "tsmc_coupling_"
+"""Prefix of the custom numeric ``tsmc_coupling_<joint>``: the record
+(:func:`tsmc.model.functions.function_record`) of the exact function F with
+``joint − joint⁰ = F(joint₂ − joint₂⁰)`` for the joint equality that sets that joint from
+its second joint ``joint₂`` (⁰: ``qpos0``). The equality's ``polycoef`` holds a quartic fit
+of F, which MuJoCo's own solver uses; tsmc evaluates F (:mod:`tsmc.model.coupling`)."""
+
 SCALE_PREFIX = "tsmc_scale_"
 """Prefix of the custom numeric ``tsmc_scale_<coordinate>``: the factor ``a`` where the
 joint of that coordinate holds ``a · q`` (absent: ``a = 1``); see
@@ -51,6 +58,15 @@ def custom_text(m: mujoco.MjModel, name: str) -> str:
         return ""
     start = int(m.text_adr[index])
     return bytes(m.text_data[start : start + int(m.text_size[index])]).split(b"\0")[0].decode()
+
+
+def custom_numeric(m: mujoco.MjModel, name: str):
+    """The model's ``<custom><numeric name=...>`` data, a new (size,) array, or ``None``."""
+    index = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    if index < 0:
+        return None
+    start = int(m.numeric_adr[index])
+    return m.numeric_data[start : start + int(m.numeric_size[index])].copy()
 
 
 def body_id(model: mujoco.MjModel, body: str) -> int:

@@ -38,7 +38,8 @@ OSIM_SUFFIX = ".osim"
 
 _LINE = re.compile(r"[Ll]ine(?: number=| )(\d+)")
 _PACKAGE = Path(__file__).resolve().parent.parent  # tsmc/
-_CONVERTER_MODEL_MODULES = ("keys.py", "coupling.py")  # tsmc.model modules the converter uses
+# tsmc.model modules the converter uses
+_CONVERTER_MODEL_MODULES = ("keys.py", "coupling.py", "functions.py")
 
 
 def load_model(path: str | Path) -> mujoco.MjModel:

@@ -9,9 +9,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tsmc.model.functions import Function
 from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import FrameRef, FrameTable, offset_transform
-from tsmc.osim.functions import Function, read_function, wrapped_function
+from tsmc.osim.functions import read_function, wrapped_function
 
 SUPPORTED_CONSTRAINTS = ("CoordinateCouplerConstraint", "PointConstraint", "WeldConstraint")
 

@@ -12,8 +12,11 @@ axes that are not ``q + b`` of a coordinate) are named ``<joint>_<axis>_<coordin
 text ``tsmc_dependent_joints`` together with coupled (dependent) coordinates. Each is tied
 to its coordinate's joint by ``<equality><joint polycoef=…>``: exact when the function is
 affine, otherwise the near-minimax quartic over the coordinate's range (the fit error is
-reported). A coordinate whose joint value is ``a · q`` (no unit-slope axis) has the custom
-numeric ``tsmc_scale_<coordinate>`` = ``a``.
+reported), which MuJoCo's own solver uses; the exact OpenSim function of such a joint is
+recorded as the custom numeric ``tsmc_coupling_<joint>``
+(:data:`tsmc.model.keys.COUPLING_PREFIX`), which tsmc's plant and coupling evaluate. A
+coordinate whose joint value is ``a · q`` (no unit-slope axis) has the custom numeric
+``tsmc_scale_<coordinate>`` = ``a``.
 
 Constraints: CoordinateCouplerConstraint → joint equality (fit as above);
 PointConstraint → ``connect`` between two sites; WeldConstraint → ``weld`` between two
@@ -48,9 +51,11 @@ import numpy as np
 from tsmc.errors import FileFormatError
 from tsmc.io.atomic import atomic_text
 from tsmc.model.coupling import complete_qpos
+from tsmc.model.functions import Function, Multiplier, Rescaled, function_record
 from tsmc.model.keys import (
     CARRIERS_TEXT,
     COUPLED_TEXT,
+    COUPLING_PREFIX,
     DEPENDENT_GROUP,
     DEPENDENT_TEXT,
     MUSCLE_PREFIX,
@@ -112,6 +117,7 @@ class _Builder(PathBuilder):
         self.site_elems: dict[str, ET.Element] = {}
         self.exact_moving: list[str] = []
         self.carriers: list[str] = []
+        self.custom = ET.Element("custom")  # put in the tree by build()
 
     # ---- skeleton --------------------------------------------------------------------------
     def build(self) -> ET.Element:
@@ -166,8 +172,8 @@ class _Builder(PathBuilder):
         self._couplers_and_locks()
         self._loop_constraints(body_elems)
         self.root.append(self.equality)  # carriers may add to it later
-        custom = ET.SubElement(self.root, "custom")
-        self.custom = custom
+        custom = self.custom
+        self.root.append(custom)
         self.dependent_text = ET.SubElement(custom, "text", name=DEPENDENT_TEXT)
         self.carriers_text = ET.SubElement(custom, "text", name=CARRIERS_TEXT)
         self.list_derived()
@@ -221,7 +227,7 @@ class _Builder(PathBuilder):
                 self._tie(
                     dof.name,
                     dof.coordinate,
-                    lambda theta, f=dof.function: f(theta),
+                    dof.function,
                     f"{joint.name}/{dof.axis_name} {dof.function.describe()}",
                     dof.function.affine(),
                 )
@@ -229,8 +235,11 @@ class _Builder(PathBuilder):
         return elem
 
     # ---- equalities ------------------------------------------------------------------------
-    def _tie(self, joint1: str, coordinate: str, value_of_q, source: str, affine) -> None:
-        """``joint1 = value_of_q(q)`` as a quartic in the coordinate's joint value a·q."""
+    def _tie(self, joint1: str, coordinate: str, value_of_q: Function, source: str,
+             affine) -> None:
+        """``joint1 = value_of_q(q)`` as a quartic in the coordinate's joint value a·q; a
+        function that is not ``affine`` is also recorded exactly, as the custom numeric
+        ``tsmc_coupling_<joint1>`` of ``value_of_q(x / a)``."""
         coord = self.coords[coordinate]
         a = self.scales.get(coordinate, 1.0)
         if affine is not None:
@@ -242,7 +251,10 @@ class _Builder(PathBuilder):
                     coord.element,
                     f"coordinate '{coordinate}' has an empty range; cannot fit {source}",
                 )
-            fit = fit_quartic(lambda theta: value_of_q(theta / a), lo, hi)
+            exact = value_of_q if a == 1.0 else Rescaled(value_of_q, a)
+            fit = fit_quartic(exact, lo, hi)
+            ET.SubElement(self.custom, "numeric", name=f"{COUPLING_PREFIX}{joint1}",
+                          data=mjcf_numbers(function_record(exact)))
         ET.SubElement(
             self.equality,
             "joint",
@@ -264,7 +276,7 @@ class _Builder(PathBuilder):
             self._tie(
                 dep,
                 con.independent,
-                lambda q, c=con, s=a_dep: s * c.scale * c.function(q),
+                Multiplier(con.function, a_dep * con.scale),
                 f"CoordinateCouplerConstraint {con.name} {con.function.describe()}",
                 affine,
             )

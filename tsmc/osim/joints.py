@@ -32,9 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tsmc.model.functions import Constant, Function, Linear
 from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import FrameRef, FrameTable, Transform, offset_transform, rotation_about
-from tsmc.osim.functions import Constant, Function, Linear, read_function, wrapped_function
+from tsmc.osim.functions import read_function, wrapped_function
 
 SUPPORTED_JOINTS = (
     "CustomJoint",

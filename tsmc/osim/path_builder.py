@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from tsmc.model.functions import Linear
 from tsmc.model.keys import DEPENDENT_GROUP, body_id
 from tsmc.osim.frames import Transform
 from tsmc.osim.mjcf import mjcf_numbers, mjcf_quat, set_pose, unique_name
@@ -372,7 +373,7 @@ class PathBuilder:
                     f"{name}_slide",
                     slopes / speed,
                     drivers.pop(),
-                    lambda q, v=speed: v * q,
+                    Linear(speed, 0.0),
                     (speed, 0.0),
                     f"moving point {label} along its line",
                 )

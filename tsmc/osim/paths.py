@@ -22,9 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tsmc.model.functions import Function
 from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import FrameTable, Transform
-from tsmc.osim.functions import Function, read_function, wrapped_function
+from tsmc.osim.functions import read_function, wrapped_function
 from tsmc.osim.joints import Coordinate
 
 POINT_TYPES = ("PathPoint", "ConditionalPathPoint", "MovingPathPoint")

@@ -11,8 +11,10 @@ Rows are built from the model's equality definitions, in MuJoCo's row order:
   solver and is ignored, except that ``torquescale = 0`` (orientation not constrained) drops
   the orientation rows. λ is [force [N]; torque [N m]] exerted by the first on the second.
 * ``joint``: 1 row, φ = q₁ − q₁⁰ − P(q₂ − q₂⁰) with P the polynomial of ``polycoef`` (or
-  φ = q₁ − q₁⁰ − c₀ without a second joint), J = e₁ − P′ e₂, b = P″ q̇₂². λ is a
-  generalized force [N m or N].
+  φ = q₁ − q₁⁰ − c₀ without a second joint), J = e₁ − P′ e₂, b = P″ q̇₂². When the model
+  records the exact function F of the first joint
+  (:func:`tsmc.model.coupling.coupling_functions`), F takes P's place: φ = q₁ − q₁⁰ −
+  F(q₂ − q₂⁰), J = e₁ − F′ e₂, b = F″ q̇₂². λ is a generalized force [N m or N].
 
 ``tendon``, ``flex`` and other equality types are rejected by :func:`resolve_equality`.
 :class:`tsmc.plant.Plant` resolves the equalities once, caches the :func:`active_layout` of
@@ -29,13 +31,13 @@ from numpy.typing import NDArray
 
 from tsmc.errors import InputError
 from tsmc.model.coupling import polynomial_curvature, polynomial_rise, polynomial_slope
+from tsmc.model.functions import Function
 from tsmc.plant import mujoco_compat
 
 __all__ = ["ActiveLayout", "Equality", "JointLayout", "active_layout", "constraint_rows",
            "resolve_equality"]
 
 _OBJ = mujoco.mjtObj
-_EQ = mujoco.mjtEq
 _EQ = mujoco.mjtEq
 _SUPPORTED_EQUALITIES = {
     int(_EQ.mjEQ_CONNECT): "connect",
@@ -57,19 +59,21 @@ class Equality:
     site: tuple[int, int]  # connect/weld with site semantic, else (-1, -1)
     dof: tuple[int, int]  # joint: dof addresses of joint 1 and 2 (-1 if none)
     qpos: tuple[int, int]  # joint: qpos addresses of joint 1 and 2 (-1 if none)
+    function: Function | None = None  # joint: the recorded exact F, else None (polycoef)
 
 
 class JointLayout:
     """The joint-equality rows of one set of active equalities, as plain numbers: per row
-    ``(row, equality, q₁ address, q₁⁰, q₁ DoF, q₂ address, q₂⁰, q₂ DoF)`` (q₂ address −1 for
-    a constant). A handful of rows is evaluated faster in Python scalars than in numpy."""
+    ``(row, q₁ address, q₁⁰, q₁ DoF, q₂ address, q₂⁰, q₂ DoF, F or None)`` (q₂ address −1
+    for a constant). A handful of rows is evaluated faster in Python scalars than in
+    numpy."""
 
     def __init__(self, joints: list[tuple[Equality, int]], qpos0: NDArray[np.float64]) -> None:
         self.eqs = np.array([e.index for e, _ in joints], dtype=np.int64)
         self.items = tuple(
             (row, int(e.qpos[0]), float(qpos0[e.qpos[0]]), int(e.dof[0]),
              int(e.qpos[1]) if e.dof[1] >= 0 else -1,
-             float(qpos0[e.qpos[1]]) if e.dof[1] >= 0 else 0.0, int(e.dof[1]))
+             float(qpos0[e.qpos[1]]) if e.dof[1] >= 0 else 0.0, int(e.dof[1]), e.function)
             for e, row in joints)
 
 
@@ -78,8 +82,10 @@ ActiveLayout = tuple[tuple[tuple[Equality, int], ...], JointLayout | None, int, 
 row labels)`` of one set of active equalities."""
 
 
-def resolve_equality(m: mujoco.MjModel, i: int) -> Equality:
-    """Equality ``i`` of ``m`` as the plant differentiates it.
+def resolve_equality(m: mujoco.MjModel, i: int, *, function: Function | None = None
+                     ) -> Equality:
+    """Equality ``i`` of ``m`` as the plant differentiates it; ``function`` is the recorded
+    exact F of a joint equality (:func:`tsmc.model.coupling.coupling_functions`).
 
     Raises:
         InputError: Another type than ``connect``, ``weld`` or ``joint``, or a ``joint``
@@ -105,7 +111,7 @@ def resolve_equality(m: mujoco.MjModel, i: int) -> Equality:
                 )
         dof = tuple(int(m.jnt_dofadr[j]) if j >= 0 else -1 for j in obj)
         qpos = tuple(int(m.jnt_qposadr[j]) if j >= 0 else -1 for j in obj)
-        return Equality(i, kind, name, 1, (-1, -1), (-1, -1), dof, qpos)
+        return Equality(i, kind, name, 1, (-1, -1), (-1, -1), dof, qpos, function)
     if int(m.eq_objtype[i]) == int(_OBJ.mjOBJ_SITE):
         site = obj
         body = (int(m.site_bodyid[obj[0]]), int(m.site_bodyid[obj[1]]))
@@ -218,19 +224,25 @@ def _joint_rows(
     phi: NDArray[np.float64],
     b: NDArray[np.float64],
 ) -> None:
-    """Rows of the joint equalities q₁ − q₁⁰ = Σₖ cₖ (q₂ − q₂⁰)ᵏ (k = 0..4): φ,
-    J = [1 on q₁, −p′(x) on q₂] and b = −J̇ q̇ = p″(x) q̇₂² (p, p′ and p″ from
-    :func:`tsmc.model.coupling.polynomial_rise` and its siblings)."""
+    """Rows of the joint equalities q₁ − q₁⁰ = p(x), x = q₂ − q₂⁰, with p = Σₖ cₖ xᵏ
+    (k = 0..4) or the recorded F: φ, J = [1 on q₁, −p′(x) on q₂] and b = −J̇ q̇ = p″(x) q̇₂²
+    (the polynomial's p, p′ and p″ from :func:`tsmc.model.coupling.polynomial_rise` and its
+    siblings, F's from :meth:`tsmc.model.functions.Function.at`)."""
     q, qd = d.qpos.tolist(), d.qvel.tolist()
     coefficients = m.eq_data[layout.eqs, :5].tolist()
-    for (row, first, q1_0, dof, second, q2_0, dof2), c in zip(
+    for (row, first, q1_0, dof, second, q2_0, dof2, function), c in zip(
             layout.items, coefficients, strict=True):
         J[row, dof] = 1.0
-        value = q[first] - q1_0 - c[0]
         if second < 0:
-            phi[row] = value
+            phi[row] = q[first] - q1_0 - c[0]
             continue
         x = q[second] - q2_0
-        phi[row] = value - polynomial_rise(c, x)
-        J[row, dof2] -= polynomial_slope(c, x)
-        b[row] = polynomial_curvature(c, x) * qd[dof2] ** 2
+        if function is None:
+            phi[row] = q[first] - q1_0 - c[0] - polynomial_rise(c, x)
+            J[row, dof2] -= polynomial_slope(c, x)
+            b[row] = polynomial_curvature(c, x) * qd[dof2] ** 2
+            continue
+        value, slope, curvature = function.at(x)
+        phi[row] = q[first] - q1_0 - value
+        J[row, dof2] -= slope
+        b[row] = curvature * qd[dof2] ** 2

@@ -8,8 +8,9 @@ At a state (q, q̇) the plant provides, dense and consistent with each other,
   gravity) − ``qfrc_passive`` (springs, dampers) − the generalized external load given to
   :meth:`Plant.set_state`;
 * the equality-constraint Jacobian J_c (Eq. 10) over every active ``connect``, ``weld`` and
-  ``joint`` (polycoef) equality of the model, the constraint acceleration bias
-  b = −J̇_c q̇ (Eq. 11) and the violation φ(q) (Eq. 9);
+  ``joint`` equality of the model (a joint equality with the recorded exact function of
+  :func:`tsmc.model.coupling.coupling_functions`, else its polycoef), the constraint
+  acceleration bias b = −J̇_c q̇ (Eq. 11) and the violation φ(q) (Eq. 9);
 * poses, Jacobians and J̇q̇ of frames (body points and sites) for tasks.
 
 Constraint rows are built from the model's equality definitions
@@ -32,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
 from tsmc.errors import FileFormatError, InputError, SolverError, checked_array
+from tsmc.model.coupling import coupling_functions
 from tsmc.plant import mujoco_compat
 from tsmc.plant.equalities import (
     ActiveLayout,
@@ -85,7 +87,7 @@ class Plant:
         InputError: ``data`` does not belong to ``model``; or the model has an equality
             constraint of a type the controller cannot differentiate (only ``connect``,
             ``weld`` and ``joint`` are supported), or a ``joint`` equality on a ball or free
-            joint.
+            joint; or a malformed exact-coupling record.
     """
 
     def __init__(self, model: mujoco.MjModel, *, data: mujoco.MjData | None = None) -> None:
@@ -94,7 +96,9 @@ class Plant:
             raise InputError("the MjData given to Plant was not made for its MjModel")
         self._m = model
         self._d = mujoco.MjData(model) if data is None else data
-        self._equalities = tuple(resolve_equality(model, i) for i in range(model.neq))
+        functions = coupling_functions(model)
+        self._equalities = tuple(resolve_equality(model, i, function=functions.get(i))
+                                 for i in range(model.neq))
         self._active_layouts: dict[bytes, ActiveLayout] = {}  # by the eq_active flags
         nv = model.nv
         self._M = np.zeros((nv, nv))
