@@ -235,8 +235,9 @@ def test_every_joint_type_is_exact_against_opensim(opensim, tmp_path):
 
 def test_spline_couplings_are_exact_against_opensim(opensim, tmp_path):
     """With the recorded exact functions the spline-driven translation and the spline
-    coupler match OpenSim as the affine model does (1e-12 m on ~1 m positions: the spline
-    values agree with OpenSim's to 1e-15, test_osim_functions)."""
+    coupler match OpenSim (the spline values agree with OpenSim's to 1e-15,
+    test_osim_functions; OpenSim assembles the spline coupler iteratively, 2e-13 m seen).
+    1e-10 is six orders below the quartics' 2e-4 m."""
     path = _write(tmp_path, synthetic_osim(nonlinear=True))
     xml, report = convert_osim(path)
     fitted = {f.joint for f in report.fits if not f.fit.exact}
@@ -244,7 +245,7 @@ def test_spline_couplings_are_exact_against_opensim(opensim, tmp_path):
     assert xml.count(f'name="{COUPLING_PREFIX}') == 2
     e_pos, e_rot = kinematic_errors(opensim, path, xml)
     print(f"synthetic (splines, exact couplings): position {e_pos:.2e} m, rotation {e_rot:.2e}")
-    assert e_pos < 1e-12 and e_rot < 1e-12
+    assert e_pos < 1e-10 and e_rot < 1e-10
 
 
 def test_fitted_functions_stay_within_their_reported_error(opensim, tmp_path):

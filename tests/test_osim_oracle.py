@@ -122,12 +122,13 @@ def test_against_oracle(data_dir, key):
         cond_mj.append(np.linalg.cond(M))
         cond_os.append(np.linalg.cond(M_os))  # same coordinates (Euler rates for Free/Ball)
         cond_u.append(np.linalg.cond(z["mass_matrix_u"][pose]))  # OpenSim's mobilities
-    fitted = any(not f.fit.exact for f in report.fits)
-    position_tol = 5e-4 if fitted else 1e-4
+    # every joint function is evaluated exactly (quartic fits only serve MuJoCo's solver):
+    # 1e-9 m is six orders above the round-off seen and far below the quartics' 2.4e-4 m
+    position_tol = 1e-9
     cond_ratio = max(np.array(cond_mj) / np.array(cond_os))
     print(
-        f"\n{key}: convert {seconds:.3f} s; body origins {e_body * 1e3:.4f} mm, markers "
-        f"{e_marker * 1e3:.4f} mm (tol {position_tol * 1e3:g} mm), orientations {e_rot:.2e} rad,"
+        f"\n{key}: convert {seconds:.3f} s; body origins {e_body:.2e} m, markers "
+        f"{e_marker:.2e} m (tol {position_tol:g} m), orientations {e_rot:.2e} rad,"
         f" loops {e_loop:.1e} m; reduced M rel {e_M:.2e}, gravity rel {e_g:.2e}; mass "
         f"{m.body_mass.sum():.6g} kg; cond(M) MuJoCo {max(cond_mj):.3g} vs OpenSim "
         f"{max(cond_os):.3g} (max ratio {cond_ratio:.3g}; OpenSim mobility space "
@@ -248,7 +249,7 @@ def test_mobl_hard_constrained_passive_simulation_with_carriers(data_dir):
     "key", ["gait2354_subject01_simbody", "gait10dof18musc_subject01", "mobl_arms_module3_pathact"]
 )
 def test_path_lengths_against_oracle(data_dir, key):
-    """Paths of plain PathPoints match OpenSim up to the joint fits; the approximated ones
+    """Paths of plain PathPoints match OpenSim to round-off; the approximated ones
     (conditional/moving points, wrapping) are measured and printed."""
     z = np.load(data_dir / "oracle" / f"ORACLE_{key}.npz")
     xml, report = convert_osim(data_dir / ORACLE_MODELS[key])
@@ -287,14 +288,16 @@ def test_path_lengths_against_oracle(data_dir, key):
         f"\n{key}: path length |error| over {errors.size} (path, pose) pairs: median "
         f"{np.median(errors) * 1e3:.3f} mm, 95th percentile {np.percentile(errors, 95) * 1e3:.2f}"
         f" mm, max {errors.max() * 1e3:.1f} mm; {len(exact)} of {len(muscles)} paths exact "
-        f"(max {exact_max * 1e3:.4f} mm); {len(approximated)} approximated; moment arms vs "
+        f"(max {exact_max:.2e} m); {len(approximated)} approximated; moment arms vs "
         f"{reference} (|r| > 1 mm, {arm_errors.size} pairs): median "
         f"{np.median(arm_errors) * 1e3:.3f} mm, 95th percentile "
         f"{np.percentile(arm_errors, 95) * 1e3:.2f} mm (exact paths max "
-        f"{exact_arm_max * 1e3:.3f} mm)"
+        f"{exact_arm_max:.2e} m)"
     )
-    assert exact_arm_max <= 5e-3  # the knee quartic's slope is off by up to 3.7 mm/rad
-    assert exact_max <= 5e-4  # only the knee quartic (≤ 0.24 mm) separates them
+    # the same points on exactly the same kinematics (the knee quartics, off by 0.24 mm and
+    # 3.7 mm/rad, no longer enter): round-off only, 1e-9 m leaves six orders of margin
+    assert exact_arm_max <= 1e-9
+    assert exact_max <= 1e-9
     assert np.all(np.isfinite(errors))
     assert np.median(errors) <= 1e-3 and np.median(arm_errors) <= 2e-3
     assert np.percentile(errors, 95) <= 5e-3 and np.percentile(arm_errors, 95) <= 10e-3
@@ -303,7 +306,7 @@ def test_path_lengths_against_oracle(data_dir, key):
 def test_fitted_paths_match_opensim_within_their_reported_error(data_dir, opensim):
     """Sweep the coordinate of each approximated gait2354 path (others at defaults) at
     points other than the fit's samples: the tendon length stays within the reported fit
-    error of OpenSim's own path length (plus the knee quartic, ≤ 0.24 mm)."""
+    error of OpenSim's own path length."""
     path = data_dir / "gait2354" / "subject01_simbody.osim"
     xml, report = convert_osim(path)
     m = mujoco.MjModel.from_xml_string(xml)
@@ -337,6 +340,6 @@ def test_fitted_paths_match_opensim_within_their_reported_error(data_dir, opensi
             f"{name}: |L - L_opensim| ≤ {worst * 1e3:.2f} mm over {fitted_over} "
             f"(reported {reported * 1e3:.2f} mm)"
         )
-        assert worst <= 1.1 * reported + 3e-4
+        assert worst <= 1.1 * reported + 1e-5  # 10 µm: the fit's sampling, not the knee
         checked += 1
     assert checked == 12
