@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
+import tsmc
 from tsmc.errors import FileFormatError
-from tsmc.model.loading import cache_dir, load_model, load_model_any
+from tsmc.model.loading import cache_dir, converter_sources, load_model, load_model_any
 
 
 def test_load_model_raises_file_format_error(tmp_path):
@@ -91,3 +93,25 @@ def test_model_package_does_not_import_plant():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             check=True)
     assert result.stdout.strip() == "[]"
+
+
+def test_converter_sources_cover_every_module_the_converter_imports():
+    """The cache key's sources (read from the import statements) hold every tsmc module a
+    fresh interpreter has loaded after importing the converter, e.g. the coupling records'
+    :mod:`tsmc.model.functions` and the muscle records' :mod:`tsmc.muscles.muscle_set`;
+    no pipeline or CLI module (their changes do not change a conversion)."""
+    code = (
+        "import sys\n"
+        "import tsmc.osim.convert\n"
+        "print(' '.join(sorted(m.__file__ for n, m in sys.modules.items()\n"
+        "                      if n == 'tsmc' or n.startswith('tsmc.'))))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True)
+    loaded = {Path(p).resolve() for p in result.stdout.split()}
+    sources = set(converter_sources())
+    assert len(loaded) > 40 and loaded <= sources
+    package = Path(tsmc.__file__).resolve().parent
+    assert {package / "model" / "functions.py", package / "muscles" / "muscle_set.py",
+            package / "osim" / "convert.py"} <= sources
+    assert not any(p.is_relative_to(package / "pipelines") for p in sources)

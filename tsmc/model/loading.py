@@ -8,9 +8,9 @@ the user cache folder, ``$TSMC_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/tsmc``
 ``~/.cache/tsmc``, as MuJoCo's binary model file (``<key>.mjb``, an exact copy of the
 compiled ``mjModel``), which loads faster than compiling the converted MJCF again. The
 cache key is the SHA-256 of the ``.osim`` bytes, the ``lenient`` flag, the MuJoCo version
-(MJB files are tied to it) and the source text of the converter (the files of the
-``tsmc/osim`` package and the :mod:`tsmc.model` modules it writes with, read once per
-process), so a changed model or a changed converter never reuses an old conversion. A cache
+(MJB files are tied to it) and the source text of the converter (the files of
+:func:`converter_sources`, read once per process), so a changed model or a changed
+converter never reuses an old conversion. A cache
 folder that cannot be written only disables caching; a damaged entry is converted again and
 replaced.
 """
@@ -38,8 +38,6 @@ OSIM_SUFFIX = ".osim"
 
 _LINE = re.compile(r"[Ll]ine(?: number=| )(\d+)")
 _PACKAGE = Path(__file__).resolve().parent.parent  # tsmc/
-# tsmc.model modules the converter uses
-_CONVERTER_MODEL_MODULES = ("keys.py", "coupling.py", "functions.py")
 
 
 def load_model(path: str | Path) -> mujoco.MjModel:
@@ -93,14 +91,49 @@ def cache_dir() -> Path:
     return base / "tsmc"
 
 
+def _module_file(module: str) -> Path | None:
+    """The source file of the tsmc module ``module`` (a package's ``__init__.py``)."""
+    base = _PACKAGE.joinpath(*module.split(".")[1:])
+    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+_IMPORT = re.compile(r"^[ \t]*(?:from[ \t]+(tsmc[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)"
+                     r"|import[ \t]+(tsmc[\w.]*))", re.MULTILINE)
+
+
+def converter_sources() -> tuple[Path, ...]:
+    """Source files of :mod:`tsmc.osim.convert` and of every tsmc module it imports,
+    directly or through others (with their packages' ``__init__.py``), sorted. The
+    absolute ``import tsmc…`` and ``from tsmc… import …`` statements are read from the
+    source text, not executed, at module level and inside functions alike."""
+    found: dict[str, Path] = {}
+    pending = ["tsmc.osim.convert"]
+    while pending:
+        module = pending.pop()
+        path = _module_file(module)
+        if module in found or path is None:
+            continue
+        found[module] = path
+        parts = module.split(".")
+        pending += [".".join(parts[:k]) for k in range(1, len(parts))]  # parent packages
+        for base, names, plain in _IMPORT.findall(path.read_text()):
+            if plain:
+                pending.append(plain)
+                continue
+            pending.append(base)  # and ``from package import module``:
+            pending += [f"{base}.{n}" for n in re.findall(r"\w+", names.split("#")[0])]
+    return tuple(sorted(found.values()))
+
+
 @functools.cache
 def _converter_fingerprint() -> bytes:
-    """SHA-256 over the name and bytes of each converter source file (the module docstring)."""
-    sources = sorted((_PACKAGE / "osim").glob("*.py"))
-    sources += [_PACKAGE / "model" / name for name in _CONVERTER_MODEL_MODULES]
+    """SHA-256 over the path and bytes of each of :func:`converter_sources`."""
     digest = hashlib.sha256()
-    for source in sources:
-        digest.update(source.name.encode())
+    for source in converter_sources():
+        digest.update(source.relative_to(_PACKAGE).as_posix().encode())
         digest.update(source.read_bytes())
     return digest.digest()
 
