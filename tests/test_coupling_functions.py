@@ -14,7 +14,12 @@ import numpy as np
 import pytest
 
 from tsmc.errors import InputError
-from tsmc.model.coupling import Coupling, coupling_functions, polynomial_rise
+from tsmc.model.coupling import (
+    Coupling,
+    coupling_functions,
+    joint_equalities,
+    polynomial_rise,
+)
 from tsmc.model.functions import (
     Constant,
     Knotted,
@@ -160,6 +165,12 @@ def test_a_record_sets_the_coupling_and_a_model_without_keeps_polycoef():
         (plain, QUARTIC[0] + polynomial_rise(QUARTIC, knee),
          np.polynomial.polynomial.polyval(knee, np.polynomial.polynomial.polyder(QUARTIC))),
     ):
+        (equality,) = joint_equalities(model)
+        rise, rate, _ = equality.derivatives(knee)
+        np.testing.assert_allclose(rise, value, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(rate, slope, rtol=0, atol=1e-15)
+        assert equality.derivatives(-0.4) == tuple(v[0] for v in equality.derivatives(
+            np.array([-0.4])))
         coupling = Coupling(model)
         completed = coupling.complete(batch)
         np.testing.assert_allclose(completed[:, 1], value, rtol=0, atol=1e-15)

@@ -67,6 +67,7 @@ from excitation_grid import excitation_correlations  # noqa: E402 - beside this 
 from tsmc.geometry.splines import PositionSpline  # noqa: E402
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, write_goals  # noqa: E402
 from tsmc.io.storage import read_storage  # noqa: E402
+from tsmc.model.coupling import joint_equalities  # noqa: E402
 from tsmc.model.loading import load_model_any  # noqa: E402
 from tsmc.pipelines.cmc import CmcConfig, run_cmc, write_cmc  # noqa: E402
 from tsmc.pipelines.ik import IkConfig, run_ik  # noqa: E402
@@ -111,22 +112,19 @@ def gait_task_goals(plant: Plant, path: Path, *, t0: float, t1: float, rate: flo
     v = np.zeros((len(bodies), times.size, 6))
     a = np.zeros((len(bodies), times.size, 6))
     joints = [plant.joint_addresses(plant.joint_id(n)) for n in names]
-    dep = [i for i in range(model.neq) if int(model.eq_type[i]) == int(mujoco.mjtEq.mjEQ_JOINT)]
+    dep = joint_equalities(model)  # drivers first
     for k, t in enumerate(times):
         value, speed, accel = spline(t)
         q, qd, qdd = model.qpos0.copy(), np.zeros(model.nv), np.zeros(model.nv)
         for (qadr, dadr), p, s, c in zip(joints, value, speed, accel, strict=True):
             q[qadr], qd[dadr], qdd[dadr] = p, s, c
-        for i in dep:  # the knee translations follow their polynomials of the knee angle
-            j1, j2 = model.eq_obj1id[i], model.eq_obj2id[i]
-            coef = model.eq_data[i, :5]
-            x2 = q[model.jnt_qposadr[j2]] - model.qpos0[model.jnt_qposadr[j2]]
-            d2 = model.jnt_dofadr[j2]
-            poly = np.polynomial.Polynomial(coef)
-            q[model.jnt_qposadr[j1]] = model.qpos0[model.jnt_qposadr[j1]] + poly(x2)
-            qd[model.jnt_dofadr[j1]] = poly.deriv()(x2) * qd[d2]
-            qdd[model.jnt_dofadr[j1]] = (poly.deriv(2)(x2) * qd[d2] ** 2
-                                         + poly.deriv()(x2) * qdd[d2])
+        for e in dep:  # the knee translations follow their functions of the knee angle
+            a1, d1 = model.jnt_qposadr[e.joint1], model.jnt_dofadr[e.joint1]
+            a2, d2 = model.jnt_qposadr[e.joint2], model.jnt_dofadr[e.joint2]
+            rise, slope, curvature = e.derivatives(float(q[a2] - model.qpos0[a2]))
+            q[a1] = model.qpos0[a1] + rise
+            qd[d1] = slope * qd[d2]
+            qdd[d1] = curvature * qd[d2] ** 2 + slope * qdd[d2]
         plant.set_state(q, qd)
         for b, frame in enumerate(frames):
             jac, jac_dot_qd = plant.frame_jacobian_and_bias(frame)

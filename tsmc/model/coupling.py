@@ -70,6 +70,16 @@ class JointEquality:
     coefficients: NDArray[np.float64]
     function: Function | None = None
 
+    def derivatives(self, x: _X) -> tuple[_X, _X, _X]:
+        """``(y − y0, dy/dx, d²y/dx²)`` at ``x = q₂ − x0`` (a float or an array): of the
+        recorded F, else ``c_0 + P``, ``P′``, ``P″`` (0 for a constant equality)."""
+        if self.function is not None:
+            return self.function.at(x) if isinstance(x, float) else self.function.derivatives(x)
+        c = self.coefficients.tolist()
+        if self.joint2 < 0:
+            return c[0] + 0.0 * x, 0.0 * x, 0.0 * x
+        return c[0] + polynomial_rise(c, x), polynomial_slope(c, x), polynomial_curvature(c, x)
+
 
 def coupling_functions(model: mujoco.MjModel) -> dict[int, Function]:
     """``{equality index: F}`` of the joint equalities whose first joint has a recorded

@@ -190,11 +190,12 @@ def _cubic_piece(t, x0, x1, y0, y1, m0, m1):
     """``(f, f′, f″)`` on [x0, x1] of the cubic with values y and second derivatives m at
     its ends: with h = x1 − x0, A = (x1 − t)/h, B = (t − x0)/h,
     f = A y0 + B y1 + ((A³ − A) m0 + (B³ − B) m1) h²/6, f′ = (y1 − y0)/h +
-    ((1 − 3A²) m0 + (3B² − 1) m1) h/6, f″ = A m0 + B m1 (floats or arrays)."""
+    ((1 − 3A²) m0 + (3B² − 1) m1) h/6, f″ = A m0 + B m1; floats or arrays, by products
+    only, so both give the same bits."""
     h = x1 - x0
     a = (x1 - t) / h
     b = (t - x0) / h
-    f = a * y0 + b * y1 + ((a**3 - a) * m0 + (b**3 - b) * m1) * h**2 / 6
+    f = a * y0 + b * y1 + ((a * a * a - a) * m0 + (b * b * b - b) * m1) * (h * h) / 6
     f1 = (y1 - y0) / h + ((1.0 - 3.0 * a * a) * m0 + (3.0 * b * b - 1.0) * m1) * h / 6
     return f, f1, a * m0 + b * m1
 
