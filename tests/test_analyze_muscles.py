@@ -113,10 +113,15 @@ def _check_outputs(folder, muscles, activation):
             assert header.in_degrees
             expected = np.degrees(expected)
         values = table.to_numpy()
-        assert np.isfinite(values).all(), suffix
+        # NaN exactly where OpenSim's equilibrium solve fails (a tendon going slack while
+        # the path shortens), which is rare
+        finite = np.isfinite(expected)
+        np.testing.assert_array_equal(np.isfinite(values), finite, err_msg=suffix)
+        assert finite.mean() > 0.99, suffix
         # the same equilibrium at speeds that differ by rounding (two spline codes): the
         # equilibrium solve's own tolerance, far below the 1e-3 gate
-        np.testing.assert_allclose(values / scales[suffix], expected / scales[suffix],
+        np.testing.assert_allclose((values / scales[suffix])[finite],
+                                   (expected / scales[suffix])[finite],
                                    rtol=0, atol=1e-7, err_msg=suffix)
     return eq
 

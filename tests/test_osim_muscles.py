@@ -307,10 +307,27 @@ def test_bad_muscle_parameters_are_one_line_errors(tmp_path):
         convert_osim(path)
 
 
+def _mujoco_completion(m, qpos):
+    """``qpos`` with every joint-equality joint set to MuJoCo's own target
+    q₁⁰ + P(q₂ − q₂⁰) of its ``polycoef`` (the drivers here are independent joints)."""
+    out = qpos.copy()
+    for i in np.flatnonzero(m.eq_type == mujoco.mjtEq.mjEQ_JOINT):
+        a1 = m.jnt_qposadr[m.eq_obj1id[i]]
+        x = 0.0
+        if m.eq_obj2id[i] >= 0:
+            a2 = m.jnt_qposadr[m.eq_obj2id[i]]
+            x = qpos[a2] - m.qpos0[a2]
+        out[a1] = m.qpos0[a1] + np.polynomial.polynomial.polyval(x, m.eq_data[i, :5])
+    return out
+
+
 def test_gait2354_with_muscles_steps_2_s_at_zero_excitation(gait2354):
+    """MuJoCo's own soft equalities (its quartics, not the exact functions tsmc reads from
+    the records) hold within 1e-5 while ``mj_step`` runs."""
     m, _, _ = gait2354
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
+    d.qpos[:] = _mujoco_completion(m, d.qpos)  # the keyframe holds the exact functions
     rng = np.random.default_rng(1)
     G = coupling_matrix(m, d.qpos)
     d.qvel[:] = G @ rng.normal(0.0, 1.0, G.shape[1])
@@ -318,7 +335,7 @@ def test_gait2354_with_muscles_steps_2_s_at_zero_excitation(gait2354):
     violation, passive = 0.0, 0.0
     while d.time < 2.0:
         mujoco.mj_step(m, d)
-        violation = max(violation, np.abs(d.qpos - complete_qpos(m, d.qpos)).max())
+        violation = max(violation, np.abs(d.qpos - _mujoco_completion(m, d.qpos)).max())
         passive = max(passive, np.abs(d.actuator_force).max())
     print(
         f"\ngait2354 with 54 muscles, zero excitation, 2 s: max equality violation "

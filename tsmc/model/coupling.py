@@ -17,6 +17,7 @@ form), shared with the constraint rows of :class:`tsmc.plant.Plant`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TypeVar
@@ -97,7 +98,7 @@ def coupling_functions(model: mujoco.MjModel) -> dict[int, Function]:
             continue
         where = f"custom numeric '{name}'"
         start, size = int(model.numeric_adr[i]), int(model.numeric_size[i])
-        function = function_from_record(model.numeric_data[start : start + size], where=where)
+        function = _decoded(tuple(model.numeric_data[start : start + size].tolist()), where)
         joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
                                   name.removeprefix(COUPLING_PREFIX))
         equalities = [e for e in range(model.neq) if model.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT
@@ -108,6 +109,12 @@ def coupling_functions(model: mujoco.MjModel) -> dict[int, Function]:
                              "sets from a second joint")
         found.update(dict.fromkeys(equalities, function))
     return found
+
+
+@functools.lru_cache(maxsize=256)
+def _decoded(record: tuple[float, ...], where: str) -> Function:
+    """:func:`function_from_record`, once per record (models are read many times)."""
+    return function_from_record(record, where=where)
 
 
 def joint_equalities(model: mujoco.MjModel) -> tuple[JointEquality, ...]:
@@ -173,7 +180,8 @@ class Coupling:
 
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
-        self.independent = independent_dofs(model)
+        equalities = joint_equalities(model)
+        self.independent = _independent(model, equalities)
         self.scale = np.array(
             [
                 coordinate_scale(model, _joint_name(model, int(model.dof_jntid[dof])))
@@ -183,7 +191,7 @@ class Coupling:
         )
         # (qpos adr, dof of joint1; qpos adr, dof of joint2 or -1; c_0…c_4; F or None)
         self._rows: list[tuple[int, int, int, int, list[float], Function | None]] = []
-        for e in joint_equalities(model):
+        for e in equalities:
             c = [float(v) for v in e.coefficients]
             a2 = -1 if e.joint2 < 0 else int(model.jnt_qposadr[e.joint2])
             d2 = -1 if e.joint2 < 0 else int(model.jnt_dofadr[e.joint2])
@@ -263,7 +271,12 @@ def complete_qpos(model: mujoco.MjModel, qpos: NDArray[np.float64]) -> NDArray[n
 
 def independent_dofs(model: mujoco.MjModel) -> NDArray[np.int64]:
     """DOF indices of joints not set by any joint equality, in DOF order."""
-    dependent = {e.joint1 for e in joint_equalities(model)}
+    return _independent(model, joint_equalities(model))
+
+
+def _independent(model: mujoco.MjModel,
+                 equalities: tuple[JointEquality, ...]) -> NDArray[np.int64]:
+    dependent = {e.joint1 for e in equalities}
     return np.array(
         [d for d in range(model.nv) if int(model.dof_jntid[d]) not in dependent], dtype=np.int64
     )

@@ -55,12 +55,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
-from tsmc.model.coupling import (
-    complete_qpos,
-    coordinate_scale,
-    coupling_matrix,
-    independent_dofs,
-)
+from tsmc.model.coupling import Coupling, coordinate_scale
 from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
@@ -497,7 +492,7 @@ def length_ranges(
 
     Local searches such as ``mj_setLengthRange`` stop at local extrema; here the box of
     the independent coordinates (couplers and fixed-site fits assembled exactly through
-    :func:`complete_qpos`, others at their defaults) is sampled at ``n_samples`` random
+    :class:`Coupling`, others at their defaults) is sampled at ``n_samples`` random
     points plus its centre, and from the best sample of each tendon a bounded
     quasi-Newton search (L-BFGS-B with the analytic gradient ``J_tendon G``, over the
     coordinates that move the tendon) polishes the extremum.
@@ -513,7 +508,8 @@ def length_ranges(
         (len(tendons), 2) ``[min, max]`` [m].
     """
     data = mujoco.MjData(model)
-    dofs = independent_dofs(model)
+    coupling = Coupling(model)
+    dofs = coupling.independent
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, model.dof_jntid[d]) for d in dofs]
     by_name = {c.name: c for c in coordinates}
     lo = np.array([by_name[n].range[0] if n in by_name else -np.pi for n in names])
@@ -529,14 +525,14 @@ def length_ranges(
     def evaluate(x, jacobian=False):
         qpos = base.copy()
         qpos[adr] = scale * x
-        data.qpos[:] = complete_qpos(model, qpos)
+        data.qpos[:] = coupling.complete(qpos)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         mujoco.mj_tendon(model, data)
         if not jacobian:
             return data.ten_length[tendons].copy(), None
         J = tendon_jacobian(model, data)[tendons]
-        return data.ten_length[tendons].copy(), J @ coupling_matrix(model, data.qpos)
+        return data.ten_length[tendons].copy(), J @ coupling.matrix(data.qpos)
 
     rng = np.random.default_rng(seed)
     points = np.vstack([0.5 * (lo + hi), lo + rng.random((n_samples, lo.size)) * (hi - lo)])
