@@ -89,8 +89,8 @@ def test_derivatives_match_opensim(opensim, kind):
     for x in np.concatenate([SAMPLES, np.linspace(X[0], X[-1], 41)]):
         v = opensim.Vector(1, float(x))
         expected = (reference.calcValue(v),
-                    reference.calcDerivative(opensim.StdVectorInt([0]), v),
-                    reference.calcDerivative(opensim.StdVectorInt([0, 0]), v))
+                    reference.calcDerivative([0], v),
+                    reference.calcDerivative([0, 0], v))
         # OpenSim's own spline coefficients (a different, equivalent elimination)
         np.testing.assert_allclose(ours.at(float(x)), expected, rtol=1e-10, atol=1e-14)
 
@@ -101,8 +101,8 @@ def test_polynomial_derivatives_match_opensim(opensim):
     for x in SAMPLES:
         v = opensim.Vector(1, float(x))
         expected = (reference.calcValue(v),
-                    reference.calcDerivative(opensim.StdVectorInt([0]), v),
-                    reference.calcDerivative(opensim.StdVectorInt([0, 0]), v))
+                    reference.calcDerivative([0], v),
+                    reference.calcDerivative([0, 0], v))
         np.testing.assert_allclose(Polynomial(c).at(float(x)), expected, rtol=1e-13,
                                    atol=1e-13)
 
@@ -258,8 +258,8 @@ def test_gait2354_knee_couplings_match_opensim(opensim, data_dir):
         for x in np.linspace(-2.4, 0.4, 29):
             v = opensim.Vector(1, float(x))
             expected = (osim_function.calcValue(v),
-                        osim_function.calcDerivative(opensim.StdVectorInt([0]), v),
-                        osim_function.calcDerivative(opensim.StdVectorInt([0, 0]), v))
+                        osim_function.calcDerivative([0], v),
+                        osim_function.calcDerivative([0, 0], v))
             np.testing.assert_allclose(function.at(float(x)), expected, rtol=1e-10,
                                        atol=1e-14)
             checked += 1
