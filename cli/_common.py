@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import textwrap
 from collections.abc import Iterable
@@ -12,6 +11,8 @@ from pathlib import Path
 
 from tsmc.io.atomic import atomic_text
 from tsmc.io.destinations import check_output_file, check_output_folder
+from tsmc.pipelines.options import add_format_option as add_format_option
+from tsmc.pipelines.options import cutoff_or_none as cutoff_or_none
 
 Destination = tuple[str | Path | None, str]
 
@@ -64,29 +65,6 @@ def add_subcommand(sub, name: str, *, help: str, examples: tuple[str, ...]):
         description=help,
         epilog=example_epilog(*examples),
         formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-
-
-def cutoff_or_none(text: str) -> float | None:
-    """``--filter`` value: a cutoff [Hz] > 0, or ``none`` (``None``: not filtered)."""
-    if text.strip().lower() == "none":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"expected a cutoff > 0 [Hz] or 'none', got {text!r}")
-    return value
-
-
-def add_format_option(parser: argparse.ArgumentParser) -> None:
-    """``--format sto|csv``: storage output format (default: from each file's extension)."""
-    parser.add_argument(
-        "--format",
-        choices=("sto", "csv"),
-        default=None,
-        help="storage output format (default: from the output file's extension, else sto)",
     )
 
 

@@ -5,22 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tsmc.defaults import (
-    ACTUATIONS,
-    DEFAULT_BETA_MAX,
-    DEFAULT_FILTER_HZ,
-    DEFAULT_GAMMA,
-    MUSCLE_MODELS,
-)
+from tsmc.defaults import DEFAULT_BETA_MAX, DEFAULT_GAMMA
 from tsmc.io.atomic import output_set
+from tsmc.pipelines.options import add_cmc_options, cmc_config
 
 from ._common import (
     GAIT,
-    add_format_option,
     add_json_option,
     add_subcommand,
     check_outputs,
-    cutoff_or_none,
     write_json,
 )
 
@@ -44,11 +37,6 @@ _task_errors (.sto, or .csv with --format csv), _summary.json and _report.md.
 wall_s counts from reading the inputs to writing the outputs (the model is loaded before)."""
 
 
-def _cutoff(text: str) -> float | str | None:
-    """``--filter`` value: a cutoff [Hz], ``none``, or ``auto`` (decided by the file)."""
-    return "auto" if text.strip().lower() == "auto" else cutoff_or_none(text)
-
-
 def register(sub) -> None:
     """Add the ``cmc`` subcommand to the ``tsmc`` parser."""
     parser = add_subcommand(
@@ -67,55 +55,8 @@ def register(sub) -> None:
     parser.epilog = (parser.epilog or "") + "\n" + _EPILOG
     parser.add_argument("goals", metavar="GOALS", help="goals .sto (task) or coordinates "
                         ".mot/.sto (joint)")
-    parser.add_argument("--model", required=True, metavar="MODEL", help="MJCF or .osim model")
-    parser.add_argument("--tasks", metavar="TASKS", default=None,
-                        help="OpenSim CMC task set XML (joint mode: coordinates, kp, kv)")
-    parser.add_argument("--external-loads", metavar="LOADS", default=None,
-                        help="OpenSim ExternalLoads XML (e.g. ground reaction forces)")
-    parser.add_argument("--actuators", metavar="FORCESET", default=None,
-                        help="OpenSim CMC actuator force set (residuals and reserves)")
-    parser.add_argument("--actuation", choices=ACTUATIONS, default="muscles",
-                        help="muscles (Eq. 43) or torque (ideal generalized forces) "
-                        "(default: %(default)s)")
-    parser.add_argument("--muscle-model", choices=MUSCLE_MODELS, default=None,
-                        help="opensim: each muscle's OpenSim curves, compliant tendon and "
-                        "fibre state; mujoco: MuJoCo's <muscle> (rigid tendon); default: "
-                        "opensim for a model converted from .osim, else mujoco")
-    parser.add_argument("--constraint-model", choices=("A", "B", "none"), default="A",
-                        help="constraint model of the controller (default: %(default)s)")
-    parser.add_argument("--t0", type=float, default=None,
-                        help="start time [s] (default: the first goal time)")
-    parser.add_argument("--t1", type=float, default=None,
-                        help="end time [s] (default: the last goal time)")
-    parser.add_argument("--control-interval", type=float, default=0.01, metavar="S",
-                        help="control interval [s] (default: %(default)s)")
-    parser.add_argument("--steps", type=int, default=None, metavar="N",
-                        help="integration steps per control interval (default: the fewest "
-                        "with steps of at most 5 ms and the shortest activation time "
-                        "constant)")
-    parser.add_argument("--kp", type=float, default=None,
-                        help="position gain of every goal [1/s^2] (default: the goals "
-                        "file's or task set's; 100 for coordinates without a task set)")
-    parser.add_argument("--kd", type=float, default=None,
-                        help="velocity gain of every goal [1/s] (default: likewise; 20)")
-    parser.add_argument("--gamma", type=float, default=DEFAULT_GAMMA,
-                        help="reserve penalty of Eq. 43 (default: %(default)g)")
-    parser.add_argument("--filter", type=_cutoff, default="auto", metavar="HZ|none",
-                        help="zero-lag low-pass cutoff of coordinate goals [Hz] (joint mode), "
-                        "or none (default: auto, by the file: "
-                        f"{DEFAULT_FILTER_HZ:g} Hz for measured kinematics such as IK "
-                        "results; none for task goals, for files whose header records "
-                        "filter_hz (tsmc ik outputs), for simulation outputs (tsmc cmc's, "
-                        "OpenSim's *_Kinematics_q.sto and *_states.sto))")
-    parser.add_argument("--loads-lowpass", type=float, default=None, metavar="HZ",
-                        help="low-pass cutoff of the external loads [Hz] (default: none)")
-    parser.add_argument("--reserve-feedback", action=argparse.BooleanOptionalAction,
-                        default=True, help="muscles: reserves also supply the muscles' "
-                        "shortfall within each interval (default: on)")
-    parser.add_argument("--trial", default=None,
-                        help="output file prefix (default: GOALS stem without _goals)")
+    add_cmc_options(parser)
     parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
-    add_format_option(parser)
     add_json_option(parser)
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
     parser.set_defaults(run=run)
@@ -124,25 +65,11 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Load the model, run CMC, print the summary."""
     from tsmc.model.loading import load_model_any
-    from tsmc.pipelines.cmc import CmcConfig, output_paths, run_cmc, write_cmc
+    from tsmc.pipelines.cmc import output_paths, run_cmc, write_cmc
     from tsmc.plant import Plant
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
-    config = CmcConfig(
-        actuation=args.actuation,
-        constraint_model=args.constraint_model,
-        t0=args.t0,
-        t1=args.t1,
-        control_interval=args.control_interval,
-        steps_per_interval=args.steps,
-        gamma=args.gamma,
-        kp=args.kp,
-        kd=args.kd,
-        kinematics_lowpass_hz=args.filter,
-        loads_lowpass_hz=args.loads_lowpass,
-        reserve_feedback=args.reserve_feedback,
-        muscle_model=args.muscle_model,
-    )
+    config = cmc_config(args)
     plant = Plant(load_model_any(args.model))
     run = run_cmc(plant, args.goals, config=config, tasks=args.tasks,
                   external_loads=args.external_loads, actuators=args.actuators)

@@ -5,16 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tsmc.defaults import DEFAULT_FILTER_HZ, METHODS, TIMES
 from tsmc.io.atomic import output_set
+from tsmc.pipelines.options import add_ik_options, ik_config
 
 from ._common import (
     GAIT,
-    add_format_option,
     add_json_option,
     add_subcommand,
     check_outputs,
-    cutoff_or_none,
     write_json,
 )
 
@@ -57,38 +55,9 @@ def register(sub) -> None:
         ),
     )
     parser.add_argument("trial", metavar="TRIAL.trc", help="marker trial (TRC)")
-    parser.add_argument("--model", required=True, metavar="MODEL",
-                        help="MJCF model (.xml) or OpenSim model (.osim, converted)")
-    parser.add_argument("--setup", metavar="IK_SETUP.xml", default=None,
-                        help="OpenSim IK setup: marker weights and apply, coordinate tasks, "
-                        "time range (explicit flags override it)")
-    parser.add_argument("--t0", type=float, default=None,
-                        help="start time [s] (default: the setup's, else the first frame)")
-    parser.add_argument("--t1", type=float, default=None,
-                        help="end time [s] (default: the setup's, else the last frame)")
-    parser.add_argument("--method", choices=METHODS, default=METHODS[0],
-                        help="tsdik (default) or opt")
-    parser.add_argument("--constraint-model", choices=("A", "B", "none"), default="A",
-                        help="TSDIK controller constraint model (default A)")
-    parser.add_argument("--filter", type=cutoff_or_none, default=DEFAULT_FILTER_HZ,
-                        metavar="HZ|none",
-                        help="cutoff [Hz] of OpenSim's kinematics filter (3rd-order "
-                        "Butterworth, forward and backward) applied to the solved coordinates "
-                        "before the goals are derived, below the trial's Nyquist frequency, or "
-                        "none; _ik.mot holds the coordinates unfiltered (default: %(default)g)")
-    parser.add_argument("--marker-filter", type=cutoff_or_none, default=None,
-                        metavar="HZ|none",
-                        help="zero-lag low-pass cutoff of the markers the solvers track [Hz], "
-                        "or none; marker errors are always against the markers as recorded "
-                        "(default: none)")
-    parser.add_argument("--times", choices=TIMES, default=TIMES[0],
-                        help="frame times: auto (exact times from DataRate and Frame# when "
-                        "the time column is a rounding of them, else the column), rate "
-                        "(always from DataRate; needs consecutive frames) or column (as "
-                        "written) (default: %(default)s)")
+    add_ik_options(parser)
     parser.add_argument("-o", "--outdir", metavar="OUTDIR", default=None,
                         help="output folder (default: beside the trial)")
-    add_format_option(parser)
     add_json_option(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     parser.set_defaults(run=run)
@@ -96,17 +65,14 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the IK and write the outputs."""
-    from tsmc.pipelines.ik import IkConfig, run_ik
+    from tsmc.pipelines.ik import run_ik
     from tsmc.pipelines.ik_outputs import brief, output_paths, write_ik
 
     option = "-o/--outdir" if args.outdir is not None else "output beside the trial"
     paths = output_paths(args.trial, args.outdir, format=args.format or "sto")
     check_outputs(folders=[(paths["motion"].parent, option)],
                   files=[*((path, option) for path in paths.values()), (args.json, "--json")])
-    config = IkConfig(method=args.method, t0=args.t0, t1=args.t1,
-                      constraint_model=args.constraint_model, filter_hz=args.filter,
-                      marker_filter_hz=args.marker_filter,
-                      times=args.times)
+    config = ik_config(args)
     progress = None if args.quiet else ProgressBar(f"ik {args.method}")
     result = run_ik(args.model, args.trial, setup=args.setup, config=config,
                     progress=progress)

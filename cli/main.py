@@ -27,10 +27,10 @@ from collections.abc import Iterator, Sequence
 
 from tsmc.errors import NumericalError, TsmcError
 
-from . import analyze, cmc, compare, convert, ik, inspect
+from . import analyze, batch, cmc, compare, convert, ik, inspect
 from ._common import EXAMPLES_NOTE
 
-SUBCOMMANDS = (analyze, cmc, compare, convert, ik, inspect)
+SUBCOMMANDS = (analyze, batch, cmc, compare, convert, ik, inspect)
 
 EXIT_CODES = (
     (0, "success"),

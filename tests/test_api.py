@@ -69,8 +69,8 @@ def test_help_loads_no_numerical_library():
     code = (
         "import json, sys\n"
         "from tsmc.cli.main import main\n"
-        "for command in ([], ['analyze'], ['cmc'], ['compare'], ['convert'], ['ik'], "
-        "['inspect']):\n"
+        "for command in ([], ['analyze'], ['batch'], ['cmc'], ['compare'], ['convert'], "
+        "['ik'], ['inspect']):\n"
         "    assert main([*command, '--help']) == 0\n"
         "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))"
     )

@@ -1,7 +1,7 @@
 """The shape of the import graph: no cycles, no import of a higher layer, small modules.
 
-Layers, from the top: the CLI; the public API (``tsmc/__init__``); the pipelines; the
-methods (control, solvers, markers, reports and the OpenSim converter); the model
+Layers, from the top: the CLI; the public API (``tsmc/__init__``) and ``tsmc.batch``; the
+pipelines; the methods (control, solvers, markers, reports and the OpenSim converter); the model
 quantities (plant, geometry, model); file I/O; errors and the constants the CLI parser
 needs (``tsmc.defaults``, which imports nothing). A module may import its own layer
 and the layers below it. Every import is read from the source (``ast``), at module level
@@ -19,7 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 LAYERS = (
     ("tsmc.cli",),
-    ("tsmc",),
+    ("tsmc", "tsmc.batch"),
     ("tsmc.pipelines",),
     ("tsmc.control", "tsmc.solvers", "tsmc.markers", "tsmc.reports", "tsmc.osim"),
     ("tsmc.plant", "tsmc.geometry", "tsmc.model", "tsmc.muscles"),

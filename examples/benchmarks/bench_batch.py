@@ -1,0 +1,148 @@
+"""Benchmark: ``tsmc batch`` on local workers and on a Dask ``LocalCluster``.
+
+The study, built in a temporary folder from the reference data:
+
+* IK: the five ``gait2354_batch`` models (1 = pelvis only … 5 = all bodies) × the two walk1
+  trials (``subject01_walk1.trc``, ``subject01_walk1_simulated.trc``), TSDIK over
+  0.4–1.6 s, every marker the model and the trial share (no setup): 10 trial steps;
+* ``ik`` → ``cmc``: subject01 walk1 (``subject01_simbody.osim``, its IK setup, ground
+  reactions, ``gait2354_CMC_Actuators.xml``) in three windows, 0.5–0.8, 0.8–1.1 and
+  1.1–1.4 s: each trial's IK over the setup's 0.4–1.6 s, then TSCMC over its window on
+  that IK's goals: 6 trial steps.
+
+Printed, each run into a fresh output folder (the converted models are cached by a first
+untimed load), the best of ``--repeat`` interleaved rounds (the host is shared: the best
+run is the one least disturbed):
+
+* the wall time of ``tsmc.batch.run`` with ``jobs=1``, ``jobs=2`` and on a 2-worker
+  ``LocalCluster`` (one thread per worker; the cluster's start-up is printed apart);
+* the speed-up ``jobs=1`` / ``jobs=2`` and the Dask overhead, cluster wall / ``jobs=2``
+  wall − 1;
+* the per-task overhead of each scheduler, from a study of ``--tiny`` trial steps (IK of
+  the bundled arm26 over its first two frames): (wall × workers − Σ step wall) / steps;
+* the peak resident memory of a worker: the largest of the local workers
+  (``RUSAGE_CHILDREN``) and of the cluster's workers.
+
+Run: ``python examples/benchmarks/bench_batch.py [--data DIR] [--tiny N] [--repeat N]`` (a few
+minutes);
+the last stdout line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = Path(os.environ.get("TSMC_SHARED_DATA", ROOT.parent / "shared" / "data"))
+WINDOWS = ((0.5, 0.8), (0.8, 1.1), (1.1, 1.4))
+
+
+def gait_study(data: Path) -> str:
+    """The study of the module notes, with absolute paths."""
+    gait, scaled = data / "gait2354", data / "gait2354_batch"
+    lines = ['[defaults]', 'steps = ["ik"]', 'ik = { method = "tsdik" }', 't0 = 0.4',
+             't1 = 1.6']
+    for k in range(1, 6):
+        lines += ["[[subject]]", f'name = "scaled_{k}"',
+                  f'model = "{scaled / f"gait2354_simbody_scaled_{k}.osim"}"']
+        for trc in ("subject01_walk1", "subject01_walk1_simulated"):
+            lines += ["[[subject.trial]]", f'name = "{trc}"', f'markers = "{gait / trc}.trc"']
+    lines += ["[[subject]]", 'name = "subject01"', 'steps = ["ik", "cmc"]',
+              f'model = "{gait / "subject01_simbody.osim"}"',
+              f'ik_setup = "{gait / "subject01_Setup_IK.xml"}"',
+              f'external_loads = "{gait / "subject01_walk1_grf.xml"}"',
+              f'cmc = {{ actuators = "{gait / "gait2354_CMC_Actuators.xml"}" }}']
+    for t0, t1 in WINDOWS:
+        lines += ["[[subject.trial]]", f'name = "walk1_{t0:g}-{t1:g}"',
+                  f'markers = "{gait / "subject01_walk1.trc"}"',
+                  "t0 = 0.4", "t1 = 1.6", f"cmc = {{ t0 = {t0}, t1 = {t1} }}"]
+    return "\n".join(lines) + "\n"
+
+
+def tiny_study(count: int) -> str:
+    """``count`` trials of one tiny step: arm26's IK over its first two frames."""
+    lines = ['[defaults]', 'steps = ["ik"]', 'ik = { method = "opt", filter = "none" }',
+             't0 = 0.0', 't1 = 0.02', "[[subject]]", 'name = "arm26"',
+             f'model = "{ROOT / "models" / "arm26.xml"}"']
+    for k in range(count):
+        lines += ["[[subject.trial]]", f'name = "t{k:04d}"',
+                  f'markers = "{ROOT / "examples" / "data" / "arm26_reach.trc"}"']
+    return "\n".join(lines) + "\n"
+
+
+def _timed(study: Path, out: Path, **kwargs) -> tuple[float, float]:
+    """(wall [s], Σ step wall [s]) of one run; every step must succeed."""
+    import tsmc.batch
+
+    result = tsmc.batch.run(study, out, **kwargs)
+    assert result.failed == 0, [r["reason"] for r in result.rows if r["reason"]]
+    return result.wall_s, sum(r["wall_s"] for r in result.rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=DATA)
+    parser.add_argument("--tiny", type=int, default=200, help="tiny trial steps")
+    parser.add_argument("--repeat", type=int, default=3, help="rounds (the best is kept)")
+    args = parser.parse_args()
+
+    from distributed import Client, LocalCluster
+
+    from tsmc.model.loading import load_model_any
+
+    folder = Path(tempfile.mkdtemp(prefix="bench_batch_"))
+    gait = folder / "gait.toml"
+    gait.write_text(gait_study(args.data))
+    tiny = folder / "tiny.toml"
+    tiny.write_text(tiny_study(args.tiny))
+    for model in [*(args.data / "gait2354_batch").glob("*.osim"),
+                  args.data / "gait2354" / "subject01_simbody.osim"]:
+        load_model_any(model)  # fills the conversion cache
+    print(f"study: 13 trials, 16 trial steps; tiny: {args.tiny} trial steps; "
+          f"{os.cpu_count()} cores; outputs in {folder}")
+
+    results: dict[str, float] = {}
+
+    def best(name: str, wall: float, steps: float) -> None:
+        print(f"  {name}: {wall:.2f} s (sum of step walls {steps:.2f} s)")
+        if wall < results.get(f"{name}_s", float("inf")):
+            results[f"{name}_s"], results[f"{name}_steps_s"] = wall, steps
+
+    started = time.perf_counter()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        results["cluster_start_s"] = time.perf_counter() - started
+        for k in range(args.repeat):  # interleaved rounds: a change of load biases none
+            print(f"round {k + 1} of {args.repeat}")
+            for jobs in (1, 2):
+                best(f"jobs{jobs}", *_timed(gait, folder / f"{k}_jobs{jobs}", jobs=jobs))
+            best("dask", *_timed(gait, folder / f"{k}_dask", client=client))
+            best("tiny_local", *_timed(tiny, folder / f"{k}_tiny_local", jobs=2))
+            best("tiny_dask", *_timed(tiny, folder / f"{k}_tiny_dask", client=client))
+        peaks = client.run(lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+        results["dask_worker_peak_mb"] = max(peaks.values()) / 1024
+    results["local_worker_peak_mb"] = resource.getrusage(
+        resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    for name in ("local", "dask"):
+        wall, steps = results[f"tiny_{name}_s"], results[f"tiny_{name}_steps_s"]
+        results[f"{name}_task_overhead_ms"] = (wall * 2 - steps) / args.tiny * 1e3
+    results["speedup_jobs2"] = results["jobs1_s"] / results["jobs2_s"]
+    results["dask_overhead"] = results["dask_s"] / results["jobs2_s"] - 1.0
+    print(f"speed-up jobs=1/jobs=2: {results['speedup_jobs2']:.2f}x (goal >= 1.8x)")
+    print(f"Dask overhead against jobs=2: {100 * results['dask_overhead']:+.1f} % "
+          "(goal <= 15 %)")
+    print(f"per-task overhead: local {results['local_task_overhead_ms']:.1f} ms, Dask "
+          f"{results['dask_task_overhead_ms']:.1f} ms (goal <= 50 ms)")
+    print(f"peak memory per worker: local {results['local_worker_peak_mb']:.0f} MB, Dask "
+          f"{results['dask_worker_peak_mb']:.0f} MB (goal <= 400 MB)")
+    print(json.dumps({k: round(v, 4) for k, v in results.items()}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,177 @@
+"""Study files for ``tsmc batch``: reading, merging settings, and every bad file as one line
+naming the key and its line; the starter study of ``--init``."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+from tsmc.cli.main import main
+
+from tsmc.batch import read_study
+from tsmc.batch.starter import starter_study
+from tsmc.batch.toml_lines import key_lines, line_of
+from tsmc.errors import FileFormatError, TsmcError
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+GOOD = """\
+[defaults]
+steps = ["ik", "cmc"]
+ik = { method = "opt", filter = "none" }
+
+[[subject]]
+name = "arm"
+model = "arm26.xml"
+
+[[subject.trial]]
+name = "a"
+markers = "reach.trc"
+
+[[subject.trial]]
+name = "b"
+markers = "reach.trc"
+t0 = 0.1
+ik = { filter = 4 }
+cmc = { kp = 900, reserve-feedback = false }
+"""
+
+
+@pytest.fixture()
+def folder(tmp_path: Path) -> Path:
+    shutil.copy(REPO_ROOT / "models" / "arm26.xml", tmp_path / "arm26.xml")
+    shutil.copy(REPO_ROOT / "examples" / "data" / "arm26_reach.trc", tmp_path / "reach.trc")
+    return tmp_path
+
+
+def _write(folder: Path, text: str) -> Path:
+    path = folder / "study.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_study_is_read_with_paths_relative_to_it_and_settings_merged(folder):
+    study = read_study(_write(folder, GOOD))
+    assert [(t.subject, t.name) for t in study.trials] == [("arm", "a"), ("arm", "b")]
+    assert study.step_count == 4
+    ik_a, cmc_a = study.trials[0].steps
+    assert ik_a.name == "ik" and ik_a.source == str(folder / "reach.trc")
+    assert ik_a.argv == ("--model", str(folder / "arm26.xml"), "--method", "opt",
+                         "--filter", "none")
+    assert cmc_a.name == "cmc" and cmc_a.source is None  # the ik step's goals
+    ik_b, cmc_b = study.trials[1].steps
+    # the trial's table merges over the defaults' key by key; its t0 reaches both steps
+    assert ik_b.argv == ("--model", str(folder / "arm26.xml"), "--t0", "0.1",
+                         "--method", "opt", "--filter", "4")
+    assert cmc_b.argv == ("--model", str(folder / "arm26.xml"), "--t0", "0.1",
+                          "--kp", "900", "--no-reserve-feedback")
+
+
+def test_absolute_paths_work(folder, tmp_path):
+    elsewhere = tmp_path / "studies"
+    elsewhere.mkdir()
+    text = GOOD.replace('"arm26.xml"', f'"{folder / "arm26.xml"}"').replace(
+        '"reach.trc"', f'"{folder / "reach.trc"}"')
+    study = read_study(_write(elsewhere, text))
+    assert study.trials[0].steps[0].source == str(folder / "reach.trc")
+
+
+@pytest.mark.parametrize(("edit", "line", "pattern"), [
+    (('name = "a"', 'name = "a"\nmarker = "reach.trc"'), 11,
+     r"subject\.trial\.marker: unknown key 'marker'; valid keys: name, markers"),
+    (("[defaults]", "[defaults]\nstep = []"), 2, r"defaults\.step: unknown key 'step'"),
+    (('model = "arm26.xml"', 'model = "arm26.xml"\nsetup = "x.xml"'), 8,
+     r"subject\.setup: unknown key 'setup'"),
+    (("[defaults]", "[study]\n[defaults]"), 1, r"study: unknown key 'study'"),
+    (('ik = { method = "opt", filter = "none" }', 'ik = { methd = "opt" }'), 3,
+     r"defaults\.ik\.methd: unknown ik option 'methd'; valid: .*method"),
+    (('ik = { method = "opt", filter = "none" }', 'ik = { method = "fast" }'), 3,
+     r"defaults\.ik\.method: argument --method: invalid choice: 'fast'"),
+    (('ik = { method = "opt", filter = "none" }', '[defaults.ik]\nfilter = -3'), 4,
+     r"defaults\.ik\.filter: argument --filter: expected a cutoff > 0"),
+    (('steps = ["ik", "cmc"]', 'steps = ["ik", "so"]'), 2,
+     r"defaults\.steps: unknown step 'so'; valid steps: ik, cmc"),
+    (('markers = "reach.trc"\n\n', 'markers = "missing.trc"\n\n'), 11,
+     r"subject\.trial\.markers: file not found: missing\.trc"),
+    (('model = "arm26.xml"', 'model = "nowhere/arm26.xml"'), 7,
+     r"subject\.model: file not found: nowhere/arm26\.xml"),
+    (('cmc = { kp = 900', 'cmc = { actuators = "acts.xml", kp = 900'), 18,
+     r"subject\.trial\.cmc\.actuators: file not found: acts\.xml"),
+    (('name = "b"', 'name = "a"'), 14,
+     r"subject\.trial\.name: duplicate trial 'a' of subject 'arm' \(first at line 10\)"),
+    (('t0 = 0.1', 't0 = "soon"'), 16, r"subject\.trial\.t0: expected a time \[s\]"),
+    (('name = "b"', 'name = "b/c"'), 14, r"subject\.trial\.name: trial name 'b/c' must be"),
+    (('steps = ["ik", "cmc"]', 'steps = ["cmc"]'), 9,
+     r"subject\.trial: the cmc step needs goals"),
+    (('[defaults]', '[defaults'), 1, r"not valid TOML"),
+])
+def test_a_bad_study_is_one_line_naming_the_key_and_line(folder, edit, line, pattern):
+    old, new = edit
+    assert old in GOOD
+    path = _write(folder, GOOD.replace(old, new, 1))
+    with pytest.raises(FileFormatError) as info:
+        read_study(path)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}:{line}: "), message
+    assert re.search(pattern, message), message
+
+
+def test_a_duplicate_subject_is_an_error(folder):
+    text = GOOD + '\n[[subject]]\nname = "arm"\nmodel = "arm26.xml"\n' \
+        '[[subject.trial]]\nname = "a"\nmarkers = "reach.trc"\n'
+    with pytest.raises(FileFormatError, match=r":21: subject\.name: duplicate subject 'arm'"):
+        read_study(_write(folder, text))
+
+
+def test_key_lines_follow_arrays_of_tables():
+    lines = key_lines(GOOD)
+    assert lines[("defaults", "steps")] == 2
+    assert lines[("subject", 0, "trial", 1)] == 13
+    assert lines[("subject", 0, "trial", 1, "cmc")] == 18
+    # keys inside an inline table fall back to the table's key
+    assert line_of(lines, ("subject", 0, "trial", 1, "cmc", "kp")) == 18
+    assert line_of(lines, ("nothing",)) is None
+
+
+def test_the_cli_reports_a_bad_study_in_one_line_exit_2(folder, tmp_path, capsys):
+    path = _write(folder, GOOD.replace('name = "b"', 'name = "a"'))
+    assert main(["batch", str(path), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"tsmc: error: {path}:14: subject.trial.name: duplicate trial")
+    assert "\n" not in err and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("shard", ["0/2", "3/2", "1", "a/b"])
+def test_a_bad_shard_is_an_input_error(folder, tmp_path, shard, capsys):
+    path = _write(folder, GOOD)
+    assert main(["batch", str(path), "-o", str(tmp_path / "out"), "--shard", shard]) == 2
+    assert "--shard" in capsys.readouterr().err
+
+
+def test_the_starter_study_of_the_gait_folder_reads(data_dir, tmp_path):
+    study_file = tmp_path / "study.toml"
+    study_file.write_text(starter_study(data_dir / "gait2354", study_file))
+    study = read_study(study_file)
+    names = {t.name for t in study.trials}
+    assert {"subject01_walk1", "subject01_walk1_simulated", "subject01_static"} <= names
+    walk = next(t for t in study.trials if t.name == "subject01_walk1")
+    (ik,) = walk.steps
+    assert "--setup" in ik.argv and ik.source.endswith("subject01_walk1.trc")
+
+
+def test_init_writes_a_study_and_keeps_an_existing_one(folder, tmp_path, capsys):
+    out = tmp_path / "init"
+    assert main(["batch", "--init", str(folder), "-o", str(out)]) == 0
+    text = (out / "study.toml").read_text()
+    assert 'markers = "../reach.trc"' in text  # relative to the study file
+    assert "MODEL.osim" in text  # no .osim in the folder: a placeholder to edit
+    assert main(["batch", "--init", str(folder), "-o", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main(["batch", "--init", str(folder), "-o", str(out), "--force"]) == 0
+
+
+def test_errors_are_tsmc_errors(folder):
+    with pytest.raises(TsmcError, match="cannot read the study file"):
+        read_study(folder / "none.toml")

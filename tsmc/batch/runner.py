@@ -1,0 +1,161 @@
+"""Run a study: its trials in parallel on local workers or a Dask cluster, then its table.
+
+:func:`run` reads the study (:func:`tsmc.batch.study.read_study`), keeps the trials of a
+shard when asked, makes one task per trial (:func:`tasks`) and runs them: on ``jobs``
+local worker processes (:func:`tsmc.batch.pool.run_local`) or, given a
+``distributed.Client``, as tasks of its Dask cluster, the same function
+(:func:`tsmc.batch.worker.run_trial`) either way. A task that the cluster loses (its
+worker died more often than the scheduler's ``allowed-failures``) or that raises fails
+only its trial. At the end it writes the study table (:mod:`tsmc.batch.summary`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import tsmc
+from tsmc.batch.pool import run_local
+from tsmc.batch.study import Study, TrialPlan, read_study
+from tsmc.batch.summary import write_tables
+from tsmc.batch.worker import one_line, row, run_trial
+from tsmc.errors import InputError
+from tsmc.io.destinations import check_output_folder
+
+Progress = Callable[[int, int, float], None]
+"""``progress(steps_done, steps_total, elapsed_s)``, called as each trial ends."""
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """What a batch run did.
+
+    Attributes:
+        rows: The study table's rows (:mod:`tsmc.batch.summary`), in the study's order.
+        tables: The files written: ``csv``, ``json`` and ``report``.
+        wall_s: Wall time of the run [s].
+    """
+
+    rows: tuple[dict[str, Any], ...]
+    tables: dict[str, Path]
+    wall_s: float
+
+    @property
+    def failed(self) -> int:
+        """How many trial steps failed."""
+        return sum(r["status"] == "failed" for r in self.rows)
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """``'i/N'`` (1 ≤ i ≤ N) as ``(i, N)``; :class:`InputError` otherwise."""
+    try:
+        i, n = (int(part) for part in text.split("/"))
+    except ValueError:
+        i = n = 0
+    if not 1 <= i <= n:
+        raise InputError(f"--shard {text!r}: expected i/N with 1 <= i <= N, e.g. 1/4")
+    return i, n
+
+
+def tasks(trials: tuple[TrialPlan, ...], out: Path, *, force: bool) -> list[dict]:
+    """The task of each trial (JSON-ready; see :func:`tsmc.batch.worker.run_trial`)."""
+    return [{"out": str(out), "subject": t.subject, "trial": t.name, "force": force,
+             "steps": [{"name": s.name, "argv": list(s.argv), "source": s.source}
+                       for s in t.steps]} for t in trials]
+
+
+def _failed_rows(task: dict, reason: str) -> list[dict[str, Any]]:
+    return [row(task["subject"], task["trial"], s["name"], "failed", reason=reason)
+            for s in task["steps"]]
+
+
+def _run_dask(client: Any, work: list[dict]):
+    """Yield ``(index, rows)`` of each task as the cluster finishes it."""
+    from distributed import as_completed
+
+    futures = {client.submit(run_trial, task, pure=False, retries=0): k
+               for k, task in enumerate(work)}
+    try:
+        for future in as_completed(futures):
+            k = futures[future]
+            try:
+                yield k, future.result()
+            except Exception as exc:
+                yield k, _failed_rows(work[k], f"task lost on the cluster: {one_line(exc)}")
+    finally:
+        client.cancel(list(futures))
+
+
+def connect(address: str) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address``.
+
+    Raises:
+        InputError: Dask is not installed, or no scheduler answers at ``address``.
+    """
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError("--scheduler needs Dask: pip install 'tsmc[distributed]'") from None
+    try:
+        return Client(address, timeout=30)
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"--scheduler {address}: no Dask scheduler answers ({exc})") from None
+
+
+def run(study: str | Path | Study, out: str | Path, client: Any = None, *,
+        jobs: int | None = None, force: bool = False, shard: tuple[int, int] | None = None,
+        progress: Progress | None = None) -> BatchResult:
+    """Run every trial step of ``study`` into ``out`` and write the study table.
+
+    Args:
+        study: A study file (:mod:`tsmc.batch.study`) or a :class:`Study` read from one.
+        out: Output folder: ``<subject>/<trial>/<step>/`` each with the files of its
+            subcommand, ``<subject>/<trial>/<step>.log``, the manifest
+            (:mod:`tsmc.batch.manifest`) and the study table.
+        client: A ``distributed.Client``: run the trials on its cluster; ``None``: on
+            local worker processes.
+        jobs: Local worker processes (default: the number of cores); without ``client``.
+        force: Run every step, up to date or not.
+        shard: ``(i, N)``: only the trials ``i, i + N, i + 2N, …`` (1-based, in the
+            study's order); the table files are then ``study_summary.shard<i>of<N>.csv``
+            and so on.
+        progress: Called as each trial ends (:data:`Progress`).
+
+    Returns:
+        The rows, the table files and the wall time; ``failed`` counts the failed steps.
+
+    Raises:
+        TsmcError: A bad study file or an unusable output folder (before any step runs).
+    """
+    started = time.perf_counter()
+    study = study if isinstance(study, Study) else read_study(study)
+    out = Path(os.path.abspath(out))
+    check_output_folder(out, option="-o/--outdir")
+    trials = study.trials
+    suffix = ""
+    if shard is not None:
+        i, n = shard
+        trials = trials[i - 1::n]
+        suffix = f".shard{i}of{n}"
+    work = tasks(trials, out, force=force)
+    total = sum(len(t["steps"]) for t in work)
+    results: dict[int, list[dict[str, Any]]] = {}
+    if client is not None:
+        finished = _run_dask(client, work)
+    else:
+        finished = run_local(work, jobs=jobs or os.cpu_count() or 1,
+                             failed=lambda k, reason: _failed_rows(work[k], reason))
+    done = 0
+    for k, rows in finished:
+        results[k] = rows
+        done += len(rows)
+        if progress is not None:
+            progress(done, total, time.perf_counter() - started)
+    rows = tuple(r for k in range(len(work)) for r in results[k])
+    tables = write_tables(out, rows, study=study.path, tsmc_version=tsmc.__version__,
+                          suffix=suffix)
+    return BatchResult(rows, tables, time.perf_counter() - started)
