@@ -148,10 +148,17 @@ def test_the_local_pool_and_a_dask_local_cluster_write_the_same_files(local_run,
         assert local[name] == remote[name], name
 
 
-def test_a_rerun_skips_what_is_up_to_date_and_reruns_what_changed(local_run, tmp_path):
+def _copies(local_run, tmp_path: Path) -> tuple[Path, Path]:
+    """Copies of the study's folder and of its outputs (manifest keys hash contents, so the
+    copied outputs are up to date for the copied study)."""
     study, out, _ = local_run
-    copy = tmp_path / "out"
-    shutil.copytree(out, copy)
+    shutil.copytree(study.parent, tmp_path / "study")
+    shutil.copytree(out, tmp_path / "out")
+    return tmp_path / "study" / study.name, tmp_path / "out"
+
+
+def test_a_rerun_skips_what_is_up_to_date_and_reruns_what_changed(local_run, tmp_path):
+    study, copy = _copies(local_run, tmp_path)
     result = tsmc.batch.run(study, copy, jobs=2)
     statuses = {(r["trial"], r["step"]): r["status"] for r in result.rows}
     assert statuses == {("reach", "ik"): "skipped", ("reach", "cmc"): "skipped",
@@ -173,16 +180,10 @@ def test_a_rerun_skips_what_is_up_to_date_and_reruns_what_changed(local_run, tmp
 
 
 def test_a_changed_input_file_reruns_the_steps_that_read_it(local_run, tmp_path):
-    study, out, _ = local_run
-    copy = tmp_path / "out"
-    shutil.copytree(out, copy)
+    study, copy = _copies(local_run, tmp_path)
     model = study.parent / "arm26.xml"
-    original = model.read_text()
-    try:
-        model.write_text(original + "\n<!-- the same model, other bytes -->\n")
-        result = tsmc.batch.run(study, copy, jobs=2)
-    finally:
-        model.write_text(original)
+    model.write_text(model.read_text() + "\n<!-- the same model, other bytes -->\n")
+    result = tsmc.batch.run(study, copy, jobs=2)
     assert {r["status"] for r in result.rows if r["trial"] != "broken"} == {"ok"}
 
 
@@ -307,9 +308,7 @@ cmc = {{ t0 = 0.9, t1 = 1.0 }}
 
 def test_the_cli_prints_the_counts_and_draws_no_bar_off_a_terminal(local_run, tmp_path,
                                                                     capsys):
-    study, out, _ = local_run
-    copy = tmp_path / "out"
-    shutil.copytree(out, copy)
+    study, copy = _copies(local_run, tmp_path)
     assert main(["batch", str(study), "-o", str(copy), "--jobs", "1"]) == 1
     captured = capsys.readouterr()
     assert "batch: 5 trial steps, 0 ok, 2 failed, 3 skipped (up to date)" in captured.out
