@@ -252,7 +252,8 @@ def _children(pid: int) -> list[int]:
         return []
 
 
-@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+@pytest.mark.skipif(not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists(),
+                    reason="finds the workers by /proc/PID/task/PID/children (Linux)")
 def test_a_dead_worker_fails_its_trial_and_the_rest_finish(tmp_path):
     study = _study_folder(tmp_path / "study", KILL_STUDY)
     out = tmp_path / "out"

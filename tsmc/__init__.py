@@ -21,6 +21,8 @@ what it returned, atomically, and is what the subcommand calls next:
 * ``inspect(model, *, source) -> ModelSummary``;
 * ``simulate(plant, tasks, *, config, q0, qd0) -> SimulationResult``, the torque-driven
   task-space simulation of a :class:`Plant` with :class:`TrackedTask` goals;
+* ``tsmc.batch.run(study, out, client)`` (``import tsmc.batch``): every trial step of a
+  study file, in parallel on local workers or a Dask cluster, and the study's table;
 * ``MuscleSet.from_model(path)``: a model's OpenSim muscles with their own curves and
   tendons, ``equilibrium(L, L̇, a)`` and ``derivatives(L, L̇, a, u, l_m)`` over
   ``(samples, muscles)`` arrays,

@@ -12,7 +12,7 @@ The study, built in a temporary folder from the reference data:
 
 Printed, each run into a fresh output folder (the converted models are cached by a first
 untimed load), the best of ``--repeat`` interleaved rounds (the host is shared: the best
-run is the one least disturbed):
+run is the one least disturbed; each round prints the host's load average):
 
 * the wall time of ``tsmc.batch.run`` with ``jobs=1``, ``jobs=2`` and on a 2-worker
   ``LocalCluster`` (one thread per worker; the cluster's start-up is printed apart);
@@ -20,6 +20,8 @@ run is the one least disturbed):
   wall − 1;
 * the per-task overhead of each scheduler, from a study of ``--tiny`` trial steps (IK of
   the bundled arm26 over its first two frames): (wall × workers − Σ step wall) / steps;
+* the workers' CPU time of each run (local: ``RUSAGE_CHILDREN``; Dask: the workers'
+  ``os.times``), which the host's other load does not inflate as it does wall times;
 * the peak resident memory of a worker: the largest of the local workers
   (``RUSAGE_CHILDREN``) and of the cluster's workers.
 
@@ -76,13 +78,25 @@ def tiny_study(count: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _timed(study: Path, out: Path, **kwargs) -> tuple[float, float]:
-    """(wall [s], Σ step wall [s]) of one run; every step must succeed."""
+def _cpu(client) -> float:
+    """CPU time [s] so far of the local workers that ended (``client=None``) or of the
+    cluster's workers."""
+    if client is None:
+        usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return usage.ru_utime + usage.ru_stime
+    times = client.run(lambda: sum(os.times()[:2]))
+    return sum(times.values())
+
+
+def _timed(study: Path, out: Path, **kwargs) -> tuple[float, float, float]:
+    """(wall [s], Σ step wall [s], workers' CPU [s]) of one run; every step must succeed."""
     import tsmc.batch
 
+    cpu = _cpu(kwargs.get("client"))
     result = tsmc.batch.run(study, out, **kwargs)
     assert result.failed == 0, [r["reason"] for r in result.rows if r["reason"]]
-    return result.wall_s, sum(r["wall_s"] for r in result.rows)
+    return (result.wall_s, sum(r["wall_s"] for r in result.rows),
+            _cpu(kwargs.get("client")) - cpu)
 
 
 def main() -> None:
@@ -109,17 +123,20 @@ def main() -> None:
 
     results: dict[str, float] = {}
 
-    def best(name: str, wall: float, steps: float) -> None:
-        print(f"  {name}: {wall:.2f} s (sum of step walls {steps:.2f} s)")
+    def best(name: str, wall: float, steps: float, cpu: float) -> None:
+        print(f"  {name}: {wall:.2f} s (sum of step walls {steps:.2f} s, workers' CPU "
+              f"{cpu:.2f} s)")
         if wall < results.get(f"{name}_s", float("inf")):
             results[f"{name}_s"], results[f"{name}_steps_s"] = wall, steps
+            results[f"{name}_cpu_s"] = cpu
 
     started = time.perf_counter()
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
         results["cluster_start_s"] = time.perf_counter() - started
         for k in range(args.repeat):  # interleaved rounds: a change of load biases none
-            print(f"round {k + 1} of {args.repeat}")
+            load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+            print(f"round {k + 1} of {args.repeat} (load average {load})")
             for jobs in (1, 2):
                 best(f"jobs{jobs}", *_timed(gait, folder / f"{k}_jobs{jobs}", jobs=jobs))
             best("dask", *_timed(gait, folder / f"{k}_dask", client=client))
