@@ -32,10 +32,10 @@ class ProgressBar:
     def __call__(self, done: int, total: int, elapsed: float) -> None:
         filled = _BAR_WIDTH * done // max(total, 1)
         bar = "#" * filled + "." * (_BAR_WIDTH - filled)
-        eta = elapsed / done * (total - done) if done else 0.0
+        eta = _clock(elapsed / done * (total - done)) if done else "-:--"
         end = "\n" if done >= total else ""
         sys.stderr.write(f"\rbatch [{bar}] {done:>4}/{total} trial steps  "
-                         f"{_clock(elapsed)} elapsed, ETA {_clock(eta)}{end}")
+                         f"{_clock(elapsed)} elapsed, ETA {eta}{end}")
         sys.stderr.flush()
 
 

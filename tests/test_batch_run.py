@@ -321,8 +321,10 @@ def test_the_progress_bar_shows_the_steps_and_an_eta(capsys):
     from tsmc.cli.batch import ProgressBar
 
     bar = ProgressBar()
+    bar(0, 4, 0.5)
     bar(1, 4, 30.0)
     bar(4, 4, 100.0)
     err = capsys.readouterr().err
+    assert err.startswith("\rbatch [" + "." * 30 + "]    0/4 trial steps  0:00 elapsed, ETA -:--")
     assert "   1/4 trial steps  0:30 elapsed, ETA 1:30" in err
     assert err.endswith("   4/4 trial steps  1:40 elapsed, ETA 0:00\n")

@@ -27,7 +27,8 @@ from tsmc.errors import InputError
 from tsmc.io.destinations import check_output_folder
 
 Progress = Callable[[int, int, float], None]
-"""``progress(steps_done, steps_total, elapsed_s)``, called as each trial ends."""
+"""``progress(steps_done, steps_total, elapsed_s)``, called at the start and as each trial
+ends."""
 
 
 @dataclass(frozen=True)
@@ -150,6 +151,8 @@ def run(study: str | Path | Study, out: str | Path, client: Any = None, *,
         finished = run_local(work, jobs=jobs or os.cpu_count() or 1,
                              failed=lambda k, reason: _failed_rows(work[k], reason))
     done = 0
+    if progress is not None:
+        progress(0, total, time.perf_counter() - started)
     for k, rows in finished:
         results[k] = rows
         done += len(rows)

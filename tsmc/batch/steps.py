@@ -63,12 +63,15 @@ class StepKind:
         run: ``run(args, source, folder) -> summary``: runs the step on ``source`` (the
             subcommand's positional input) and writes its outputs into ``folder``.
         source: What the positional input is (``'markers'`` or ``'goals'``).
+        settings: ``(study setting, option)`` pairs: the study's settings that give the
+            step an option (:mod:`tsmc.batch.study`), besides ``model``, ``t0`` and ``t1``.
     """
 
     name: str
     add_options: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace, Path, Path], dict]
     source: str
+    settings: tuple[tuple[str, str], ...] = ()
 
     def parser(self) -> argparse.ArgumentParser:
         """A parser of the subcommand's settings whose errors raise :class:`InputError`."""
@@ -103,8 +106,9 @@ def _run_cmc(args: argparse.Namespace, source: Path, folder: Path) -> dict:
 
 
 STEPS: dict[str, StepKind] = {
-    "ik": StepKind("ik", add_ik_options, _run_ik, "markers"),
-    "cmc": StepKind("cmc", add_cmc_options, _run_cmc, "goals"),
+    "ik": StepKind("ik", add_ik_options, _run_ik, "markers", (("ik_setup", "--setup"),)),
+    "cmc": StepKind("cmc", add_cmc_options, _run_cmc, "goals",
+                    (("external_loads", "--external-loads"),)),
 }
 """The steps a study can run, by name, in the order a trial runs them."""
 

@@ -151,11 +151,12 @@ class _Reader:
                 if len(set(value)) != len(value):
                     raise self.fail(at, "a step is listed twice")
                 merged[key] = (tuple(value), at)
-            elif key in STEPS:
-                options = self.table(value, at, tuple(value) if isinstance(value, dict)
-                                     else ())
+            elif key in STEPS:  # its options are checked when the step is planned
+                if not isinstance(value, dict):
+                    raise self.fail(at, f"expected a table of {key} options, got "
+                                    f"{type(value).__name__}")
                 previous = merged.get(key, ({}, at))[0]
-                merged[key] = ({**previous, **{k: (v, (*at, k)) for k, v in options.items()}},
+                merged[key] = ({**previous, **{k: (v, (*at, k)) for k, v in value.items()}},
                                at)
             elif key in ("t0", "t1"):
                 if isinstance(value, bool) or not isinstance(value, int | float):
@@ -173,9 +174,7 @@ class _Reader:
             raise self.fail(where, "no model: set model in the trial, its subject or "
                             "[defaults]")
         argv += ["--model", settings["model"][0]]
-        inputs = {"ik": (("ik_setup", "--setup"),),
-                  "cmc": (("external_loads", "--external-loads"),)}[kind.name]
-        for key, option in (*inputs, ("t0", "--t0"), ("t1", "--t1")):
+        for key, option in (*kind.settings, ("t0", "--t0"), ("t1", "--t1")):
             if key in settings:
                 argv += [option, str(settings[key][0])]
         located: dict[str, tuple] = {}  # option -> where the study sets it
