@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from tsmc.errors import InputError
 from tsmc.io.loads import UNIFORM_TOLERANCE
 
-__all__ = ["MIN_SAMPLES", "lowpass_iir"]
+__all__ = ["MIN_SAMPLES", "lowpass_iir", "lowpass_iir_padded"]
 
 MIN_SAMPLES = 4
 """Fewest samples :func:`lowpass_iir` filters (a pass's recursion needs four)."""
@@ -51,14 +51,20 @@ def _butter3(cutoff_hz: float, rate_hz: float) -> tuple[NDArray[np.float64], NDA
 
 def _one_pass(b: NDArray[np.float64], a: NDArray[np.float64],
               x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The recursion along axis 0 with y[0:3] = x[0:3]."""
+    """The recursion along axis 0 with y[0:3] = x[0:3], all columns at once.
+
+    The initial state of the transposed direct form continues from those three samples:
+    zᵢ = Σ_{j>i} (b_j x[3+i−j] − a_j y[3+i−j]), i = 0, 1, 2 (``scipy.signal.lfiltic``).
+    """
     from scipy import signal  # deferred: a heavy import, needed only to filter
 
     y = np.empty_like(x)
     y[:3] = x[:3]
-    for column in range(x.shape[1]):
-        zi = signal.lfiltic(b, a, y[2::-1, column], x[2::-1, column])
-        y[3:, column] = signal.lfilter(b, a, x[3:, column], zi=zi)[0]
+    zi = np.zeros((3, x.shape[1]))
+    for i in range(3):
+        for j in range(i + 1, 4):
+            zi[i] += b[j] * x[3 + i - j] - a[j] * y[3 + i - j]
+    y[3:] = signal.lfilter(b, a, x[3:], axis=0, zi=zi)[0]
     return y
 
 
@@ -77,6 +83,30 @@ def lowpass_iir(t: ArrayLike, x: ArrayLike, cutoff_hz: float) -> NDArray[np.floa
     Raises:
         InputError: Bad shapes, times not strictly increasing, non-finite samples, too few
             samples, or a cutoff outside (0, Nyquist) (the message gives the rate).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    t = np.asarray(t, dtype=np.float64)
+    grid, padded = lowpass_iir_padded(t, x, cutoff_hz)
+    n = t.size
+    pad = n // 2
+    out = padded[pad:pad + n]
+    step = (t[-1] - t[0]) / (n - 1)
+    if np.max(np.abs(t - grid[pad:pad + n])) > UNIFORM_TOLERANCE * step:
+        out = np.column_stack([np.interp(t, grid[pad:pad + n], c) for c in out.T])
+    return out.reshape(x.shape)
+
+
+def lowpass_iir_padded(t: ArrayLike, x: ArrayLike, cutoff_hz: float
+                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`lowpass_iir` with the padding kept, as OpenSim's tools spline it.
+
+    Returns:
+        ``(times (T + 2P,) [s], samples (T + 2P, K))``: the uniform grid extended by
+        P = T // 2 steps at each end and the filtered padded samples (the input's own
+        samples on the grid when the times are not uniform).
+
+    Raises:
+        InputError: As :func:`lowpass_iir`.
     """
     t = np.asarray(t, dtype=np.float64)
     x = np.asarray(x, dtype=np.float64)
@@ -97,8 +127,7 @@ def lowpass_iir(t: ArrayLike, x: ArrayLike, cutoff_hz: float) -> NDArray[np.floa
                          f"(the Nyquist frequency of {rate:g} Hz sampling)")
     columns = x.reshape(n, -1)
     grid = t[0] + step * np.arange(n)
-    uniform = bool(np.max(np.abs(t - grid)) <= UNIFORM_TOLERANCE * step)
-    if not uniform:
+    if np.max(np.abs(t - grid)) > UNIFORM_TOLERANCE * step:
         columns = np.column_stack([np.interp(grid, t, c) for c in columns.T])
     pad = n // 2
     padded = np.concatenate([2.0 * columns[0] - columns[pad:0:-1], columns,
@@ -106,7 +135,4 @@ def lowpass_iir(t: ArrayLike, x: ArrayLike, cutoff_hz: float) -> NDArray[np.floa
     b, a = _butter3(cutoff_hz, rate)
     forward = _one_pass(b, a, padded)
     both = _one_pass(b, a, forward[::-1])[::-1]
-    out = both[pad:pad + n]
-    if not uniform:
-        out = np.column_stack([np.interp(t, grid, c) for c in out.T])
-    return out.reshape(x.shape)
+    return t[0] + step * np.arange(-pad, n + pad), both
