@@ -1,0 +1,97 @@
+"""``tsmc id MOTION --model MODEL``: OpenSim's inverse dynamics on the plant."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from tsmc.io.atomic import output_set
+
+from ._common import (
+    GAIT,
+    add_format_option,
+    add_json_option,
+    add_subcommand,
+    check_outputs,
+    cutoff_or_none,
+    write_json,
+)
+
+_HELP = ("inverse dynamics (OpenSim's InverseDynamicsTool): the generalized force of every "
+         "coordinate along a motion, with the external loads")
+_EPILOG = """
+the coordinates are low-pass filtered (OpenSim's IIR filter, padded) and splined (quintic);
+at every sample of the window tau = G^T (M qdd + bias - external), G the coupling of the
+derived joints (e.g. knee translations) to their coordinates; muscles are not applied.
+--setup (an OpenSim InverseDynamicsTool setup) supplies the model, the loads, the time
+range and the cutoff, resolved relative to the setup file; a flag given overrides it.
+Without a setup: --filter 6, no external loads, the whole motion.
+outputs in OUTDIR: <trial>_inverse_dynamics.sto (OpenSim's columns <coord>_moment and
+<coord>_force, in N m and N), _summary.json and _report.md."""
+
+_FROM_SETUP = object()
+
+
+def register(sub) -> None:
+    """Add the ``id`` subcommand to the ``tsmc`` parser."""
+    parser = add_subcommand(
+        sub, "id", help=_HELP,
+        examples=(
+            f"tsmc id {GAIT}/reference/subject01_walk1_ik.mot "
+            f"--setup {GAIT}/subject01_Setup_InverseDynamics.xml -o out/id_walk1",
+            f"tsmc id {GAIT}/reference/subject01_walk1_ik.mot "
+            f"--model {GAIT}/subject01_simbody.osim "
+            f"--external-loads {GAIT}/subject01_walk1_grf.xml --filter 6 --format csv "
+            "-o out/id_walk1_flags",
+        ),
+    )
+    parser.epilog = (parser.epilog or "") + "\n" + _EPILOG
+    parser.add_argument("motion", metavar="MOTION", nargs="?", default=None,
+                        help="coordinates .mot/.sto (default: the setup's coordinates_file)")
+    parser.add_argument("--setup", metavar="SETUP", default=None,
+                        help="OpenSim InverseDynamicsTool setup XML")
+    parser.add_argument("--model", metavar="MODEL", default=None,
+                        help="MJCF or .osim model (default: the setup's model_file)")
+    parser.add_argument("--external-loads", metavar="LOADS", default=_FROM_SETUP,
+                        help="OpenSim ExternalLoads XML (default: the setup's)")
+    parser.add_argument("--filter", type=cutoff_or_none, default=_FROM_SETUP,
+                        metavar="HZ|none", help="low-pass cutoff of the coordinates [Hz] or "
+                        "none (default: the setup's, else 6)")
+    parser.add_argument("--t0", type=float, default=None, help="start time [s]")
+    parser.add_argument("--t1", type=float, default=None, help="end time [s]")
+    parser.add_argument("--trial", default=None, help="output file prefix (default: MOTION "
+                        "stem)")
+    parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
+    add_format_option(parser)
+    add_json_option(parser)
+    parser.add_argument("--quiet", action="store_true", help="print nothing on success")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compute the generalized forces, write them, print where."""
+    from tsmc.pipelines.inverse_dynamics import (
+        inverse_dynamics,
+        output_paths,
+        write_inverse_dynamics,
+    )
+
+    check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
+    given = {key: value for key, value in (("external_loads", args.external_loads),
+                                           ("filter_hz", args.filter))
+             if value is not _FROM_SETUP}
+    result = inverse_dynamics(args.motion, model=args.model, setup=args.setup, t0=args.t0,
+                              t1=args.t1, **given)
+    with output_set():
+        summary = write_inverse_dynamics(result, args.outdir, trial=args.trial,
+                                         format=args.format)
+        if args.json is not None:
+            write_json(args.json, summary)
+    if not args.quiet:
+        stream = sys.stderr if args.json == "-" else sys.stdout
+        print(f"inverse dynamics: {summary['frames']} frames, {summary['t0']:.4f}.."
+              f"{summary['t1']:.4f} s in {summary['wall_s']:.3f} s", file=stream)
+        for path in output_paths(result, args.outdir, trial=args.trial,
+                                 format=args.format).values():
+            print(f"wrote {path}", file=stream)
+    return 0
