@@ -27,10 +27,21 @@ from collections.abc import Iterator, Sequence
 
 from tsmc.errors import NumericalError, TsmcError
 
-from . import analyze, cmc, compare, convert, ik, inspect, rra
+from . import (
+    analyze,
+    cmc,
+    compare,
+    convert,
+    ik,
+    inspect,
+    inverse_dynamics,
+    rra,
+    static_optimization,
+)
 from ._common import EXAMPLES_NOTE
 
-SUBCOMMANDS = (analyze, cmc, compare, convert, ik, inspect, rra)
+SUBCOMMANDS = (analyze, cmc, compare, convert, ik, inspect, inverse_dynamics, rra,
+               static_optimization)
 
 EXIT_CODES = (
     (0, "success"),

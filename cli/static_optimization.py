@@ -1,0 +1,114 @@
+"""``tsmc so MOTION --model MODEL``: OpenSim's static optimisation on the plant."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from tsmc.io.atomic import output_set
+
+from ._common import (
+    GAIT,
+    add_format_option,
+    add_json_option,
+    add_subcommand,
+    check_outputs,
+    cutoff_or_none,
+    write_json,
+)
+
+_HELP = ("static optimisation (OpenSim's StaticOptimization): muscle activations and "
+         "actuator controls that meet the inverse-dynamics forces at every frame")
+_EPILOG = """
+at every sample of the window: minimise sum a_i^2 + sum u_j^2 subject to
+G^T (R F_cap a + B F_opt u) = tau (the inverse-dynamics forces of 'tsmc id'), with
+min_control <= a, u <= max_control (muscles: their minimum activation .. 1). F_cap is
+OpenSim's rigid-tendon active force at full activation, F0 f_L f_V cos(alpha), or F0 with
+--no-muscle-physiology; passive fibre forces are not applied (as OpenSim).
+--setup (an OpenSim AnalyzeTool setup with a StaticOptimization analysis) supplies the
+model, motion, loads, actuator set, times, cutoff and use_muscle_physiology, relative to
+the setup file; a flag given overrides it. Without a setup: --filter 6, no loads, no
+actuators (muscles only), the whole motion.
+outputs in OUTDIR: <trial>_StaticOptimization_activation.sto (activations and controls),
+_StaticOptimization_force.sto (muscle and actuator forces, external loads), _summary.json
+and _report.md (the worst actuator use, the frames that failed)."""
+
+_FROM_SETUP = object()
+
+
+def register(sub) -> None:
+    """Add the ``so`` subcommand to the ``tsmc`` parser."""
+    parser = add_subcommand(
+        sub, "so", help=_HELP,
+        examples=(
+            f"tsmc so {GAIT}/reference/subject01_walk1_ik.mot "
+            f"--model {GAIT}/subject01_simbody.osim "
+            f"--external-loads {GAIT}/subject01_walk1_grf.xml "
+            f"--actuators {GAIT}/gait2354_CMC_Actuators.xml --t0 0.4 --t1 1.6 "
+            "-o out/so_walk1",
+            f"tsmc so {GAIT}/reference/subject01_walk1_ik.mot "
+            f"--model {GAIT}/subject01_simbody.osim "
+            f"--external-loads {GAIT}/subject01_walk1_grf.xml "
+            f"--actuators {GAIT}/gait2354_CMC_Actuators.xml --no-muscle-physiology "
+            "--format csv -o out/so_walk1_f0",
+        ),
+    )
+    parser.epilog = (parser.epilog or "") + "\n" + _EPILOG
+    parser.add_argument("motion", metavar="MOTION", nargs="?", default=None,
+                        help="coordinates .mot/.sto (default: the setup's coordinates_file)")
+    parser.add_argument("--setup", metavar="SETUP", default=None,
+                        help="OpenSim AnalyzeTool setup XML with a StaticOptimization "
+                        "analysis")
+    parser.add_argument("--model", metavar="MODEL", default=None,
+                        help="MJCF or .osim model with muscles (default: the setup's)")
+    parser.add_argument("--external-loads", metavar="LOADS", default=_FROM_SETUP,
+                        help="OpenSim ExternalLoads XML (default: the setup's)")
+    parser.add_argument("--actuators", metavar="FORCESET", default=_FROM_SETUP,
+                        help="OpenSim actuator force set: reserves and residuals "
+                        "(default: the setup's force_set_files)")
+    parser.add_argument("--filter", type=cutoff_or_none, default=_FROM_SETUP,
+                        metavar="HZ|none", help="low-pass cutoff of the coordinates [Hz] or "
+                        "none (default: the setup's, else 6)")
+    parser.add_argument("--no-muscle-physiology", dest="physiology", action="store_false",
+                        default=None, help="muscle force a F0 instead of a F0 f_L f_V "
+                        "cos(alpha) (OpenSim's use_muscle_physiology false)")
+    parser.add_argument("--t0", type=float, default=None, help="start time [s]")
+    parser.add_argument("--t1", type=float, default=None, help="end time [s]")
+    parser.add_argument("--trial", default=None, help="output file prefix (default: the "
+                        "setup's name, else the MOTION stem)")
+    parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
+    add_format_option(parser)
+    add_json_option(parser)
+    parser.add_argument("--quiet", action="store_true", help="print nothing on success")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Solve every frame, write the outputs, print where."""
+    from tsmc.pipelines.static_optimization import (
+        output_paths,
+        static_optimization,
+        write_static_optimization,
+    )
+
+    check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
+    given = {key: value for key, value in (("external_loads", args.external_loads),
+                                           ("actuators", args.actuators),
+                                           ("filter_hz", args.filter))
+             if value is not _FROM_SETUP}
+    result = static_optimization(args.motion, model=args.model, setup=args.setup,
+                                 t0=args.t0, t1=args.t1,
+                                 use_muscle_physiology=args.physiology, **given)
+    with output_set():
+        summary = write_static_optimization(result, args.outdir, trial=args.trial,
+                                            format=args.format)
+        if args.json is not None:
+            write_json(args.json, summary)
+    if not args.quiet:
+        stream = sys.stderr if args.json == "-" else sys.stdout
+        print(f"static optimisation: {summary['frames']} frames, "
+              f"{len(summary['failed_frames'])} failed, {summary['wall_s']:.3f} s", file=stream)
+        for path in output_paths(result, args.outdir, trial=args.trial,
+                                 format=args.format).values():
+            print(f"wrote {path}", file=stream)
+    return 0
