@@ -27,21 +27,10 @@ from collections.abc import Iterator, Sequence
 
 from tsmc.errors import NumericalError, TsmcError
 
-from . import (
-    analyze,
-    cmc,
-    compare,
-    convert,
-    ik,
-    inspect,
-    inverse_dynamics,
-    rra,
-    static_optimization,
-)
+from . import analyze, cmc, compare, convert, id, ik, inspect, rra, so
 from ._common import EXAMPLES_NOTE
 
-SUBCOMMANDS = (analyze, cmc, compare, convert, ik, inspect, inverse_dynamics, rra,
-               static_optimization)
+SUBCOMMANDS = (analyze, cmc, compare, convert, id, ik, inspect, rra, so)
 
 EXIT_CODES = (
     (0, "success"),

@@ -19,6 +19,11 @@ what it returned, atomically, and is what the subcommand calls next:
 * ``convert(osim_path, *, lenient) -> (mjcf_xml, ConversionReport)``;
   ``write_convert(mjcf_xml, path) -> Path``;
 * ``inspect(model, *, source) -> ModelSummary``;
+* ``inverse_dynamics(motion, *, model, external_loads, setup, filter_hz, t0, t1) ->
+  IdResult``; ``write_inverse_dynamics(result, outdir, *, trial, format) -> dict``;
+* ``static_optimization(motion, *, model, external_loads, actuators, setup, filter_hz, t0,
+  t1, use_muscle_physiology) -> SoResult``; ``write_static_optimization(result, outdir, *,
+  trial, format) -> dict``;
 * ``simulate(plant, tasks, *, config, q0, qd0) -> SimulationResult``, the torque-driven
   task-space simulation of a :class:`Plant` with :class:`TrackedTask` goals;
 * ``MuscleSet.from_model(path)``: a model's OpenSim muscles with their own curves and
@@ -78,6 +83,12 @@ _LAZY = {
     "TrackedTask": "tsmc.control.tracked:TrackedTask",
     "MuscleSet": "tsmc.muscles.muscle_set:MuscleSet",
     "inspect": "tsmc.model.summary:summarize_model",
+    "inverse_dynamics": "tsmc.pipelines.inverse_dynamics:inverse_dynamics",
+    "write_inverse_dynamics": "tsmc.pipelines.inverse_dynamics:write_inverse_dynamics",
+    "IdResult": "tsmc.pipelines.inverse_dynamics:IdResult",
+    "static_optimization": "tsmc.pipelines.static_optimization:static_optimization",
+    "write_static_optimization": "tsmc.pipelines.static_optimization:write_static_optimization",
+    "SoResult": "tsmc.pipelines.static_optimization:SoResult",
     "ModelSummary": "tsmc.model.summary:ModelSummary",
 }
 

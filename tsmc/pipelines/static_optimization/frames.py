@@ -42,7 +42,8 @@ from tsmc.plant import Plant, mujoco_compat
 from tsmc.plant.mujoco_compat import object_names
 from tsmc.solvers.dual_newton import solve_dual_newton
 
-__all__ = ["FrameSolutions", "actuator_columns", "muscle_capacity", "solve_frames"]
+__all__ = ["FrameProblems", "FrameSolutions", "actuator_columns", "build_frames",
+           "check_actuators", "muscle_capacity", "rigid_tendon", "solve_frames"]
 
 _RIGID_FLAG = "ignore_tendon_compliance"
 _TOLERANCE = 1e-9
@@ -60,21 +61,16 @@ class FrameSolutions:
         controls: ``(F, m + k)`` x: muscle activations, then actuator controls.
         forces: ``(F, m + k)`` muscle forces a F_cap [N] and actuator forces u F_opt
             [N or N m].
-        capacity: ``(F, m)`` F_cap [N].
         residual: ``(F,)`` max |Gᵀ(…) − τ_c| [N m or N] of each frame.
         converged: ``(F,)`` whether each frame's solve met its rows.
         iterations: ``(F,)`` Newton steps.
-        loads: ``(F, 9 e)`` each external force's ground-frame force [N], point [m] and
-            torque [N m] (:attr:`MotionDynamics.wrenches`).
     """
 
     controls: NDArray[np.float64]
     forces: NDArray[np.float64]
-    capacity: NDArray[np.float64]
     residual: NDArray[np.float64]
     converged: NDArray[np.bool_]
     iterations: NDArray[np.int64]
-    loads: NDArray[np.float64]
 
 
 def rigid_tendon(muscles: MuscleSet) -> MuscleSet:
@@ -158,10 +154,29 @@ def check_actuators(model: mujoco.MjModel, specs: Sequence[ActuatorSpec], where:
                              f"bodyB '{spec.body_b}' is not supported")
 
 
-def solve_frames(dynamics: MotionDynamics, muscles: MuscleSet, ids: NDArray[np.int64],
-                 specs: Sequence[ActuatorSpec], *, physiology: bool,
-                 lower: NDArray[np.float64], upper: NDArray[np.float64]) -> FrameSolutions:
-    """Solve the problem of the module docstring at every frame of ``dynamics``.
+@dataclass(frozen=True)
+class FrameProblems:
+    """The problem of every frame (module docstring), built, not solved.
+
+    Attributes:
+        A: ``(F, n, m + k)`` Gᵀ [R diag(F_cap), B diag(F_opt)] [N m or N per control].
+        b: ``(F, n)`` τ_c [N m or N].
+        capacity: ``(F, m)`` F_cap [N].
+        optimal_force: ``(k,)`` F_opt of the actuators [N or N m].
+        loads: ``(F, 9 e)`` each external force's ground-frame force [N], point [m] and
+            torque [N m] (:attr:`MotionDynamics.wrenches`).
+    """
+
+    A: NDArray[np.float64]  # noqa: N815 - the matrix symbol
+    b: NDArray[np.float64]
+    capacity: NDArray[np.float64]
+    optimal_force: NDArray[np.float64]
+    loads: NDArray[np.float64]
+
+
+def build_frames(dynamics: MotionDynamics, muscles: MuscleSet, ids: NDArray[np.int64],
+                 specs: Sequence[ActuatorSpec], *, physiology: bool) -> FrameProblems:
+    """The problem of the module docstring at every frame of ``dynamics``.
 
     Args:
         dynamics: The motion on the plant.
@@ -170,44 +185,56 @@ def solve_frames(dynamics: MotionDynamics, muscles: MuscleSet, ids: NDArray[np.i
         specs: The k enabled actuators of the set.
         physiology: Whether F_cap has force–length–velocity (OpenSim's
             ``use_muscle_physiology``).
-        lower, upper: ``(m + k,)`` control bounds.
     """
     plant = dynamics.plant
     frames = dynamics.motion.times.size
-    m = ids.size
-    rows, taus, lengths, speeds, act_rows, loads = [], [], [], [], [], []
+    arms, taus, lengths, speeds, act_rows, loads = [], [], [], [], [], []
     for k in range(frames):
         taus.append(dynamics.at(k))
-        loads.append([np.concatenate([force, point, torque])
-                      for _, force, torque, point in dynamics.wrenches])
         G = dynamics.G  # noqa: N806
         moment = mujoco_compat.actuator_moment(plant.model, plant.data)[ids]
-        rows.append(-(moment @ G).T)
+        arms.append(-(moment @ G).T)
         act_rows.append(G.T @ actuator_columns(plant, specs))
         lengths.append(plant.data.actuator_length[ids])
         speeds.append(plant.data.actuator_velocity[ids])
+        loads.append(np.concatenate([np.concatenate([force, point, torque])
+                                     for _, force, torque, point in dynamics.wrenches]
+                                    or [np.zeros(0)]))
     capacity = muscle_capacity(muscles, np.array(lengths), np.array(speeds),
                                physiology=physiology)
-    n = m + len(specs)
-    controls, forces = np.zeros((frames, n)), np.zeros((frames, n))
+    A = np.concatenate([np.array(arms) * capacity[:, None, :], np.array(act_rows)],  # noqa: N806
+                       axis=2)
+    return FrameProblems(A, np.array(taus), capacity,
+                         np.array([s.optimal_force for s in specs], dtype=np.float64),
+                         np.array(loads))
+
+
+def solve_frames(problems: FrameProblems, *, lower: NDArray[np.float64],
+                 upper: NDArray[np.float64]) -> FrameSolutions:
+    """Solve every frame's problem, each from the previous frame's multipliers.
+
+    Args:
+        problems: From :func:`build_frames`.
+        lower, upper: ``(m + k,)`` control bounds (infinite ones: ±:data:`_UNBOUNDED`).
+    """
+    frames, _, n = problems.A.shape
+    controls = np.zeros((frames, n))
     residual, converged = np.zeros(frames), np.zeros(frames, dtype=bool)
     iterations = np.zeros(frames, dtype=np.int64)
     weights, multipliers = np.ones(n), None
     lower, upper = np.maximum(lower, -_UNBOUNDED), np.minimum(upper, _UNBOUNDED)
     for k in range(frames):
-        scale = np.concatenate([capacity[k], np.ones(len(specs))])
-        A = np.hstack([rows[k] * capacity[k], act_rows[k]])  # noqa: N806
+        A, b = problems.A[k], problems.b[k]  # noqa: N806
         row_max = np.abs(A).max(axis=1)
         row_scale = 1.0 / np.where(row_max > 0.0, row_max, 1.0)
-        result = solve_dual_newton(A * row_scale[:, None], taus[k] * row_scale, weights,
-                                   lower, upper, multipliers=multipliers,
-                                   tolerance=_TOLERANCE, max_iter=_MAX_STEPS)
+        result = solve_dual_newton(A * row_scale[:, None], b * row_scale, weights, lower,
+                                   upper, multipliers=multipliers, tolerance=_TOLERANCE,
+                                   max_iter=_MAX_STEPS)
         if result.converged:
             multipliers = result.multipliers
         controls[k] = result.x
-        forces[k] = result.x * scale
-        residual[k] = float(np.abs(A @ result.x - taus[k]).max())
+        residual[k] = float(np.abs(A @ result.x - b).max())
         converged[k], iterations[k] = result.converged, result.iterations
-    return FrameSolutions(controls, forces, capacity, residual, converged, iterations,
-                          np.array([np.concatenate(row) if row else np.zeros(0)
-                                    for row in loads]))
+    scale = np.concatenate([problems.capacity, np.broadcast_to(
+        problems.optimal_force, (frames, problems.optimal_force.size))], axis=1)
+    return FrameSolutions(controls, controls * scale, residual, converged, iterations)

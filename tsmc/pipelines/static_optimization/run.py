@@ -32,7 +32,9 @@ from tsmc.muscles.muscle_set import MuscleSet
 from tsmc.pipelines.inverse_dynamics.motion import MotionDynamics
 from tsmc.pipelines.inverse_dynamics.run import UNSET, load_inputs
 from tsmc.pipelines.static_optimization.frames import (
+    FrameProblems,
     FrameSolutions,
+    build_frames,
     check_actuators,
     rigid_tendon,
     solve_frames,
@@ -49,9 +51,11 @@ class SoResult:
     Attributes:
         times: ``(F,)`` [s].
         muscles: ``(m,)`` muscle names; actuators: ``(k,)`` the set's actuator names.
+        problems: Every frame's problem (and the external loads).
         solutions: The solutions (controls, forces, residuals, convergence).
         load_labels: The labels of ``solutions.loads`` as OpenSim's ForceReporter writes
             them (``<body>_<force>_Fx … _pz … _Tz``, ground frame).
+        lower, upper: ``(m + k,)`` the control bounds.
         physiology: Whether F_cap has force–length–velocity.
         inputs: ``{name: path}`` of the files read; name: the trial.
         timings: Wall times of the stages [s]; started: ``perf_counter()`` at the start.
@@ -60,8 +64,11 @@ class SoResult:
     times: NDArray[np.float64]
     muscles: tuple[str, ...]
     actuators: tuple[str, ...]
+    problems: FrameProblems
     solutions: FrameSolutions
     load_labels: tuple[str, ...]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
     physiology: bool
     inputs: dict[str, str]
     name: str
@@ -73,7 +80,7 @@ class SoResult:
         (muscle and actuator forces, then the external loads)."""
         index = pd.Index(self.times, name="time")
         columns = [*self.muscles, *self.actuators]
-        force = np.hstack([self.solutions.forces, self.solutions.loads])
+        force = np.hstack([self.solutions.forces, self.problems.loads])
         return {"activation": pd.DataFrame(self.solutions.controls, index=index,
                                            columns=columns),
                 "force": pd.DataFrame(force, index=index, columns=[*columns, *self.load_labels])}
@@ -199,9 +206,9 @@ def static_optimization(
     upper = np.concatenate([np.ones(muscles.m), [s.max_control for s in specs]])
     read = _time.perf_counter()
     dynamics = MotionDynamics(plant, coordinates, loads)
-    solutions = solve_frames(dynamics, rigid_tendon(muscles) if use_muscle_physiology
-                             else muscles, ids, specs, physiology=use_muscle_physiology,
-                             lower=lower, upper=upper)
+    problems = build_frames(dynamics, rigid_tendon(muscles) if use_muscle_physiology
+                            else muscles, ids, specs, physiology=use_muscle_physiology)
+    solutions = solve_frames(problems, lower=lower, upper=upper)
     solved = _time.perf_counter()
     inputs = {"model": str(model), "motion": str(motion)}
     for key, value in (("external_loads", external_loads), ("actuators", actuators),
@@ -211,7 +218,8 @@ def static_optimization(
     name = spec.name if spec is not None and spec.name else Path(motion).stem
     timings = {"read": read - started, "solve": solved - read}
     return SoResult(coordinates.times, muscles.names, tuple(s.name for s in specs),
-                    solutions, _load_labels(dynamics), use_muscle_physiology, inputs, name, timings,
+                    problems, solutions, _load_labels(dynamics), lower, upper,
+                    use_muscle_physiology, inputs, name, timings,
                     started)
 
 
