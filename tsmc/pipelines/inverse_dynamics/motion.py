@@ -199,7 +199,10 @@ class MotionDynamics:
                              f"coordinate couplers) only; the model has {plant.nc} constraint "
                              f"rows for {self._dep.size} dependent joints (closed loops)")
         self._ind = ind
-        self._default = default_qpos(model)
+        poses = np.tile(default_qpos(model), (motion.times.size, 1))
+        poses[:, self._qpos] = self._scale * motion.q
+        self._poses = self._coupling.complete(poses)  # (F, nq), every frame at once
+        self._G = self._coupling.matrix(self._poses)[:, :, self._columns]  # (F, nv, n)
         self._samples = None if loads is None else loads.samples(motion.times)
         self.G = np.zeros((model.nv, len(motion.names)))
         self.wrenches: list = []
@@ -207,11 +210,8 @@ class MotionDynamics:
     def at(self, k: int) -> NDArray[np.float64]:
         """``(n,)`` τ_c [N m, N] at frame k; the plant is left at the frame's state."""
         plant, motion = self.plant, self.motion
-        q = self._default.copy()
-        q[self._qpos] = self._scale * motion.q[k]
-        q = self._coupling.complete(q)
-        G = self._coupling.matrix(q)[:, self._columns]  # noqa: N806 - the symbol
-        plant.set_state(q, G @ motion.qd[k])
+        G = self._G[k]  # noqa: N806 - the symbol
+        plant.set_state(self._poses[k], G @ motion.qd[k])
         qdd = np.zeros(plant.nv)
         qdd[self._dofs] = self._scale * motion.qdd[k]
         if self._dep.size:
