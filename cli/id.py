@@ -29,7 +29,47 @@ Without a setup: --filter 6, no external loads, the whole motion.
 outputs in OUTDIR: <trial>_inverse_dynamics.sto (OpenSim's columns <coord>_moment and
 <coord>_force, in N m and N), _summary.json and _report.md."""
 
-_FROM_SETUP = object()
+FROM_SETUP = object()
+"""An option not given: the setup's value, else the default."""
+
+
+def add_motion_arguments(parser: argparse.ArgumentParser, *, setup: str, model: str) -> None:
+    """The options ``tsmc id`` and ``tsmc so`` share (motion, setup, model, loads, filter,
+    window, outputs); ``setup`` and ``model`` are their help texts."""
+    parser.add_argument("motion", metavar="MOTION", nargs="?", default=None,
+                        help="coordinates .mot/.sto (default: the setup's coordinates_file)")
+    parser.add_argument("--setup", metavar="SETUP", default=None, help=setup)
+    parser.add_argument("--model", metavar="MODEL", default=None, help=model)
+    parser.add_argument("--external-loads", metavar="LOADS", default=FROM_SETUP,
+                        help="OpenSim ExternalLoads XML (default: the setup's)")
+    parser.add_argument("--filter", type=cutoff_or_none, default=FROM_SETUP,
+                        metavar="HZ|none", help="low-pass cutoff of the coordinates [Hz] or "
+                        "none (default: the setup's, else 6)")
+    parser.add_argument("--t0", type=float, default=None, help="start time [s]")
+    parser.add_argument("--t1", type=float, default=None, help="end time [s]")
+    parser.add_argument("--trial", default=None, help="output file prefix (default: the "
+                        "MOTION stem; for so, the setup's name first)")
+    parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
+    add_format_option(parser)
+    add_json_option(parser)
+    parser.add_argument("--quiet", action="store_true", help="print nothing on success")
+
+
+def given_options(args: argparse.Namespace, *names: str) -> dict:
+    """``{option: value}`` of the options among ``names`` that were given (not
+    :data:`FROM_SETUP`)."""
+    return {name: getattr(args, name) for name in names
+            if getattr(args, name) is not FROM_SETUP}
+
+
+def print_outputs(args: argparse.Namespace, line: str, paths) -> None:
+    """Print ``line`` and the written ``paths`` (to stderr when ``--json -``)."""
+    if args.quiet:
+        return
+    stream = sys.stderr if args.json == "-" else sys.stdout
+    print(line, file=stream)
+    for path in paths:
+        print(f"wrote {path}", file=stream)
 
 
 def register(sub) -> None:
@@ -46,25 +86,8 @@ def register(sub) -> None:
         ),
     )
     parser.epilog = (parser.epilog or "") + "\n" + _EPILOG
-    parser.add_argument("motion", metavar="MOTION", nargs="?", default=None,
-                        help="coordinates .mot/.sto (default: the setup's coordinates_file)")
-    parser.add_argument("--setup", metavar="SETUP", default=None,
-                        help="OpenSim InverseDynamicsTool setup XML")
-    parser.add_argument("--model", metavar="MODEL", default=None,
-                        help="MJCF or .osim model (default: the setup's model_file)")
-    parser.add_argument("--external-loads", metavar="LOADS", default=_FROM_SETUP,
-                        help="OpenSim ExternalLoads XML (default: the setup's)")
-    parser.add_argument("--filter", type=cutoff_or_none, default=_FROM_SETUP,
-                        metavar="HZ|none", help="low-pass cutoff of the coordinates [Hz] or "
-                        "none (default: the setup's, else 6)")
-    parser.add_argument("--t0", type=float, default=None, help="start time [s]")
-    parser.add_argument("--t1", type=float, default=None, help="end time [s]")
-    parser.add_argument("--trial", default=None, help="output file prefix (default: MOTION "
-                        "stem)")
-    parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
-    add_format_option(parser)
-    add_json_option(parser)
-    parser.add_argument("--quiet", action="store_true", help="print nothing on success")
+    add_motion_arguments(parser, setup="OpenSim InverseDynamicsTool setup XML",
+                         model="MJCF or .osim model (default: the setup's model_file)")
     parser.set_defaults(run=run)
 
 
@@ -77,9 +100,9 @@ def run(args: argparse.Namespace) -> int:
     )
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
-    given = {key: value for key, value in (("external_loads", args.external_loads),
-                                           ("filter_hz", args.filter))
-             if value is not _FROM_SETUP}
+    given = given_options(args, "external_loads", "filter")
+    if "filter" in given:
+        given["filter_hz"] = given.pop("filter")
     result = inverse_dynamics(args.motion, model=args.model, setup=args.setup, t0=args.t0,
                               t1=args.t1, **given)
     with output_set():
@@ -87,11 +110,8 @@ def run(args: argparse.Namespace) -> int:
                                          format=args.format)
         if args.json is not None:
             write_json(args.json, summary)
-    if not args.quiet:
-        stream = sys.stderr if args.json == "-" else sys.stdout
-        print(f"inverse dynamics: {summary['frames']} frames, {summary['t0']:.4f}.."
-              f"{summary['t1']:.4f} s in {summary['wall_s']:.3f} s", file=stream)
-        for path in output_paths(result, args.outdir, trial=args.trial,
-                                 format=args.format).values():
-            print(f"wrote {path}", file=stream)
+    print_outputs(args, f"inverse dynamics: {summary['frames']} frames, "
+                  f"{summary['t0']:.4f}..{summary['t1']:.4f} s in {summary['wall_s']:.3f} s",
+                  output_paths(result, args.outdir, trial=args.trial,
+                               format=args.format).values())
     return 0

@@ -3,19 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from tsmc.io.atomic import output_set
 
-from ._common import (
-    GAIT,
-    add_format_option,
-    add_json_option,
-    add_subcommand,
-    check_outputs,
-    cutoff_or_none,
-    write_json,
-)
+from ._common import GAIT, add_subcommand, check_outputs, write_json
+from .id import FROM_SETUP, add_motion_arguments, given_options, print_outputs
 
 _HELP = ("static optimisation (OpenSim's StaticOptimization): muscle activations and "
          "actuator controls that meet the inverse-dynamics forces at every frame")
@@ -32,9 +24,6 @@ actuators (muscles only), the whole motion.
 outputs in OUTDIR: <trial>_StaticOptimization_activation.sto (activations and controls),
 _StaticOptimization_force.sto (muscle and actuator forces, external loads), _summary.json
 and _report.md (the worst actuator use, the frames that failed)."""
-
-_FROM_SETUP = object()
-
 
 def register(sub) -> None:
     """Add the ``so`` subcommand to the ``tsmc`` parser."""
@@ -54,32 +43,15 @@ def register(sub) -> None:
         ),
     )
     parser.epilog = (parser.epilog or "") + "\n" + _EPILOG
-    parser.add_argument("motion", metavar="MOTION", nargs="?", default=None,
-                        help="coordinates .mot/.sto (default: the setup's coordinates_file)")
-    parser.add_argument("--setup", metavar="SETUP", default=None,
-                        help="OpenSim AnalyzeTool setup XML with a StaticOptimization "
-                        "analysis")
-    parser.add_argument("--model", metavar="MODEL", default=None,
-                        help="MJCF or .osim model with muscles (default: the setup's)")
-    parser.add_argument("--external-loads", metavar="LOADS", default=_FROM_SETUP,
-                        help="OpenSim ExternalLoads XML (default: the setup's)")
-    parser.add_argument("--actuators", metavar="FORCESET", default=_FROM_SETUP,
+    add_motion_arguments(parser, setup="OpenSim AnalyzeTool setup XML with a "
+                         "StaticOptimization analysis",
+                         model="MJCF or .osim model with muscles (default: the setup's)")
+    parser.add_argument("--actuators", metavar="FORCESET", default=FROM_SETUP,
                         help="OpenSim actuator force set: reserves and residuals "
                         "(default: the setup's force_set_files)")
-    parser.add_argument("--filter", type=cutoff_or_none, default=_FROM_SETUP,
-                        metavar="HZ|none", help="low-pass cutoff of the coordinates [Hz] or "
-                        "none (default: the setup's, else 6)")
     parser.add_argument("--no-muscle-physiology", dest="physiology", action="store_false",
                         default=None, help="muscle force a F0 instead of a F0 f_L f_V "
                         "cos(alpha) (OpenSim's use_muscle_physiology false)")
-    parser.add_argument("--t0", type=float, default=None, help="start time [s]")
-    parser.add_argument("--t1", type=float, default=None, help="end time [s]")
-    parser.add_argument("--trial", default=None, help="output file prefix (default: the "
-                        "setup's name, else the MOTION stem)")
-    parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
-    add_format_option(parser)
-    add_json_option(parser)
-    parser.add_argument("--quiet", action="store_true", help="print nothing on success")
     parser.set_defaults(run=run)
 
 
@@ -92,10 +64,9 @@ def run(args: argparse.Namespace) -> int:
     )
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
-    given = {key: value for key, value in (("external_loads", args.external_loads),
-                                           ("actuators", args.actuators),
-                                           ("filter_hz", args.filter))
-             if value is not _FROM_SETUP}
+    given = given_options(args, "external_loads", "actuators", "filter")
+    if "filter" in given:
+        given["filter_hz"] = given.pop("filter")
     result = static_optimization(args.motion, model=args.model, setup=args.setup,
                                  t0=args.t0, t1=args.t1,
                                  use_muscle_physiology=args.physiology, **given)
@@ -104,11 +75,8 @@ def run(args: argparse.Namespace) -> int:
                                             format=args.format)
         if args.json is not None:
             write_json(args.json, summary)
-    if not args.quiet:
-        stream = sys.stderr if args.json == "-" else sys.stdout
-        print(f"static optimisation: {summary['frames']} frames, "
-              f"{len(summary['failed_frames'])} failed, {summary['wall_s']:.3f} s", file=stream)
-        for path in output_paths(result, args.outdir, trial=args.trial,
-                                 format=args.format).values():
-            print(f"wrote {path}", file=stream)
+    print_outputs(args, f"static optimisation: {summary['frames']} frames, "
+                  f"{len(summary['failed_frames'])} failed, {summary['wall_s']:.3f} s",
+                  output_paths(result, args.outdir, trial=args.trial,
+                               format=args.format).values())
     return 0

@@ -49,9 +49,10 @@ def test_forces_equal_mj_inverse_with_finite_difference_couplings(data_dir):
     dependent accelerations by central differences of the completed pose along the motion,
     Z the least-squares null basis of J_c."""
     gait = data_dir / "gait2354"
-    plant, motion, loads = load_inputs(
-        gait / "subject01_simbody.osim", gait / "reference" / "subject01_walk1_ik.mot",
-        gait / "subject01_walk1_grf.xml", filter_hz=6.0, t0=None, t1=None)
+    inputs = load_inputs(None, model=gait / "subject01_simbody.osim",
+                         motion=gait / "reference" / "subject01_walk1_ik.mot",
+                         external_loads=gait / "subject01_walk1_grf.xml", filter_hz=6.0)
+    plant, motion, loads = inputs.plant, inputs.motion, inputs.loads
     dynamics = MotionDynamics(plant, motion, loads)
     model = plant.model
     coupling = Coupling(model)

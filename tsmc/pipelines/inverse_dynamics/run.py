@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
-from tsmc.io.dynamics_setup import read_id_setup
+from tsmc.io.dynamics_setup import IdSetup, SoSetup, read_id_setup
 from tsmc.io.loads import read_external_loads
 from tsmc.io.storage import resolve_format, write_storage
 from tsmc.model.loading import load_model_any
@@ -35,7 +35,7 @@ from tsmc.pipelines.inverse_dynamics.motion import (
 from tsmc.plant import Plant
 from tsmc.plant.loads import AppliedLoads, apply_external_loads
 
-__all__ = ["UNSET", "IdResult", "inverse_dynamics", "load_inputs", "output_labels",
+__all__ = ["UNSET", "IdResult", "MotionInputs", "inverse_dynamics", "load_inputs", "output_labels",
            "output_paths", "write_inverse_dynamics"]
 
 UNSET = object()
@@ -104,21 +104,58 @@ class IdResult:
         return "\n".join(lines) + "\n"
 
 
-def load_inputs(model: Path, motion: Path, external_loads: Path | None, *,
-                filter_hz: float | None, t0: float | None, t1: float | None
-                ) -> tuple[Plant, CoordinateMotion, AppliedLoads | None]:
-    """The plant, the filtered motion at its frames and the applied loads.
+@dataclass(frozen=True, eq=False)
+class MotionInputs:
+    """What a run of ``tsmc id`` or ``tsmc so`` reads, loaded.
+
+    Attributes:
+        plant: The model's plant.
+        motion: The filtered motion at its frames.
+        loads: The applied external loads, or ``None``.
+        files: ``{"model", "motion", "external_loads", "setup": path}`` of those read.
+    """
+
+    plant: Plant
+    motion: CoordinateMotion
+    loads: AppliedLoads | None
+    files: dict[str, str]
+
+
+def load_inputs(spec: IdSetup | SoSetup | None, *, model: str | Path | None,
+                motion: str | Path | None, external_loads: str | Path | None | object = UNSET,
+                filter_hz: float | None | object = UNSET, t0: float | None = None,
+                t1: float | None = None) -> MotionInputs:
+    """Resolve the model, motion, loads, cutoff and window (each given argument, else the
+    setup's value, else the default: no loads, :data:`tsmc.defaults.DEFAULT_FILTER_HZ`,
+    the whole motion) and load them.
 
     Raises:
-        TsmcError: A file that cannot be read or does not fit the model.
+        InputError: No model or motion; TsmcError: a file that cannot be read or does
+            not fit the model.
     """
-    mj = load_model_any(model)
-    plant = Plant(mj)
+    model = model if model is not None or spec is None else spec.model_file
+    motion = motion if motion is not None or spec is None else spec.coordinates_file
+    if model is None or motion is None:
+        raise InputError("no " + ("model (--model)" if model is None else "motion (MOTION)")
+                         + " given and no setup (--setup) names one")
+    if external_loads is UNSET:
+        external_loads = None if spec is None else spec.external_loads_file
+    if filter_hz is UNSET:
+        filter_hz = DEFAULT_FILTER_HZ if spec is None else spec.filter_hz
+    if spec is not None:
+        t0 = spec.t0 if t0 is None and np.isfinite(spec.t0) else t0
+        t1 = spec.t1 if t1 is None and np.isfinite(spec.t1) else t1
+    mj = load_model_any(Path(model))
     names = model_coordinates(mj, model)
     coordinates = read_motion(motion, mj, names, filter_hz=filter_hz, t0=t0, t1=t1)
     loads = (None if external_loads is None
              else apply_external_loads(mj, read_external_loads(external_loads)))
-    return plant, coordinates, loads
+    files = {"model": str(model), "motion": str(motion)}
+    if external_loads is not None:
+        files["external_loads"] = str(external_loads)
+    if spec is not None:
+        files["setup"] = str(spec.source)
+    return MotionInputs(Plant(mj), coordinates, loads, files)
 
 
 def inverse_dynamics(
@@ -139,30 +176,14 @@ def inverse_dynamics(
     """
     started = _time.perf_counter()
     spec = None if setup is None else read_id_setup(setup)
-    model = model if model is not None or spec is None else spec.model_file
-    motion = motion if motion is not None or spec is None else spec.coordinates_file
-    if model is None or motion is None:
-        raise InputError("no " + ("model (--model)" if model is None else "motion (MOTION)")
-                         + " given and no setup (--setup) names one")
-    if external_loads is UNSET:
-        external_loads = None if spec is None else spec.external_loads_file
-    if filter_hz is UNSET:
-        filter_hz = DEFAULT_FILTER_HZ if spec is None else spec.filter_hz
-    if spec is not None:
-        t0 = spec.t0 if t0 is None and np.isfinite(spec.t0) else t0
-        t1 = spec.t1 if t1 is None and np.isfinite(spec.t1) else t1
-    plant, coordinates, loads = load_inputs(
-        Path(model), Path(motion), None if external_loads is None else Path(external_loads),
-        filter_hz=filter_hz, t0=t0, t1=t1)
+    inputs = load_inputs(spec, model=model, motion=motion, external_loads=external_loads,
+                         filter_hz=filter_hz, t0=t0, t1=t1)
     read = _time.perf_counter()
-    dynamics = MotionDynamics(plant, coordinates, loads)
-    forces = np.array([dynamics.at(k) for k in range(coordinates.times.size)])
-    inputs = {"model": str(model), "motion": str(motion)}
-    if external_loads is not None:
-        inputs["external_loads"] = str(external_loads)
-    if setup is not None:
-        inputs["setup"] = str(setup)
-    return IdResult(coordinates.times, output_labels(coordinates), forces, coordinates, inputs,
+    dynamics = MotionDynamics(inputs.plant, inputs.motion, inputs.loads)
+    forces = np.array([dynamics.at(k) for k in range(inputs.motion.times.size)])
+    coordinates = inputs.motion
+    return IdResult(coordinates.times, output_labels(coordinates), forces, coordinates,
+                    inputs.files,
                     {"read": read - started, "dynamics": _time.perf_counter() - read}, started)
 
 

@@ -22,7 +22,6 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
 from tsmc.io.dynamics_setup import read_so_setup
@@ -162,41 +161,30 @@ def static_optimization(
     """
     started = _time.perf_counter()
     spec = None if setup is None else read_so_setup(setup)
-    model = model if model is not None or spec is None else spec.model_file
-    motion = motion if motion is not None or spec is None else spec.coordinates_file
-    if model is None or motion is None:
-        raise InputError("no " + ("model (--model)" if model is None else "motion (MOTION)")
-                         + " given and no setup (--setup) names one")
     if spec is not None and spec.activation_exponent != 2.0:
         raise InputError(f"{setup}: activation_exponent {spec.activation_exponent:g} is not "
                          "supported; valid: 2")
-    if external_loads is UNSET:
-        external_loads = None if spec is None else spec.external_loads_file
     if actuators is UNSET:
         files = () if spec is None else spec.force_set_files
         if len(files) > 1:
             raise InputError(f"{setup}: force_set_files names {len(files)} files; one "
                              "actuator set is supported (give it with --actuators)")
         actuators = files[0] if files else None
-    if filter_hz is UNSET:
-        filter_hz = DEFAULT_FILTER_HZ if spec is None else spec.filter_hz
     if use_muscle_physiology is None:
         use_muscle_physiology = True if spec is None else spec.use_muscle_physiology
-    if spec is not None:
-        t0 = spec.t0 if t0 is None and np.isfinite(spec.t0) else t0
-        t1 = spec.t1 if t1 is None and np.isfinite(spec.t1) else t1
-    plant, coordinates, loads = load_inputs(
-        Path(model), Path(motion), None if external_loads is None else Path(external_loads),
-        filter_hz=filter_hz, t0=t0, t1=t1)
+    loaded = load_inputs(spec, model=model, motion=motion, external_loads=external_loads,
+                         filter_hz=filter_hz, t0=t0, t1=t1)
+    plant, coordinates, loads = loaded.plant, loaded.motion, loaded.loads
     mj = plant.model
     muscles = MuscleSet.from_mjmodel(mj)
     if muscles.m == 0:
-        raise InputError(f"{model}: the model has no OpenSim muscles (converted muscle "
-                         "records) to optimise")
+        raise InputError(f"{loaded.files['model']}: the model has no OpenSim muscles "
+                         "(converted muscle records) to optimise")
     names = object_names(mj, mujoco.mjtObj.mjOBJ_ACTUATOR)
     missing = [n for n in muscles.names if n not in names]
     if missing:
-        raise InputError(f"{model}: muscle '{missing[0]}' has no muscle actuator")
+        raise InputError(f"{loaded.files['model']}: muscle '{missing[0]}' has no muscle "
+                         "actuator")
     ids = np.array([names.index(n) for n in muscles.names], dtype=np.int64)
     specs = () if actuators is None else tuple(s for s in read_actuator_set(actuators)
                                                if s.enabled)
@@ -210,12 +198,10 @@ def static_optimization(
                             else muscles, ids, specs, physiology=use_muscle_physiology)
     solutions = solve_frames(problems, lower=lower, upper=upper)
     solved = _time.perf_counter()
-    inputs = {"model": str(model), "motion": str(motion)}
-    for key, value in (("external_loads", external_loads), ("actuators", actuators),
-                       ("setup", setup)):
-        if value is not None:
-            inputs[key] = str(value)
-    name = spec.name if spec is not None and spec.name else Path(motion).stem
+    inputs = dict(loaded.files)
+    if actuators is not None:
+        inputs["actuators"] = str(actuators)
+    name = spec.name if spec is not None and spec.name else Path(loaded.files['motion']).stem
     timings = {"read": read - started, "solve": solved - read}
     return SoResult(coordinates.times, muscles.names, tuple(s.name for s in specs),
                     problems, solutions, _load_labels(dynamics), lower, upper,
