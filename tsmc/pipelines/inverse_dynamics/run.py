@@ -3,9 +3,9 @@
 writing nothing; :func:`write_inverse_dynamics` writes them as OpenSim does.
 
 The forces are those of :class:`~tsmc.pipelines.inverse_dynamics.motion.MotionDynamics` at
-every sample of the motion in the window; the model's muscles are not applied (OpenSim's
-setups exclude them, ``forces_to_exclude Muscles``; MuJoCo's actuators act only through
-controls, which are zero here).
+every sample of the motion in the window; no actuator force enters (MuJoCo's
+``qfrc_actuator`` is not part of f), so the muscles are excluded, as OpenSim's setups
+exclude them (``forces_to_exclude Muscles``).
 """
 
 from __future__ import annotations
