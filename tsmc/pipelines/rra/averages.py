@@ -2,11 +2,13 @@
 OpenSim's ``RRATool`` computes them) and of the tracked run.
 
 Inverse dynamics: at each sample time of the motion in the window of the averages, the
-model is set to the splined (filtered) coordinates and velocities, the dependent DoFs
-assembled on the constraints, and the actuator forces f solve the tracked rows of
-q̈ = A f + a₀ (:func:`~tsmc.pipelines.rra.dynamics.affine_dynamics`) for the splined
-accelerations, with the least stress Σ (f / F_opt)² when the rows do not fix f (exact when
-every independent DoF is tracked and actuated). The ground-frame averages are
+tracked coordinates take the splined (filtered) values, speeds and accelerations, and the
+generalized forces τ_c of those coordinates follow from
+:class:`~tsmc.pipelines.inverse_dynamics.motion.MotionDynamics` (the dependent joints from
+their couplings, the external loads applied). The actuator forces f meet them,
+Gᵀ B f = τ_c (B at the state, :class:`~tsmc.pipelines.rra.dynamics.ActuatorMatrix`), with
+the least stress Σ (f / F_opt)² when the rows do not fix f (exact when every coordinate is
+tracked and actuated). The ground-frame averages are
 
     F̄ = Σ_point residuals d_j f̄_j,    M̄ = Σ_torque residuals e_j f̄_j,
 
@@ -16,17 +18,21 @@ and d_j, e_j the actuators' ground directions and axes.
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.errors import InputError
+from tsmc.model.coordinates import HINGE
 from tsmc.pipelines.cmc.actuators import Actuators
-from tsmc.pipelines.cmc.config import PROJECTION_TOLERANCE
+from tsmc.pipelines.inverse_dynamics.motion import CoordinateMotion, MotionDynamics
 from tsmc.pipelines.rra.adjustment import time_average
-from tsmc.pipelines.rra.dynamics import ActuatorMatrix, affine_dynamics
+from tsmc.pipelines.rra.dynamics import ActuatorMatrix
 from tsmc.pipelines.rra.problem import RraProblem
 from tsmc.plant import Plant
-from tsmc.plant.reduction import assemble_dependent
+from tsmc.plant.mujoco_compat import object_names
 
 __all__ = ["ground_axes", "inverse_dynamics_forces", "wrench_averages"]
 
@@ -66,18 +72,16 @@ def inverse_dynamics_forces(problem: RraProblem, plant: Plant) -> NDArray[np.flo
     acts = cmc.actuators
     scale = 1.0 / acts.optimal_force
     matrix = ActuatorMatrix(plant, acts)
+    joints = object_names(model, mujoco.mjtObj.mjOBJ_JOINT)
+    names = tuple(joints[model.dof_jntid[d]] for d in problem.tracked)
     x, v, a = problem.spline(problem.frames)
+    motion = CoordinateMotion(names, tuple(int(model.jnt_type[model.dof_jntid[d]]) == HINGE
+                                           for d in problem.tracked),
+                              problem.frames, x, v, a, problem.config.filter_hz, Path(""))
+    dynamics = MotionDynamics(plant, motion, cmc.loads)
     out = np.zeros((problem.frames.size, acts.dofs.size))
-    for i, t in enumerate(problem.frames):
-        q, qd = model.qpos0.copy(), np.zeros(model.nv)
-        q[problem.tracked_qpos], qd[problem.tracked] = x[i], v[i]
-        q, qd = assemble_dependent(plant, q, qd, cmc.dependent, cmc.independent,
-                                   tolerance=PROJECTION_TOLERANCE)
-        plant.set_state(q, qd)
-        external = (np.zeros(plant.nv) if cmc.loads is None
-                    else cmc.loads.generalized_force(plant, float(t)))
-        dyn = affine_dynamics(plant, matrix(plant), external, cmc.dependent, cmc.independent,
-                              None)
-        rows = dyn.A[problem.tracked] * scale
-        out[i] = scale * np.linalg.lstsq(rows, a[i] - dyn.a0[problem.tracked], rcond=None)[0]
+    for k in range(problem.frames.size):
+        tau = dynamics.at(k)
+        rows = (dynamics.G.T @ matrix(plant)) * scale
+        out[k] = scale * np.linalg.lstsq(rows, tau, rcond=None)[0]
     return out
