@@ -82,7 +82,7 @@ class ActuatorMatrix:
 
 
 def _forward(plant: Plant, forces: NDArray[np.float64], dep: NDArray[np.int64],
-             ind: NDArray[np.int64], h: float | None) -> NDArray[np.float64]:
+             ind: NDArray[np.int64], h: float) -> NDArray[np.float64]:
     """``(nv, m)`` q̈ of each column of ``forces`` ``(nv, m)`` [N, N m] acting alone (the
     last column with the bias: it holds −c), ζ added to the last column only."""
     M = plant.M  # noqa: N806
@@ -91,10 +91,8 @@ def _forward(plant: Plant, forces: NDArray[np.float64], dep: NDArray[np.int64],
     J_c = plant.J_c  # noqa: N806
     Z = np.zeros((plant.nv, ind.size))  # noqa: N806 - null_basis, J_c,d square
     Z[ind, np.arange(ind.size)] = 1.0
-    rhs = np.array(plant.b)
-    if h is not None:
-        tau_s = BAUMGARTE_STEPS * h
-        rhs -= 2.0 * (J_c @ plant.data.qvel) / tau_s + plant.phi / tau_s**2
+    tau_s = BAUMGARTE_STEPS * h
+    rhs = np.array(plant.b) - 2.0 * (J_c @ plant.data.qvel) / tau_s - plant.phi / tau_s**2
     _, _, solved, info = lapack.dgesv(J_c[:, dep], np.column_stack([J_c[:, ind], rhs]))
     if info:
         raise SolverError(f"the dependent DoFs' constraint Jacobian is singular (dgesv "
@@ -115,7 +113,7 @@ def _forward(plant: Plant, forces: NDArray[np.float64], dep: NDArray[np.int64],
 
 def affine_dynamics(plant: Plant, actuators: NDArray[np.float64],
                     external: NDArray[np.float64], dep: NDArray[np.int64],
-                    ind: NDArray[np.int64], h: float | None) -> AffineDynamics:
+                    ind: NDArray[np.int64], h: float) -> AffineDynamics:
     """q̈ = A f + a₀ at the plant's state (module docstring).
 
     Args:
@@ -123,8 +121,7 @@ def affine_dynamics(plant: Plant, actuators: NDArray[np.float64],
         actuators: ``(nv, k)`` B at the state (:class:`ActuatorMatrix`).
         external: ``(nv,)`` τ_e, the external loads' generalized force [N, N m].
         dep, ind: Dependent and independent DoFs.
-        h: The integration step [s] that sets Baumgarte's time constant; ``None``: no
-            stabilisation (ζ_d = J_c,d⁻¹ b, for a state on the constraints).
+        h: The integration step [s] that sets Baumgarte's time constant.
     """
     solved = _forward(plant, np.column_stack([actuators, external - plant.f]), dep, ind, h)
     return AffineDynamics(solved[:, :-1], solved[:, -1])
