@@ -11,7 +11,7 @@ coordinate the motion lacks keeps its default value.
 **Kinematics.** The motion's columns (radians and metres) are low-pass filtered as OpenSim
 filters them (padded by half their length, :func:`~tsmc.io.filters.lowpass_iir_padded`),
 then splined by an interpolating quintic spline over the padded samples
-(:class:`~tsmc.pipelines.rra.problem.QuinticSpline`): q, q̇ and q̈ of each coordinate at
+(:class:`~tsmc.geometry.quintic.QuinticSpline`): q, q̇ and q̈ of each coordinate at
 every sample time of the window are the spline's value and derivatives.
 
 **Dynamics.** At each frame the dependent joints follow from the coordinates,
@@ -38,13 +38,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.errors import InputError
+from tsmc.geometry.quintic import QuinticSpline
 from tsmc.io.filters import lowpass_iir_padded
 from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
 from tsmc.model.coordinates import HINGE, SLIDE, rotational_coordinates
 from tsmc.model.coupling import Coupling, default_qpos
 from tsmc.model.keys import DEPENDENT_TEXT, custom_text
 from tsmc.model.loading import OSIM_SUFFIX
-from tsmc.pipelines.rra.problem import QuinticSpline
 from tsmc.plant import Plant
 from tsmc.plant.loads import AppliedLoads
 from tsmc.plant.mujoco_compat import object_names

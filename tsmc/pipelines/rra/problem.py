@@ -6,11 +6,12 @@ control interval Δ): one coordinate task per tracked coordinate with its kp, kv
 weight, the RRA actuators as residuals on the root DoFs and coordinate actuators
 elsewhere. The tracked coordinates are filtered as OpenSim's RRA filters them (padded,
 then its FIR low-pass, :func:`tsmc.io.fir.lowpass_fir`) and splined (interpolating
-quintic over the padded samples, :class:`QuinticSpline`); the initial state is the
-spline's at t0, the dependent DoFs assembled on the constraints. As OpenSim, the run ends
-at t1 − Δ, whose controls aim at t1. Each actuator's force bounds are its control bounds
-times its optimal force, the control bounds those of the control constraint set when it
-names the actuator, else the actuator's own ``min_control``/``max_control``.
+quintic over the padded samples, :class:`~tsmc.geometry.quintic.QuinticSpline`); the
+initial state is the spline's at t0, the dependent DoFs assembled on the constraints. As
+OpenSim, the run ends at t1 − Δ, whose controls aim at t1. Each actuator's force bounds are
+its control bounds times its optimal force, the control bounds those of the control
+constraint set when it names the actuator, else the actuator's own
+``min_control``/``max_control``.
 """
 
 from __future__ import annotations
@@ -22,9 +23,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from scipy import interpolate
 
 from tsmc.errors import InputError, UnknownNameError
+from tsmc.geometry.quintic import QuinticSpline
 from tsmc.io.fir import lowpass_fir
 from tsmc.io.rra_setup import read_control_constraints
 from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
@@ -66,27 +67,6 @@ class RraProblem:
     lower: NDArray[np.float64]
     upper: NDArray[np.float64]
     frames: NDArray[np.float64]
-
-
-class QuinticSpline:
-    r"""Interpolating quintic spline of sampled coordinates (OpenSim splines desired
-    kinematics with degree-5 ``GCVSpline``\ s): t [s] → (x, v, a).
-
-    Args:
-        t: ``(N,)`` increasing times [s]; x: ``(N, d)`` samples.
-
-    Attributes:
-        start, end: The first and last sample time [s].
-    """
-
-    def __init__(self, t: NDArray[np.float64], x: NDArray[np.float64]) -> None:
-        self._spline = interpolate.make_interp_spline(t, x, k=5)
-        self.start, self.end = float(t[0]), float(t[-1])
-
-    def __call__(self, t: float | NDArray[np.float64]
-                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """``(x, v, a)`` at ``t`` (``()`` or ``(n,)``), each ``t.shape + (d,)``."""
-        return self._spline(t), self._spline(t, 1), self._spline(t, 2)
 
 
 def _filtered_spline(motion: str | Path, plant: Plant, names: list[str],
