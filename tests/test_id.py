@@ -21,7 +21,7 @@ KNEE_COUPLED_ROOT = {"pelvis_tilt_moment": 0.025, "pelvis_tx_force": 0.025}
 """Columns held to 2.5 % of their range instead of 1 %: the converted knee translations are
 polynomial fits of OpenSim's spline functions (:mod:`tsmc.model.coupling`), and the shank
 and foot accelerations they give enter the root's rows with the largest lever arms;
-measured 2.1 % and 2.2 % (2026-12-23), every other column under 1 % or 0.5 N m."""
+these two are at 2.1 % and 2.2 %, every other column under 1 % or 0.5 N m."""
 
 
 @pytest.fixture(scope="module")
