@@ -17,11 +17,10 @@ from tsmc.pipelines.inverse_dynamics.motion import MotionDynamics
 from tsmc.pipelines.inverse_dynamics.run import load_inputs
 from tsmc.plant.reduction import null_basis
 
-KNEE_COUPLED_ROOT = {"pelvis_tilt_moment": 0.025, "pelvis_tx_force": 0.025}
-"""Columns held to 2.5 % of their range instead of 1 %: the converted knee translations are
-polynomial fits of OpenSim's spline functions (:mod:`tsmc.model.coupling`), and the shank
-and foot accelerations they give enter the root's rows with the largest lever arms;
-these two are at 2.1 % and 2.2 %, every other column under 1 % or 0.5 N m."""
+SHARE_OF_RANGE = 0.01
+"""Allowed RMS difference per column: 1 % of the column's range (or 0.5 N m / N). With the
+knee translations coupled by OpenSim's own spline functions every column agrees to about
+3e-5 of its range; 1 % is the issue's bound, far above the filter's and spline's rounding."""
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +39,7 @@ def test_walk1_matches_opensims_inverse_dynamics(walk1, data_dir):
     for j, label in enumerate(walk1.labels):
         expected = reference[label].to_numpy()
         rms = float(np.sqrt(np.mean((walk1.forces[:, j] - expected) ** 2)))
-        share = KNEE_COUPLED_ROOT.get(label, 0.01)
-        assert rms <= max(share * np.ptp(expected), 0.5), (label, rms, np.ptp(expected))
+        assert rms <= max(SHARE_OF_RANGE * np.ptp(expected), 0.5), (label, rms, np.ptp(expected))
 
 
 def test_forces_equal_mj_inverse_with_finite_difference_couplings(data_dir):
