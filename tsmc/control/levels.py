@@ -184,8 +184,15 @@ class LevelRows:
 
     def term(self, plant: Plant, t: float, *, feedback: NDArray[np.float64] | None = None
              ) -> tuple[TaskTerm | None, NDArray[np.float64]]:
-        """``(TaskTerm, error (n,))`` at the plant's state and time t; the term is ``None``
-        when no task of the level is defined at t.
+        """``(TaskTerm, error (n,))`` at the plant's state and time t (:meth:`evaluate`)."""
+        term, error, _ = self.evaluate(plant, t, feedback=feedback)
+        return term, error
+
+    def evaluate(self, plant: Plant, t: float, *, feedback: NDArray[np.float64] | None = None
+                 ) -> tuple[TaskTerm | None, NDArray[np.float64], NDArray[np.float64]]:
+        """``(TaskTerm, error (n,), feedback (n,))`` at the plant's state and time t; the
+        term is ``None`` when no task of the level is defined at t, and ``feedback`` is
+        that of the plant's state (:meth:`feedback`), whatever was planned with.
 
         Args:
             plant: The plant at the state of the term's J and J̇ q̇.
@@ -201,14 +208,14 @@ class LevelRows:
             keep = np.repeat(defined, self.dims)
             error[~keep] = np.nan
             if not keep.any():
-                return None, error
+                return None, error, fb
             jac, bias, acc = jac[keep], bias[keep], acc[keep]
             name = "+".join(tr.task.name for tr, ok in zip(self.level, defined, strict=True)
                             if ok)
         if self.compress and jac.shape[0] > jac.shape[1]:  # the equivalent nv rows
             Q, jac = np.linalg.qr(jac)  # noqa: N806
             bias, acc = Q.T @ bias, Q.T @ acc
-        return TaskTerm(name, jac, bias, acc), error
+        return TaskTerm(name, jac, bias, acc), error, fb
 
 
 def error_layout(levels: Sequence[Sequence[TrackedTask]]

@@ -41,12 +41,16 @@ class ControlStep:
         terms: The defined task levels, highest priority first.
         errors: Per level, its error vector (goal ⊖ actual, zeros where a task is undefined).
         result: Algorithm 1's generalized forces and accelerations.
+        feedback: Per level, the feedback rows of Eq. (35) at this state
+            (:meth:`~tsmc.control.levels.LevelRows.feedback`), to plan at another state with
+            this one's errors.
     """
 
     projection: ConstraintProjection
     terms: tuple[TaskTerm, ...]
     errors: tuple[NDArray[np.float64], ...]
     result: ControllerResult
+    feedback: tuple[NDArray[np.float64], ...] = ()
 
 
 def control_step(
@@ -75,14 +79,16 @@ def control_step(
             plant's state (:meth:`~tsmc.control.levels.LevelRows.term`).
     """
     projection = project(plant, constraint_model, rtol=rtol)
-    terms, errors = [], []
+    terms, errors, feedbacks = [], [], []
     for index, rows in enumerate(levels):
-        term, error = rows.term(plant, t, feedback=None if feedback is None else feedback[index])
+        term, error, own = rows.evaluate(
+            plant, t, feedback=None if feedback is None else feedback[index])
         if term is not None:
             terms.append(term)
         errors.append(error)
+        feedbacks.append(own)
     result = solve_priority(projection, terms, selection=selection, tau0=tau0, rtol=rtol)
-    return ControlStep(projection, tuple(terms), tuple(errors), result)
+    return ControlStep(projection, tuple(terms), tuple(errors), result, tuple(feedbacks))
 
 
 class StagedForces(Protocol):

@@ -212,7 +212,6 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         if ext is not None:
             plant.update(qfrc_external=ext)
         control = control_step(plant, level_rows, c_model, t, tau0=cfg.tau0)
-        feedback = [rows.feedback(plant, t) for rows in level_rows]
         rec_q[k], rec_u[k] = q, v
         rec_err[k] = np.concatenate(control.errors)
         if k == 0:
@@ -232,7 +231,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         if ext is not None:
             plant.update(qfrc_external=ext)
         result = control_step(plant, level_rows, c_model, t + dt, tau0=cfg.tau0,
-                              feedback=feedback).result
+                              feedback=control.feedback).result
         tau = result.tau
         plant.set_state(q, v)
         rec_tau[k + 1] = tau
