@@ -55,10 +55,14 @@ def add_motion_arguments(parser: argparse.ArgumentParser, *, setup: str, model: 
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
 
 
+_KEYWORDS = {"filter": "filter_hz"}
+"""Options whose library keyword differs from their name."""
+
+
 def given_options(args: argparse.Namespace, *names: str) -> dict:
-    """``{option: value}`` of the options among ``names`` that were given (not
-    :data:`FROM_SETUP`)."""
-    return {name: getattr(args, name) for name in names
+    """``{keyword: value}`` of the options among ``names`` that were given (not
+    :data:`FROM_SETUP`), under the library's keyword (``--filter`` → ``filter_hz``)."""
+    return {_KEYWORDS.get(name, name): getattr(args, name) for name in names
             if getattr(args, name) is not FROM_SETUP}
 
 
@@ -101,8 +105,6 @@ def run(args: argparse.Namespace) -> int:
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
     given = given_options(args, "external_loads", "filter")
-    if "filter" in given:
-        given["filter_hz"] = given.pop("filter")
     result = inverse_dynamics(args.motion, model=args.model, setup=args.setup, t0=args.t0,
                               t1=args.t1, **given)
     with output_set():

@@ -65,8 +65,6 @@ def run(args: argparse.Namespace) -> int:
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
     given = given_options(args, "external_loads", "actuators", "filter")
-    if "filter" in given:
-        given["filter_hz"] = given.pop("filter")
     result = static_optimization(args.motion, model=args.model, setup=args.setup,
                                  t0=args.t0, t1=args.t1,
                                  use_muscle_physiology=args.physiology, **given)
