@@ -351,7 +351,7 @@ def test_tolerated_variants(tmp_path):
         "whitespace": "n\nendheader\ntime   a\n  0.1   1\n  0.2 2\n",
         "no name, v3": "inDegrees=no\nDataType=double\nversion=3\nendheader\ntime\ta\n0.1\t1\n"
                        "0.2\t2\n",
-        "nan and inf": H + "time\ta\n0.1\tNaN\n0.2\t-inf\n",
+        "nan (a missing sample)": H + "time\ta\n0.1\tNaN\n0.2\t2\n",
     }
     for what, text in cases.items():
         path = tmp_path / "ok.sto"
@@ -360,9 +360,22 @@ def test_tolerated_variants(tmp_path):
         assert list(frame.columns) == ["a"], what
         assert frame.index[0] == 0.1, what
     assert header.version == 1 and header.name == "n"
-    assert math.isnan(frame["a"].iloc[0]) and frame["a"].iloc[1] == -math.inf
+    assert math.isnan(frame["a"].iloc[0]) and frame["a"].iloc[1] == 2.0
     path.write_text(cases["no name, v3"])
     assert read_storage(path)[1].version == 3
+
+
+@pytest.mark.parametrize("cell", ["inf", "-Infinity", "1e400", "-2e308"])
+@pytest.mark.parametrize("fast", [True, False])
+def test_infinite_values_are_rejected_at_their_cell(tmp_path, cell, fast):
+    """Infinity (written, or a number beyond the float range) is no sample: the error names
+    its line and column, on the fast path and on the cell-by-cell one (``nan(ind)`` takes it)."""
+    tail = "0.3\t1\t2\n" if fast else "0.3\t1\tnan(ind)\n"
+    path = tmp_path / "inf.sto"
+    path.write_text(H + f"time\ta\tb\n0.1\t1\t2\n0.2\t1\t{cell}\n" + tail)
+    with pytest.raises(FileFormatError, match="is not finite") as info:
+        read_storage(path)
+    assert (info.value.line, info.value.column) == (7, 3)
 
 
 def test_missing_file(tmp_path):

@@ -5,7 +5,7 @@ Every error tsmc raises on purpose derives from :class:`TsmcError`, in two famil
 - input errors, which the user can fix (files, names, options): :class:`FileFormatError`,
   :class:`UnknownNameError`, :class:`InputError`; the command line exits with code 2;
 - numerical failures on valid input: :class:`NumericalError` and its subclasses
-  (:class:`SolverError`); the command line exits with code 3.
+  (:class:`SolverError`, :class:`DivergenceError`); the command line exits with code 3.
 
 Anything else is an internal failure (exit code 1).
 """
@@ -74,6 +74,19 @@ class NumericalError(TsmcError):
 
 class SolverError(NumericalError):
     """A numerical solve failed and no explicit fallback applies."""
+
+
+class DivergenceError(NumericalError):
+    """A simulation reached a non-finite or runaway state.
+
+    The message names the time, the task or coordinate, the value and the likely cause:
+    ``at t = 0.43 s: task 'hand' error 9.8 m: goal unreachable?``.
+    """
+
+    def __init__(self, message: str, *, t: float | None = None) -> None:
+        self.t = t
+        self.reason = message
+        super().__init__(message if t is None else f"at t = {t:.6g} s: {message}")
 
 
 def checked_array(value: ArrayLike, shape: tuple[int, ...], what: str) -> NDArray[np.float64]:

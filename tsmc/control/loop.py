@@ -24,8 +24,10 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from tsmc.control.divergence import check_state
 from tsmc.control.levels import LevelRows
 from tsmc.control.priority import ControllerResult, TaskTerm, solve_priority
+from tsmc.errors import DivergenceError
 from tsmc.plant import PINV_RTOL, ConstraintModel, ConstraintProjection, Plant, project
 from tsmc.plant.stepping import project_state, rk4_step
 
@@ -148,7 +150,10 @@ class StepLoop:
 
     Iterating yields a :class:`LoopStep` per control time; the body calls
     :meth:`LoopStep.drive` (except at the last), and the loop integrates before yielding the
-    next. After each interval k → k + 1, ``drift[k + 1]`` and ``violation[k + 1]`` hold the
+    next. The state of every control time passes :func:`~tsmc.control.divergence.check_state`
+    first, and a non-finite stage inside an interval raises
+    :class:`~tsmc.errors.DivergenceError` with the interval's start time. After each
+    interval k → k + 1, ``drift[k + 1]`` and ``violation[k + 1]`` hold the
     largest max |φ| before and after the projections of its steps; ``timings`` the seconds
     spent in ``integration`` (RK4 and staged forces) and ``projection``.
 
@@ -183,6 +188,7 @@ class StepLoop:
         q, v = self._q, self._v
         last = times.size - 1
         for k in range(times.size):
+            check_state(plant.model, float(times[k]), q, v)
             if not (np.array_equal(plant.data.qpos, q) and np.array_equal(plant.data.qvel, v)):
                 plant.set_state(q, v)  # else the projection left the plant at this state
             step = LoopStep(k, float(times[k]), q, v, k == last)
@@ -191,7 +197,12 @@ class StepLoop:
                 return
             if step._forces is None:
                 raise RuntimeError(f"step {k}: the loop body did not drive the plant")
-            q, v = self._interval(step)
+            try:
+                q, v = self._interval(step)
+            except DivergenceError as exc:
+                if exc.t is not None:
+                    raise
+                raise DivergenceError(exc.reason, t=step.t) from None
 
     def _interval(self, step: LoopStep) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         plant, k, n = self.plant, step.k, step._substeps

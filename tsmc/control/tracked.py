@@ -36,6 +36,7 @@ from tsmc.errors import InputError, UnknownNameError
 from tsmc.geometry.splines import PositionSpline
 from tsmc.io.filters import lowpass_iir
 from tsmc.io.goals import GoalSet
+from tsmc.io.plausibility import check_coordinate_ranges, check_values
 from tsmc.io.setups import CmcJointTask
 from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
 from tsmc.model.coordinates import HINGE, SLIDE
@@ -158,7 +159,7 @@ def coordinate_levels(
     joints = object_names(model, mujoco.mjtObj.mjOBJ_JOINT)
     scalar = [n for j, n in enumerate(joints) if int(model.jnt_type[j]) in (HINGE, SLIDE)]
     hinges = {n for j, n in enumerate(joints) if int(model.jnt_type[j]) == HINGE}
-    data, _ = read_storage(path, rotational=lambda c: storage_column_name(c) in hinges)
+    data, header = read_storage(path, rotational=lambda c: storage_column_name(c) in hinges)
     columns: dict[str, int] = {}
     for i, label in enumerate(data.columns):
         if storage_column_kind(label) not in ("", "value"):
@@ -196,6 +197,12 @@ def coordinate_levels(
             raise InputError("the CMC task set has no task that is on and active")
     names = [name for name, _, _, _ in chosen]
     values = data.iloc[:, [columns[n] for n in names]].to_numpy(dtype=np.float64)
+    first_line = header.first_data_line or None
+    check_values(path, values, [str(data.columns[columns[n]]) for n in names], first_line,
+                 gaps="coordinate goals have no gaps (fill them before tracking)",
+                 columns=[columns[n] for n in names])
+    check_coordinate_ranges(path, model, values, names, [columns[n] for n in names],
+                            first_line)
     if lowpass_hz is not None and lowpass_hz > 0:
         values = lowpass_iir(times, values, lowpass_hz)
     spline = CachedSpline(PositionSpline(times, values))

@@ -41,6 +41,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from tsmc.errors import FileFormatError, InputError, UnknownNameError
+from tsmc.io.plausibility import check_values
 from tsmc.io.storage import read_storage, resolve_format, write_storage
 
 __all__ = ["GoalSet", "TaskGoals", "TaskSpec", "is_goals_file", "read_goals", "write_goals"]
@@ -298,6 +299,8 @@ def read_goals(path: str | Path) -> GoalSet:
     used: set[str] = set()
     tasks = []
     table = data.to_numpy(dtype=np.float64)
+    check_values(path, table, [str(c) for c in data.columns], header.first_data_line,
+                 gaps="goals have no gaps (bridge them before writing the goals)")
     column = {name: i for i, name in enumerate(data.columns)}
     numbered: dict[tuple[str, str], int] = {}  # (task, x|v|a) → highest column number + 1
     for name in data.columns:

@@ -15,8 +15,11 @@ by any whitespace. Choices where real files or OpenSim leave room:
 * Times must not decrease. Repeated times are accepted (OpenSim's legacy ``Storage``
   accepts them; its ``TimeSeriesTable`` does not), decreasing times are an error.
 * Blank lines may end the file but not interrupt the data.
-* Numbers are decimal floats; ``nan`` (also ``-nan``, ``nan(ind)``) is read as NaN and
-  ``inf``/``infinity`` as infinity. ``time`` must be finite.
+* Numbers are decimal floats; ``nan`` (also ``-nan``, ``nan(ind)``) is read as NaN, a
+  missing sample (OpenSim writes NaN where a quantity is undefined): each consumer says
+  whether it accepts gaps (:func:`tsmc.io.goals.read_goals` does not). Infinite values
+  (``inf``, ``infinity`` or a number beyond the float range such as ``1e400``) are an
+  error naming the line and column. ``time`` must be finite.
 * ``DataType``, when present, must be ``double`` (OpenSim's ``Vec3`` tables are not
   storage files of numbers).
 * CSV is chosen by the extension ``.csv`` or by ``format='csv'``, never by sniffing the
@@ -150,10 +153,20 @@ def _parse_rows(
     """
     fast = _fast_rows(rows, len(labels))
     if fast is not None:
-        return fast
-    times, values = _checked_rows(rows, labels, path)
-    matrix = np.array(values, dtype=np.float64).reshape(len(times), len(labels) - 1)
-    return np.array(times, dtype=np.float64), matrix
+        times, matrix = fast
+    else:
+        listed, values = _checked_rows(rows, labels, path)
+        times = np.array(listed, dtype=np.float64)
+        matrix = np.array(values, dtype=np.float64).reshape(len(times), len(labels) - 1)
+    infinite = np.argwhere(np.isinf(matrix))
+    if infinite.size:
+        r, c = (int(i) for i in infinite[0])
+        line, fields = rows[r]
+        raise FileFormatError(
+            path, f"column {c + 2} ({labels[c + 1]!r}): {fields[c + 1][:40]!r} is not finite "
+            "(valid: finite numbers, or nan for a missing sample)", line=line, column=c + 2,
+        )
+    return times, matrix
 
 
 def _fast_rows(

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.errors import SolverError
+from tsmc.errors import DivergenceError, SolverError
 from tsmc.plant.constraints import constraint_inertia
 from tsmc.plant.plant import Plant
 
@@ -78,12 +78,21 @@ def rk4_step(
 
     Returns:
         ``(q1, v1)`` after the step (not yet projected onto the constraints).
+
+    Raises:
+        DivergenceError: A stage's state or forces are not finite (no time given: the
+            caller knows it).
     """
     model = plant.model
 
     def accel(q: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+        _check_finite(q, v)
         plant.set_state(q, v)
-        return hard_accelerations(plant, tau(plant) if callable(tau) else tau)
+        forces = tau(plant) if callable(tau) else tau
+        if not np.all(np.isfinite(forces)):
+            raise DivergenceError("the generalized forces of an RK4 stage are not finite: "
+                                  "gains too high (--kp/--kd) or a goal that jumps?")
+        return hard_accelerations(plant, forces)
 
     if a0 is None:
         a0 = accel(q0, v0)
@@ -95,7 +104,14 @@ def rk4_step(
     a4 = accel(advance(model, q0, v3, h), v4)
     v1 = v0 + (h / 6.0) * (a0 + 2.0 * a2 + 2.0 * a3 + a4)
     q1 = advance(model, q0, (v0 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0, h)
+    _check_finite(q1, v1)
     return q1, v1
+
+
+def _check_finite(q: NDArray[np.float64], v: NDArray[np.float64]) -> None:
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        raise DivergenceError("the state of an RK4 stage is not finite: gains too high "
+                              "for the time step (--kp/--kd) or a goal that jumps?")
 
 
 def project_state(

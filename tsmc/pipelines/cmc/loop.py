@@ -79,6 +79,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from tsmc.control.divergence import check_errors, check_forces
 from tsmc.control.levels import LevelRows, error_layout
 from tsmc.control.loop import StepLoop, control_step
 from tsmc.model.coordinates import qpos_labels
@@ -127,6 +128,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
 
     Raises:
         SolverError: The state cannot be projected onto the constraints.
+        DivergenceError: A non-finite or runaway state, or a task error beyond
+            :data:`~tsmc.control.divergence.ERROR_LIMITS`.
         InputError: A time outside the data of the external loads.
     """
     cfg = problem.config
@@ -214,6 +217,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         control = control_step(plant, level_rows, c_model, t, tau0=cfg.tau0)
         rec_q[k], rec_u[k] = q, v
         rec_err[k] = np.concatenate(control.errors)
+        check_errors(t, rec_err[k], parts)
+        check_forces(model, t, control.result.qdd, "the planned acceleration")
         if k == 0:
             rec_tau[0] = control.result.tau
             rec_beta[0] = rec_plan[0] = control.result.tau[acts.dofs]
@@ -233,6 +238,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         result = control_step(plant, level_rows, c_model, t + dt, tau0=cfg.tau0,
                               feedback=control.feedback).result
         tau = result.tau
+        check_forces(model, t + dt, tau, "the planned generalized force")
         plant.set_state(q, v)
         rec_tau[k + 1] = tau
         timing["controller"] += _time.perf_counter() - clock
