@@ -27,7 +27,17 @@ _BAR_WIDTH = 30
 
 
 class ProgressBar:
-    """``batch [#####.....]  12/40 trial steps  0:35 elapsed, ETA 1:10`` on stderr."""
+    """``batch [#####.....]  12/40 trial steps  0:35 elapsed, ETA 1:10`` on stderr.
+    :meth:`close` ends a line left open (before a failure's message)."""
+
+    open = False
+
+    def close(self) -> None:
+        """End the bar's line if it is not ended."""
+        if self.open:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+            self.open = False
 
     def __call__(self, done: int, total: int, elapsed: float) -> None:
         filled = _BAR_WIDTH * done // max(total, 1)
@@ -37,6 +47,7 @@ class ProgressBar:
         sys.stderr.write(f"\rbatch [{bar}] {done:>4}/{total} trial steps  "
                          f"{_clock(elapsed)} elapsed, ETA {eta}{end}")
         sys.stderr.flush()
+        self.open = not end
 
 
 def _clock(seconds: float) -> str:
@@ -118,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         result = run_batch(args.study, args.outdir, client, jobs=args.jobs,
                            force=args.force, shard=shard, progress=progress)
     finally:
+        if progress is not None:
+            progress.close()
         if client is not None:
             client.close()
     if not args.quiet:

@@ -148,10 +148,14 @@ def format_table(result: ComparisonResult) -> str:
             lines.append(f"{side}: {repeated} rows with a repeated time dropped (last kept)")
     lines.append(f"unmatched in A ({len(result.unmatched_a)}): {_names(result.unmatched_a)}")
     lines.append(f"unmatched in B ({len(result.unmatched_b)}): {_names(result.unmatched_b)}")
+    if result.n_skipped:
+        lines.append(f"skipped: {result.n_skipped} samples with NaN in A or B left out of the "
+                     f"statistics ({result.n_gaps_differ} where only one side is NaN)")
     r_median = "n/a" if not math.isfinite(result.r_median) else f"{result.r_median:.6f}"
+    verdict = "identical" if result.identical else "different"
     lines.append(
         f"summary: {result.n_matched} matched, mean rms {_number(result.rms_mean)}, "
-        f"median r {r_median}"
+        f"median r {r_median}; {verdict}"
     )
     return "\n".join(lines) + "\n"
 

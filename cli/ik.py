@@ -25,11 +25,20 @@ _BAR_WIDTH = 30
 
 
 class ProgressBar:
-    """A one-line progress bar on stderr: ``ik [#####.....]  37/73``."""
+    """A one-line progress bar on stderr: ``ik [#####.....]  37/73``. :meth:`close` ends a
+    line left open, so that a message after a failure starts on a line of its own."""
 
     def __init__(self, label: str) -> None:
         self.label = label
         self.shown = -1
+        self.open = False
+
+    def close(self) -> None:
+        """End the bar's line if it is not ended."""
+        if self.open:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+            self.open = False
 
     def __call__(self, done: int, total: int) -> None:
         filled = _BAR_WIDTH * done // max(total, 1)
@@ -40,6 +49,7 @@ class ProgressBar:
         end = "\n" if done >= total else ""
         sys.stderr.write(f"\r{self.label} [{bar}] {done:>5}/{total}{end}")
         sys.stderr.flush()
+        self.open = not end
 
 
 def register(sub) -> None:
@@ -74,9 +84,14 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(folders=[(paths["motion"].parent, option)],
                   files=[*((path, option) for path in paths.values()), (args.json, "--json")])
     config = ik_config(args)
-    progress = None if args.quiet else ProgressBar(f"ik {args.method}")
-    result = run_ik(args.model, args.trial, setup=args.setup, config=config,
-                    progress=progress)
+    # the bar draws only on a terminal, never into a log or a pipe
+    progress = None if args.quiet or not sys.stderr.isatty() else ProgressBar(f"ik {args.method}")
+    try:
+        result = run_ik(args.model, args.trial, setup=args.setup, config=config,
+                        progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
     with output_set():  # the outputs and the --json file: all or none
         summary = write_ik(result, args.outdir, format=args.format or "sto")
         if args.json is not None:

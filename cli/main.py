@@ -9,6 +9,11 @@ included, prints only ``tsmc: interrupted`` and leaves the outputs as they were
 (:func:`tsmc.io.atomic.output_set`): SIGTERM raises :class:`Terminated`, so the same
 clean-up runs as for SIGINT's ``KeyboardInterrupt``.
 
+Warnings of numpy, scipy and MuJoCo raised while a command runs never reach the terminal
+raw (:func:`cli._captured.captured_warnings`): a command that fails with a tsmc error
+prints only that error, one that succeeds prints each distinct warning once as
+``tsmc: warning: …``.
+
 Building the parser imports only the subcommand modules, which load their pipelines inside
 their ``run`` functions, so ``tsmc --help`` does not import the numerical libraries.
 """
@@ -28,6 +33,7 @@ from collections.abc import Iterator, Sequence
 from tsmc.errors import NumericalError, TsmcError
 
 from . import analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, rra, scale, so
+from ._captured import captured_warnings, report_warnings
 from ._common import EXAMPLES_NOTE
 
 SUBCOMMANDS = (analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, rra, scale, so)
@@ -109,8 +115,9 @@ def _main(argv: Sequence[str] | None) -> int:
     from threadpoolctl import threadpool_limits
 
     try:
-        with threadpool_limits(limits=1):
+        with threadpool_limits(limits=1), captured_warnings() as seen:
             code = int(args.run(args) or 0)
+        report_warnings(seen)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return code
     except BrokenPipeError:

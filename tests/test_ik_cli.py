@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 import json
 import math
 import shutil
@@ -57,7 +59,7 @@ def test_embedded_example_tracks_the_planned_motion(tmp_path, method, planned, c
                  "--json", str(tmp_path / "out.json")])
     assert code == 0
     captured = capsys.readouterr()
-    assert "ik " + method in captured.err and "/91" in captured.err  # progress bar
+    assert captured.err == ""  # stderr is no terminal here: no progress bar
     assert "marker RMS mean" in captured.out
     for suffix in OUTPUTS:  # default OUTDIR: beside the trial
         assert (tmp_path / f"arm26_reach{suffix}").is_file()
@@ -347,3 +349,29 @@ def test_ik_takes_a_loaded_model_and_read_markers_as_it_takes_files():
                                   units="mm", header=markers.header)
     with pytest.raises(tsmc.InputError, match="metres"):
         tsmc.ik(model, in_mm)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_bar_draws_on_a_terminal_and_a_failure_starts_a_new_line(tmp_path, monkeypatch):
+    """The bar shows only on a terminal; when the run fails midway, the error message
+    starts on a line of its own, not after the bar."""
+    import tsmc.pipelines.ik as ik
+    from tsmc.errors import DivergenceError
+
+    terminal = _Terminal()
+    monkeypatch.setattr("sys.stderr", terminal)
+    assert main(["ik", str(TRIAL), "--model", str(ARM), "-o", str(tmp_path / "a")]) == 0
+    assert "ik tsdik [" in terminal.getvalue() and terminal.getvalue().endswith("\n")
+
+    def diverge(*args, **kwargs):  # the bar is at 0/91 when TSDIK starts
+        raise DivergenceError("stop", t=0.05)
+
+    monkeypatch.setattr(ik, "run_tsdik", diverge)
+    terminal = _Terminal()
+    monkeypatch.setattr("sys.stderr", terminal)
+    assert main(["ik", str(TRIAL), "--model", str(ARM), "-o", str(tmp_path / "b")]) == 3
+    assert "\ntsmc: numerical failure: at t = 0.05 s: stop\n" in terminal.getvalue()

@@ -25,8 +25,8 @@ from tsmc.errors import DivergenceError
 SPEED_LIMIT = 1e3
 ERROR_LIMITS = {"m": 1.0, "rad": 2.0 * math.pi}
 
-__all__ = ["ERROR_LIMITS", "SPEED_LIMIT", "check_errors", "check_forces", "check_state",
-           "dof_name"]
+__all__ = ["ERROR_LIMITS", "SPEED_LIMIT", "check_coordinate_errors", "check_errors",
+           "check_forces", "check_state", "dof_name"]
 
 
 def dof_name(model: mujoco.MjModel, dof: int) -> str:
@@ -116,3 +116,18 @@ def check_forces(model: mujoco.MjModel, t: float, forces: NDArray[np.float64], w
     if bad.size:
         raise DivergenceError(
             f"{what} on '{dof_name(model, int(bad[0]))}' is {forces[bad[0]]}: {cause}", t=t)
+
+
+def check_coordinate_errors(model: mujoco.MjModel, t: float, errors: NDArray[np.float64],
+                            dofs: NDArray[np.int64], *, cause: str = "goal unreachable?"
+                            ) -> None:
+    """:func:`check_errors` for ``(n,)`` errors of the scalar coordinates of DoFs ``dofs``
+    (the unit of a slide's is metres, else radians).
+
+    Raises:
+        DivergenceError: The first coordinate error beyond :data:`ERROR_LIMITS`.
+    """
+    slide = int(mujoco.mjtJoint.mjJNT_SLIDE)
+    parts = [(dof_name(model, int(d)), "m" if int(model.jnt_type[model.dof_jntid[d]]) == slide
+              else "rad", (i,)) for i, d in enumerate(dofs)]
+    check_errors(t, errors, parts, cause=cause)

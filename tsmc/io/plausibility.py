@@ -8,6 +8,10 @@ only a corrupt, mis-scaled or hand-edited file meets them:
 * :data:`MAGNITUDE_LIMIT`: 1e6 on any value (metres, radians, their rates, newtons);
 * :data:`RANGE_MARGINS`: a limited hinge more than one full turn (2π rad) outside its
   range, a limited slide more than 1 m outside it.
+
+:func:`marker_jumps` finds marker samples that move implausibly fast between frames
+(:data:`MARKER_SPEED_LIMIT`), which tsmc reports as warnings: such a spike is data, not a
+format error, but tracking it can make a simulation diverge.
 """
 
 from __future__ import annotations
@@ -26,7 +30,12 @@ MAGNITUDE_LIMIT = 1e6
 RANGE_MARGINS = {int(mujoco.mjtJoint.mjJNT_HINGE): 2.0 * math.pi,
                  int(mujoco.mjtJoint.mjJNT_SLIDE): 1.0}
 
-__all__ = ["MAGNITUDE_LIMIT", "RANGE_MARGINS", "check_coordinate_ranges", "check_values"]
+MARKER_SPEED_LIMIT = 50.0
+"""[m/s] between consecutive frames: twice the fastest body segments (a hand in throwing
+reaches about 20 m/s); a one-frame 1 m spike at 60 Hz moves at 60 m/s."""
+
+__all__ = ["MAGNITUDE_LIMIT", "MARKER_SPEED_LIMIT", "RANGE_MARGINS", "check_coordinate_ranges",
+           "check_values", "marker_jumps"]
 
 
 def check_values(path: str | Path, table: NDArray[np.float64], labels: Sequence[str],
@@ -97,3 +106,31 @@ def check_coordinate_ranges(path: str | Path, model: mujoco.MjModel,
             f"range [{low * scale:.6g}{unit}, {high * scale:.6g}{unit}] (valid: within "
             f"{margin * scale:.6g}{unit} of it)",
             line=None if first_line is None else first_line + r, column=column + 2)
+
+
+def marker_jumps(time: NDArray[np.float64], positions: NDArray[np.float64],
+                 labels: Sequence[str], *, limit: float = MARKER_SPEED_LIMIT,
+                 ) -> list[str]:
+    """One line per marker that moves faster than ``limit`` between consecutive frames
+    (its first such frame, the jump and the count of such frames).
+
+    Args:
+        time: ``(T,)`` frame times [s].
+        positions: ``(T, M, 3)`` [m]; NaN for a gap (a gap's neighbours are not compared).
+        labels: ``(M,)`` marker names.
+        limit: Speed limit [m/s].
+    """
+    if time.size < 2:
+        return []
+    with np.errstate(invalid="ignore", over="ignore"):
+        jump = np.linalg.norm(np.diff(positions, axis=0), axis=2)  # (T - 1, M)
+        speed = jump / np.diff(time)[:, None]
+        fast = speed > limit
+    found = []
+    for k in np.flatnonzero(fast.any(axis=0)):
+        rows = np.flatnonzero(fast[:, k])
+        r = int(rows[0])
+        found.append(f"marker '{labels[k]}' jumps {jump[r, k]:.3g} m between t = "
+                     f"{time[r]:.6g} and {time[r + 1]:.6g} s ({speed[r, k]:.3g} m/s, limit "
+                     f"{limit:g} m/s; {rows.size} such frame(s)): a spike in the data?")
+    return found

@@ -51,9 +51,10 @@ from tsmc.control.goals import GridGoals, SampledGoal
 from tsmc.control.levels import LevelRows
 from tsmc.control.loop import StepLoop, control_step
 from tsmc.control.tracked import TrackedTask as Tracked
-from tsmc.errors import InputError
+from tsmc.errors import DivergenceError, InputError
 from tsmc.io.goals import GoalSet
 from tsmc.io.marker_trajectory import MarkerTrajectory
+from tsmc.io.plausibility import marker_jumps
 from tsmc.markers import MarkerTaskPlan
 from tsmc.pipelines.tsdik_config import DEFAULT_TIMESTEP, TsdikConfig
 from tsmc.pipelines.tsdik_goals import (
@@ -187,6 +188,8 @@ def run_tsdik(
     kp, kd = config.kp, config.kd
 
     plans, groups, notes = match_and_plan(model, markers, weights, config, source)
+    spikes = marker_jumps(markers.time[rows], markers.positions[rows], markers.labels)
+    notes = [*notes, *spikes]
     plant = Plant(model)
     q, v, _, violation = project_state(plant, q0, np.zeros(model.nv),
                                        tolerance=config.projection_tolerance)
@@ -220,36 +223,41 @@ def run_tsdik(
     same_tasks = np.concatenate([[False], np.all(valid[:, 1:] == valid[:, :-1], axis=0)])
     tau_previous = np.zeros(model.nv)
     loop = StepLoop(plant, grid, q, v, tolerance=config.projection_tolerance)
-    for step in loop:
-        tick = _time.perf_counter()
-        k = step.k
-        frame = frame_of_step.get(k)
-        if frame is not None:
-            qpos[frame], qvel[frame] = step.q, step.v
-        if step.last:
-            for e in tracked:
-                if e.valid[k]:
-                    errors[e.spec.name][frame] = e.task.error(plant, e.x[k])
-            continue
-        control = control_step(plant, levels, c_model, step.t)
-        if frame is not None:
-            for level, error in zip(levels, control.errors, strict=True):
-                for tr, lo, hi in zip(level.level, level.offsets[:-1], level.offsets[1:],
-                                      strict=True):
-                    if table.valid[k, tr.goal.index]:
-                        errors[tr.task.name][frame] = error[lo:hi]
-        result = control.result
-        tau = result.tau
-        if midpoint and same_tasks[k]:
-            # the controller's τ extrapolated to the step's midpoint (held_forces='midpoint')
-            tau = tau + 0.5 * (tau - tau_previous)
-        tau_previous = result.tau
-        if c_model is not ConstraintModel.A:
-            qdd = hard_accelerations(plant, tau)
-        else:
-            qdd = result.qdd if tau is result.tau else control.projection.accelerations(tau)
-        step.drive(tau, a0=qdd)
-        t_controller += _time.perf_counter() - tick
+    try:
+        for step in loop:
+            tick = _time.perf_counter()
+            k = step.k
+            frame = frame_of_step.get(k)
+            if frame is not None:
+                qpos[frame], qvel[frame] = step.q, step.v
+            if step.last:
+                for e in tracked:
+                    if e.valid[k]:
+                        errors[e.spec.name][frame] = e.task.error(plant, e.x[k])
+                continue
+            control = control_step(plant, levels, c_model, step.t)
+            if frame is not None:
+                for level, error in zip(levels, control.errors, strict=True):
+                    for tr, lo, hi in zip(level.level, level.offsets[:-1], level.offsets[1:],
+                                          strict=True):
+                        if table.valid[k, tr.goal.index]:
+                            errors[tr.task.name][frame] = error[lo:hi]
+            result = control.result
+            tau = result.tau
+            if midpoint and same_tasks[k]:
+                # the controller's τ extrapolated to the step's midpoint (held_forces='midpoint')
+                tau = tau + 0.5 * (tau - tau_previous)
+            tau_previous = result.tau
+            if c_model is not ConstraintModel.A:
+                qdd = hard_accelerations(plant, tau)
+            else:
+                qdd = result.qdd if tau is result.tau else control.projection.accelerations(tau)
+            step.drive(tau, a0=qdd)
+            t_controller += _time.perf_counter() - tick
+    except DivergenceError as exc:
+        if not spikes:
+            raise
+        raise DivergenceError(f"{exc.reason}; {spikes[0]}", t=exc.t) from None
     max_violation = max(violation, float(np.max(loop.violation)))
     t_integration, t_projection = loop.timings["integration"], loop.timings["projection"]
     timings.update(controller=t_controller, integration=t_integration,

@@ -98,6 +98,9 @@ class ColumnComparison:
         mean_a: mean of A over the aligned samples.
         mean_b: mean of B (interpolated) over the aligned samples.
         n: number of aligned samples where both values are finite (statistics use these).
+        skipped: aligned samples left out because A or B is NaN there.
+        gaps_differ: of those, the samples where only one side is NaN (the files differ
+            there, whatever the statistics say).
         rotational: whether the pair was treated as rotational (unit: the result's
             ``rotational_unit``).
         constant: ``''``, ``'A'``, ``'B'`` or ``'A and B'``: which series is constant, the
@@ -115,6 +118,8 @@ class ColumnComparison:
     n: int
     rotational: bool
     constant: str
+    skipped: int = 0
+    gaps_differ: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,9 +166,26 @@ class ComparisonResult:
 
     @property
     def rms_mean(self) -> float:
-        """Mean of the per-column RMS (mixed units when columns have different units)."""
-        values = [c.rms for c in self.columns if math.isfinite(c.rms)]
+        """Mean of the per-column RMS (mixed units when columns have different units); NaN
+        only for columns without a finite sample pair, infinite if an RMS is."""
+        values = [c.rms for c in self.columns if not math.isnan(c.rms)]
         return float(np.mean(values)) if values else math.nan
+
+    @property
+    def n_skipped(self) -> int:
+        """Aligned samples left out of the statistics, summed over the columns."""
+        return sum(c.skipped for c in self.columns)
+
+    @property
+    def n_gaps_differ(self) -> int:
+        """Samples where exactly one side is NaN, summed over the columns."""
+        return sum(c.gaps_differ for c in self.columns)
+
+    @property
+    def identical(self) -> bool:
+        """Whether every compared sample agrees exactly, gaps included."""
+        return (not self.n_gaps_differ and self.n_samples > 0
+                and all(c.n and c.max_abs == 0.0 for c in self.columns))
 
     @property
     def r_median(self) -> float:
@@ -191,6 +213,8 @@ class ComparisonResult:
                 "n": c.n,
                 "rotational": c.rotational,
                 "constant": c.constant or None,
+                "skipped": c.skipped,
+                "gaps_differ": c.gaps_differ,
             }
             for c in self.columns
         ]
@@ -210,6 +234,9 @@ class ComparisonResult:
             "converted": self.converted or None,
             "repeated_times_a": self.repeated_times_a,
             "repeated_times_b": self.repeated_times_b,
+            "skipped": self.n_skipped,
+            "gaps_differ": self.n_gaps_differ,
+            "identical": self.identical,
             "difference": "B - A",
         }
         return {"a": self.label_a, "b": self.label_b, "columns": columns, "summary": summary}
@@ -442,11 +469,13 @@ def column_statistics(
     name_b: str,
     rotational: bool = False,
 ) -> ColumnComparison:
-    """Statistics of d = b − a over the samples where both are finite.
+    """Statistics of d = b − a over the samples where both are finite; the others are
+    counted (``skipped``, and ``gaps_differ`` where only one side is NaN).
 
     rms = sqrt(mean(d²)), max_abs = max |d| (first occurrence gives ``t_max_abs``), r is
     Pearson's correlation cov(a, b) / (σ_a σ_b), NaN when a series is constant (its range
-    is at most 1e-12 of its magnitude).
+    is at most 1e-12 of its magnitude). Sums of squares are scaled by the largest
+    magnitude, so values near the float range (1e300) give their true RMS, not infinity or 0.
 
     Args:
         time: sample times, shape (T,) [s].
@@ -456,31 +485,41 @@ def column_statistics(
         rotational: recorded in the result.
     """
     finite = np.isfinite(a) & np.isfinite(b)
+    skipped = int(finite.size - np.count_nonzero(finite))
+    gaps_differ = int(np.count_nonzero(np.isnan(a) != np.isnan(b)))
     t, a, b = time[finite], a[finite], b[finite]
     if t.size == 0:
         nan = math.nan
-        return ColumnComparison(name, name_b, nan, nan, nan, nan, nan, nan, 0, rotational, "")
-    d = b - a
-    k = int(np.argmax(np.abs(d)))
+        return ColumnComparison(name, name_b, nan, nan, nan, nan, nan, nan, 0, rotational, "",
+                                skipped, gaps_differ)
+    scale = float(max(np.max(np.abs(a)), np.max(np.abs(b)))) or 1.0
+    a_s, b_s = a / scale, b / scale  # |values| <= 1: no overflow in the squares
+    d_s = b_s - a_s
+    k = int(np.argmax(np.abs(d_s)))
     constant = [side for side, x in (("A", a), ("B", b)) if _is_constant(x)]
     if constant:
         r = math.nan
     else:
-        da, db = a - a.mean(), b - b.mean()
+        da, db = a_s - a_s.mean(), b_s - b_s.mean()
         r = float(np.sum(da * db) / math.sqrt(float(np.sum(da * da) * np.sum(db * db))))
         r = min(1.0, max(-1.0, r))
+    with np.errstate(over="ignore"):  # a difference of two values near the float range
+        d = b - a
+        rms = float(np.sqrt(np.mean(d_s * d_s))) * scale
     return ColumnComparison(
         name=name,
         name_b=name_b,
-        rms=float(np.sqrt(np.mean(d * d))),
+        rms=rms,
         max_abs=float(abs(d[k])),
         t_max_abs=float(t[k]),
         r=r,
-        mean_a=float(a.mean()),
-        mean_b=float(b.mean()),
+        mean_a=float(scale * a_s.mean()),
+        mean_b=float(scale * b_s.mean()),
         n=int(t.size),
         rotational=rotational,
         constant=" and ".join(constant),
+        skipped=skipped,
+        gaps_differ=gaps_differ,
     )
 
 

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from tsmc.control.divergence import check_coordinate_errors, check_forces, check_state
 from tsmc.pipelines.rra.dynamics import ActuatorMatrix, accelerations, affine_dynamics
 from tsmc.pipelines.rra.problem import RraProblem
 from tsmc.pipelines.rra.target import ForceTarget, solve_target
@@ -70,6 +71,11 @@ def simulate_rra(problem: RraProblem, plant: Plant) -> TrackedRun:
     Args:
         problem: From :func:`~tsmc.pipelines.rra.problem.prepare_rra`.
         plant: The plant to track on (the adjusted model; its state is overwritten).
+
+    Raises:
+        DivergenceError: A non-finite or runaway state, or a coordinate error beyond
+            :data:`~tsmc.control.divergence.ERROR_LIMITS`
+            (:mod:`tsmc.control.divergence`).
     """
     cmc = problem.cmc
     acts, loads = cmc.actuators, cmc.loads
@@ -92,12 +98,14 @@ def simulate_rra(problem: RraProblem, plant: Plant) -> TrackedRun:
     sampled = None if loads is None else loads.samples(t_loads)
     q, qd = cmc.q0.copy(), cmc.v0.copy()
     for k in range(K + 1):
+        check_state(plant.model, float(times[k]), q, qd)
         plant.set_state(q, qd)
         B = matrix(plant)  # noqa: N806
         external = np.zeros(plant.nv) if loads is None else loads.generalized_force(
             plant, float(t_loads[k]), sampled=sampled[k])
         dyn = affine_dynamics(plant, B, external, cmc.dependent, cmc.independent, h)
         error = x[k] - q[problem.tracked_qpos]
+        check_coordinate_errors(plant.model, float(times[k]), error, problem.tracked)
         desired = a_ahead[k] + problem.kv * (v[k] - qd[problem.tracked]) + problem.kp * error
         solution = solve_target(ForceTarget(
             dyn.A[problem.tracked], dyn.a0[problem.tracked], desired, problem.weight,
@@ -113,6 +121,7 @@ def simulate_rra(problem: RraProblem, plant: Plant) -> TrackedRun:
             if i:
                 plant.set_state(q, qd)
                 qdd = accelerations(plant, applied, cmc.dependent, cmc.independent, h)
+            check_forces(plant.model, float(times[k]) + i * h, qdd, "the acceleration")
             q = q.copy()
             mujoco.mj_integratePos(plant.model, q, qd + 0.5 * h * qdd, h)
             qd = qd + h * qdd
