@@ -3,12 +3,23 @@
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
 from threadpoolctl import threadpool_limits
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+HOME_CACHE = Path.home() / ".cache" / "tsmc"
+
+# The model cache of the session: a temporary folder unless the caller chose one (CI and
+# the test commands of the README set TSMC_CACHE_DIR to reuse conversions across runs).
+# Set at import, before any test loads a model; subprocesses inherit it.
+_OWN_CACHE = None
+if not os.environ.get("TSMC_CACHE_DIR"):
+    _OWN_CACHE = tempfile.mkdtemp(prefix="tsmc-test-cache-")
+    os.environ["TSMC_CACHE_DIR"] = _OWN_CACHE
 
 
 def _shared_data() -> Path:
@@ -51,13 +62,59 @@ def _files(folder: Path, *, recursive: bool) -> set[Path]:
 
 
 @pytest.fixture(scope="session", autouse=True)
+def _mujoco_warnings_collected():
+    """MuJoCo's warnings go to a list for the session, not to the terminal and to
+    ``MUJOCO_LOG.TXT`` in the working directory (as the command line handles them)."""
+    import mujoco
+
+    seen: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(seen.append)
+    yield seen
+    mujoco.set_mju_user_warning(previous)
+
+
+def _snapshot(folder: Path, *, recursive: bool) -> dict[Path, int]:
+    """File → modification time [ns] of the files in ``folder``."""
+    snapshot = {}
+    for path in _files(folder, recursive=recursive):
+        try:
+            snapshot[path] = path.stat().st_mtime_ns
+        except OSError:  # removed meanwhile
+            continue
+    return snapshot
+
+
+def watched_folders() -> tuple[tuple[Path, bool], ...]:
+    """Folders no test may write into: the top of the repository and the working directory
+    (logs such as ``opensim.log`` and ``MUJOCO_LOG.TXT``), all of the reference data, and
+    the user's model cache (tests use ``$TSMC_CACHE_DIR``)."""
+    cwd = Path.cwd()
+    folders = [(REPO_ROOT, False), (_shared_data(), True), (HOME_CACHE, True)]
+    if cwd not in (REPO_ROOT, HOME_CACHE) and not cwd.is_relative_to(tempfile.gettempdir()):
+        folders.append((cwd, False))
+    return tuple(folders)
+
+
+def stray_files(before: list[dict[Path, int]],
+                folders: tuple[tuple[Path, bool], ...]) -> list[str]:
+    """Files created or modified in ``folders`` since the snapshots ``before``."""
+    stray = []
+    for (folder, recursive), old in zip(folders, before, strict=True):
+        for path, mtime in _snapshot(folder, recursive=recursive).items():
+            if old.get(path) != mtime:
+                stray.append(str(path))
+    return sorted(stray)
+
+
+@pytest.fixture(scope="session", autouse=True)
 def _no_stray_files():
-    """Tests write only into temporary folders: after the session, no new file stands at
-    the top of the repository (logs such as ``opensim.log`` and ``MUJOCO_LOG.TXT``) or
-    anywhere in the reference data."""
-    watched = ((REPO_ROOT, False), (_shared_data(), True))
-    before = [_files(folder, recursive=r) for folder, r in watched]
+    """Tests write only into temporary folders: after the session, no file in
+    :func:`watched_folders` is new or modified."""
+    folders = watched_folders()
+    before = [_snapshot(folder, recursive=r) for folder, r in folders]
     yield
-    stray = sorted(str(p) for (folder, r), old in zip(watched, before, strict=True)
-                   for p in _files(folder, recursive=r) - old)
+    stray = stray_files(before, folders)
+    if _OWN_CACHE is not None:
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)
     assert not stray, f"tests wrote outside their temporary folders: {stray}"

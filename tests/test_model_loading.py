@@ -59,12 +59,13 @@ def test_a_truncated_cache_entry_is_replaced_silently(data_dir, tmp_path, monkey
     (entry,) = (tmp_path / "cache").glob("*.mjb")
     entry.write_bytes(entry.read_bytes()[:40])
     capfd.readouterr()
+    handler = mujoco.get_mju_user_warning()  # the session's (tests/conftest.py)
     again = load_model_any(source)
     assert again.nq == first.nq and entry.stat().st_size > 40
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
     out, err = capfd.readouterr()
     assert out == "" and err == ""
-    assert mujoco.get_mju_user_warning() is None  # the handler is restored
+    assert mujoco.get_mju_user_warning() is handler  # the handler is restored
 
 
 def test_runtime_never_imports_the_converter():
