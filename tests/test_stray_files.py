@@ -26,7 +26,8 @@ def test_stray_files_sees_a_new_and_a_modified_file(tmp_path):
         [str(old), str(tmp_path / "sub" / "MUJOCO_LOG.TXT")])
 
 
-def test_a_mujoco_warning_is_collected_not_logged(tmp_path, monkeypatch, _mujoco_warnings_collected):
+def test_a_mujoco_warning_is_collected_not_logged(tmp_path, monkeypatch,
+                                                  _mujoco_warnings_collected):
     """A truncated MJB file makes MuJoCo warn (its default handler prints and appends to
     MUJOCO_LOG.TXT in the working directory): the session's handler collects it."""
     import mujoco
