@@ -229,8 +229,18 @@ class XmlDocument:
         return default if values is None else values[0]
 
     def resolve(self, raw: str) -> Path:
-        """``raw`` relative to the setup file's folder (backslashes read as separators)."""
-        return self.path.parent / Path(PurePosixPath(raw.replace("\\", "/")))
+        """``raw`` relative to the setup file's folder (backslashes read as separators).
+
+        Raises:
+            FileFormatError: ``raw`` cannot name a file: a NUL character, or a part longer
+                than 255 bytes (the limit of common file systems).
+        """
+        relative = PurePosixPath(raw.replace("\\", "/"))
+        if "\0" in raw or any(len(part.encode("utf-8", "surrogateescape")) > 255
+                              for part in relative.parts):
+            raise FileFormatError(self.path, f"{raw[:60]!r}… cannot name a file (a NUL "
+                                  "character or a name longer than 255 bytes)")
+        return self.path.parent / Path(relative)
 
     def resolve_optional(self, raw: str) -> Path | None:
         return None if not raw else self.resolve(raw)
@@ -302,5 +312,10 @@ def parse_xml(
             f"not well-formed XML: {expat.ErrorString(exc.code)}",
             line=exc.lineno,
             column=exc.offset + 1,
+        ) from None
+    except LookupError as exc:  # the XML declaration names an encoding Python lacks
+        raise FileFormatError(
+            path, f"the XML declaration names an unknown encoding ({exc}); valid: UTF-8, "
+            "ISO-8859-1 and the other encodings Python knows", line=1,
         ) from None
     return builder.close(), lines, parents

@@ -67,6 +67,22 @@ def load_model(path: str | Path) -> mujoco.MjModel:
         ) from None
 
 
+def compile_mjcf_text(xml: str, source: str | Path) -> mujoco.MjModel:
+    """Compile MJCF text converted from ``source``.
+
+    Raises:
+        FileFormatError: MuJoCo rejects the text (a model the converter accepted that
+            MuJoCo cannot compile, e.g. a degenerate inertia); the message names
+            ``source`` and MuJoCo's reason in one line.
+    """
+    try:
+        return mujoco.MjModel.from_xml_string(xml)
+    except (ValueError, mujoco.FatalError) as exc:
+        reason = " ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+        raise FileFormatError(source, f"MuJoCo cannot compile the converted model: {reason}"
+                              ) from None
+
+
 @contextmanager
 def default_model_path() -> Iterator[Path]:
     """Context manager giving a file-system path of the bundled model ``arm26.xml``."""
@@ -177,7 +193,7 @@ def load_model_any(path: str | Path, *, lenient: bool = False) -> mujoco.MjModel
             return _read_binary(cached)
         except (ValueError, mujoco.FatalError, OSError):
             pass  # a damaged cache entry: convert again and replace it
-    model = mujoco.MjModel.from_xml_string(_convert(path, raw, lenient))
+    model = compile_mjcf_text(_convert(path, raw, lenient), path)
     with contextlib.suppress(OSError, ValueError):  # caching is an optimisation: a cache
         _save_binary(model, cached)  # folder that cannot be written is not an error
     return model
