@@ -84,6 +84,11 @@ def test_coordinate_goals_with_gaps_steps_or_huge_values_are_input_errors(tmp_pa
         code, err = _run(["cmc", goals, "--model", MODEL, "-o", tmp_path / "out"], capsys)
         assert code == 2 and f"q.sto:{line}:3:" in err and reason in err, err
         assert not (tmp_path / "out").exists()
+        code, err = _run(["analyze", MODEL, "--coordinates", goals, "-o", tmp_path / "an"],
+                         capsys)
+        if value == "nan":  # analyze's own check of its rows
+            reason = "has the non-finite value nan"
+        assert code == 2 and f"q.sto:{line}:3:" in err and reason in err, err
 
 
 def test_unreachable_goal_stops_with_time_task_and_cause(tmp_path, capsys):

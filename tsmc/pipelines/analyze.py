@@ -57,6 +57,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from tsmc.errors import FileFormatError, InputError, SolverError, UnknownNameError
+from tsmc.io.plausibility import check_coordinate_ranges, check_values
 from tsmc.io.storage import (
     COORDINATE_KINDS,
     read_storage,
@@ -296,6 +297,12 @@ def _analyze(
     joints = coordinate_joints(model)
     columns, ignored = _select_columns(model, coordinates, joints, source, first_data_line)
     time = _check_rows(coordinates, columns, source, first_data_line)
+    names = list(columns)
+    picked = [columns[n] for n in names]
+    chosen = coordinates.to_numpy(dtype=np.float64)[:, picked]
+    check_values(source, chosen, [str(coordinates.columns[k]) for k in picked],
+                 first_data_line, gaps=None, columns=picked)
+    check_coordinate_ranges(source, model, chosen, names, picked, first_data_line)
     coupling = Coupling(model)
     ind_joints = [int(model.dof_jntid[d]) for d in coupling.independent]
     ind_names = tuple(
@@ -408,8 +415,9 @@ def run_analyze(
         UnknownNameError: A column names no coordinate of the model (valid ones listed).
         InputError: Independent coordinates missing (without ``allow_missing``), no rows,
             or a ball/free joint in the model.
-        FileFormatError: An unreadable file, times not strictly increasing or non-finite
-            values.
+        FileFormatError: An unreadable file, times not strictly increasing, non-finite or
+            implausible values, or a coordinate far outside its joint's range
+            (:mod:`tsmc.io.plausibility`).
         SolverError: Closed loops that cannot be assembled for a row.
     """
     if isinstance(coordinates, pd.DataFrame):
