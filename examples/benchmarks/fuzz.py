@@ -25,7 +25,9 @@ import argparse
 import contextlib
 import io
 import os
+import itertools
 import random
+import re
 import shutil
 import signal
 import sys
@@ -90,17 +92,18 @@ def _insert(text, rng, xml):
     return text[:a] + rng.choice(pool) + text[a:]
 
 
+_TOKEN = re.compile(r"(?<![\w.])\d[\w.+-]*")
+
+
 def _number(text, rng, xml):
-    """Replace one number-like token by a special value."""
-    starts = [i for i in range(len(text)) if text[i].isdigit()
-              and (i == 0 or not text[i - 1].isalnum())]
-    if not starts:
+    """Replace one number-like token by a special value (one of the first 2,000 tokens
+    after a random start, so a long file costs no more than a short one)."""
+    start = rng.randrange(len(text) + 1)
+    tokens = list(itertools.islice(_TOKEN.finditer(text, start), 2000))
+    if not tokens:
         return text
-    a = rng.choice(starts)
-    b = a
-    while b < len(text) and (text[b].isalnum() or text[b] in ".-+"):
-        b += 1
-    return text[:a] + rng.choice(SPECIAL) + text[b:]
+    token = rng.choice(tokens)
+    return text[:token.start()] + rng.choice(SPECIAL) + text[token.end():]
 
 
 def _lines(text, rng, xml):
