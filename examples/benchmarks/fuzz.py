@@ -24,8 +24,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import os
 import itertools
+import os
 import random
 import re
 import shutil
