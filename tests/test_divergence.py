@@ -73,8 +73,8 @@ def _states(tmp_path: Path, capsys) -> Path:
 
 
 def test_coordinate_goals_with_gaps_steps_or_huge_values_are_input_errors(tmp_path, capsys):
-    """No silent bridging of a NaN in joint-space CMC; a 1,000° step and 1e300 are named at
-    their cell. Column 3 is r_elbow_flex/value (range 0..130°)."""
+    """No silent bridging of a NaN in joint-space CMC, analyze or inverse dynamics; a 1,000°
+    step and 1e300 are named at their cell. Column 3 is r_elbow_flex/value (0..130°)."""
     states = _states(tmp_path, capsys)
     cases = [("nan", "is NaN: coordinate goals have no gaps"),
              (lambda x: x + math.radians(1000.0), "far outside its range [0°, 130°]"),
@@ -86,9 +86,12 @@ def test_coordinate_goals_with_gaps_steps_or_huge_values_are_input_errors(tmp_pa
         assert not (tmp_path / "out").exists()
         code, err = _run(["analyze", MODEL, "--coordinates", goals, "-o", tmp_path / "an"],
                          capsys)
-        if value == "nan":  # analyze's own check of its rows
-            reason = "has the non-finite value nan"
-        assert code == 2 and f"q.sto:{line}:3:" in err and reason in err, err
+        assert code == 2 and f"q.sto:{line}:3:" in err, err
+        assert (reason if value != "nan" else "has the non-finite value nan") in err
+        # inverse dynamics (and static optimisation: the same motion reader)
+        code, err = _run(["id", goals, "--model", MODEL, "-o", tmp_path / "id"], capsys)
+        assert code == 2 and f"q.sto:{line}:3:" in err, err
+        assert (reason if value != "nan" else "is NaN: a motion has no gaps") in err
 
 
 def test_unreachable_goal_stops_with_time_task_and_cause(tmp_path, capsys):

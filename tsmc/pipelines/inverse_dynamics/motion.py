@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 from tsmc.errors import InputError
 from tsmc.geometry.quintic import QuinticSpline
 from tsmc.io.filters import lowpass_iir_padded
+from tsmc.io.plausibility import check_coordinate_ranges, check_values
 from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
 from tsmc.model.coordinates import HINGE, SLIDE, rotational_coordinates
 from tsmc.model.coupling import Coupling, default_qpos
@@ -121,13 +122,14 @@ def read_motion(path: str | Path, model: mujoco.MjModel, names: tuple[str, ...],
         t0, t1: The window [s] (``None``: the motion's first or last time).
 
     Raises:
-        FileFormatError: A malformed file.
+        FileFormatError: A malformed file, or a NaN, implausible or far out-of-range
+            coordinate (:mod:`tsmc.io.plausibility`).
         UnknownNameError, InputError: No coordinate column, times not increasing, a
             window with no sample or a cutoff the samples cannot take.
     """
     path = Path(path)
     rotational = set(rotational_coordinates(model))
-    data, _ = read_storage(path, rotational=lambda c: storage_column_name(c) in rotational)
+    data, header = read_storage(path, rotational=lambda c: storage_column_name(c) in rotational)
     columns = {storage_column_name(c): i for i, c in enumerate(data.columns)
                if storage_column_kind(c) in ("", "value")}
     if not set(columns) & set(names):
@@ -136,6 +138,13 @@ def read_motion(path: str | Path, model: mujoco.MjModel, names: tuple[str, ...],
     times = data.index.to_numpy(dtype=np.float64)
     if times.size < 2 or np.any(np.diff(times) <= 0.0):
         raise InputError(f"{path}: a motion needs 2 or more strictly increasing times")
+    given = [n for n in names if n in columns]
+    picked = [columns[n] for n in given]
+    chosen = data.iloc[:, picked].to_numpy(dtype=np.float64)
+    first_line = header.first_data_line or None
+    check_values(path, chosen, [str(data.columns[k]) for k in picked], first_line,
+                 gaps="a motion has no gaps (fill them first)", columns=picked)
+    check_coordinate_ranges(path, model, chosen, given, picked, first_line)
     default = default_qpos(model)
     joints = object_names(model, mujoco.mjtObj.mjOBJ_JOINT)
     values = np.column_stack([
