@@ -87,10 +87,10 @@ def _snapshot(folder: Path, *, recursive: bool) -> dict[Path, int]:
 
 def watched_folders() -> tuple[tuple[Path, bool], ...]:
     """Folders no test may write into: the top of the repository and the working directory
-    (logs such as ``opensim.log`` and ``MUJOCO_LOG.TXT``), all of the reference data, and
-    the user's model cache (tests use ``$TSMC_CACHE_DIR``)."""
+    (logs such as ``opensim.log`` and ``MUJOCO_LOG.TXT``) and all of the reference data.
+    The user's model cache is checked by :func:`stray_cache_entries`."""
     cwd = Path.cwd()
-    folders = [(REPO_ROOT, False), (_shared_data(), True), (HOME_CACHE, True)]
+    folders = [(REPO_ROOT, False), (_shared_data(), True)]
     if cwd not in (REPO_ROOT, HOME_CACHE) and not cwd.is_relative_to(tempfile.gettempdir()):
         folders.append((cwd, False))
     return tuple(folders)
@@ -107,14 +107,27 @@ def stray_files(before: list[dict[Path, int]],
     return sorted(stray)
 
 
+def stray_cache_entries(before: dict[Path, int], session_cache: Path) -> list[str]:
+    """Entries new or modified in the user's cache (``~/.cache/tsmc``) since ``before`` that
+    the session also made in its own cache: a conversion the tests wrote to the user's
+    cache. Entries are named by content hash, so entries that other processes of the user
+    write meanwhile (other models, other versions) are not counted."""
+    made = {p.name for p in _files(session_cache, recursive=False)}
+    return sorted(str(p) for p, mtime in _snapshot(HOME_CACHE, recursive=False).items()
+                  if before.get(p) != mtime and p.name in made)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _no_stray_files():
     """Tests write only into temporary folders: after the session, no file in
-    :func:`watched_folders` is new or modified."""
+    :func:`watched_folders` is new or modified, and no conversion of the session went to
+    the user's cache (:func:`stray_cache_entries`)."""
     folders = watched_folders()
     before = [_snapshot(folder, recursive=r) for folder, r in folders]
+    cache_before = _snapshot(HOME_CACHE, recursive=False)
     yield
     stray = stray_files(before, folders)
+    stray += stray_cache_entries(cache_before, Path(os.environ["TSMC_CACHE_DIR"]))
     if _OWN_CACHE is not None:
         shutil.rmtree(_OWN_CACHE, ignore_errors=True)
     assert not stray, f"tests wrote outside their temporary folders: {stray}"

@@ -48,3 +48,15 @@ def test_a_mujoco_warning_is_collected_not_logged(tmp_path, monkeypatch,
     assert len(_mujoco_warnings_collected) == count + 1
     assert "Truncated" in _mujoco_warnings_collected[-1]
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_stray_cache_entries_are_the_sessions_own(tmp_path, monkeypatch):
+    home, session = tmp_path / "home", tmp_path / "session"
+    home.mkdir()
+    session.mkdir()
+    monkeypatch.setattr(conftest, "HOME_CACHE", home)
+    before = conftest._snapshot(home, recursive=False)
+    (session / "abc.mjb").write_bytes(b"1")
+    (home / "abc.mjb").write_bytes(b"1")  # the session's conversion, in the user's cache
+    (home / "other.mjb").write_bytes(b"2")  # another process's
+    assert conftest.stray_cache_entries(before, session) == [str(home / "abc.mjb")]

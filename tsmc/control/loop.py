@@ -24,7 +24,7 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tsmc.control.divergence import check_state
+from tsmc.control.divergence import check_state, dof_name
 from tsmc.control.levels import LevelRows
 from tsmc.control.priority import ControllerResult, TaskTerm, solve_priority
 from tsmc.errors import DivergenceError
@@ -202,7 +202,11 @@ class StepLoop:
             except DivergenceError as exc:
                 if exc.t is not None:
                     raise
-                raise DivergenceError(exc.reason, t=step.t) from None
+                fastest = int(np.argmax(np.abs(step.v))) if step.v.size else None
+                where = "" if fastest is None else (
+                    f" (fastest coordinate at t: '{dof_name(plant.model, fastest)}' at "
+                    f"{step.v[fastest]:.3g} rad/s or m/s)")
+                raise DivergenceError(exc.reason + where, t=step.t) from None
 
     def _interval(self, step: LoopStep) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         plant, k, n = self.plant, step.k, step._substeps
