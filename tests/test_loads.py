@@ -298,6 +298,8 @@ def test_malformed_loads(tmp_path, xml, file, line, reason):
         (MOT.replace("0.5\t2", "0.0\t2"), 9, None, "strictly increasing"),
         (MOT.replace("1.0\t3", "0.5\t3"), 10, None, "strictly increasing"),
         (MOT.replace("\t4\t6\t", "\t4\tnan\t"), 9, 4, "column 'F_vz' has the non-finite"),
+        (MOT.replace("\t4\t6\t", "\t4\tinf\t"), 9, 4, "is not finite"),
+        (MOT.replace("\t4\t6\t", "\t4\t1e300\t"), 9, 4, "the implausible value 1e+300"),
         (MOT.replace("1.0\t3", "0.3\t3"), 10, 1, "before the previous"),
         (MOT.replace("nRows=3", "nRows=4"), 3, None, "nRows=4"),
     ],

@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import FileFormatError, InputError
 from tsmc.io.atomic import atomic_text
+from tsmc.io.plausibility import MAGNITUDE_LIMIT
 from tsmc.io.storage import read_storage
 from tsmc.io.storage_parser import StorageHeader
 from tsmc.io.xml import XmlDocument
@@ -304,12 +305,15 @@ def _columns(
             line=header.first_data_line - 1,
         )
     values = data[names].to_numpy(dtype=np.float64)
-    bad = np.nonzero(~np.isfinite(values))
+    bad = np.nonzero(~(np.abs(values) <= MAGNITUDE_LIMIT))  # NaN, or implausibly large
     if bad[0].size:
         row, col = int(bad[0][0]), int(bad[1][0])
+        value = float(values[row, col])
+        what = (f"the non-finite value {value!r}" if not math.isfinite(value)
+                else f"the implausible value {value:g} (valid: |value| <= {MAGNITUDE_LIMIT:g})")
         raise FileFormatError(
             datafile,
-            f"{owner}: column '{names[col]}' has the non-finite value {values[row, col]!r}",
+            f"{owner}: column '{names[col]}' has {what}",
             line=header.first_data_line + row,
             column=int(data.columns.get_loc(names[col])) + 2,
         )
