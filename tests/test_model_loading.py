@@ -68,6 +68,23 @@ def test_a_truncated_cache_entry_is_replaced_silently(data_dir, tmp_path, monkey
     assert mujoco.get_mju_user_warning() is handler  # the handler is restored
 
 
+def test_a_truncated_cached_conversion_is_replaced_silently(data_dir, tmp_path, monkeypatch,
+                                                           capfd):
+    """A cut-off ``<key>.xml`` (with its ``.mjb`` gone) is converted again and replaced."""
+    monkeypatch.setenv("TSMC_CACHE_DIR", str(tmp_path / "cache"))
+    source = data_dir / "constrained" / "closed_kinematic_chain.osim"
+    first = load_model_any(source)
+    (binary,) = (tmp_path / "cache").glob("*.mjb")
+    (text,) = (tmp_path / "cache").glob("*.xml")
+    binary.unlink()
+    whole = text.read_text()
+    text.write_text(whole[: len(whole) // 2])
+    capfd.readouterr()
+    again = load_model_any(source)
+    assert again.nq == first.nq and text.read_text() == whole
+    assert capfd.readouterr() == ("", "")
+
+
 def test_runtime_never_imports_the_converter():
     """Pipelines and an MJCF load leave ``tsmc.osim`` unimported (a fresh interpreter)."""
     code = (

@@ -193,7 +193,10 @@ def load_model_any(path: str | Path, *, lenient: bool = False) -> mujoco.MjModel
             return _read_binary(cached)
         except (ValueError, mujoco.FatalError, OSError):
             pass  # a damaged cache entry: convert again and replace it
-    model = compile_mjcf_text(_convert(path, raw, lenient), path)
+    try:
+        model = compile_mjcf_text(_convert(path, raw, lenient), path)
+    except FileFormatError:  # a damaged cached conversion: convert again and replace it
+        model = compile_mjcf_text(_convert(path, raw, lenient, fresh=True), path)
     with contextlib.suppress(OSError, ValueError):  # caching is an optimisation: a cache
         _save_binary(model, cached)  # folder that cannot be written is not an error
     return model
@@ -219,10 +222,11 @@ def load_mjcf_text(path: str | Path, *, lenient: bool = False) -> str:
     return _convert(path, raw, lenient)
 
 
-def _convert(path: Path, raw: bytes, lenient: bool) -> str:
-    """The converted MJCF of an ``.osim`` (``raw``: its bytes), from the cache when there."""
+def _convert(path: Path, raw: bytes, lenient: bool, *, fresh: bool = False) -> str:
+    """The converted MJCF of an ``.osim`` (``raw``: its bytes), from the cache when there
+    (unless ``fresh``: then converted, and the cache entry replaced)."""
     cached = cache_dir() / f"{_cache_key(raw, lenient)}.xml"
-    if cached.is_file():
+    if cached.is_file() and not fresh:
         with contextlib.suppress(OSError, UnicodeDecodeError):
             return cached.read_text(encoding="utf-8")
     from tsmc.osim.convert import convert_osim  # the one place a .osim model is converted
