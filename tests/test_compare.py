@@ -484,3 +484,29 @@ def test_trc_with_itself(data_dir, tmp_path, capsys):
     write_trc(tmp_path / "metres.trc", read_trc(path, to_metres=False), units="m")
     report = run_json(capsys, str(path), str(tmp_path / "metres.trc"))
     assert max(c["max_abs"] for c in report["columns"] if c["max_abs"] is not None) < 1e-9
+
+
+def test_skipped_samples_are_counted_and_never_identical(tmp_path, capsys):
+    """A NaN on one side only makes the files differ (rms over the rest is 0); a NaN on
+    both sides is skipped but agrees; 1e300 gives its true RMS, not 0 or inf."""
+    t = np.linspace(0.0, 1.0, 11)
+    x = np.sin(t)
+    a = write_sto(tmp_path / "a.sto", t, {"q": x})
+    one = x.copy()
+    one[4] = np.nan
+    b = write_sto(tmp_path / "b.sto", t, {"q": one})
+    assert main(["compare", str(a), str(b), "--json", str(tmp_path / "s.json")]) == 0
+    out = capsys.readouterr().out
+    summary = json.loads((tmp_path / "s.json").read_text())["summary"]
+    assert summary["skipped"] == 1 and summary["gaps_differ"] == 1
+    assert summary["identical"] is False and summary["rms_mean"] == 0.0
+    assert "skipped: 1 samples" in out and out.rstrip().endswith("different")
+    both = write_sto(tmp_path / "both.sto", t, {"q": one})
+    result = compare_frames(read_storage(b)[0], read_storage(both)[0])
+    assert result.n_skipped == 1 and result.n_gaps_differ == 0 and result.identical
+    huge = x.copy()
+    huge[3] = 1e300
+    result = compare_frames(read_storage(a)[0],
+                            read_storage(write_sto(tmp_path / "h.sto", t, {"q": huge}))[0])
+    assert not result.identical
+    np.testing.assert_allclose(result.rms_mean, 1e300 / math.sqrt(11), rtol=1e-12)

@@ -163,11 +163,22 @@ def test_check_errors_uses_the_part_norm_and_survives_overflow():
             check_errors(0.0, np.array([1e300, 0.0, 0.0, 0.0]), parts)
 
 
-def test_a_warning_of_a_successful_run_is_one_tsmc_line(monkeypatch, capsys):
+def test_a_warning_of_a_successful_run_is_one_tsmc_line(tmp_path, monkeypatch, capsys):
+    """numpy's RuntimeWarning and MuJoCo's warning (a truncated MJB, which MuJoCo would
+    print and log to MUJOCO_LOG.TXT) each become one ``tsmc: warning:`` line."""
     import tsmc.cli.main as entry
+
+    model = mujoco.MjModel.from_xml_string(HINGE)
+    buffer = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buffer)
+    damaged = tmp_path / "cut.mjb"
+    damaged.write_bytes(buffer.tobytes()[: buffer.size // 2])
+    monkeypatch.chdir(tmp_path)
 
     def noisy(args):
         np.divide(np.ones(1), np.zeros(1))  # numpy's RuntimeWarning
+        with pytest.raises(ValueError):
+            mujoco.MjModel.from_binary_path(str(damaged))
         return 0
 
     parser = entry.build_parser
@@ -177,8 +188,10 @@ def test_a_warning_of_a_successful_run_is_one_tsmc_line(monkeypatch, capsys):
         return p
     monkeypatch.setattr(entry, "build_parser", build)
     assert cli_main(["inspect", MODEL]) == 0
-    err = capsys.readouterr().err
-    assert err == "tsmc: warning: RuntimeWarning: divide by zero encountered in divide\n"
+    lines = sorted(capsys.readouterr().err.splitlines())
+    assert len(lines) == 2 and lines[0].startswith("tsmc: warning: MuJoCo: Truncated")
+    assert lines[1] == "tsmc: warning: RuntimeWarning: divide by zero encountered in divide"
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
 def test_trc_infinite_value_is_an_error_and_nan_a_gap(tmp_path):

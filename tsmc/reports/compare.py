@@ -500,9 +500,14 @@ def column_statistics(
     if constant:
         r = math.nan
     else:
-        da, db = a_s - a_s.mean(), b_s - b_s.mean()
-        r = float(np.sum(da * db) / math.sqrt(float(np.sum(da * da) * np.sum(db * db))))
-        r = min(1.0, max(-1.0, r))
+        # each series' deviations scaled by their own largest (r does not change), so
+        # neither the squares overflow nor their product underflows
+        with np.errstate(all="ignore"):  # NaN only where a difference itself overflows
+            da, db = a - scale * a_s.mean(), b - scale * b_s.mean()
+            da, db = da / np.max(np.abs(da)), db / np.max(np.abs(db))
+            r = float(np.sum(da * db) / math.sqrt(float(np.sum(da * da)) *
+                                                  float(np.sum(db * db))))
+        r = min(1.0, max(-1.0, r)) if math.isfinite(r) else math.nan
     with np.errstate(over="ignore"):  # a difference of two values near the float range
         d = b - a
         rms = float(np.sqrt(np.mean(d_s * d_s))) * scale
