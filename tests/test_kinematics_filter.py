@@ -131,7 +131,8 @@ def arm_motion(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("arm_task")
     assert main(["cmc", str(ARM_GOALS), "--model", str(ARM), "-o", str(out), "--quiet"]) == 0
     states, _ = read_storage(out / "arm26_reach_states.sto")
-    columns = {c.split("/")[0]: np.degrees(states[c].to_numpy())
+    # radians: write_storage converts the rotational columns to degrees
+    columns = {c.split("/")[0]: states[c].to_numpy()
                for c in states.columns if c.endswith("/value")}
     motion = out / "reach.mot"
     write_storage(motion, pd.DataFrame(columns, index=states.index), name="Coordinates",
