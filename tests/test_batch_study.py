@@ -11,7 +11,9 @@ import pytest
 from tsmc.cli.main import main
 
 from tsmc.batch import read_study
+from tsmc.batch.runner import longest_first, tasks
 from tsmc.batch.starter import starter_study
+from tsmc.batch.steps import estimated_cost
 from tsmc.batch.toml_lines import key_lines, line_of
 from tsmc.errors import FileFormatError, TsmcError
 
@@ -175,3 +177,15 @@ def test_init_writes_a_study_and_keeps_an_existing_one(folder, tmp_path, capsys)
 def test_errors_are_tsmc_errors(folder):
     with pytest.raises(TsmcError, match="cannot read the study file"):
         read_study(folder / "none.toml")
+
+
+def test_trials_are_handed_out_costliest_first(folder, tmp_path):
+    """ik + cmc over 1 s (a, b; a tie keeps the study's order), then ik + cmc over 0.2 s
+    (d), then ik alone over 1 s (c): cmc costs ten times ik per second of motion."""
+    text = GOOD + ('[[subject.trial]]\nname = "c"\nmarkers = "reach.trc"\nsteps = ["ik"]\n'
+                   '[[subject.trial]]\nname = "d"\nmarkers = "reach.trc"\nt0 = 0.0\n'
+                   't1 = 0.2\n')
+    work = tasks(read_study(_write(folder, text)).trials, tmp_path, force=False)
+    assert [work[k]["trial"] for k in longest_first(work)] == ["a", "b", "d", "c"]
+    costs = [estimated_cost(w["steps"]) for w in work]
+    assert costs[0] == pytest.approx(costs[1]) and costs[0] > costs[3] > costs[2] > 0

@@ -79,13 +79,14 @@ class _Worker:
             self.process.stdout.close()
 
 
-def run_local(tasks: Sequence[dict], *, jobs: int,
-              failed: Callable[[int, str], Rows]) -> Iterator[tuple[int, Rows]]:
+def run_local(tasks: Sequence[dict], *, jobs: int, failed: Callable[[int, str], Rows],
+              order: Sequence[int] | None = None) -> Iterator[tuple[int, Rows]]:
     """Run ``tasks`` on ``jobs`` local workers; yields ``(index, rows)`` as each ends.
 
-    ``failed(index, reason)`` gives the rows of a task whose worker died.
+    ``failed(index, reason)`` gives the rows of a task whose worker died; ``order`` is the
+    order in which the tasks are handed out (default: theirs).
     """
-    pending = list(range(len(tasks)))[::-1]
+    pending = list(range(len(tasks)) if order is None else order)[::-1]
     workers: list[_Worker] = []
     selector = selectors.DefaultSelector()
 

@@ -1,7 +1,8 @@
 """Run a study: its trials in parallel on local workers or a Dask cluster, then its table.
 
 :func:`run` reads the study (:func:`tsmc.batch.study.read_study`), keeps the trials of a
-shard when asked, makes one task per trial (:func:`tasks`) and runs them: on ``jobs``
+shard when asked, makes one task per trial (:func:`tasks`) and runs them, the costliest
+first (:func:`longest_first`): on ``jobs``
 local worker processes (:func:`tsmc.batch.pool.run_local`) or, given a
 ``distributed.Client``, as tasks of its Dask cluster, the same function
 (:func:`tsmc.batch.worker.run_trial`) either way. A task that the cluster loses (its
@@ -20,6 +21,7 @@ from typing import Any
 
 import tsmc
 from tsmc.batch.pool import run_local
+from tsmc.batch.steps import estimated_cost
 from tsmc.batch.study import Study, TrialPlan, read_study
 from tsmc.batch.summary import write_tables
 from tsmc.batch.worker import one_line, row, run_trial
@@ -74,12 +76,22 @@ def _failed_rows(task: dict, reason: str) -> list[dict[str, Any]]:
             for s in task["steps"]]
 
 
+def longest_first(work: list[dict]) -> list[int]:
+    """The task indices by :func:`tsmc.batch.steps.estimated_cost`, largest first (ties in
+    the study's order), the order in which workers take them: long trials started last
+    would leave the other workers idle at the end."""
+    return sorted(range(len(work)), key=lambda k: -estimated_cost(work[k]["steps"]))
+
+
 def _run_dask(client: Any, work: list[dict]):
-    """Yield ``(index, rows)`` of each task as the cluster finishes it."""
+    """Yield ``(index, rows)`` of each task as the cluster finishes it (the costlier first:
+    :func:`longest_first`, as Dask priorities)."""
     from distributed import as_completed
 
-    futures = {client.submit(run_trial, task, pure=False, retries=0): k
-               for k, task in enumerate(work)}
+    order = longest_first(work)
+    futures = {client.submit(run_trial, work[k], pure=False, retries=0,
+                             priority=len(order) - rank): k
+               for rank, k in enumerate(order)}
     try:
         for future in as_completed(futures):
             k = futures[future]
@@ -149,7 +161,8 @@ def run(study: str | Path | Study, out: str | Path, client: Any = None, *,
         finished = _run_dask(client, work)
     else:
         finished = run_local(work, jobs=jobs or os.cpu_count() or 1,
-                             failed=lambda k, reason: _failed_rows(work[k], reason))
+                             failed=lambda k, reason: _failed_rows(work[k], reason),
+                             order=longest_first(work))
     done = 0
     if progress is not None:
         progress(0, total, time.perf_counter() - started)

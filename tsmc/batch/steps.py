@@ -65,6 +65,8 @@ class StepKind:
         source: What the positional input is (``'markers'`` or ``'goals'``).
         settings: ``(study setting, option)`` pairs: the study's settings that give the
             step an option (:mod:`tsmc.batch.study`), besides ``model``, ``t0`` and ``t1``.
+        cost_s: Its rough cost in CPU seconds per second of motion on a gait model, by
+            which :func:`estimated_cost` orders the trials.
     """
 
     name: str
@@ -72,6 +74,7 @@ class StepKind:
     run: Callable[[argparse.Namespace, Path, Path], dict]
     source: str
     settings: tuple[tuple[str, str], ...] = ()
+    cost_s: float = 1.0
 
     def parser(self) -> argparse.ArgumentParser:
         """A parser of the subcommand's settings whose errors raise :class:`InputError`."""
@@ -106,9 +109,10 @@ def _run_cmc(args: argparse.Namespace, source: Path, folder: Path) -> dict:
 
 
 STEPS: dict[str, StepKind] = {
-    "ik": StepKind("ik", add_ik_options, _run_ik, "markers", (("ik_setup", "--setup"),)),
+    "ik": StepKind("ik", add_ik_options, _run_ik, "markers", (("ik_setup", "--setup"),),
+                   cost_s=0.25),
     "cmc": StepKind("cmc", add_cmc_options, _run_cmc, "goals",
-                    (("external_loads", "--external-loads"),)),
+                    (("external_loads", "--external-loads"),), cost_s=2.5),
 }
 """The steps a study can run, by name, in the order a trial runs them."""
 
@@ -118,6 +122,29 @@ def step_kind(name: str) -> StepKind:
     if name not in STEPS:
         raise InputError(f"unknown step {name!r}; valid steps: {', '.join(STEPS)}")
     return STEPS[name]
+
+
+def _option_value(argv: list[str], option: str) -> float | None:
+    """The last value given to ``option`` in ``argv`` as a number (``None`` if none)."""
+    values = [argv[k + 1] for k in range(len(argv) - 1) if argv[k] == option]
+    try:
+        return float(values[-1]) if values else None
+    except ValueError:
+        return None
+
+
+def estimated_cost(steps: list[dict]) -> float:
+    """A trial's rough cost [CPU s]: Σ over its steps of ``cost_s`` × the step's time range.
+
+    ``steps`` are a task's steps (``name``, ``argv``); a step without both ``--t0`` and
+    ``--t1`` counts as one second of motion.
+    """
+    total = 0.0
+    for step in steps:
+        t0, t1 = (_option_value(step["argv"], o) for o in ("--t0", "--t1"))
+        seconds = t1 - t0 if t0 is not None and t1 is not None and t1 > t0 else 1.0
+        total += STEPS[step["name"]].cost_s * seconds
+    return total
 
 
 def step_argv(kind: StepKind, options: Mapping[str, Any],
