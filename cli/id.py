@@ -6,16 +6,9 @@ import argparse
 import sys
 
 from tsmc.io.atomic import output_set
+from tsmc.pipelines.dynamics_options import add_id_options, id_keywords
 
-from ._common import (
-    GAIT,
-    add_format_option,
-    add_json_option,
-    add_subcommand,
-    check_outputs,
-    cutoff_or_none,
-    write_json,
-)
+from ._common import GAIT, add_json_option, add_subcommand, check_outputs, write_json
 
 _HELP = ("inverse dynamics (OpenSim's InverseDynamicsTool): the generalized force of every "
          "coordinate along a motion, with the external loads")
@@ -29,41 +22,15 @@ Without a setup: --filter 6, no external loads, the whole motion.
 outputs in OUTDIR: <trial>_inverse_dynamics.sto (OpenSim's columns <coord>_moment and
 <coord>_force, in N m and N), _summary.json and _report.md."""
 
-FROM_SETUP = object()
-"""An option not given: the setup's value, else the default."""
-
-
-def add_motion_arguments(parser: argparse.ArgumentParser, *, setup: str, model: str) -> None:
-    """The options ``tsmc id`` and ``tsmc so`` share (motion, setup, model, loads, filter,
-    window, outputs); ``setup`` and ``model`` are their help texts."""
+def add_motion_arguments(parser: argparse.ArgumentParser, add_options) -> None:
+    """MOTION, the settings that ``add_options`` adds, the outputs and ``--quiet``: the
+    arguments of ``tsmc id`` and ``tsmc so``."""
     parser.add_argument("motion", metavar="MOTION", nargs="?", default=None,
                         help="coordinates .mot/.sto (default: the setup's coordinates_file)")
-    parser.add_argument("--setup", metavar="SETUP", default=None, help=setup)
-    parser.add_argument("--model", metavar="MODEL", default=None, help=model)
-    parser.add_argument("--external-loads", metavar="LOADS", default=FROM_SETUP,
-                        help="OpenSim ExternalLoads XML (default: the setup's)")
-    parser.add_argument("--filter", type=cutoff_or_none, default=FROM_SETUP,
-                        metavar="HZ|none", help="low-pass cutoff of the coordinates [Hz] or "
-                        "none (default: the setup's, else 6)")
-    parser.add_argument("--t0", type=float, default=None, help="start time [s]")
-    parser.add_argument("--t1", type=float, default=None, help="end time [s]")
-    parser.add_argument("--trial", default=None, help="output file prefix (default: the "
-                        "MOTION stem; for so, the setup's name first)")
+    add_options(parser)
     parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
-    add_format_option(parser)
     add_json_option(parser)
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
-
-
-_KEYWORDS = {"filter": "filter_hz"}
-"""Options whose library keyword differs from their name."""
-
-
-def given_options(args: argparse.Namespace, *names: str) -> dict:
-    """``{keyword: value}`` of the options among ``names`` that were given (not
-    :data:`FROM_SETUP`), under the library's keyword (``--filter`` → ``filter_hz``)."""
-    return {_KEYWORDS.get(name, name): getattr(args, name) for name in names
-            if getattr(args, name) is not FROM_SETUP}
 
 
 def print_outputs(args: argparse.Namespace, line: str, paths) -> None:
@@ -90,8 +57,7 @@ def register(sub) -> None:
         ),
     )
     parser.epilog = (parser.epilog or "") + "\n" + _EPILOG
-    add_motion_arguments(parser, setup="OpenSim InverseDynamicsTool setup XML",
-                         model="MJCF or .osim model (default: the setup's model_file)")
+    add_motion_arguments(parser, add_id_options)
     parser.set_defaults(run=run)
 
 
@@ -104,9 +70,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
-    given = given_options(args, "external_loads", "filter")
-    result = inverse_dynamics(args.motion, model=args.model, setup=args.setup, t0=args.t0,
-                              t1=args.t1, **given)
+    result = inverse_dynamics(args.motion, **id_keywords(args))
     with output_set():
         summary = write_inverse_dynamics(result, args.outdir, trial=args.trial,
                                          format=args.format)

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from tsmc.io.atomic import output_set
+from tsmc.pipelines.dynamics_options import add_rra_options, rra_keywords
 
 from ._common import GAIT, add_json_option, add_subcommand, check_outputs, write_json
 
@@ -28,23 +29,6 @@ _actuation_force.sto, _avg_residuals.txt (OpenSim's form), _adjusted_model.osim 
 wall_s counts from reading the inputs to writing the outputs."""
 
 
-_FROM_SETUP = object()  # an option not given: the setup's value, else the default
-
-
-def _hz_or_none(text: str) -> float | None:
-    if text.lower() == "none":
-        return None
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a cutoff in Hz or 'none', got {text!r}"
-                                         ) from None
-
-
-def _body_or_none(text: str) -> str | None:
-    return None if text.lower() == "none" else text
-
-
 def register(sub) -> None:
     """Add the ``rra`` subcommand to the ``tsmc`` parser."""
     parser = add_subcommand(
@@ -65,38 +49,7 @@ def register(sub) -> None:
     parser.add_argument("motion", metavar="MOTION", nargs="?", default=None,
                         help="coordinates .mot/.sto (default: the setup's "
                         "desired_kinematics_file)")
-    parser.add_argument("--setup", metavar="SETUP", default=None,
-                        help="OpenSim RRATool setup XML")
-    parser.add_argument("--model", metavar="MODEL", default=None,
-                        help="MJCF or .osim model (default: the setup's model_file)")
-    parser.add_argument("--external-loads", metavar="LOADS", default=None,
-                        help="OpenSim ExternalLoads XML (ground reaction forces)")
-    parser.add_argument("--tasks", metavar="TASKS", default=None,
-                        help="OpenSim CMC task set XML (coordinates, kp, kv, weights)")
-    parser.add_argument("--actuators", metavar="FORCESET", default=None,
-                        help="OpenSim RRA actuator force set (residuals and coordinate "
-                        "actuators)")
-    parser.add_argument("--constraints", metavar="CONTROLSET", default=None,
-                        help="OpenSim control constraints XML (control bounds)")
-    parser.add_argument("--t0", type=float, default=None, help="start time [s]")
-    parser.add_argument("--t1", type=float, default=None, help="end time [s]")
-    parser.add_argument("--time-window", type=float, default=None, metavar="S",
-                        help="control interval and look-ahead [s] (default: the setup's "
-                        "cmc_time_window, else 0.001)")
-    parser.add_argument("--steps", type=int, default=None, metavar="N",
-                        help="integration steps per time window (default: 1)")
-    parser.add_argument("--filter", type=_hz_or_none, default=_FROM_SETUP, metavar="HZ|none",
-                        help="low-pass cutoff of the motion [Hz] (OpenSim's FIR filter) or "
-                        "none (default: the setup's lowpass_cutoff_frequency, else 6)")
-    parser.add_argument("--com-body", type=_body_or_none, default=_FROM_SETUP,
-                        metavar="BODY|none", help="body whose centre of mass is adjusted, or "
-                        "none (default: the setup's adjusted_com_body, else the heaviest "
-                        "body)")
-    parser.add_argument("--apply-mass-changes", action="store_true",
-                        help="apply the recommended mass changes to the adjusted model "
-                        "(default: only report them)")
-    parser.add_argument("--trial", default=None,
-                        help="output file prefix (default: MOTION stem)")
+    add_rra_options(parser)
     parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
     add_json_option(parser)
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
@@ -108,16 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from tsmc.pipelines.rra import output_paths, rra_inputs, run_rra, write_rra
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
-    given = {} if args.filter is _FROM_SETUP else {"filter_hz": args.filter}
-    if args.com_body is not _FROM_SETUP:
-        given["com_body"] = args.com_body
-    if args.steps is not None:
-        given["steps"] = args.steps
-    inputs = rra_inputs(
-        setup=args.setup, model=args.model, motion=args.motion, tasks=args.tasks,
-        actuators=args.actuators, external_loads=args.external_loads,
-        constraints=args.constraints, t0=args.t0, t1=args.t1, time_window=args.time_window,
-        apply_mass_changes=args.apply_mass_changes, **given)
+    inputs = rra_inputs(motion=args.motion, **rra_keywords(args))
     run = run_rra(inputs)
     with output_set():  # the outputs and the --json file: all or none
         summary = write_rra(run, args.outdir, trial=args.trial)

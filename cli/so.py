@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 
 from tsmc.io.atomic import output_set
+from tsmc.pipelines.dynamics_options import add_so_options, so_keywords
 
 from ._common import GAIT, add_subcommand, check_outputs, write_json
-from .id import FROM_SETUP, add_motion_arguments, given_options, print_outputs
+from .id import add_motion_arguments, print_outputs
 
 _HELP = ("static optimisation (OpenSim's StaticOptimization): muscle activations and "
          "actuator controls that meet the inverse-dynamics forces at every frame")
@@ -43,15 +44,7 @@ def register(sub) -> None:
         ),
     )
     parser.epilog = (parser.epilog or "") + "\n" + _EPILOG
-    add_motion_arguments(parser, setup="OpenSim AnalyzeTool setup XML with a "
-                         "StaticOptimization analysis",
-                         model="MJCF or .osim model with muscles (default: the setup's)")
-    parser.add_argument("--actuators", metavar="FORCESET", default=FROM_SETUP,
-                        help="OpenSim actuator force set: reserves and residuals "
-                        "(default: the setup's force_set_files)")
-    parser.add_argument("--no-muscle-physiology", dest="physiology", action="store_false",
-                        default=None, help="muscle force a F0 instead of a F0 f_L f_V "
-                        "cos(alpha) (OpenSim's use_muscle_physiology false)")
+    add_motion_arguments(parser, add_so_options)
     parser.set_defaults(run=run)
 
 
@@ -64,10 +57,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
-    given = given_options(args, "external_loads", "actuators", "filter")
-    result = static_optimization(args.motion, model=args.model, setup=args.setup,
-                                 t0=args.t0, t1=args.t1,
-                                 use_muscle_physiology=args.physiology, **given)
+    result = static_optimization(args.motion, **so_keywords(args))
     with output_set():
         summary = write_static_optimization(result, args.outdir, trial=args.trial,
                                             format=args.format)

@@ -307,6 +307,62 @@ cmc = {{ t0 = 0.9, t1 = 1.0 }}
     assert log.startswith("tsmc cmc ") and "--t0 0.9" in log
 
 
+def test_rra_id_and_so_steps_chain_as_their_commands_do(data_dir, tmp_path):
+    """ik -> rra -> cmc, id and so: cmc, id and so run on RRA's adjusted kinematics and
+    adjusted model, each step's files as its single command writes them."""
+    gait = data_dir / "gait2354"
+    acts, loads = gait / "gait2354_CMC_Actuators.xml", gait / "subject01_walk1_grf.xml"
+    study = tmp_path / "walk1.toml"
+    study.write_text(f"""\
+[defaults]
+steps = ["ik", "rra", "cmc", "id", "so"]
+rra = {{ setup = "{gait}/subject01_Setup_RRA.xml" }}
+cmc = {{ tasks = "{gait}/gait2354_CMC_Tasks.xml", actuators = "{acts}", t0 = 0.9, t1 = 1.0 }}
+id = {{ t0 = 0.9, t1 = 1.0 }}
+so = {{ actuators = "{acts}", t0 = 0.9, t1 = 1.0 }}
+[[subject]]
+name = "subject01"
+model = "{gait}/subject01_simbody.osim"
+ik_setup = "{gait}/subject01_Setup_IK.xml"
+[[subject.trial]]
+name = "walk1"
+markers = "{gait}/subject01_walk1.trc"
+external_loads = "{loads}"
+""")
+    out = tmp_path / "batch"
+    assert main(["batch", str(study), "-o", str(out), "--jobs", "1", "--quiet"]) == 0
+    single = tmp_path / "single" / "subject01" / "walk1"
+    model = gait / "subject01_simbody.osim"
+    assert main(["ik", str(gait / "subject01_walk1.trc"), "--model", str(model), "--setup",
+                 str(gait / "subject01_Setup_IK.xml"), "-o", str(single / "ik"),
+                 "--quiet"]) == 0
+    assert main(["rra", str(single / "ik" / "subject01_walk1_ik.mot"), "--model", str(model),
+                 "--setup", str(gait / "subject01_Setup_RRA.xml"), "--external-loads",
+                 str(loads), "-o", str(single / "rra"), "--quiet"]) == 0
+    kinematics = single / "rra" / "subject01_walk1_ik_rra_kinematics_q.sto"
+    adjusted = single / "rra" / "subject01_walk1_ik_adjusted_model.osim"
+    window = ["--t0", "0.9", "--t1", "1.0", "--external-loads", str(loads), "--quiet"]
+    assert main(["cmc", str(kinematics), "--model", str(adjusted), "--tasks",
+                 str(gait / "gait2354_CMC_Tasks.xml"), "--actuators", str(acts), *window,
+                 "-o", str(single / "cmc")]) == 0
+    assert main(["id", str(kinematics), "--model", str(adjusted), *window,
+                 "-o", str(single / "id")]) == 0
+    assert main(["so", str(kinematics), "--model", str(adjusted), "--actuators", str(acts),
+                 *window, "-o", str(single / "so")]) == 0
+    batch_files, single_files = _comparable(out), _comparable(tmp_path / "single")
+    assert sorted(batch_files) == sorted(single_files)
+    for name in ("cmc/subject01_walk1_ik_rra_kinematics_q_controls.sto",
+                 "id/subject01_walk1_ik_rra_kinematics_q_inverse_dynamics.sto",
+                 "so/subject01_walk1_ik_rra_kinematics_q_StaticOptimization_activation.sto"):
+        assert f"subject01/walk1/{name}" in single_files, sorted(single_files)
+    for name, value in single_files.items():
+        assert batch_files[name] == value, name
+    for step in ("cmc", "id", "so"):
+        log = (out / "subject01" / "walk1" / f"{step}.log").read_text().splitlines()[0]
+        assert f"--model {out}/subject01/walk1/rra/subject01_walk1_ik_adjusted_model.osim" \
+            in log, log
+
+
 def test_the_cli_prints_the_counts_and_draws_no_bar_off_a_terminal(local_run, tmp_path,
                                                                     capsys):
     study, copy = _copies(local_run, tmp_path)

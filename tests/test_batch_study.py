@@ -92,8 +92,8 @@ def test_absolute_paths_work(folder, tmp_path):
      r"defaults\.ik\.method: argument --method: invalid choice: 'fast'"),
     (('ik = { method = "opt", filter = "none" }', '[defaults.ik]\nfilter = -3'), 4,
      r"defaults\.ik\.filter: argument --filter: expected a cutoff > 0"),
-    (('steps = ["ik", "cmc"]', 'steps = ["ik", "so"]'), 2,
-     r"defaults\.steps: unknown step 'so'; valid steps: ik, cmc"),
+    (('steps = ["ik", "cmc"]', 'steps = ["ik", "scale"]'), 2,
+     r"defaults\.steps: unknown step 'scale'; valid steps: ik, rra, cmc, id, so"),
     (('markers = "reach.trc"\n\n', 'markers = "missing.trc"\n\n'), 11,
      r"subject\.trial\.markers: file not found: missing\.trc"),
     (('model = "arm26.xml"', 'model = "nowhere/arm26.xml"'), 7,
@@ -105,7 +105,10 @@ def test_absolute_paths_work(folder, tmp_path):
     (('t0 = 0.1', 't0 = "soon"'), 16, r"subject\.trial\.t0: expected a time \[s\]"),
     (('name = "b"', 'name = "b/c"'), 14, r"subject\.trial\.name: trial name 'b/c' must be"),
     (('steps = ["ik", "cmc"]', 'steps = ["cmc"]'), 9,
-     r"subject\.trial: the cmc step needs goals"),
+     r"subject\.trial: the cmc step needs the trial's goals or an earlier rra or ik "
+     r"step"),
+    (('steps = ["ik", "cmc"]', 'steps = ["id"]'), 9,
+     r"subject\.trial: the id step needs the trial's motion or an earlier rra or ik step"),
     (('[defaults]', '[defaults'), 1, r"not valid TOML"),
 ])
 def test_a_bad_study_is_one_line_naming_the_key_and_line(folder, edit, line, pattern):

@@ -5,8 +5,14 @@ A step's options are its subcommand's, by their long names
 subcommand's arguments and :func:`parse_step` parses them with the subcommand's own
 arguments, so that a step and its command read every option alike. :func:`run_step` runs
 one step into its folder and writes exactly the files of the command (``tsmc ik TRIAL
---model M ... -o FOLDER``, ``tsmc cmc GOALS --model M ... -o FOLDER``) and returns its
-summary; :func:`summary_metrics` picks the study table's columns from that summary.
+--model M ... -o FOLDER``, ``tsmc cmc GOALS --model M ... -o FOLDER``, likewise ``rra``,
+``id`` and ``so`` on a MOTION) and returns its summary; :func:`summary_metrics` picks the
+study table's columns from that summary.
+
+A step takes its input from an earlier step of its trial when there is one
+(:data:`UPSTREAM`, :func:`chained_inputs`): ``rra`` the motion of ``ik``; ``cmc`` the
+adjusted kinematics and model of ``rra``, else the goals of ``ik``; ``id`` and ``so`` the
+adjusted kinematics and model of ``rra``, else the motion of ``ik``.
 """
 
 from __future__ import annotations
@@ -20,6 +26,14 @@ from pathlib import Path
 from typing import Any
 
 from tsmc.errors import InputError
+from tsmc.pipelines.dynamics_options import (
+    add_id_options,
+    add_rra_options,
+    add_so_options,
+    id_keywords,
+    rra_keywords,
+    so_keywords,
+)
 from tsmc.pipelines.options import (
     PATH_OPTIONS,
     add_cmc_options,
@@ -41,9 +55,10 @@ METRICS = (
 )
 """The study table's columns taken from a step's summary (``None`` where a step has none):
 marker RMS mean and max over the frames [m] (ik); the largest pelvis residual force [N]
-and moment [N m], the largest reserve [N m], the largest RMS task error among the tasks in
-metres and among those in radians, the failed muscle redundancy solves (cmc); the largest
-constraint violation [m, rad] (both)."""
+and moment [N m] (cmc, rra), the largest reserve [N m] (cmc), the largest RMS task or
+tracking error among the tasks in metres and among those in radians (cmc, rra), the
+failed muscle redundancy solves (cmc) or failed frames (so); the largest constraint
+violation [m, rad] (ik, cmc, rra)."""
 
 
 class _StepParser(argparse.ArgumentParser):
@@ -62,7 +77,9 @@ class StepKind:
         add_options: Adds the subcommand's settings to a parser.
         run: ``run(args, source, folder) -> summary``: runs the step on ``source`` (the
             subcommand's positional input) and writes its outputs into ``folder``.
-        source: What the positional input is (``'markers'`` or ``'goals'``).
+        source: What the positional input is: ``'markers'`` (ik), ``'goals'`` (cmc) or
+            ``'motion'`` (rra, id, so), the trial's key that gives it when no earlier
+            step does (:data:`UPSTREAM`).
         settings: ``(study setting, option)`` pairs: the study's settings that give the
             step an option (:mod:`tsmc.batch.study`), besides ``model``, ``t0`` and ``t1``.
         cost_s: Its rough cost in CPU seconds per second of motion on a gait model, by
@@ -108,13 +125,86 @@ def _run_cmc(args: argparse.Namespace, source: Path, folder: Path) -> dict:
     return write_cmc(run, folder, trial=args.trial, format=args.format or "sto")
 
 
+def _run_rra(args: argparse.Namespace, source: Path, folder: Path) -> dict:
+    from tsmc.pipelines.rra import rra_inputs, run_rra, write_rra
+
+    return write_rra(run_rra(rra_inputs(motion=source, **rra_keywords(args))), folder,
+                     trial=args.trial)
+
+
+def _run_id(args: argparse.Namespace, source: Path, folder: Path) -> dict:
+    from tsmc.pipelines.inverse_dynamics import inverse_dynamics, write_inverse_dynamics
+
+    return write_inverse_dynamics(inverse_dynamics(source, **id_keywords(args)), folder,
+                                  trial=args.trial, format=args.format)
+
+
+def _run_so(args: argparse.Namespace, source: Path, folder: Path) -> dict:
+    from tsmc.pipelines.static_optimization import (
+        static_optimization,
+        write_static_optimization,
+    )
+
+    return write_static_optimization(static_optimization(source, **so_keywords(args)),
+                                     folder, trial=args.trial, format=args.format)
+
+
+_LOADS = (("external_loads", "--external-loads"),)
+
 STEPS: dict[str, StepKind] = {
     "ik": StepKind("ik", add_ik_options, _run_ik, "markers", (("ik_setup", "--setup"),),
                    cost_s=0.25),
-    "cmc": StepKind("cmc", add_cmc_options, _run_cmc, "goals",
-                    (("external_loads", "--external-loads"),), cost_s=2.5),
+    "rra": StepKind("rra", add_rra_options, _run_rra, "motion", _LOADS, cost_s=0.6),
+    "cmc": StepKind("cmc", add_cmc_options, _run_cmc, "goals", _LOADS, cost_s=2.5),
+    "id": StepKind("id", add_id_options, _run_id, "motion", _LOADS, cost_s=0.1),
+    "so": StepKind("so", add_so_options, _run_so, "motion", _LOADS, cost_s=0.5),
 }
-"""The steps a study can run, by name, in the order a trial runs them."""
+"""The steps a study can run, by name."""
+
+UPSTREAM: dict[str, tuple[str, ...]] = {
+    "ik": (), "rra": ("ik",), "cmc": ("rra", "ik"), "id": ("rra", "ik"), "so": ("rra", "ik"),
+}
+"""For each step, the earlier steps whose outputs it takes, the first present winning."""
+
+
+def products(name: str, args: argparse.Namespace, source: Path, folder: Path
+             ) -> dict[str, Path]:
+    """What a later step takes from step ``name`` run on ``source`` into ``folder``:
+    ``goals`` and ``motion`` (ik), ``motion`` and, when one was written, ``model``, the
+    adjusted model, ``.osim`` before MJCF (rra); nothing from the other steps."""
+    if name == "ik":
+        from tsmc.pipelines.ik_outputs import output_paths
+
+        paths = output_paths(source, folder, format=args.format or "sto")
+        return {"goals": paths["goals"], "motion": paths["motion"]}
+    if name == "rra":
+        from tsmc.pipelines.cmc.run import trial_name
+        from tsmc.pipelines.rra.run import output_names
+
+        paths = output_names(args.trial or trial_name(source), folder, mjcf=True, osim=True)
+        found = {"motion": paths["kinematics_q"]}
+        model = next((paths[k] for k in ("adjusted_osim", "adjusted_mjcf")
+                      if paths[k].is_file()), None)
+        return found if model is None else {**found, "model": model}
+    return {}
+
+
+def upstream_step(name: str, earlier: list[str]) -> str | None:
+    """The earlier step of the trial that gives step ``name`` its input (``None``: the
+    trial's own file does)."""
+    return next((step for step in UPSTREAM[name] if step in earlier), None)
+
+
+def chained_inputs(name: str, produced: Mapping[str, Mapping[str, Path]]
+                   ) -> tuple[Path, list[str]]:
+    """Step ``name``'s input from the :func:`products` of the trial's earlier steps
+    (``produced``, by step) and the options they add: ``--model`` for the adjusted model."""
+    upstream = upstream_step(name, list(produced))
+    if upstream is None:
+        raise InputError(f"the {name} step has no earlier step to take its input from")
+    made = produced[upstream]
+    source = made["goals"] if (name, upstream) == ("cmc", "ik") else made["motion"]
+    return source, (["--model", str(made["model"])] if "model" in made else [])
 
 
 def step_kind(name: str) -> StepKind:
@@ -192,11 +282,6 @@ def command_line(kind: StepKind, source: Path, argv: list[str], folder: Path) ->
     return shlex.join(["tsmc", kind.name, str(source), *argv, "-o", str(folder)])
 
 
-def goals_of_ik(markers: Path, ik_folder: Path) -> Path:
-    """The goals file ``tsmc ik`` writes for ``markers`` into ``ik_folder``."""
-    return ik_folder / f"{markers.stem}_goals.sto"
-
-
 def _largest(values: Mapping[str, float] | None) -> float | None:
     finite = [v for v in (values or {}).values() if v is not None and math.isfinite(v)]
     return max(finite) if finite else None
@@ -204,7 +289,10 @@ def _largest(values: Mapping[str, float] | None) -> float | None:
 
 def summary_metrics(summary: Mapping[str, Any]) -> dict[str, Any]:
     """The :data:`METRICS` of a step's ``_summary.json`` content."""
-    rms = summary.get("task_error_rms") or {}
+    rms = summary.get("task_error_rms") or summary.get("tracking_error_rms") or {}
+    failures = summary.get("so_failures")
+    if failures is None and "failed_frames" in summary:  # so
+        failures = len(summary["failed_frames"])
     return {
         "marker_rms_mean_m": summary.get("marker_rms_mean_m"),
         "marker_rms_max_m": summary.get("marker_rms_max_m"),
@@ -214,7 +302,7 @@ def summary_metrics(summary: Mapping[str, Any]) -> dict[str, Any]:
         "task_error_rms_m": _largest({k: v for k, v in rms.items() if k.endswith("[m]")}),
         "task_error_rms_rad": _largest({k: v for k, v in rms.items()
                                         if k.endswith("[rad]")}),
-        "so_failures": summary.get("so_failures"),
+        "so_failures": failures,
         "constraint_violation_max": summary.get("constraint_violation_max"),
     }
 

@@ -19,12 +19,15 @@
 
 Settings (:data:`SETTINGS`) can stand in ``[defaults]``, in a subject and in a trial; a
 trial's replace its subject's, which replace the defaults, and a step's option tables
-merge key by key. ``model``, ``ik_setup`` (ik's ``--setup``), ``external_loads`` (cmc's
-``--external-loads``), ``t0`` and ``t1`` (both steps' ``--t0``/``--t1``) give a step its
-inputs; an option in a step's own table wins over them. A trial has a ``name`` and its
-``markers`` (needed by ``ik``) or ``goals`` (what ``cmc`` tracks when no ``ik`` step runs
-before it; after one, cmc tracks that step's ``_goals.sto``). Paths are relative to the
-study file; absolute paths work too.
+merge key by key. ``model``, ``ik_setup`` (ik's ``--setup``), ``external_loads``
+(``--external-loads`` of cmc, rra, id and so), ``t0`` and ``t1`` (every step's
+``--t0``/``--t1``) give a step its inputs; an option in a step's own table (e.g. ``rra =
+{ setup = "subject01_Setup_RRA.xml" }``) wins over them. A trial has a ``name`` and the
+files its first steps read: ``markers`` (ik), ``goals`` (what ``cmc`` tracks) or
+``motion`` (the coordinates ``rra``, ``id`` and ``so`` read). A step after another takes
+that one's outputs instead (:data:`tsmc.batch.steps.UPSTREAM`): ``["ik", "rra", "cmc"]``
+runs CMC on RRA's adjusted kinematics and model. Paths are relative to the study file;
+absolute paths work too.
 
 :func:`read_study` checks everything before any step runs: every key is known, every file
 exists, names are unique and every step's options parse with its subcommand's arguments
@@ -42,7 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tsmc.batch.steps import STEPS, parse_step, step_argv, step_kind
+from tsmc.batch.steps import STEPS, UPSTREAM, parse_step, step_argv, step_kind, upstream_step
 from tsmc.batch.toml_lines import key_lines, line_of
 from tsmc.errors import FileFormatError, InputError
 
@@ -51,8 +54,8 @@ SETTINGS = ("steps", "model", "ik_setup", "external_loads", "t0", "t1", *STEPS)
 
 _TOP = ("defaults", "subject")
 _SUBJECT = ("name", "trial", *SETTINGS)
-_TRIAL = ("name", "markers", "goals", *SETTINGS)
-_FILES = ("model", "ik_setup", "external_loads", "markers", "goals")
+_INPUTS = ("markers", "goals", "motion")
+_TRIAL = ("name", *_INPUTS, *SETTINGS)
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -63,8 +66,8 @@ class StepPlan:
     Attributes:
         name: The step (a key of :data:`tsmc.batch.steps.STEPS`).
         argv: Its subcommand's options, file paths absolute (outputs excluded).
-        source: Its positional input (absolute), or ``None``: the goals of the trial's
-            ``ik`` step.
+        source: Its positional input (absolute), or ``None``: an output of an earlier step
+            of the trial (:func:`tsmc.batch.steps.chained_inputs`).
     """
 
     name: str
@@ -167,7 +170,7 @@ class _Reader:
         return merged
 
     def step(self, kind_name: str, settings: Mapping, trial: Mapping, where: tuple,
-             after_ik: bool) -> StepPlan:
+             earlier: list[str]) -> StepPlan:
         kind = step_kind(kind_name)
         argv: list[str] = []
         if "model" not in settings:
@@ -190,17 +193,14 @@ class _Reader:
             option = re.search(r"argument --([\w-]+)", str(exc))
             at = located.get(option.group(1)) if option else None
             raise self.fail(at or (*where, kind.name), str(exc)) from None
-        if kind.source == "markers":
-            if "markers" not in trial:
-                raise self.fail(where, "the ik step needs the trial's markers")
-            source: str | None = trial["markers"]
-        elif after_ik:
-            source = None
-        elif "goals" in trial:
-            source = trial["goals"]
-        else:
-            raise self.fail(where, "the cmc step needs goals: an ik step before it, or "
-                            "the trial's goals")
+        source: str | None = None
+        if upstream_step(kind.name, earlier) is None:
+            if kind.source not in trial:
+                before = " or ".join(UPSTREAM[kind.name])
+                raise self.fail(where, f"the {kind.name} step needs the trial's "
+                                f"{kind.source}" + (f" or an earlier {before} step"
+                                                    if before else ""))
+            source = trial[kind.source]
         return StepPlan(kind.name, tuple(argv), source)
 
 
@@ -254,14 +254,13 @@ def read_study(path: str | Path) -> Study:
                 raise reader.fail((*at, "name"), f"duplicate trial {trial_name!r} of subject "
                                   f"{name!r} (first at line {names[trial_name]})")
             names[trial_name] = line_of(reader.lines, (*at, "name"))
-            files = {k: reader.file(trial[k], (*at, k)) for k in ("markers", "goals")
-                     if k in trial}
+            files = {k: reader.file(trial[k], (*at, k)) for k in _INPUTS if k in trial}
             merged = reader.settings(trial, at, settings)
             if "steps" not in merged:
                 raise reader.fail(at, "no steps: set steps in [defaults], the subject or "
                                   "the trial")
             steps = merged["steps"][0]
             trials.append(TrialPlan(name, trial_name, tuple(
-                reader.step(step, merged, files, at, after_ik="ik" in steps[:k])
+                reader.step(step, merged, files, at, earlier=list(steps[:k]))
                 for k, step in enumerate(steps))))
     return Study(path, tuple(trials))

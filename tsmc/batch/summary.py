@@ -25,7 +25,12 @@ from tsmc.batch.worker import ROW_KEYS
 from tsmc.io.atomic import atomic_text, output_set
 
 Row = Mapping[str, Any]
-_WORST_BY = {"ik": "marker_rms_max_m", "cmc": "residual_force_max_N"}
+_WORST_BY = {"ik": ("marker_rms_max_m", "marker RMS"),
+             "rra": ("residual_force_max_N", "pelvis residual force"),
+             "cmc": ("residual_force_max_N", "pelvis residual force"),
+             "id": ("wall_s", "wall time"),
+             "so": ("so_failures", "failed frames")}
+"""Each step's report table: the column it is sorted by, worst first, and its name."""
 
 
 def table_paths(out: Path, suffix: str = "") -> dict[str, Path]:
@@ -72,7 +77,7 @@ def format_report(rows: Sequence[Row], *, study: Path, tsmc_version: str) -> str
         done = [r for r in rows if r["step"] == step and r["status"] != "failed"]
         if not done:
             continue
-        key = _WORST_BY[step]
+        key, label = _WORST_BY[step]
         done.sort(key=lambda r: -(r[key] if r[key] is not None else math.inf))
         if step == "ik":
             lines += ["## ik, worst marker RMS first", "",
@@ -84,10 +89,10 @@ def format_report(rows: Sequence[Row], *, study: Path, tsmc_version: str) -> str
                       f"{_number(r['constraint_violation_max'], 1.0, 6)} | "
                       f"{_number(r['wall_s'])} |" for r in done]
         else:
-            lines += ["## cmc, worst pelvis residual force first", "",
+            lines += [f"## {step}, worst {label} first", "",
                       "| subject | trial | status | residual force max [N] | moment max "
-                      "[N m] | reserve max [N m] | task RMS [mm] | task RMS [rad] | SO "
-                      "failures | wall [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
+                      "[N m] | reserve max [N m] | task RMS [mm] | task RMS [rad] | "
+                      "failed solves | wall [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
             lines += [f"| {r['subject']} | {r['trial']} | {r['status']} | "
                       f"{_number(r['residual_force_max_N'])} | "
                       f"{_number(r['residual_moment_max_Nm'])} | "

@@ -46,9 +46,10 @@ from tsmc.batch.manifest import (
 from tsmc.batch.steps import (
     METRICS,
     STEPS,
+    chained_inputs,
     command_line,
-    goals_of_ik,
     parse_step,
+    products,
     summary_metrics,
 )
 from tsmc.errors import TsmcError
@@ -88,24 +89,29 @@ def _remove_stale_staging(folder: Path) -> None:
             shutil.rmtree(path, ignore_errors=True)
 
 
-def _run_step(task: dict, step: dict, folders: dict[str, Path]) -> dict[str, Any]:
+def _run_step(task: dict, step: dict, folders: dict[str, Path],
+              produced: dict[str, dict[str, Path]]) -> dict[str, Any]:
+    """Run ``step`` (or skip it, up to date) and return its row; when it ends ``ok`` or
+    ``skipped``, ``produced[step]`` gets what later steps take from it."""
     out, subject, trial = Path(task["out"]), task["subject"], task["trial"]
     kind = STEPS[step["name"]]
     folder = folders[kind.name]
     log = Path(subject) / trial / f"{kind.name}.log"
+    argv = list(step["argv"])
     if step["source"] is not None:
         source = Path(step["source"])
-    else:  # the goals of the trial's ik step
-        markers = next(s["source"] for s in task["steps"] if s["name"] == "ik")
-        source = goals_of_ik(Path(markers), folders["ik"])
-    lines = [command_line(kind, source, step["argv"], folder)]
+    else:  # an earlier step's output, and the adjusted model of rra
+        source, more = chained_inputs(kind.name, produced)
+        argv += more
+    lines = [command_line(kind, source, argv, folder)]
     started = time.perf_counter()
     status, values = "ok", {}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            args = parse_step(kind, step["argv"])
-            files = {k: v for k, v in vars(args).items() if k in _FILE_DESTS and v is not None}
+            args = parse_step(kind, argv)
+            files = {k: v for k, v in vars(args).items()
+                     if k in _FILE_DESTS and isinstance(v, str)}
             inputs = input_hashes({**files, "source": source})
             key = step_key(tsmc.__version__, kind.name, args, inputs)
             entry_file = entry_path(out, subject, trial, kind.name)
@@ -114,15 +120,17 @@ def _run_step(task: dict, step: dict, folders: dict[str, Path]) -> dict[str, Any
                 status = "skipped"
                 recorded = entry.get("row", {})
                 values = {k: recorded.get(k) for k in ("wall_s", *METRICS)}
+                produced[kind.name] = products(kind.name, args, source, folder)
             else:
                 for stale in (folder, folder.parent, entry_file.parent):
                     _remove_stale_staging(stale)
                 summary = kind.run(args, source, folder)
                 values = {"wall_s": time.perf_counter() - started, **summary_metrics(summary)}
                 write_entry(entry_file, key=key, version=tsmc.__version__,
-                            options=list(step["argv"]), inputs=inputs,
+                            options=argv, inputs=inputs,
                             outputs=output_hashes(folder),
                             row=row(subject, trial, kind.name, "ok", **values, log=str(log)))
+            produced[kind.name] = products(kind.name, args, source, folder)
         except Exception as exc:
             status, values = "failed", {"reason": one_line(exc),
                                         "wall_s": time.perf_counter() - started}
@@ -142,13 +150,14 @@ def run_trial(task: dict) -> list[dict[str, Any]]:
     out = Path(task["out"]) / task["subject"] / task["trial"]
     folders = {name: out / name for name in STEPS}
     rows: list[dict[str, Any]] = []
+    produced: dict[str, dict[str, Path]] = {}
     with threadpool_limits(limits=1):
         for step in task["steps"]:
             if rows and rows[-1]["status"] == "failed":
                 rows.append(row(task["subject"], task["trial"], step["name"], "failed",
                                 reason=f"not run: step {rows[-1]['step']} failed"))
                 continue
-            rows.append(_run_step(task, step, folders))
+            rows.append(_run_step(task, step, folders, produced))
     return rows
 
 

@@ -226,21 +226,30 @@ def run_rra(inputs: RraInputs) -> RraRun:
     return RraRun(result, inputs, osim_text, mjcf_text, started)
 
 
-def output_paths(run: RraRun, outdir: str | Path, *, trial: str | None = None
+def output_names(trial: str, outdir: str | Path, *, mjcf: bool, osim: bool
                  ) -> dict[str, Path]:
-    """The files :func:`write_rra` writes, in its order."""
+    """The files :func:`write_rra` writes for ``trial`` into ``outdir``, in its order;
+    ``mjcf``: with the adjusted model (a body was adjusted), ``osim``: also as ``.osim``
+    (the model was one)."""
     outdir = Path(outdir)
-    trial = trial or trial_name(run.inputs.motion)
     paths = {"kinematics_q": outdir / f"{trial}_rra_kinematics_q.sto",
              "actuation_force": outdir / f"{trial}_actuation_force.sto",
              "avg_residuals": outdir / f"{trial}_avg_residuals.txt"}
-    if run.adjusted_osim is not None:
+    if osim:
         paths["adjusted_osim"] = outdir / f"{trial}_adjusted_model.osim"
-    if run.adjusted_mjcf is not None:
+    if mjcf:
         paths["adjusted_mjcf"] = outdir / f"{trial}_adjusted_model.xml"
     paths["summary"] = outdir / f"{trial}_summary.json"
     paths["report"] = outdir / f"{trial}_report.md"
     return paths
+
+
+def output_paths(run: RraRun, outdir: str | Path, *, trial: str | None = None
+                 ) -> dict[str, Path]:
+    """The files :func:`write_rra` writes, in its order (:func:`output_names`)."""
+    return output_names(trial or trial_name(run.inputs.motion), outdir,
+                        mjcf=run.adjusted_mjcf is not None,
+                        osim=run.adjusted_osim is not None)
 
 
 def write_rra(run: RraRun, outdir: str | Path, *, trial: str | None = None) -> dict:
