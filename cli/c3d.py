@@ -5,14 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._common import (
-    add_format_option,
-    add_json_option,
-    add_rotate_option,
-    add_subcommand,
-    check_outputs,
-    write_json,
-)
+from tsmc.pipelines.options import add_c3d_options, c3d_config
+
+from ._common import add_json_option, add_subcommand, check_outputs, write_json
 
 _HELP = (
     "convert a C3D trial (needs tsmc[c3d]) into OpenSim's inputs: <trial>.trc (markers, gaps "
@@ -36,20 +31,7 @@ def register(sub) -> None:
     )
     parser.add_argument("trial", metavar="TRIAL.c3d", help="C3D file")
     parser.add_argument("-o", "--outdir", required=True, metavar="OUTDIR", help="output folder")
-    parser.add_argument("--point", choices=("cop", "origin"), default="cop",
-                        help="apply each plate's force at the centre of pressure with the free "
-                        "moment (cop, default) or at the plate centre with the moment about "
-                        "it (origin)")
-    parser.add_argument("--cop-threshold", type=float, default=20.0, metavar="N",
-                        help="normal force [N] below which a plate is unloaded: with --point "
-                        "cop its force and torque are written as 0 (default: %(default)g)")
-    add_rotate_option(parser, what="markers and forces")
-    parser.add_argument("--bodies", default="calcn_r,calcn_l", metavar="B1,B2,...",
-                        help="bodies the plates' forces act on in the ExternalLoads, plate k "
-                        "on the k-th (cycled) (default: %(default)s)")
-    parser.add_argument("--marker-units", choices=("mm", "cm", "m"), default=None,
-                        help="unit of the .trc (default: the C3D's point unit)")
-    add_format_option(parser)
+    add_c3d_options(parser)
     add_json_option(parser)
     parser.add_argument("--quiet", action="store_true", help="print nothing")
     parser.set_defaults(run=run)
@@ -58,14 +40,12 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Convert the C3D and write the outputs."""
     from tsmc.io.atomic import output_set
-    from tsmc.pipelines.c3d_export import C3dConfig, export_c3d, output_paths
+    from tsmc.pipelines.c3d_export import export_c3d, output_paths
 
     paths = output_paths(args.trial, args.outdir, format=args.format or "sto")
     check_outputs(folders=[(args.outdir, "-o/--outdir")],
                   files=[*((p, "-o/--outdir") for p in paths.values()), (args.json, "--json")])
-    config = C3dConfig(point=args.point, cop_threshold=args.cop_threshold, rotate=args.rotate,
-                       bodies=tuple(b.strip() for b in args.bodies.split(",")),
-                       marker_units=args.marker_units, format=args.format or "sto")
+    config = c3d_config(args)
     with output_set():
         summary = export_c3d(args.trial, args.outdir, config=config)
         if args.json is not None:

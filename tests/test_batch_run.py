@@ -363,6 +363,43 @@ external_loads = "{loads}"
             in log, log
 
 
+def test_a_c3d_step_feeds_its_external_loads_to_the_steps_after_it(data_dir, tmp_path):
+    """c3d -> id: id reads the trial's motion with the ExternalLoads that the c3d step
+    wrote (no external_loads in the study), each step's files as its single command's."""
+    pytest.importorskip("ezc3d")
+    c3d, gait = data_dir / "c3d" / "walking2.c3d", data_dir / "gait2354"
+    motion, model = gait / "reference" / "subject01_walk1_ik.mot", gait / "subject01_simbody.osim"
+    study = tmp_path / "c3d.toml"
+    study.write_text(f"""\
+[defaults]
+steps = ["c3d", "id"]
+c3d = {{ rotate = "x:-90" }}
+id = {{ t0 = 0.9, t1 = 1.0 }}
+[[subject]]
+name = "s"
+model = "{model}"
+[[subject.trial]]
+name = "walking2"
+markers = "{c3d}"
+motion = "{motion}"
+""")
+    out = tmp_path / "batch"
+    assert main(["batch", str(study), "-o", str(out), "--jobs", "1", "--quiet"]) == 0
+    single = tmp_path / "single" / "s" / "walking2"
+    assert main(["c3d", str(c3d), "--rotate", "x:-90", "-o", str(single / "c3d"),
+                 "--quiet"]) == 0
+    assert main(["id", str(motion), "--model", str(model), "--t0", "0.9", "--t1", "1.0",
+                 "--external-loads", str(single / "c3d" / "walking2_grf.xml"),
+                 "-o", str(single / "id"), "--quiet"]) == 0
+    batch_files, single_files = _comparable(out), _comparable(tmp_path / "single")
+    assert sorted(batch_files) == sorted(single_files)
+    assert "s/walking2/c3d/walking2.trc" in single_files
+    for name, value in single_files.items():
+        assert batch_files[name] == value, name
+    log = (out / "s" / "walking2" / "id.log").read_text().splitlines()[0]
+    assert f"--external-loads {out}/s/walking2/c3d/walking2_grf.xml" in log, log
+
+
 def test_the_cli_prints_the_counts_and_draws_no_bar_off_a_terminal(local_run, tmp_path,
                                                                     capsys):
     study, copy = _copies(local_run, tmp_path)

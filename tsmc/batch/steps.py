@@ -10,9 +10,11 @@ one step into its folder and writes exactly the files of the command (``tsmc ik 
 study table's columns from that summary.
 
 A step takes its input from an earlier step of its trial when there is one
-(:data:`UPSTREAM`, :func:`chained_inputs`): ``rra`` the motion of ``ik``; ``cmc`` the
-adjusted kinematics and model of ``rra``, else the goals of ``ik``; ``id`` and ``so`` the
-adjusted kinematics and model of ``rra``, else the motion of ``ik``.
+(:data:`UPSTREAM`, :func:`chained_inputs`): ``ik`` the markers of ``c3d``; ``rra`` the
+motion of ``ik``; ``cmc`` the adjusted kinematics and model of ``rra``, else the goals of
+``ik``; ``id`` and ``so`` the adjusted kinematics and model of ``rra``, else the motion of
+``ik``. After a ``c3d`` step, the steps that take external loads take its ExternalLoads
+file unless their options name one.
 """
 
 from __future__ import annotations
@@ -36,8 +38,10 @@ from tsmc.pipelines.dynamics_options import (
 )
 from tsmc.pipelines.options import (
     PATH_OPTIONS,
+    add_c3d_options,
     add_cmc_options,
     add_ik_options,
+    c3d_config,
     cmc_config,
     ik_config,
 )
@@ -106,6 +110,12 @@ class StepKind:
                 for s in action.option_strings if s.startswith("--")}
 
 
+def _run_c3d(args: argparse.Namespace, source: Path, folder: Path) -> dict:
+    from tsmc.pipelines.c3d_export import export_c3d
+
+    return export_c3d(source, folder, config=c3d_config(args))
+
+
 def _run_ik(args: argparse.Namespace, source: Path, folder: Path) -> dict:
     from tsmc.pipelines.ik import run_ik
     from tsmc.pipelines.ik_outputs import write_ik
@@ -152,6 +162,7 @@ def _run_so(args: argparse.Namespace, source: Path, folder: Path) -> dict:
 _LOADS = (("external_loads", "--external-loads"),)
 
 STEPS: dict[str, StepKind] = {
+    "c3d": StepKind("c3d", add_c3d_options, _run_c3d, "markers", cost_s=0.05),
     "ik": StepKind("ik", add_ik_options, _run_ik, "markers", (("ik_setup", "--setup"),),
                    cost_s=0.25),
     "rra": StepKind("rra", add_rra_options, _run_rra, "motion", _LOADS, cost_s=0.6),
@@ -162,7 +173,8 @@ STEPS: dict[str, StepKind] = {
 """The steps a study can run, by name."""
 
 UPSTREAM: dict[str, tuple[str, ...]] = {
-    "ik": (), "rra": ("ik",), "cmc": ("rra", "ik"), "id": ("rra", "ik"), "so": ("rra", "ik"),
+    "c3d": (), "ik": ("c3d",), "rra": ("ik",), "cmc": ("rra", "ik"), "id": ("rra", "ik"),
+    "so": ("rra", "ik"),
 }
 """For each step, the earlier steps whose outputs it takes, the first present winning."""
 
@@ -171,7 +183,13 @@ def products(name: str, args: argparse.Namespace, source: Path, folder: Path
              ) -> dict[str, Path]:
     """What a later step takes from step ``name`` run on ``source`` into ``folder``:
     ``goals`` and ``motion`` (ik), ``motion`` and, when one was written, ``model``, the
-    adjusted model, ``.osim`` before MJCF (rra); nothing from the other steps."""
+    adjusted model, ``.osim`` before MJCF (rra); ``markers`` and ``external_loads``
+    (c3d); nothing from the other steps."""
+    if name == "c3d":
+        from tsmc.pipelines.c3d_export import output_paths as c3d_paths
+
+        paths = c3d_paths(source, folder, format=args.format or "sto")
+        return {"markers": paths["markers"], "external_loads": paths["external_loads"]}
     if name == "ik":
         from tsmc.pipelines.ik_outputs import output_paths
 
@@ -195,16 +213,25 @@ def upstream_step(name: str, earlier: list[str]) -> str | None:
     return next((step for step in UPSTREAM[name] if step in earlier), None)
 
 
-def chained_inputs(name: str, produced: Mapping[str, Mapping[str, Path]]
-                   ) -> tuple[Path, list[str]]:
+def chained_inputs(name: str, produced: Mapping[str, Mapping[str, Path]],
+                   argv: list[str]) -> tuple[Path | None, list[str]]:
     """Step ``name``'s input from the :func:`products` of the trial's earlier steps
-    (``produced``, by step) and the options they add: ``--model`` for the adjusted model."""
+    (``produced``, by step; ``None`` when none gives it) and the options they add to its
+    ``argv``: ``--model`` for rra's adjusted model, ``--external-loads`` for c3d's loads
+    unless ``argv`` names some."""
+    kind, more = STEPS[name], []
     upstream = upstream_step(name, list(produced))
-    if upstream is None:
-        raise InputError(f"the {name} step has no earlier step to take its input from")
-    made = produced[upstream]
-    source = made["goals"] if (name, upstream) == ("cmc", "ik") else made["motion"]
-    return source, (["--model", str(made["model"])] if "model" in made else [])
+    source = None
+    if upstream is not None:
+        made = produced[upstream]
+        source = made.get(kind.source, made.get("motion"))
+        if "model" in made:
+            more += ["--model", str(made["model"])]
+    loads = produced.get("c3d", {}).get("external_loads")
+    if (loads is not None and "external-loads" in kind.options()
+            and "--external-loads" not in argv):
+        more += ["--external-loads", str(loads)]
+    return source, more
 
 
 def step_kind(name: str) -> StepKind:

@@ -172,13 +172,15 @@ class _Reader:
     def step(self, kind_name: str, settings: Mapping, trial: Mapping, where: tuple,
              earlier: list[str]) -> StepPlan:
         kind = step_kind(kind_name)
+        options = kind.options()
         argv: list[str] = []
-        if "model" not in settings:
-            raise self.fail(where, "no model: set model in the trial, its subject or "
-                            "[defaults]")
-        argv += ["--model", settings["model"][0]]
+        if "model" in options:
+            if "model" not in settings:
+                raise self.fail(where, "no model: set model in the trial, its subject or "
+                                "[defaults]")
+            argv += ["--model", settings["model"][0]]
         for key, option in (*kind.settings, ("t0", "--t0"), ("t1", "--t1")):
-            if key in settings:
+            if key in settings and option[2:] in options:
                 argv += [option, str(settings[key][0])]
         located: dict[str, tuple] = {}  # option -> where the study sets it
         for key, (value, at) in settings.get(kind.name, ({}, where))[0].items():

@@ -25,7 +25,8 @@ from tsmc.batch.worker import ROW_KEYS
 from tsmc.io.atomic import atomic_text, output_set
 
 Row = Mapping[str, Any]
-_WORST_BY = {"ik": ("marker_rms_max_m", "marker RMS"),
+_WORST_BY = {"c3d": ("wall_s", "wall time"),
+             "ik": ("marker_rms_max_m", "marker RMS"),
              "rra": ("residual_force_max_N", "pelvis residual force"),
              "cmc": ("residual_force_max_N", "pelvis residual force"),
              "id": ("wall_s", "wall time"),

@@ -98,11 +98,9 @@ def _run_step(task: dict, step: dict, folders: dict[str, Path],
     folder = folders[kind.name]
     log = Path(subject) / trial / f"{kind.name}.log"
     argv = list(step["argv"])
-    if step["source"] is not None:
-        source = Path(step["source"])
-    else:  # an earlier step's output, and the adjusted model of rra
-        source, more = chained_inputs(kind.name, produced)
-        argv += more
+    chained, more = chained_inputs(kind.name, produced, argv)
+    argv += more  # rra's adjusted model, c3d's external loads
+    source = Path(step["source"]) if step["source"] is not None else chained
     lines = [command_line(kind, source, argv, folder)]
     started = time.perf_counter()
     status, values = "ok", {}

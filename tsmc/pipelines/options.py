@@ -1,9 +1,10 @@
 """The options of the pipeline commands, as ``argparse`` arguments, and the configs they make.
 
-``tsmc ik`` and ``tsmc cmc`` add their settings with :func:`add_ik_options` and
-:func:`add_cmc_options` and turn the parsed arguments into a config with :func:`ik_config`
-and :func:`cmc_config`; ``tsmc batch`` parses a study's step options with the same
-arguments, so a step and its subcommand read an option in one way. Building a parser
+``tsmc ik``, ``tsmc cmc`` and ``tsmc c3d`` add their settings with :func:`add_ik_options`,
+:func:`add_cmc_options` and :func:`add_c3d_options` and turn the parsed arguments into a
+config with :func:`ik_config`, :func:`cmc_config` and :func:`c3d_config`; ``tsmc batch``
+parses a study's step options with the same arguments, so a step and its subcommand read
+an option in one way. Building a parser
 imports no pipeline: the configs are imported when they are made.
 """
 
@@ -94,6 +95,34 @@ def add_rotate_option(parser: argparse.ArgumentParser, *, what: str) -> None:
                         help=f"rotate {what} from the lab frame, about fixed lab axes in the "
                         "order given, e.g. x:-90 from a Z-up lab to OpenSim's Y-up "
                         "(default: as recorded)")
+
+
+def add_c3d_options(parser: argparse.ArgumentParser) -> None:
+    """Add the settings of ``tsmc c3d`` (every option but the outputs' and ``--quiet``)."""
+    parser.add_argument("--point", choices=("cop", "origin"), default="cop",
+                        help="apply each plate's force at the centre of pressure with the free "
+                        "moment (cop, default) or at the plate centre with the moment about "
+                        "it (origin)")
+    parser.add_argument("--cop-threshold", type=float, default=20.0, metavar="N",
+                        help="normal force [N] below which a plate is unloaded: with --point "
+                        "cop its force and torque are written as 0 (default: %(default)g)")
+    add_rotate_option(parser, what="markers and forces")
+    parser.add_argument("--bodies", default="calcn_r,calcn_l", metavar="B1,B2,...",
+                        help="bodies the plates' forces act on in the ExternalLoads, plate k "
+                        "on the k-th (cycled) (default: %(default)s)")
+    parser.add_argument("--marker-units", choices=("mm", "cm", "m"), default=None,
+                        help="unit of the .trc (default: the C3D's point unit)")
+    add_format_option(parser)
+
+
+def c3d_config(args: argparse.Namespace):
+    """The :class:`tsmc.pipelines.c3d_export.C3dConfig` of arguments parsed by
+    :func:`add_c3d_options`."""
+    from tsmc.pipelines.c3d_export import C3dConfig
+
+    return C3dConfig(point=args.point, cop_threshold=args.cop_threshold, rotate=args.rotate,
+                     bodies=tuple(b.strip() for b in args.bodies.split(",")),
+                     marker_units=args.marker_units, format=args.format or "sto")
 
 
 def ik_config(args: argparse.Namespace):
