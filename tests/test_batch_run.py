@@ -400,6 +400,48 @@ motion = "{motion}"
     assert f"--external-loads {out}/s/walking2/c3d/walking2_grf.xml" in log, log
 
 
+def test_a_subject_scales_once_and_its_trials_take_the_scaled_model(data_dir, tmp_path):
+    """scale_setup: the subject's model is scaled before its trials, whose ik runs on the
+    scaled model's MJCF as after `tsmc scale`; the scale step's files are the command's."""
+    gait = data_dir / "gait2354"
+    setup = gait / "subject01_Setup_Scale.xml"
+    study = tmp_path / "scaled.toml"
+    study.write_text(f"""\
+[defaults]
+steps = ["ik"]
+ik = {{ t0 = 0.5, t1 = 0.7 }}
+[[subject]]
+name = "subject01"
+scale_setup = "{setup}"
+ik_setup = "{gait}/subject01_Setup_IK.xml"
+[[subject.trial]]
+name = "walk1"
+markers = "{gait}/subject01_walk1.trc"
+""")
+    out = tmp_path / "batch"
+    assert main(["batch", str(study), "-o", str(out), "--jobs", "2", "--quiet"]) == 0
+    single = tmp_path / "single" / "subject01"
+    assert main(["scale", "--setup", str(setup), "-o", str(single / "scale"), "--quiet"]) == 0
+    assert main(["ik", str(gait / "subject01_walk1.trc"), "--model",
+                 str(single / "scale" / "subject01_simbody.xml"), "--setup",
+                 str(gait / "subject01_Setup_IK.xml"), "--t0", "0.5", "--t1", "0.7",
+                 "-o", str(single / "walk1" / "ik"), "--quiet"]) == 0
+    batch_files, single_files = _comparable(out), _comparable(tmp_path / "single")
+    assert sorted(batch_files) == sorted(single_files)
+    for name, value in single_files.items():
+        assert batch_files[name] == value, name
+    rows = json.loads((out / "study_summary.json").read_text())
+    assert [(r["trial"], r["step"], r["status"]) for r in rows] == [
+        ("", "scale", "ok"), ("walk1", "ik", "ok")]
+    # the static pose's marker errors before placement (the generic markers on the scaled
+    # model): centimetres, not the metres of a wrong model or units
+    assert 0 < rows[0]["marker_rms_mean_m"] < rows[0]["marker_rms_max_m"] < 0.15
+    log = (out / "subject01" / "walk1" / "ik.log").read_text().splitlines()[0]
+    assert f"--model {out}/subject01/scale/subject01_simbody.xml" in log, log
+    assert (out / "subject01" / "scale.log").read_text().startswith(
+        f"tsmc scale --setup {setup} -o {out}/subject01/scale")
+
+
 def test_the_cli_prints_the_counts_and_draws_no_bar_off_a_terminal(local_run, tmp_path,
                                                                     capsys):
     study, copy = _copies(local_run, tmp_path)

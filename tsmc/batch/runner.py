@@ -1,8 +1,9 @@
 """Run a study: its trials in parallel on local workers or a Dask cluster, then its table.
 
 :func:`run` reads the study (:func:`tsmc.batch.study.read_study`), keeps the trials of a
-shard when asked, makes one task per trial (:func:`tasks`) and runs them, the costliest
-first (:func:`longest_first`): on ``jobs``
+shard when asked, makes one task per trial (:func:`tasks`), after one per subject that
+scales its model (:func:`subject_tasks`), and runs them, the costliest first
+(:func:`longest_first`): on ``jobs``
 local worker processes (:func:`tsmc.batch.pool.run_local`) or, given a
 ``distributed.Client``, as tasks of its Dask cluster, the same function
 (:func:`tsmc.batch.worker.run_trial`) either way. A task that the cluster loses (its
@@ -21,7 +22,7 @@ from typing import Any
 
 import tsmc
 from tsmc.batch.pool import run_local
-from tsmc.batch.steps import estimated_cost
+from tsmc.batch.steps import estimated_cost, scaled_model
 from tsmc.batch.study import Study, TrialPlan, read_study
 from tsmc.batch.summary import write_tables
 from tsmc.batch.worker import one_line, row, run_trial
@@ -69,6 +70,15 @@ def tasks(trials: tuple[TrialPlan, ...], out: Path, *, force: bool) -> list[dict
     return [{"out": str(out), "subject": t.subject, "trial": t.name, "force": force,
              "steps": [{"name": s.name, "argv": list(s.argv), "source": s.source}
                        for s in t.steps]} for t in trials]
+
+
+def subject_tasks(trials: tuple[TrialPlan, ...], out: Path, *, force: bool) -> list[dict]:
+    """The scale task of each subject of ``trials`` that has a ``scale_setup``, in their
+    order (the trial ``""``: its folder is ``OUT/<subject>/scale/``)."""
+    setups = {t.subject: t.scale_setup for t in trials if t.scale_setup is not None}
+    return [{"out": str(out), "subject": subject, "trial": "", "force": force,
+             "steps": [{"name": "scale", "argv": [], "source": setup}]}
+            for subject, setup in setups.items()]
 
 
 def _failed_rows(task: dict, reason: str) -> list[dict[str, Any]]:
@@ -154,24 +164,50 @@ def run(study: str | Path | Study, out: str | Path, client: Any = None, *,
         i, n = shard
         trials = trials[i - 1::n]
         suffix = f".shard{i}of{n}"
-    work = tasks(trials, out, force=force)
-    total = sum(len(t["steps"]) for t in work)
-    results: dict[int, list[dict[str, Any]]] = {}
-    if client is not None:
-        finished = _run_dask(client, work)
-    else:
-        finished = run_local(work, jobs=jobs or os.cpu_count() or 1,
-                             failed=lambda k, reason: _failed_rows(work[k], reason),
-                             order=longest_first(work))
+    work, scales = tasks(trials, out, force=force), subject_tasks(trials, out, force=force)
+    total = sum(len(t["steps"]) for t in (*scales, *work))
     done = 0
+
+    def execute(batch: list[dict]) -> dict[int, list[dict[str, Any]]]:
+        nonlocal done
+        if client is not None:
+            finished = _run_dask(client, batch)
+        else:
+            finished = run_local(batch, jobs=jobs or os.cpu_count() or 1,
+                                 failed=lambda k, reason: _failed_rows(batch[k], reason),
+                                 order=longest_first(batch))
+        results = {}
+        for k, rows in finished:
+            results[k] = rows
+            done += len(rows)
+            if progress is not None:
+                progress(done, total, time.perf_counter() - started)
+        return results
+
     if progress is not None:
         progress(0, total, time.perf_counter() - started)
-    for k, rows in finished:
-        results[k] = rows
-        done += len(rows)
-        if progress is not None:
-            progress(done, total, time.perf_counter() - started)
-    rows = tuple(r for k in range(len(work)) for r in results[k])
+    scaled = execute(scales)  # every subject's scale before its trials
+    rows_of: dict[int, list[dict[str, Any]]] = {}
+    models: dict[str, str | None] = {}
+    for k, task in enumerate(scales):
+        ok = scaled[k][0]["status"] != "failed"
+        models[task["subject"]] = str(scaled_model(
+            task["steps"][0]["source"], out / task["subject"] / "scale")) if ok else None
+    runnable = []
+    for k, task in enumerate(work):
+        if task["subject"] not in models:
+            runnable.append(k)
+        elif models[task["subject"]] is None:
+            rows_of[k] = _failed_rows(task, f"not run: the scale of subject {task['subject']} "
+                                      "failed")
+            done += len(rows_of[k])
+        else:
+            task["scaled_model"] = models[task["subject"]]
+            runnable.append(k)
+    for j, found in execute([work[k] for k in runnable]).items():
+        rows_of[runnable[j]] = found
+    rows = (*(r for k in range(len(scales)) for r in scaled[k]),
+            *(r for k in range(len(work)) for r in rows_of[k]))
     tables = write_tables(out, rows, study=study.path, tsmc_version=tsmc.__version__,
                           suffix=suffix)
     return BatchResult(rows, tables, time.perf_counter() - started)

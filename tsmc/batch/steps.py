@@ -15,6 +15,10 @@ motion of ``ik``; ``cmc`` the adjusted kinematics and model of ``rra``, else the
 ``ik``; ``id`` and ``so`` the adjusted kinematics and model of ``rra``, else the motion of
 ``ik``. After a ``c3d`` step, the steps that take external loads take its ExternalLoads
 file unless their options name one.
+
+``scale`` (:data:`SUBJECT_STEPS`) is a subject's step, run once before its trials from the
+subject's ScaleTool setup: every trial step that takes a model takes the scaled model
+(:func:`scaled_model`), and rra's adjusted model after it.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ from tsmc.pipelines.options import (
     PATH_OPTIONS,
     add_c3d_options,
     add_cmc_options,
+    add_format_option,
     add_ik_options,
     c3d_config,
     cmc_config,
@@ -58,7 +63,8 @@ METRICS = (
     "constraint_violation_max",
 )
 """The study table's columns taken from a step's summary (``None`` where a step has none):
-marker RMS mean and max over the frames [m] (ik); the largest pelvis residual force [N]
+marker RMS mean and max over the frames [m] (ik; scale: RMS and max over the markers of
+the static pose); the largest pelvis residual force [N]
 and moment [N m] (cmc, rra), the largest reserve [N m] (cmc), the largest RMS task or
 tracking error among the tasks in metres and among those in radians (cmc, rra), the
 failed muscle redundancy solves (cmc) or failed frames (so); the largest constraint
@@ -88,6 +94,8 @@ class StepKind:
             step an option (:mod:`tsmc.batch.study`), besides ``model``, ``t0`` and ``t1``.
         cost_s: Its rough cost in CPU seconds per second of motion on a gait model, by
             which :func:`estimated_cost` orders the trials.
+        source_option: The option that takes the input in the subcommand (``None``: it is
+            the positional argument).
     """
 
     name: str
@@ -96,6 +104,7 @@ class StepKind:
     source: str
     settings: tuple[tuple[str, str], ...] = ()
     cost_s: float = 1.0
+    source_option: str | None = None
 
     def parser(self) -> argparse.ArgumentParser:
         """A parser of the subcommand's settings whose errors raise :class:`InputError`."""
@@ -159,6 +168,13 @@ def _run_so(args: argparse.Namespace, source: Path, folder: Path) -> dict:
                                      folder, trial=args.trial, format=args.format)
 
 
+def _run_scale(args: argparse.Namespace, source: Path, folder: Path) -> dict:
+    from tsmc.pipelines.scale import run_scale
+    from tsmc.pipelines.scale_outputs import write_scale
+
+    return write_scale(run_scale(source), folder, format=args.format or "sto")
+
+
 _LOADS = (("external_loads", "--external-loads"),)
 
 STEPS: dict[str, StepKind] = {
@@ -170,7 +186,28 @@ STEPS: dict[str, StepKind] = {
     "id": StepKind("id", add_id_options, _run_id, "motion", _LOADS, cost_s=0.1),
     "so": StepKind("so", add_so_options, _run_so, "motion", _LOADS, cost_s=0.5),
 }
-"""The steps a study can run, by name."""
+"""The steps a study's trials can run, by name."""
+
+SUBJECT_STEPS: dict[str, StepKind] = {
+    "scale": StepKind("scale", add_format_option, _run_scale, "scale_setup",
+                      source_option="--setup"),
+}
+"""The steps a subject runs once, before its trials: ``scale`` on its ``scale_setup``."""
+
+
+def scaled_model(setup: str | Path, folder: Path) -> Path:
+    """The model that ``tsmc scale --setup setup -o folder`` writes for later steps: the
+    MJCF of its final model (markers placed when the setup places them), the conversion
+    of that ``.osim`` with its OpenSim muscles, so no step converts it again.
+
+    Raises:
+        FileFormatError: A malformed setup.
+    """
+    from tsmc.io.scale_setup import read_scale_setup
+    from tsmc.pipelines.scale_outputs import output_paths
+
+    spec = read_scale_setup(setup)
+    return output_paths(spec.name, spec, folder)["mjcf"]
 
 UPSTREAM: dict[str, tuple[str, ...]] = {
     "c3d": (), "ik": ("c3d",), "rra": ("ik",), "cmc": ("rra", "ik"), "id": ("rra", "ik"),
@@ -184,7 +221,9 @@ def products(name: str, args: argparse.Namespace, source: Path, folder: Path
     """What a later step takes from step ``name`` run on ``source`` into ``folder``:
     ``goals`` and ``motion`` (ik), ``motion`` and, when one was written, ``model``, the
     adjusted model, ``.osim`` before MJCF (rra); ``markers`` and ``external_loads``
-    (c3d); nothing from the other steps."""
+    (c3d); ``model``, the scaled model (scale); nothing from the other steps."""
+    if name == "scale":
+        return {"model": scaled_model(source, folder)}
     if name == "c3d":
         from tsmc.pipelines.c3d_export import output_paths as c3d_paths
 
@@ -217,9 +256,12 @@ def chained_inputs(name: str, produced: Mapping[str, Mapping[str, Path]],
                    argv: list[str]) -> tuple[Path | None, list[str]]:
     """Step ``name``'s input from the :func:`products` of the trial's earlier steps
     (``produced``, by step; ``None`` when none gives it) and the options they add to its
-    ``argv``: ``--model`` for rra's adjusted model, ``--external-loads`` for c3d's loads
-    unless ``argv`` names some."""
+    ``argv``: ``--model`` for the subject's scaled model (``produced['scale']``) and then
+    for rra's adjusted model, ``--external-loads`` for c3d's loads unless ``argv`` names
+    some."""
     kind, more = STEPS[name], []
+    if "scale" in produced and "model" in kind.options():
+        more += ["--model", str(produced["scale"]["model"])]
     upstream = upstream_step(name, list(produced))
     source = None
     if upstream is not None:
@@ -260,7 +302,7 @@ def estimated_cost(steps: list[dict]) -> float:
     for step in steps:
         t0, t1 = (_option_value(step["argv"], o) for o in ("--t0", "--t1"))
         seconds = t1 - t0 if t0 is not None and t1 is not None and t1 > t0 else 1.0
-        total += STEPS[step["name"]].cost_s * seconds
+        total += (STEPS.get(step["name"]) or SUBJECT_STEPS[step["name"]]).cost_s * seconds
     return total
 
 
@@ -306,7 +348,8 @@ def parse_step(kind: StepKind, argv: list[str]) -> argparse.Namespace:
 
 def command_line(kind: StepKind, source: Path, argv: list[str], folder: Path) -> str:
     """The single command that does what the step does."""
-    return shlex.join(["tsmc", kind.name, str(source), *argv, "-o", str(folder)])
+    given = [str(source)] if kind.source_option is None else [kind.source_option, str(source)]
+    return shlex.join(["tsmc", kind.name, *given, *argv, "-o", str(folder)])
 
 
 def _largest(values: Mapping[str, float] | None) -> float | None:
@@ -321,8 +364,9 @@ def summary_metrics(summary: Mapping[str, Any]) -> dict[str, Any]:
     if failures is None and "failed_frames" in summary:  # so
         failures = len(summary["failed_frames"])
     return {
-        "marker_rms_mean_m": summary.get("marker_rms_mean_m"),
-        "marker_rms_max_m": summary.get("marker_rms_max_m"),
+        "marker_rms_mean_m": summary.get("marker_rms_mean_m",
+                                         summary.get("marker_error_rms_m")),  # scale's
+        "marker_rms_max_m": summary.get("marker_rms_max_m", summary.get("marker_error_max_m")),
         "residual_force_max_N": _largest(summary.get("residual_force_max_N")),
         "residual_moment_max_Nm": _largest(summary.get("residual_moment_max_Nm")),
         "reserve_max_Nm": summary.get("reserve_max_Nm"),

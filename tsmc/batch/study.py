@@ -26,8 +26,10 @@ merge key by key. ``model``, ``ik_setup`` (ik's ``--setup``), ``external_loads``
 files its first steps read: ``markers`` (ik), ``goals`` (what ``cmc`` tracks) or
 ``motion`` (the coordinates ``rra``, ``id`` and ``so`` read). A step after another takes
 that one's outputs instead (:data:`tsmc.batch.steps.UPSTREAM`): ``["ik", "rra", "cmc"]``
-runs CMC on RRA's adjusted kinematics and model. Paths are relative to the study file;
-absolute paths work too.
+runs CMC on RRA's adjusted kinematics and model. A subject's ``scale_setup`` (an OpenSim
+ScaleTool setup) scales its model once, before its trials, and their steps take the scaled
+model (``model`` is then not needed). Paths are relative to the study file; absolute paths
+work too.
 
 :func:`read_study` checks everything before any step runs: every key is known, every file
 exists, names are unique and every step's options parse with its subcommand's arguments
@@ -47,13 +49,14 @@ from typing import Any
 
 from tsmc.batch.steps import STEPS, UPSTREAM, parse_step, step_argv, step_kind, upstream_step
 from tsmc.batch.toml_lines import key_lines, line_of
-from tsmc.errors import FileFormatError, InputError
+from tsmc.errors import FileFormatError, InputError, TsmcError
+from tsmc.io.scale_setup import read_scale_setup
 
 SETTINGS = ("steps", "model", "ik_setup", "external_loads", "t0", "t1", *STEPS)
 """Keys that ``[defaults]``, a subject and a trial may each set."""
 
 _TOP = ("defaults", "subject")
-_SUBJECT = ("name", "trial", *SETTINGS)
+_SUBJECT = ("name", "trial", "scale_setup", *SETTINGS)
 _INPUTS = ("markers", "goals", "motion")
 _TRIAL = ("name", *_INPUTS, *SETTINGS)
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
@@ -77,11 +80,13 @@ class StepPlan:
 
 @dataclass(frozen=True)
 class TrialPlan:
-    """A trial of a subject and its steps, in the order they run."""
+    """A trial of a subject and its steps, in the order they run; ``scale_setup``: the
+    subject's ScaleTool setup (absolute), whose scaled model its steps take, or ``None``."""
 
     subject: str
     name: str
     steps: tuple[StepPlan, ...]
+    scale_setup: str | None = None
 
 
 @dataclass(frozen=True)
@@ -148,6 +153,9 @@ class _Reader:
                         and all(isinstance(s, str) for s in value)):
                     raise self.fail(at, "expected a list of step names")
                 for step in value:
+                    if step == "scale":
+                        raise self.fail(at, "scale is a subject's step, run before its "
+                                        "trials: set the subject's scale_setup")
                     if step not in STEPS:
                         raise self.fail(at, f"unknown step {step!r}; valid steps: "
                                         f"{', '.join(STEPS)}")
@@ -170,11 +178,11 @@ class _Reader:
         return merged
 
     def step(self, kind_name: str, settings: Mapping, trial: Mapping, where: tuple,
-             earlier: list[str]) -> StepPlan:
+             earlier: list[str], scaled: bool) -> StepPlan:
         kind = step_kind(kind_name)
         options = kind.options()
         argv: list[str] = []
-        if "model" in options:
+        if "model" in options and not scaled:
             if "model" not in settings:
                 raise self.fail(where, "no model: set model in the trial, its subject or "
                                 "[defaults]")
@@ -190,7 +198,8 @@ class _Reader:
             except InputError as exc:
                 raise self.fail(at, str(exc)) from None
         try:
-            parse_step(kind, argv)
+            # a scaled subject's steps get the scaled model when they run
+            parse_step(kind, ["--model", "scaled", *argv] if scaled else argv)
         except InputError as exc:
             option = re.search(r"argument --([\w-]+)", str(exc))
             at = located.get(option.group(1)) if option else None
@@ -244,6 +253,14 @@ def read_study(path: str | Path) -> Study:
                               f"{seen[name]})")
         seen[name] = line_of(reader.lines, (*where, "name"))
         settings = reader.settings(subject, where, defaults)
+        scale_setup = None
+        if "scale_setup" in subject:
+            at = (*where, "scale_setup")
+            scale_setup = reader.file(subject["scale_setup"], at)
+            try:
+                read_scale_setup(scale_setup)
+            except TsmcError as exc:
+                raise reader.fail(at, str(exc)) from None
         names: dict[str, int | None] = {}
         subject_trials = subject.get("trial", [])
         if not isinstance(subject_trials, list) or not subject_trials:
@@ -263,6 +280,7 @@ def read_study(path: str | Path) -> Study:
                                   "the trial")
             steps = merged["steps"][0]
             trials.append(TrialPlan(name, trial_name, tuple(
-                reader.step(step, merged, files, at, earlier=list(steps[:k]))
-                for k, step in enumerate(steps))))
+                reader.step(step, merged, files, at, earlier=list(steps[:k]),
+                            scaled=scale_setup is not None)
+                for k, step in enumerate(steps)), scale_setup))
     return Study(path, tuple(trials))

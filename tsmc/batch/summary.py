@@ -20,12 +20,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from tsmc.batch.steps import STEPS
+from tsmc.batch.steps import STEPS, SUBJECT_STEPS
 from tsmc.batch.worker import ROW_KEYS
 from tsmc.io.atomic import atomic_text, output_set
 
 Row = Mapping[str, Any]
-_WORST_BY = {"c3d": ("wall_s", "wall time"),
+_WORST_BY = {"scale": ("marker_rms_max_m", "static marker error"),
+             "c3d": ("wall_s", "wall time"),
              "ik": ("marker_rms_max_m", "marker RMS"),
              "rra": ("residual_force_max_N", "pelvis residual force"),
              "cmc": ("residual_force_max_N", "pelvis residual force"),
@@ -74,14 +75,14 @@ def format_report(rows: Sequence[Row], *, study: Path, tsmc_version: str) -> str
         lines += [f"| {r['subject']} | {r['trial']} | {r['step']} | "
                   f"{str(r['reason']).replace('|', '/')} | {r['log']} |" for r in failed]
         lines.append("")
-    for step in STEPS:
+    for step in (*SUBJECT_STEPS, *STEPS):
         done = [r for r in rows if r["step"] == step and r["status"] != "failed"]
         if not done:
             continue
         key, label = _WORST_BY[step]
         done.sort(key=lambda r: -(r[key] if r[key] is not None else math.inf))
-        if step == "ik":
-            lines += ["## ik, worst marker RMS first", "",
+        if step in ("scale", "ik"):
+            lines += [f"## {step}, worst {label} first", "",
                       "| subject | trial | status | marker RMS mean [mm] | max [mm] | "
                       "constraint violation | wall [s] |", "|---|---|---|---|---|---|---|"]
             lines += [f"| {r['subject']} | {r['trial']} | {r['status']} | "

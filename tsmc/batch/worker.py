@@ -1,15 +1,16 @@
 """One trial's steps in order, in one process: the task that local workers and Dask run.
 
 :func:`run_trial` takes a task (a JSON-ready dict made by :func:`tsmc.batch.runner.tasks`:
-the output folder, the subject, the trial, ``force`` and each step's name, arguments and
-input) and returns one study-table row per step. Each step runs in
-``OUT/<subject>/<trial>/<step>/`` unless it is up to date
+the output folder, the subject, the trial, ``force``, each step's name, arguments and
+input, and the subject's ``scaled_model`` when it has one) and returns one study-table
+row per step. Each step runs in ``OUT/<subject>/<trial>/<step>/`` unless it is up to date
 (:func:`tsmc.batch.manifest.is_up_to_date`, status ``skipped``); its outputs appear all or
 none (:func:`tsmc.io.atomic.output_set`), then its manifest entry. A step that raises is
 ``failed`` with a one-line reason and the traceback in ``OUT/<subject>/<trial>/<step>.log``
 (every step writes that log: the equivalent command, the status, warnings); the steps
 after it are ``failed`` with the reason that it failed, and the trial's other work and
-every other trial go on.
+every other trial go on. A subject's scale is a task of its own with the trial ``""``:
+``OUT/<subject>/scale/``.
 
 ``python -m tsmc.batch.worker`` is a local worker: it reads one task a line (JSON) on
 stdin and writes each task's rows as one line on its original stdout (what the steps
@@ -46,6 +47,7 @@ from tsmc.batch.manifest import (
 from tsmc.batch.steps import (
     METRICS,
     STEPS,
+    SUBJECT_STEPS,
     chained_inputs,
     command_line,
     parse_step,
@@ -55,6 +57,9 @@ from tsmc.batch.steps import (
 from tsmc.errors import TsmcError
 from tsmc.io.atomic import STAGING_PREFIX, atomic_text
 from tsmc.pipelines.options import PATH_OPTIONS
+
+KINDS = {**SUBJECT_STEPS, **STEPS}
+"""Every step a task can hold: a subject's (scale) or a trial's."""
 
 ROW_KEYS = ("subject", "trial", "step", "status", "wall_s", *METRICS, "reason", "log")
 """The columns of the study table, in order."""
@@ -94,12 +99,14 @@ def _run_step(task: dict, step: dict, folders: dict[str, Path],
     """Run ``step`` (or skip it, up to date) and return its row; when it ends ``ok`` or
     ``skipped``, ``produced[step]`` gets what later steps take from it."""
     out, subject, trial = Path(task["out"]), task["subject"], task["trial"]
-    kind = STEPS[step["name"]]
+    kind = KINDS[step["name"]]
     folder = folders[kind.name]
     log = Path(subject) / trial / f"{kind.name}.log"
     argv = list(step["argv"])
-    chained, more = chained_inputs(kind.name, produced, argv)
-    argv += more  # rra's adjusted model, c3d's external loads
+    chained = None
+    if kind.name in STEPS:
+        chained, more = chained_inputs(kind.name, produced, argv)
+        argv += more  # the scaled model, rra's adjusted model, c3d's external loads
     source = Path(step["source"]) if step["source"] is not None else chained
     lines = [command_line(kind, source, argv, folder)]
     started = time.perf_counter()
@@ -146,9 +153,11 @@ def run_trial(task: dict) -> list[dict[str, Any]]:
     from threadpoolctl import threadpool_limits
 
     out = Path(task["out"]) / task["subject"] / task["trial"]
-    folders = {name: out / name for name in STEPS}
+    folders = {name: out / name for name in KINDS}
     rows: list[dict[str, Any]] = []
     produced: dict[str, dict[str, Path]] = {}
+    if task.get("scaled_model"):
+        produced["scale"] = {"model": Path(task["scaled_model"])}
     with threadpool_limits(limits=1):
         for step in task["steps"]:
             if rows and rows[-1]["status"] == "failed":
