@@ -8,15 +8,18 @@ Every control interval Δ (default 10 ms) starting at t_k, on a
    Eqs. 31–33; tasks of equal priority stacked into one level,
    :func:`~tsmc.control.priority.solve_priority`) gives the tracking errors of t_k and
    the accelerations q̈_k (:func:`~tsmc.control.loop.control_step`);
-2. **look-ahead**: the plant is set to the state predicted for the interval's end,
-   (q̂, q̂̇) = (q_k ⊕ (q̇_k Δ + q̈_k Δ²/2), q̇_k + q̈_k Δ) (:func:`predicted_state`), with
-   the external loads of t_k + Δ, and the controller evaluated there at t_k + Δ gives the
-   generalized forces τ of the interval on every DoF, the root (pelvis) included. This is
-   OpenSim CMC's timing: its static optimisation meets the desired accelerations of the
-   target time t_k + Δ, at the state and loads of that time, with the tracking errors of
-   t_k (under the coordinates' Eq. (35) the errors at (q̂, q̂̇) are those of t_k to first
-   order). Planned at t_k with loads of another instant, the residuals carry the loads'
-   change over the interval, which at heel strike is tens of newtons;
+2. **look-ahead**: the plant is set to the state predicted for the interval's midpoint,
+   (q̂, q̂̇) = (q_k ⊕ (q̇_k Δ/2 + q̈_k Δ²/8), q̇_k + q̈_k Δ/2) (:func:`predicted_state`),
+   with the external loads of t_k + Δ/2, and the controller evaluated there at
+   t_k + Δ/2 (the desired accelerations of that time, with the tracking errors of t_k)
+   gives the generalized forces τ of the interval on every DoF, the root (pelvis)
+   included. τ and the loads are held over the interval, so the interval's accelerations
+   are those of its midpoint, which equal their mean over the interval to O(Δ²): the
+   desired motion's jerk leaves no bias. Planned for the interval's end t_k + Δ (OpenSim
+   CMC's target time, whose controls then ramp between nodes), a held τ runs ahead of the
+   desired accelerations by the jerk × Δ/2 throughout the interval, the feedback settles
+   on a tracking error that undoes it, and the residuals carry m × jerk × Δ/2 (at heel
+   strike about 8 N on the pelvis of a 73 kg model at Δ = 10 ms);
 3. *muscles*: the redundancy problem, Eq. (43), splits τ into muscle activations a* and
    reserve/residual forces β (:mod:`tsmc.solvers.redundancy`, built once, warm-started),
    written in independent coordinates, Zᵀ (R_m f + S β) = Zᵀ τ
@@ -39,10 +42,11 @@ Every control interval Δ (default 10 ms) starting at t_k, on a
    MuJoCo's Euler step after each step.
 
 Records. The state, tracking errors, activations and excitations are those of t_k. The
-forces (τ, reserves, residuals) of t_k + Δ are those planned for it (the interval's
-means of the reserves applied, with feedback), as OpenSim records the controls it
-computes for its target time; those of t_0 are the controller's at the initial state,
-where the run starts in the activations that meet them.
+forces (τ, reserves, residuals) of t_k are the mean of the two intervals around it (each
+interval's plan, with the mean of the reserves applied under feedback: values of its
+midpoint), :func:`centred_to_grid`; those of t_0 are the controller's at the initial
+state, where the run starts in the activations that meet them, and those of the last
+time extrapolate the last two intervals' linearly.
 
 Reserve feedback. Over an interval the muscles do not deliver the generalized force that
 Eq. (43) planned: their activations move from a(t_k) towards a* with the activation
@@ -54,7 +58,7 @@ reserve DoF is therefore added to β* (clipped to βᵐᵃˣ, or to the widened 
 stay the prime movers and the reserves take only the within-interval shortfall, which the
 report gives (``reserve_feedback_max_Nm``: largest interval mean of applied − planned).
 Held loads. Measured loads are data, sampled once per interval like the goals: their
-generalized force Jᵀ(q) [M; F] is taken from the data at the interval's end t_k + Δ, with
+generalized force Jᵀ(q) [M; F] is taken from the data at the interval's midpoint, with
 the point and Jacobian at the predicted state (q̂, q̂̇), the loads the interval's forces
 were planned with, and held over the interval. Re-evaluated at every stage, a ground reaction
 whose point stays fixed in the ground acts as a spring on the light foot segments, and
@@ -207,7 +211,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             if stage.applied:  # interval k - 1, planned for t_k
                 rec_beta[k] = np.mean(stage.applied, axis=0)
         clock = _time.perf_counter()
-        # the state of t_k: its tracking errors, and q̈ to predict the state of t_k + Δ
+        # the state of t_k: its tracking errors, and q̈ to predict the state of t_k + Δ/2
         ext = None if loads is None else loads.generalized_force(plant, t)
         if ext is not None:
             plant.update(qfrc_external=ext)
@@ -225,12 +229,12 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             continue
 
         clock = _time.perf_counter()
-        q_next, v_next = predicted_state(plant, q, v, control.result.qdd, dt)
-        plant.set_state(q_next, v_next)
-        ext = None if loads is None else loads.generalized_force(plant, t + dt)
+        q_mid, v_mid = predicted_state(plant, q, v, control.result.qdd, dt / 2)
+        plant.set_state(q_mid, v_mid)
+        ext = None if loads is None else loads.generalized_force(plant, t + dt / 2)
         if ext is not None:
             plant.update(qfrc_external=ext)
-        result = control_step(plant, level_rows, c_model, t + dt, tau0=cfg.tau0,
+        result = control_step(plant, level_rows, c_model, t + dt / 2, tau0=cfg.tau0,
                               feedback=control.feedback).result
         tau = result.tau
         plant.set_state(q, v)
@@ -305,6 +309,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     drift_max = float(np.max(loop.drift))
     timing["integration"] = loop.timings["integration"] + loop.timings["projection"]
 
+    rec_beta, rec_plan, rec_tau = (centred_to_grid(r) for r in (rec_beta, rec_plan, rec_tau))
     coordinate_labels = qpos_labels(model)
     as_actuators = residuals_as_actuators(model, acts, rec_q, rec_beta)
     muscle_names = tuple(object_names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)[i] for i in ids)
@@ -336,11 +341,22 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     )
 
 
+def centred_to_grid(records: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(T, ...)`` records at the control times t_k from rows 1..T−1 that hold the values
+    of the intervals' midpoints t_k − Δ/2 (row 0 holds t_0's): row k is the mean of rows k
+    and k + 1, the last row extrapolates rows T − 2 and T − 1 by half an interval."""
+    grid = records.copy()
+    if len(records) > 2:
+        grid[1:-1] = 0.5 * (records[1:-1] + records[2:])
+        grid[-1] = 1.5 * records[-1] - 0.5 * records[-2]
+    return grid
+
+
 def predicted_state(plant: Plant, q: NDArray[np.float64], v: NDArray[np.float64],
                     qdd: NDArray[np.float64], interval: float
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(q, q̇) one interval Δ ahead with q̈ held: q ⊕ (q̇ Δ + q̈ Δ²/2) and q̇ + q̈ Δ
-    (``mj_integratePos``, so ball and free joints stay unit quaternions)."""
+    """(q, q̇) a time Δ (``interval``) ahead with q̈ held: q ⊕ (q̇ Δ + q̈ Δ²/2) and
+    q̇ + q̈ Δ (``mj_integratePos``, so ball and free joints stay unit quaternions)."""
     q_next = np.array(q, dtype=np.float64)
     mujoco.mj_integratePos(plant.model, q_next, v + 0.5 * interval * qdd, interval)
     return q_next, v + interval * qdd

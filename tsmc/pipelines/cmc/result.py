@@ -19,8 +19,9 @@ __all__ = ["CmcResult"]
 class CmcResult:
     """A CMC run sampled at the control times t_k (K intervals: K + 1 samples).
 
-    Controls and forces at t_k are those applied over [t_k, t_k + Δ]; the last ones are
-    computed but not applied.
+    Excitations at t_k are those applied over [t_k, t_k + Δ] (the last ones are computed
+    but not applied); forces (τ, reserves, residuals) at t_k are the mean of the two
+    intervals around it (:func:`~tsmc.pipelines.cmc.loop.centred_to_grid`).
 
     Attributes:
         mode: ``'task'`` or ``'joint'``.
