@@ -73,7 +73,8 @@ def register(sub) -> None:
                         help="output folder (with --init: the folder of the study.toml "
                         "written)")
     parser.add_argument("--init", metavar="DIR", default=None,
-                        help="write OUT/study.toml, a starter study of the .trc files in "
+                        help="write OUT/study.toml, a starter study of the .trc and .c3d "
+                        "files in "
                         "DIR, and run nothing")
     parser.add_argument("--jobs", type=_jobs, default=None, metavar="N",
                         help="local worker processes, one math-library thread each "

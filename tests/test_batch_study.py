@@ -3,6 +3,7 @@ naming the key and its line; the starter study of ``--init``."""
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 from pathlib import Path
@@ -169,6 +170,22 @@ def test_the_starter_study_of_the_gait_folder_reads(data_dir, tmp_path):
     walk = next(t for t in study.trials if t.name == "subject01_walk1")
     (ik,) = walk.steps
     assert "--setup" in ik.argv and ik.source.endswith("subject01_walk1.trc")
+
+
+def test_the_starter_study_of_the_c3d_folder_converts_then_tracks(data_dir, tmp_path):
+    study_file = tmp_path / "study.toml"
+    text = starter_study(data_dir / "c3d", study_file)
+    assert 'steps = ["c3d", "ik"]' in text  # its loads come from the c3d step
+    study_file.write_text(text.replace('"MODEL.osim"', json.dumps(
+        str(data_dir / "gait2354" / "subject01_simbody.osim"))))
+    (walking,) = [t for t in read_study(study_file).trials if t.name == "walking2"]
+    assert [s.name for s in walking.steps] == ["c3d", "ik"]
+    assert walking.steps[0].source.endswith("walking2.c3d") and walking.steps[1].source is None
+
+
+def test_the_starter_study_names_the_scale_setup_for_the_user_to_enable(data_dir, tmp_path):
+    text = starter_study(data_dir / "gait2354", tmp_path / "study.toml")
+    assert re.search(r'^# scale_setup = ".*subject01_Setup_Scale\.xml"', text, re.M), text
 
 
 def test_init_writes_a_study_and_keeps_an_existing_one(folder, tmp_path, capsys):

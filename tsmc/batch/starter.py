@@ -1,8 +1,10 @@
-"""A starter study from a folder of ``.trc`` files (``tsmc batch --init DIR``).
+"""A starter study from a folder of ``.trc`` and ``.c3d`` files (``tsmc batch --init DIR``).
 
 :func:`starter_study` makes one subject named after the folder with a trial per ``.trc``
-file (named by its stem), the steps ``["ik"]``, and what it finds beside them: the first
-``.osim`` model (else a placeholder to edit), an IK setup (``*Setup_IK*.xml``) and, for a
+or ``.c3d`` file (named by its stem), the steps ``["ik"]`` (``["c3d", "ik"]`` for a C3D
+trial, whose ExternalLoads the c3d step writes), and what it finds beside them: the first
+``.osim`` model (else a placeholder to edit), an IK setup (``*Setup_IK*.xml``), a ScaleTool
+setup (``*Setup_Scale*.xml``, written as a commented ``scale_setup`` to enable) and, for a
 trial ``X.trc``, the external loads ``X_grf.xml``. Paths are written relative to the
 study file.
 """
@@ -32,14 +34,14 @@ def starter_study(folder: str | Path, study_file: str | Path) -> str:
     relative to ``study_file``'s folder.
 
     Raises:
-        InputError: ``folder`` is not a folder or holds no ``.trc`` file.
+        InputError: ``folder`` is not a folder or holds no ``.trc`` or ``.c3d`` file.
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"{folder}: not a folder (--init)")
-    trials = sorted(folder.glob("*.trc"))
+    trials = sorted([*folder.glob("*.trc"), *folder.glob("*.c3d")])
     if not trials:
-        raise InputError(f"{folder}: no .trc file (--init)")
+        raise InputError(f"{folder}: no .trc or .c3d file (--init)")
     base = Path(os.path.abspath(study_file)).parent
 
     def rel(path: Path) -> str:
@@ -60,10 +62,20 @@ def starter_study(folder: str | Path, study_file: str | Path) -> str:
     ]
     if setups:
         lines.append(f"ik_setup = {rel(setups[0])}")
-    for trc in trials:
-        lines += ["", "[[subject.trial]]", f"name = {json.dumps(_name(trc.stem))}",
-                  f"markers = {rel(trc)}"]
-        loads = trc.with_name(f"{trc.stem}_grf.xml")
+    scales = sorted(folder.glob("*Setup_Scale*.xml"))
+    if scales:
+        lines.append(f"# scale_setup = {rel(scales[0])}  # scale the model first")
+    names = [_name(t.stem) for t in trials]
+    for trial in trials:
+        name = _name(trial.stem)
+        if names.count(name) > 1:  # walk1.trc beside walk1.c3d
+            name = _name(f"{trial.stem}_{trial.suffix[1:]}")
+        lines += ["", "[[subject.trial]]", f"name = {json.dumps(name)}",
+                  f"markers = {rel(trial)}"]
+        if trial.suffix == ".c3d":
+            lines.append('steps = ["c3d", "ik"]')
+            continue
+        loads = trial.with_name(f"{trial.stem}_grf.xml")
         if loads.is_file():
             lines.append(f"external_loads = {rel(loads)}")
     return "\n".join(lines) + "\n"
