@@ -74,8 +74,7 @@ def register(sub) -> None:
                         "written)")
     parser.add_argument("--init", metavar="DIR", default=None,
                         help="write OUT/study.toml, a starter study of the .trc and .c3d "
-                        "files in "
-                        "DIR, and run nothing")
+                        "files in DIR, and run nothing")
     parser.add_argument("--jobs", type=_jobs, default=None, metavar="N",
                         help="local worker processes, one math-library thread each "
                         "(default: the number of cores)")
