@@ -4,6 +4,11 @@ Files are parsed with the standard library's expat, never expanding entities: a 
 with a ``DOCTYPE`` (and so any ``ENTITY`` declaration) is rejected. Every element keeps the
 line it starts on and its parent, so that errors name the file, the line and an element
 path such as ``ForceSet/objects/PointActuator[@name='FX']/point``.
+
+Older OpenSim layouts (OpenSim 2.x type names such as ``rdCMC_Joint``, the ``<Force>`` and
+``<GeneralizedForce>`` entries of an unversioned ``<ActuatorSet>``) are renamed to OpenSim
+4.6's when the file is loaded (:func:`tsmc.io.legacy.modernise`), so every reader sees one
+set of names; messages still name the elements as the file writes them.
 """
 
 from __future__ import annotations
@@ -15,13 +20,25 @@ from pathlib import Path, PurePosixPath
 from xml.parsers import expat
 
 from tsmc.errors import FileFormatError
+from tsmc.io.legacy import UNVERSIONED, modernise, old_names
 
 #: Texts that OpenSim uses for "no value".
 UNASSIGNED = ("", "unassigned")
 
 
+#: Version of an ``OpenSimDocument`` without a ``Version`` attribute: read as written.
+CURRENT = 10**9
+
+
 class XmlDocument:
-    """A parsed XML file that remembers each element's line and parent, for errors."""
+    """A parsed XML file that remembers each element's line and parent, for errors.
+
+    Attributes:
+        version: The document's OpenSim version (``Version`` of ``<OpenSimDocument>``,
+            :data:`~tsmc.io.legacy.UNVERSIONED` without it, :data:`CURRENT` when the
+            attribute is absent).
+        originals: ``{element: tag as written}`` of the elements renamed or added on load.
+    """
 
     def __init__(
         self,
@@ -34,21 +51,40 @@ class XmlDocument:
         self.root = root
         self.lines = lines
         self.parents = parents
+        self.version = self._version()
+        top = root.find("*") if root.tag == "OpenSimDocument" else root
+        self.originals = {} if top is None else modernise(top, parents, self.version)
 
     @classmethod
     def load(cls, path: str | Path) -> XmlDocument:
-        """Parse ``path`` (see :func:`parse_xml`)."""
+        """Parse ``path`` (see :func:`parse_xml`) and bring old names up to date."""
         path = Path(path)
         root, lines, parents = parse_xml(path)
         return cls(path, root, lines, parents)
 
+    def _version(self) -> int:
+        if self.root.tag != "OpenSimDocument":
+            return UNVERSIONED
+        raw = self.root.get("Version")
+        if raw is None:
+            return CURRENT
+        try:
+            return int(raw.strip())
+        except ValueError:
+            raise FileFormatError(
+                self.path, f"OpenSimDocument: Version '{raw}' is not an integer such as "
+                "30000 (OpenSim 3.0) or 40000 (OpenSim 4.0)", line=self.lines.get(self.root)
+            ) from None
+
     def where(self, element: ET.Element) -> str:
-        """Element path such as ``ForceSet/objects/PointActuator[@name='FX']/point``."""
+        """Element path such as ``ForceSet/objects/PointActuator[@name='FX']/point``, with
+        the tags the file writes."""
         parts = []
         node: ET.Element | None = element
         while node is not None:
+            tag = self.originals.get(node, node.tag)
             name = node.get("name")
-            parts.append(node.tag if name is None else f"{node.tag}[@name='{name}']")
+            parts.append(tag if name is None else f"{tag}[@name='{name}']")
             node = self.parents.get(node)
         return "/".join(reversed(parts))
 
@@ -67,8 +103,10 @@ class XmlDocument:
             found = self.root.find(tag)
             if found is not None:
                 return found
+        older = "".join(f" or <{name}>" for name in old_names(tag))
         raise self.error(
-            self.root, f"expected a <{tag}> element (as the root or inside <OpenSimDocument>)"
+            self.root, f"expected a <{tag}>{older} element (as the root or inside "
+            "<OpenSimDocument>)"
         )
 
     def follow_file(self, element: ET.Element, tag: str) -> tuple[XmlDocument, ET.Element]:
