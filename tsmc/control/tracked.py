@@ -178,12 +178,15 @@ def coordinate_levels(
                    kd if gains[1] is None else gains[1], 1.0) for name in columns]
     else:
         chosen = []
+        missing = [t for t in tasks if t.on and t.active and t.coordinate not in scalar]
+        if missing:
+            task, more = missing[0], [t.coordinate for t in missing[1:]]
+            also = f"; the set's {', '.join(more)} are not in the model either" if more else ""
+            raise UnknownNameError("coordinate", task.coordinate, scalar,
+                                   where=f"{task.where} (CMC task '{task.name}'{also})")
         for task in tasks:
             if not (task.on and task.active):
                 continue
-            if task.coordinate not in scalar:
-                raise UnknownNameError("coordinate", task.coordinate, scalar,
-                                       where=f"CMC task '{task.name}'")
             if task.coordinate not in columns:
                 raise UnknownNameError("goal column", task.coordinate, list(columns),
                                        where=f"{path} (CMC task '{task.name}')")

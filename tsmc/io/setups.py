@@ -113,6 +113,7 @@ class CmcJointTask:
         kp: Position gain [1/s^2].
         kv: Velocity gain [1/s].
         ka: Acceleration gain [1].
+        where: ``file:line`` of the task, for messages (``""`` when not read from a file).
     """
 
     name: str
@@ -123,6 +124,7 @@ class CmcJointTask:
     kp: float
     kv: float
     ka: float
+    where: str = ""
 
 
 @dataclass(frozen=True)
@@ -383,6 +385,7 @@ def read_cmc_tasks(path: str | Path) -> tuple[CmcJointTask, ...]:
                 kp=first("kp", 1.0),
                 kv=first("kv", 0.5),
                 ka=first("ka", 1.0),
+                where=f"{doc.path}:{doc.lines.get(task, 0)}",
             )
         )
     return tuple(tasks)
