@@ -187,23 +187,25 @@ def test_every_old_type_name_reads_as_the_new(tmp_path: Path) -> None:
         assert spec.kind == KINDS[new]
 
 
-def test_messages_name_elements_as_written(tmp_path: Path) -> None:
-    text = ('<OpenSimDocument Version="20302">\n<rdCMC_TaskSet><objects>\n'
-            '<rdCMC_Joint name="hip"><coordinate>q</coordinate>\n<kp>fast</kp>'
-            '</rdCMC_Joint></objects></rdCMC_TaskSet></OpenSimDocument>')
-    with pytest.raises(FileFormatError) as caught:
-        read_cmc_tasks(_write(tmp_path, text))
-    assert caught.value.line == 4
-    assert "rdCMC_TaskSet/objects/rdCMC_Joint[@name='hip']/kp" in str(caught.value)
+NAMED_AS_WRITTEN = [
+    # (reader, text, line, text the message must contain)
+    (read_cmc_tasks, '<OpenSimDocument Version="20302">\n<rdCMC_TaskSet><objects>\n'
+     '<rdCMC_Joint name="hip"><coordinate>q</coordinate>\n<kp>fast</kp>'
+     '</rdCMC_Joint></objects></rdCMC_TaskSet></OpenSimDocument>', 4,
+     "rdCMC_TaskSet/objects/rdCMC_Joint[@name='hip']/kp: expected numeric values"),
+    (read_actuator_set, "<ActuatorSet><objects>\n<Force name='F'><body_B>b</body_B>\n"
+     "<point_B>1 2</point_B></Force></objects></ActuatorSet>", 3,
+     "ActuatorSet/objects/Force[@name='F']/point_B: expected 3 numeric values"),
+]
 
 
-def test_renamed_property_keeps_its_name_in_messages(tmp_path: Path) -> None:
-    text = "<ActuatorSet><objects>\n<Force name='F'><body_B>b</body_B>\n" \
-           "<point_B>1 2</point_B></Force></objects></ActuatorSet>"
+@pytest.mark.parametrize(("reader", "text", "line", "expected"), NAMED_AS_WRITTEN)
+def test_messages_name_elements_as_written(tmp_path: Path, reader, text: str, line: int,
+                                           expected: str) -> None:
     with pytest.raises(FileFormatError) as caught:
-        read_actuator_set(_write(tmp_path, text))
-    assert caught.value.line == 3
-    assert "Force[@name='F']/point_B: expected 3 numeric values" in str(caught.value)
+        reader(_write(tmp_path, text))
+    assert caught.value.line == line
+    assert expected in str(caught.value)
 
 
 def test_versioned_force_needs_opensim4_names(tmp_path: Path) -> None:

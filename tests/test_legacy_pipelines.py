@@ -1,4 +1,4 @@
-"""``tsmc cmc`` and ``tsmc rra`` on gait2354 with OpenSim 2.x task sets and a 1.x actuator set.
+"""``tsmc cmc``, ``rra`` and ``so`` on gait2354 with OpenSim 1.x/2.x task, actuator and setup files.
 
 The legacy gait2392 task sets name the 23 coordinates that gait2354 shares with gait2392.
 Each run is compared with the same run on the files rewritten with OpenSim 4.6's names.
@@ -7,6 +7,7 @@ Each run is compared with the same run on the files rewritten with OpenSim 4.6's
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,9 @@ from tsmc.cli.main import main as cli_main
 
 from tsmc.io.storage import read_storage
 
-V1_ACTUATORS = Path(__file__).parent / "data" / "legacy" / "gait2354_RRA_Actuators_v1.xml"
+LEGACY_DATA = Path(__file__).parent / "data" / "legacy"
+V1_ACTUATORS = LEGACY_DATA / "gait2354_RRA_Actuators_v1.xml"
+SO_SETUP = LEGACY_DATA / "subject01_Setup_SO_20302.xml"
 
 
 def _modern_tasks(legacy: Path, folder: Path) -> Path:
@@ -79,6 +82,35 @@ def test_rra_runs_with_the_rdcmc_task_set_and_v1_actuators(data_dir: Path, tmp_p
     for part in ("rra_kinematics_q.sto", "actuation_force.sto"):
         _same_tables(tmp_path / "legacy" / f"subject01_walk1_ik_{part}",
                      tmp_path / "modern" / f"subject01_walk1_ik_{part}")
+    report = (tmp_path / "legacy" / "subject01_walk1_ik_report.md").read_text()
+    ignored = report.split("## Settings ignored", 1)[1]
+    assert ("- setting `use_curvature_filter` of subject01_Setup_RRA.xml ignored: not "
+            "implemented") in ignored
+    assert "`initial_time`" not in ignored and "`adjusted_com_body`" not in ignored
+
+
+def test_so_runs_with_a_2x_analyze_tool_setup(data_dir: Path, tmp_path: Path,
+                                              capsys) -> None:
+    """The setup's other analysis that is on and the optimiser settings are reported as
+    ignored; the run takes the setup's window, actuators and loads."""
+    gait = tmp_path / "gait"
+    gait.mkdir()
+    for path in (data_dir / "gait2354").iterdir():
+        (gait / path.name).symlink_to(path)
+    setup = gait / SO_SETUP.name
+    shutil.copyfile(SO_SETUP, setup)
+    out = tmp_path / "out"
+    code = cli_main(["so", "--setup", str(setup), "--t1", "0.55", "-o", str(out),
+                     "--json", "-"])
+    assert code == 0, capsys.readouterr().err
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["t0"] == pytest.approx(0.5) and summary["use_muscle_physiology"] is False
+    assert summary["actuators"] == 23 and not summary["failed_frames"]
+    report = next(out.glob("*_report.md")).read_text()
+    for tag in ("AnalysisSet/MuscleAnalysis", "StaticOptimization/optimizer_max_iterations",
+                "results_directory"):
+        assert f"- setting `{tag}` of {SO_SETUP.name} ignored: not implemented" in report
+    assert "AnalysisSet/Kinematics" not in report  # off in the setup
 
 
 def test_task_set_naming_coordinates_the_model_lacks(data_dir: Path, tmp_path: Path,

@@ -8,7 +8,7 @@ or ``Unassigned`` path is ``None``. A negative cutoff means no filtering (``None
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tsmc.io.xml import XmlDocument
@@ -28,6 +28,8 @@ class IdSetup:
         filter_hz: ``lowpass_cutoff_frequency_for_coordinates`` [Hz], ``None``: none.
         forces_to_exclude: The names or groups of ``forces_to_exclude``.
         output_gen_force_file: The output file name (``inverse_dynamics.sto`` default).
+        ignored: Settings the file gives that tsmc does not read (tags, in file order;
+            :meth:`~tsmc.io.xml.XmlDocument.unread`).
     """
 
     source: Path
@@ -40,6 +42,7 @@ class IdSetup:
     filter_hz: float | None
     forces_to_exclude: tuple[str, ...]
     output_gen_force_file: str
+    ignored: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,8 @@ class SoSetup:
         filter_hz: ``lowpass_cutoff_frequency_for_coordinates`` [Hz], ``None``: none.
         activation_exponent: The analysis's ``activation_exponent`` p.
         use_muscle_physiology: The analysis's ``use_muscle_physiology``.
+        ignored: As :attr:`IdSetup.ignored`; the analysis's own settings as
+            ``StaticOptimization/<tag>`` and other analyses that are on as ``<AnalysisSet>/<type>``.
     """
 
     source: Path
@@ -68,6 +73,7 @@ class SoSetup:
     filter_hz: float | None
     activation_exponent: float
     use_muscle_physiology: bool
+    ignored: tuple[str, ...] = ()
 
 
 def _cutoff(value: float) -> float | None:
@@ -87,7 +93,7 @@ def read_id_setup(path: str | Path) -> IdSetup:
                                                                                math.inf)
     if not t0 <= t1:
         raise doc.error(tool.find("time_range"), f"time_range {t0} {t1} is not increasing")
-    return IdSetup(
+    setup = IdSetup(
         source=doc.path, name=tool.get("name", ""),
         model_file=doc.resolve_optional(doc.text(tool, "model_file")),
         coordinates_file=doc.resolve_optional(doc.text(tool, "coordinates_file")),
@@ -98,6 +104,7 @@ def read_id_setup(path: str | Path) -> IdSetup:
         forces_to_exclude=tuple(doc.text(tool, "forces_to_exclude").split()),
         output_gen_force_file=doc.text(tool, "output_gen_force_file") or "inverse_dynamics.sto",
     )
+    return replace(setup, ignored=doc.unread(tool))
 
 
 def read_so_setup(path: str | Path) -> SoSetup:
@@ -118,7 +125,7 @@ def read_so_setup(path: str | Path) -> SoSetup:
     t1 = doc.number(tool, "final_time", default=math.inf, finite=False)
     if not t0 <= t1:
         raise doc.error(tool.find("final_time"), f"final_time {t1} is before initial_time {t0}")
-    return SoSetup(
+    setup = SoSetup(
         source=doc.path, name=tool.get("name", ""),
         model_file=doc.resolve_optional(doc.text(tool, "model_file")),
         coordinates_file=doc.resolve_optional(doc.text(tool, "coordinates_file")),
@@ -131,3 +138,10 @@ def read_so_setup(path: str | Path) -> SoSetup:
         activation_exponent=doc.number(so, "activation_exponent", default=2.0),
         use_muscle_physiology=doc.boolean(so, "use_muscle_physiology", default=True),
     )
+    analysis_set = tool.find("AnalysisSet")
+    block = None if analysis_set is None else analysis_set.find("objects")
+    others = [f"AnalysisSet/{a.tag}" for a in analyses[1:]] + [
+        f"AnalysisSet/{a.tag}" for a in ([] if block is None else block)
+        if a.tag != "StaticOptimization" and doc.boolean(a, "on", default=True)]
+    return replace(setup, ignored=doc.unread(tool, used=("AnalysisSet",)) + tuple(others)
+                   + tuple(f"StaticOptimization/{tag}" for tag in doc.unread(so, used=("on",))))

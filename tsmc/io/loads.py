@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import FileFormatError, InputError
 from tsmc.io.atomic import atomic_text
+from tsmc.io.ignored import ignored_notes
 from tsmc.io.storage import read_storage
 from tsmc.io.storage_parser import StorageHeader
 from tsmc.io.xml import XmlDocument
@@ -240,12 +241,15 @@ class ExternalLoads:
         lowpass_cutoff_hz: ``<lowpass_cutoff_frequency_for_load_kinematics>`` [Hz], ``None``
             when absent or negative (OpenSim's -1). Not applied (see :mod:`tsmc.io.loads`).
         name: the ``ExternalLoads`` element's ``name`` attribute.
+        notes: the settings of the XML that tsmc does not apply
+            (:func:`~tsmc.io.ignored.ignored_notes`; a force's as ``<force name>/<tag>``).
     """
 
     forces: tuple[ExternalForceSeries, ...]
     datafile: Path
     lowpass_cutoff_hz: float | None
     name: str = ""
+    notes: tuple[str, ...] = ()
 
     @property
     def time_range(self) -> tuple[float, float]:
@@ -386,9 +390,12 @@ def read_external_loads(
             stacked = lowpass(times, np.hstack([force, point, torque]), lowpass_hz)
             force, point, torque = stacked[:, 0:3], stacked[:, 3:6], stacked[:, 6:9]
         series.append(ExternalForceSeries(spec, times, force, point, torque))
+    ignored = doc.unread(loads, used=("objects", "datafile"))
+    ignored += tuple(f"{spec.name}/{tag}" for spec, node in zip(specs, nodes, strict=True)
+                     for tag in doc.unread(node))
     return ExternalLoads(
         forces=tuple(series), datafile=source, lowpass_cutoff_hz=cutoff,
-        name=loads.get("name", ""),
+        name=loads.get("name", ""), notes=ignored_notes(path, ignored),
     )
 
 

@@ -7,7 +7,7 @@ written). The defaults of absent properties are those of OpenSim 4.6's ``RRATool
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tsmc.io.xml import XmlDocument
@@ -37,6 +37,8 @@ class RraSetup:
             averages of the COM adjustment [s] (−1: the run's window).
         output_model_file: Name of the adjusted model, resolved, or ``None``; ``_raw``: as
             written.
+        ignored: Settings the file gives that tsmc does not read (tags, in file order;
+            :meth:`~tsmc.io.xml.XmlDocument.unread`).
     """
 
     source: Path
@@ -63,6 +65,7 @@ class RraSetup:
     final_time_for_com_adjustment: float
     output_model_file: Path | None
     output_model_file_raw: str
+    ignored: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -106,7 +109,7 @@ def read_rra_setup(path: str | Path) -> RraSetup:
     if adjust and not body:
         raise doc.error(tool, "adjust_com_to_reduce_residuals is true but adjusted_com_body "
                         "is empty")
-    return RraSetup(
+    setup = RraSetup(
         source=doc.path,
         name=tool.get("name", ""),
         model_file=doc.resolve_optional(model_raw),
@@ -134,6 +137,7 @@ def read_rra_setup(path: str | Path) -> RraSetup:
         output_model_file=doc.resolve_optional(output_raw),
         output_model_file_raw=output_raw,
     )
+    return replace(setup, ignored=doc.unread(tool))
 
 
 def read_control_constraints(path: str | Path) -> tuple[ControlBounds, ...]:

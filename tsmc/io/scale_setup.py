@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tsmc.io.setups import IKCoordinateTask, IKMarkerTask, read_ik_tasks
@@ -70,6 +70,9 @@ class ScaleSetup:
         placer_time_range: ``(t0, t1)`` [s] over which the static markers are averaged.
         output_motion_file, output_placed_model_file: the placer's outputs (raw or ``""``).
         max_marker_movement: [m] largest marker move; ``None`` for no limit.
+        ignored: settings the file gives that tsmc does not read, as ``<tag>`` of the tool
+            or ``<part>/<tag>`` of its ``GenericModelMaker``, ``ModelScaler`` and
+            ``MarkerPlacer`` (:meth:`~tsmc.io.xml.XmlDocument.unread`).
     """
 
     source: Path
@@ -94,6 +97,7 @@ class ScaleSetup:
     output_motion_file: str
     output_placed_model_file: str
     max_marker_movement: float | None
+    ignored: tuple[str, ...] = ()
 
 
 def _time_range(doc: XmlDocument, owner: ET.Element | None) -> tuple[float, float]:
@@ -177,7 +181,7 @@ def read_scale_setup(path: str | Path) -> ScaleSetup:
     def text(owner: ET.Element | None, tag: str) -> str:
         return "" if owner is None else doc.text(owner, tag)
 
-    return ScaleSetup(
+    setup = ScaleSetup(
         source=doc.path,
         name=tool.get("name", ""),
         mass=mass if mass > 0.0 else None,
@@ -202,6 +206,11 @@ def read_scale_setup(path: str | Path) -> ScaleSetup:
         output_placed_model_file=text(placer, "output_model_file"),
         max_marker_movement=movement if movement >= 0.0 else None,
     )
+    parts = ((maker, ()), (scaler, ("MeasurementSet", "ScaleSet")), (placer, ("IKTaskSet",)))
+    ignored = doc.unread(tool, used=("GenericModelMaker", "ModelScaler", "MarkerPlacer"))
+    ignored += tuple(f"{part.tag}/{tag}" for part, used in parts if part is not None
+                     for tag in doc.unread(part, used=used))
+    return replace(setup, ignored=ignored)
 
 
 __all__ = ["SCALING_STEPS", "ManualScale", "Measurement", "ScaleSetup", "read_scale_setup"]

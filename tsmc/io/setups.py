@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tsmc.io.xml import XmlDocument
@@ -79,6 +79,8 @@ class IkSetup:
         accuracy: Solver accuracy [1].
         marker_tasks: Marker tasks, in file order.
         coordinate_tasks: Coordinate tasks, in file order.
+        ignored: Settings the file gives that tsmc does not read (tags, in file order;
+            :meth:`~tsmc.io.xml.XmlDocument.unread`).
     """
 
     source: Path
@@ -94,6 +96,7 @@ class IkSetup:
     accuracy: float
     marker_tasks: tuple[IKMarkerTask, ...]
     coordinate_tasks: tuple[IKCoordinateTask, ...]
+    ignored: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -190,6 +193,8 @@ class CmcSetup:
         cmc_time_window: Look-ahead window [s].
         lowpass_cutoff_frequency: Filter of the desired kinematics [Hz] (negative = none).
         use_fast_optimization_target: Whether the accelerations are hard constraints.
+        ignored: Settings the file gives that tsmc does not read (tags, in file order;
+            :meth:`~tsmc.io.xml.XmlDocument.unread`).
     """
 
     source: Path
@@ -212,6 +217,7 @@ class CmcSetup:
     cmc_time_window: float
     lowpass_cutoff_frequency: float
     use_fast_optimization_target: bool
+    ignored: tuple[str, ...] = ()
 
 
 def read_ik_setup(path: str | Path) -> IkSetup:
@@ -253,6 +259,7 @@ def read_ik_setup(path: str | Path) -> IkSetup:
         accuracy=accuracy,
         marker_tasks=marker_tasks,
         coordinate_tasks=coordinate_tasks,
+        ignored=doc.unread(tool, used=("IKTaskSet",)),
     )
 
 
@@ -325,7 +332,7 @@ def read_cmc_setup(path: str | Path) -> CmcSetup:
             tool.find("final_time"), f"final_time {final_time} is before initial_time "
             f"{initial_time}"
         )
-    return CmcSetup(
+    setup = CmcSetup(
         source=doc.path,
         name=tool.get("name", ""),
         model_file=doc.resolve(model_raw),
@@ -349,6 +356,7 @@ def read_cmc_setup(path: str | Path) -> CmcSetup:
             tool, "use_fast_optimization_target", default=True
         ),
     )
+    return replace(setup, ignored=doc.unread(tool))
 
 
 def read_cmc_tasks(path: str | Path) -> tuple[CmcJointTask, ...]:

@@ -38,6 +38,7 @@ class XmlDocument:
             :data:`~tsmc.io.legacy.UNVERSIONED` without it, :data:`CURRENT` when the
             attribute is absent).
         originals: ``{element: tag as written}`` of the elements renamed or added on load.
+        consulted: ``(element, tag)`` of every property a reader has looked up.
     """
 
     def __init__(
@@ -51,6 +52,7 @@ class XmlDocument:
         self.root = root
         self.lines = lines
         self.parents = parents
+        self.consulted: set[tuple[ET.Element, str]] = set()
         self.version = self._version()
         top = root.find("*") if root.tag == "OpenSimDocument" else root
         self.originals = {} if top is None else modernise(top, parents, self.version)
@@ -140,6 +142,9 @@ class XmlDocument:
     def child(
         self, element: ET.Element, tag: str, defaults: ET.Element | None = None
     ) -> ET.Element | None:
+        """``element``'s ``tag`` child, else its ``defaults`` twin's; the look-up is noted
+        (:meth:`unread`)."""
+        self.consulted.add((element, tag))
         found = element.find(tag)
         if found is None and defaults is not None:
             found = defaults.find(tag)
@@ -266,12 +271,31 @@ class XmlDocument:
         values = self.booleans(element, tag, defaults, count=(1, 1))
         return default if values is None else values[0]
 
+    def unread(self, element: ET.Element, *, used: tuple[str, ...] = ()) -> tuple[str, ...]:
+        """Tags of ``element``'s children that hold a value (text other than empty or
+        ``Unassigned``, in them or below them) and that no reader has looked up with
+        :meth:`child` (or the typed look-ups built on it), nor are among ``used``; in
+        file order, each once."""
+        names: list[str] = []
+        for node in element:
+            tag = node.tag
+            if (element, tag) in self.consulted or tag in used or tag in names:
+                continue
+            if _has_value(node):
+                names.append(tag)
+        return tuple(names)
+
     def resolve(self, raw: str) -> Path:
         """``raw`` relative to the setup file's folder (backslashes read as separators)."""
         return self.path.parent / Path(PurePosixPath(raw.replace("\\", "/")))
 
     def resolve_optional(self, raw: str) -> Path | None:
         return None if not raw else self.resolve(raw)
+
+
+def _has_value(element: ET.Element) -> bool:
+    """Whether ``element`` or an element below it has text other than empty or Unassigned."""
+    return any((node.text or "").strip().lower() not in UNASSIGNED for node in element.iter())
 
 
 def _to_bool(word: str) -> bool:

@@ -78,6 +78,7 @@ from tsmc.io.c3d import parse_rotation, read_c3d_markers
 from tsmc.io.filters import lowpass_iir
 from tsmc.io.frame_times import frame_times
 from tsmc.io.goals import GoalSet, TaskGoals
+from tsmc.io.ignored import ignored_notes
 from tsmc.io.kinematics_filter import check_cutoff, sampling_rate
 from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.io.setups import IkSetup, read_ik_setup
@@ -395,6 +396,8 @@ def run_ik(
     problem = build_problem(model, sites=match.names, weights=match.weights,
                             coordinate_terms=terms)
     notes = match.notes()
+    if ik_setup is not None:
+        notes += ignored_notes(ik_setup.source, ik_setup.ignored)
     targets_used = targets if config.marker_filter_hz is None else _filtered(
         time, targets, config.marker_filter_hz, config.max_gap)
     for k, name in enumerate(match.names):

@@ -38,6 +38,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from tsmc.errors import InputError, UnknownNameError
+from tsmc.io.ignored import ignored_notes
 from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.io.scale_setup import ScaleSetup, read_scale_setup
 from tsmc.io.setups import IkSetup
@@ -225,7 +226,7 @@ def run_scale(setup_path: str | Path) -> ScaleRun:
     """
     started = _time.perf_counter()
     setup = read_scale_setup(setup_path)
-    notes: list[str] = []
+    notes: list[str] = list(ignored_notes(setup.source, setup.ignored))
     root = ET.parse(setup.model_file).getroot()
     markers = read_marker_set(setup.marker_set_file) if setup.marker_set_file else ()
     if markers:

@@ -60,10 +60,13 @@ class AppliedLoads:
     Attributes:
         forces: One :class:`AppliedForce` per enabled force, in file order.
         source: Name of the loads file, for messages.
+        notes: The settings of the ``ExternalLoads`` file not applied
+            (:attr:`tsmc.io.loads.ExternalLoads.notes`).
     """
 
     forces: tuple[AppliedForce, ...]
     source: str
+    notes: tuple[str, ...] = ()
 
     @property
     def time_range(self) -> tuple[float, float]:
@@ -158,4 +161,4 @@ def apply_external_loads(model: mujoco.MjModel, loads: ExternalLoads) -> Applied
             force_frame_id=_body(model, spec.force_expressed_in_body, where),
             point_frame_id=_body(model, spec.point_expressed_in_body, where),
         ))
-    return AppliedLoads(tuple(resolved), str(loads.datafile.name))
+    return AppliedLoads(tuple(resolved), str(loads.datafile.name), loads.notes)

@@ -333,6 +333,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         so_failures=tuple(failures), widenings=widenings,
         interior_point_solves=interior_point_solves, timings=timing, metadata=metadata,
         kinematics_filter=problem.kinematics_filter,
+        notes=() if problem.loads is None else problem.loads.notes,
     )
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from tsmc.io.ignored import notes_section
 from tsmc.io.kinematics_filter import KinematicsFilter
 from tsmc.pipelines.cmc.actuators import Actuators
 
@@ -52,6 +53,7 @@ class CmcResult:
         timings: Wall time per phase [s].
         metadata: Settings, for file headers.
         kinematics_filter: The low-pass cutoff applied to the goals and why.
+        notes: The settings of the ExternalLoads file that tsmc does not apply.
     """
 
     mode: str
@@ -81,6 +83,7 @@ class CmcResult:
     timings: dict[str, float] = field(default_factory=dict)
     metadata: dict[str, str] = field(default_factory=dict)
     kinematics_filter: KinematicsFilter = KinematicsFilter(None, "")
+    notes: tuple[str, ...] = ()
 
     # -------------------------------------------------------------- summaries
 
@@ -213,6 +216,7 @@ class CmcResult:
         for name, unit, rms, mx in self.task_stats():
             scale, shown = (1e3, "mm") if unit == "m" else (180.0 / math.pi, "deg")
             lines.append(f"| {name} | {rms * scale:.4g} {shown} | {mx * scale:.4g} {shown} |")
+        lines += notes_section(self.notes)
         return "\n".join(lines) + "\n"
 
     def stdout_summary(self, wall_s: float) -> str:

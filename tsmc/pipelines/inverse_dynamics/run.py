@@ -23,6 +23,7 @@ from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
 from tsmc.io.dynamics_setup import IdSetup, SoSetup, read_id_setup
+from tsmc.io.ignored import ignored_notes, notes_section
 from tsmc.io.loads import read_external_loads
 from tsmc.io.storage import resolve_format, write_storage
 from tsmc.model.loading import load_model_any
@@ -61,6 +62,7 @@ class IdResult:
         inputs: ``{name: path}`` of the files read.
         timings: Wall times of the stages [s].
         started: ``time.perf_counter()`` when the inputs began to be read [s].
+        notes: The settings of the setup and loads files that tsmc does not apply.
     """
 
     times: NDArray[np.float64]
@@ -70,6 +72,7 @@ class IdResult:
     inputs: dict[str, str]
     timings: dict[str, float] = field(default_factory=dict)
     started: float = 0.0
+    notes: tuple[str, ...] = ()
 
     def table(self) -> pd.DataFrame:
         """The forces indexed by time, one column per label."""
@@ -101,6 +104,7 @@ class IdResult:
             column = self.forces[:, j]
             lines.append(f"| {label} | {column.min():.3f} | {column.max():.3f} | "
                          f"{np.sqrt(np.mean(column ** 2)):.3f} |")
+        lines += notes_section(self.notes)
         return "\n".join(lines) + "\n"
 
 
@@ -113,12 +117,14 @@ class MotionInputs:
         motion: The filtered motion at its frames.
         loads: The applied external loads, or ``None``.
         files: ``{"model", "motion", "external_loads", "setup": path}`` of those read.
+        notes: The settings of the setup and loads files that tsmc does not apply.
     """
 
     plant: Plant
     motion: CoordinateMotion
     loads: AppliedLoads | None
     files: dict[str, str]
+    notes: tuple[str, ...] = ()
 
 
 def load_inputs(spec: IdSetup | SoSetup | None, *, model: str | Path | None,
@@ -155,7 +161,9 @@ def load_inputs(spec: IdSetup | SoSetup | None, *, model: str | Path | None,
         files["external_loads"] = str(external_loads)
     if spec is not None:
         files["setup"] = str(spec.source)
-    return MotionInputs(Plant(mj), coordinates, loads, files)
+    notes = (() if spec is None else ignored_notes(spec.source, spec.ignored)) + (
+        () if loads is None else loads.notes)
+    return MotionInputs(Plant(mj), coordinates, loads, files, notes)
 
 
 def inverse_dynamics(
@@ -184,7 +192,8 @@ def inverse_dynamics(
     coordinates = inputs.motion
     return IdResult(coordinates.times, output_labels(coordinates), forces, coordinates,
                     inputs.files,
-                    {"read": read - started, "dynamics": _time.perf_counter() - read}, started)
+                    {"read": read - started, "dynamics": _time.perf_counter() - read}, started,
+                    inputs.notes)
 
 
 def output_paths(result: IdResult, outdir: str | Path, *, trial: str | None = None,

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from tsmc.io.ignored import notes_section
 from tsmc.pipelines.cmc.actuators import Actuators
 from tsmc.pipelines.rra.adjustment import ComAdjustment, time_average
 from tsmc.pipelines.rra.loop import TrackedRun
@@ -33,6 +34,7 @@ class RraResult:
         time_window: Δ [s].
         timings: Wall time per phase [s].
         metadata: Settings, for file headers.
+        notes: The settings of the input files that tsmc does not apply.
     """
 
     run: TrackedRun
@@ -45,6 +47,7 @@ class RraResult:
     time_window: float
     timings: dict[str, float] = field(default_factory=dict)
     metadata: dict[str, str] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
 
     # -------------------------------------------------------------- statistics
 
@@ -166,6 +169,7 @@ class RraResult:
         for name, unit, rms, mx in self.tracking_stats():
             scale, shown = (1e3, "mm") if unit == "m" else (180.0 / math.pi, "deg")
             lines.append(f"| {name} | {rms * scale:.4g} {shown} | {mx * scale:.4g} {shown} |")
+        lines += notes_section(self.notes)
         return "\n".join(lines) + "\n"
 
     def stdout_summary(self, wall_s: float) -> str:

@@ -28,6 +28,7 @@ import numpy as np
 from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
+from tsmc.io.ignored import ignored_notes
 from tsmc.io.rra_setup import read_rra_setup
 from tsmc.io.storage import write_storage
 from tsmc.model.coordinates import HINGE, SLIDE
@@ -62,6 +63,7 @@ class RraInputs:
         tasks, actuators, external_loads, constraints: OpenSim files, or ``None``.
         config: Settings.
         com_body_source: Where the adjusted body was named (for the error message).
+        notes: The settings of the setup that tsmc does not apply.
     """
 
     model: Path
@@ -72,6 +74,7 @@ class RraInputs:
     constraints: Path | None
     config: RraConfig
     com_body_source: str
+    notes: tuple[str, ...] = ()
 
 
 def _heaviest_body(model_path: Path) -> str:
@@ -140,7 +143,8 @@ def rra_inputs(
         external_loads=_path(pick(external_loads, None if rra is None
                                   else rra.external_loads_file)),
         constraints=_path(pick(constraints, None if rra is None else rra.constraints_file)),
-        config=config, com_body_source=source)
+        config=config, com_body_source=source,
+        notes=() if rra is None else ignored_notes(rra.source, rra.ignored))
 
 
 def _path(value: str | Path | None) -> Path | None:
@@ -222,7 +226,9 @@ def run_rra(inputs: RraInputs) -> RraRun:
                 "motion": inputs.motion.name}
     result = RraResult(run, problem.cmc.actuators, coordinates, tracked, adjustment,
                        config.apply_mass_changes, config.filter_hz, config.time_window,
-                       timings, metadata)
+                       timings, metadata,
+                       notes=inputs.notes + (() if problem.cmc.loads is None
+                                             else problem.cmc.loads.notes))
     return RraRun(result, inputs, osim_text, mjcf_text, started)
 
 

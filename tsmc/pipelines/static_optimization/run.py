@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
 from tsmc.io.dynamics_setup import read_so_setup
+from tsmc.io.ignored import notes_section
 from tsmc.io.setups import read_actuator_set
 from tsmc.io.storage import resolve_format, write_storage
 from tsmc.muscles.muscle_set import MuscleSet
@@ -58,6 +59,7 @@ class SoResult:
         physiology: Whether F_cap has force–length–velocity.
         inputs: ``{name: path}`` of the files read; name: the trial.
         timings: Wall times of the stages [s]; started: ``perf_counter()`` at the start.
+        notes: The settings of the setup and loads files that tsmc does not apply.
     """
 
     times: NDArray[np.float64]
@@ -73,6 +75,7 @@ class SoResult:
     name: str
     timings: dict[str, float]
     started: float
+    notes: tuple[str, ...] = ()
 
     def tables(self) -> dict[str, pd.DataFrame]:
         """``activation`` (muscle activations, then actuator controls) and ``force``
@@ -129,6 +132,7 @@ class SoResult:
         for i in np.argsort(-sol.controls[:, :m].max(axis=0))[:10]:
             lines.append(f"| {self.muscles[i]} | {sol.controls[:, i].max():.3f} | "
                          f"{sol.controls[:, i].mean():.3f} |")
+        lines += notes_section(self.notes)
         return "\n".join(lines) + "\n"
 
 
@@ -206,7 +210,7 @@ def static_optimization(
     return SoResult(coordinates.times, muscles.names, tuple(s.name for s in specs),
                     problems, solutions, _load_labels(dynamics), lower, upper,
                     use_muscle_physiology, inputs, name, timings,
-                    started)
+                    started, loaded.notes)
 
 
 def output_paths(result: SoResult, outdir: str | Path, *, trial: str | None = None,

@@ -1,0 +1,29 @@
+"""Report lines for the settings of an OpenSim file that OpenSim reads and tsmc does not."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+__all__ = ["ignored_notes", "notes_section"]
+
+
+def ignored_notes(source: str | Path, tags: Iterable[str]) -> tuple[str, ...]:
+    """One line per setting: ``setting `use_curvature_filter` of setup.xml ignored: not
+    implemented``.
+
+    Args:
+        source: The file that gives the settings.
+        tags: The settings' tags (``Part/tag`` for a setting of a part of the tool), as the
+            readers' ``ignored`` fields list them.
+    """
+    name = Path(source).name
+    return tuple(f"setting `{tag}` of {name} ignored: not implemented" for tag in tags)
+
+
+def notes_section(notes: Iterable[str]) -> list[str]:
+    """Markdown lines of a report's ``## Settings ignored`` section; none without notes."""
+    notes = list(notes)
+    if not notes:
+        return []
+    return ["", "## Settings ignored", "", *(f"- {note}" for note in notes)]
