@@ -78,7 +78,7 @@ from tsmc.io.c3d import parse_rotation, read_c3d_markers
 from tsmc.io.filters import lowpass_iir
 from tsmc.io.frame_times import frame_times
 from tsmc.io.goals import GoalSet, TaskGoals
-from tsmc.io.ignored import ignored_notes
+from tsmc.io.ignored import OWN_OUTPUT_NAMES, ignored_notes
 from tsmc.io.kinematics_filter import check_cutoff, sampling_rate
 from tsmc.io.marker_trajectory import MarkerTrajectory
 from tsmc.io.setups import IkSetup, read_ik_setup
@@ -178,6 +178,19 @@ def output_coordinates(model: mujoco.MjModel) -> tuple[str, ...]:
             continue
         names.append(name)
     return tuple(names)
+
+
+def _ignored_settings(setup: IkSetup) -> list[str]:
+    """Report lines for the settings of ``setup`` that tsmc does not read or not apply."""
+    given = [("constraint_weight", math.isfinite(setup.constraint_weight),
+              "the model's constraints are enforced exactly"),
+             ("accuracy", setup.accuracy != 1e-5, "TSDIK's own tolerances apply"),
+             ("output_motion_file", setup.output_motion_file is not None, OWN_OUTPUT_NAMES)]
+    notes = list(ignored_notes(setup.source, setup.ignored))
+    for tag, present, reason in given:
+        if present:
+            notes += ignored_notes(setup.source, (tag,), reason=reason)
+    return notes
 
 
 def _setup_weights(
@@ -397,7 +410,7 @@ def run_ik(
                             coordinate_terms=terms)
     notes = match.notes()
     if ik_setup is not None:
-        notes += ignored_notes(ik_setup.source, ik_setup.ignored)
+        notes += _ignored_settings(ik_setup)
     targets_used = targets if config.marker_filter_hz is None else _filtered(
         time, targets, config.marker_filter_hz, config.max_gap)
     for k, name in enumerate(match.names):

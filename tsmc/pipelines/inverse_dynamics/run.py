@@ -23,7 +23,7 @@ from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
 from tsmc.io.dynamics_setup import IdSetup, SoSetup, read_id_setup
-from tsmc.io.ignored import ignored_notes, notes_section
+from tsmc.io.ignored import OWN_OUTPUT_NAMES, ignored_notes, notes_section
 from tsmc.io.loads import read_external_loads
 from tsmc.io.storage import resolve_format, write_storage
 from tsmc.model.loading import load_model_any
@@ -127,6 +127,19 @@ class MotionInputs:
     notes: tuple[str, ...] = ()
 
 
+def _ignored_settings(spec: IdSetup | SoSetup) -> tuple[str, ...]:
+    """Report lines for the settings of ``spec`` that tsmc does not read or not apply."""
+    notes = ignored_notes(spec.source, spec.ignored)
+    if isinstance(spec, IdSetup):
+        if spec.forces_to_exclude != ("Muscles",):
+            notes += ignored_notes(spec.source, ("forces_to_exclude",),
+                                   reason="no actuator force enters; the muscles are excluded")
+        if spec.output_gen_force_file != "inverse_dynamics.sto":
+            notes += ignored_notes(spec.source, ("output_gen_force_file",),
+                                   reason=OWN_OUTPUT_NAMES)
+    return notes
+
+
 def load_inputs(spec: IdSetup | SoSetup | None, *, model: str | Path | None,
                 motion: str | Path | None, external_loads: str | Path | None | object = UNSET,
                 filter_hz: float | None | object = UNSET, t0: float | None = None,
@@ -161,7 +174,7 @@ def load_inputs(spec: IdSetup | SoSetup | None, *, model: str | Path | None,
         files["external_loads"] = str(external_loads)
     if spec is not None:
         files["setup"] = str(spec.source)
-    notes = (() if spec is None else ignored_notes(spec.source, spec.ignored)) + (
+    notes = (() if spec is None else _ignored_settings(spec)) + (
         () if loads is None else loads.notes)
     return MotionInputs(Plant(mj), coordinates, loads, files, notes)
 

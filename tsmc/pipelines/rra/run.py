@@ -28,7 +28,7 @@ import numpy as np
 from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
-from tsmc.io.ignored import ignored_notes
+from tsmc.io.ignored import OWN_OUTPUT_NAMES, ignored_notes
 from tsmc.io.rra_setup import read_rra_setup
 from tsmc.io.storage import write_storage
 from tsmc.model.coordinates import HINGE, SLIDE
@@ -144,7 +144,9 @@ def rra_inputs(
                                   else rra.external_loads_file)),
         constraints=_path(pick(constraints, None if rra is None else rra.constraints_file)),
         config=config, com_body_source=source,
-        notes=() if rra is None else ignored_notes(rra.source, rra.ignored))
+        notes=() if rra is None else ignored_notes(rra.source, rra.ignored) + ignored_notes(
+            rra.source, ("output_model_file",) if rra.output_model_file else (),
+            reason=OWN_OUTPUT_NAMES))
 
 
 def _path(value: str | Path | None) -> Path | None:
