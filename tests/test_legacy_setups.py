@@ -1,8 +1,9 @@
 """OpenSim 2.x setups (``Version="20302"``) of every tool, read as OpenSim 4.6 reads them.
 
 gait2354's CMC, RRA, inverse dynamics and Scale setups and its ExternalLoads are OpenSim
-2.x documents as shipped; its IK setup is rewritten here as a 2.x ``<IKTool>``, and the
-static optimisation setup is a 2.x ``AnalyzeTool`` (``data/legacy``). Every file is read from
+2.x documents as shipped; its IK setup is rewritten here as a 2.x ``<IKTool>``; an OpenSim
+2.2 IK setup with its ``<IKTrialSet>`` and a 2.x static optimisation ``AnalyzeTool`` are in
+``data/legacy``. Every file is read from
 a folder of links to gait2354's files, since OpenSim may write beside what it reads.
 """
 
@@ -21,7 +22,9 @@ from tsmc.io.rra_setup import read_rra_setup
 from tsmc.io.scale_setup import read_scale_setup
 from tsmc.io.setups import read_cmc_setup, read_ik_setup
 
-SO_20302 = Path(__file__).parent / "data" / "legacy" / "subject01_Setup_SO_20302.xml"
+LEGACY_DATA = Path(__file__).parent / "data" / "legacy"
+SO_20302 = LEGACY_DATA / "subject01_Setup_SO_20302.xml"
+IK_20201 = LEGACY_DATA / "subject01_Setup_IK_20201.xml"
 
 
 @pytest.fixture()
@@ -51,27 +54,52 @@ def _version(path: Path) -> str:
     return path.name
 
 
+def _same_ik_setup(opensim, path: Path) -> tuple:
+    """Compare tsmc's reading of the IK setup ``path`` with OpenSim's; tsmc's setup."""
+    mine = read_ik_setup(path)
+    tool = opensim.InverseKinematicsTool(str(path), False)
+    assert mine.name == tool.getName()
+    assert (mine.model_file_raw, mine.marker_file_raw) == (tool.get_model_file(),
+                                                           tool.get_marker_file())
+    assert mine.output_motion_file_raw == tool.get_output_motion_file()
+    assert mine.time_range == (tool.getStartTime(), tool.getEndTime())
+    assert mine.accuracy == _number(tool, "accuracy")
+    assert mine.constraint_weight == _number(tool, "constraint_weight")
+    tasks = tool.get_IKTaskSet()
+    theirs = [tasks.get(i) for i in range(tasks.getSize())]
+    assert len(mine.marker_tasks) + len(mine.coordinate_tasks) == len(theirs)
+    markers = {t.getName(): (t.getWeight(), t.getApply()) for t in theirs
+               if opensim.IKMarkerTask.safeDownCast(t) is not None}
+    assert {t.name: (t.weight, t.apply) for t in mine.marker_tasks} == markers
+    return mine
+
+
 def test_ik_setup_as_a_2x_iktool(gait: Path, opensim) -> None:
     text = (gait / "subject01_Setup_IK.xml").read_text(encoding="utf-8")
     legacy = gait / "ik_20302.xml"
     legacy.write_text(text.replace('Version="30000"', 'Version="20302"')
                       .replace("InverseKinematicsTool", "IKTool"), encoding="utf-8")
     assert "<IKTool" in legacy.read_text(encoding="utf-8")
-    mine = read_ik_setup(legacy)
-    tool = opensim.InverseKinematicsTool(str(legacy), False)
-    assert mine.name == tool.getName()
-    assert (mine.model_file_raw, mine.marker_file_raw) == (tool.get_model_file(),
-                                                           tool.get_marker_file())
-    assert mine.time_range == (tool.getStartTime(), tool.getEndTime())
-    assert mine.accuracy == _number(tool, "accuracy")
-    assert mine.constraint_weight == _number(tool, "constraint_weight")
-    tasks = tool.get_IKTaskSet()
-    theirs = [tasks.get(i) for i in range(tasks.getSize())]
-    assert len(mine.marker_tasks) + len(mine.coordinate_tasks) == len(theirs) == 35
-    markers = {t.getName(): (t.getWeight(), t.getApply()) for t in theirs
-               if opensim.IKMarkerTask.safeDownCast(t) is not None}
-    assert {t.name: (t.weight, t.apply) for t in mine.marker_tasks} == markers
+    mine = _same_ik_setup(opensim, legacy)
+    assert (len(mine.marker_tasks), len(mine.coordinate_tasks)) == (31, 4)
     assert mine.ignored == ()
+
+
+@pytest.mark.parametrize("wrapped", [True, False])
+def test_ik_setup_with_a_2_2_trial_set(gait: Path, opensim, wrapped: bool) -> None:
+    """Version 20201 (or none): the trial's settings are the tool's; OpenSim's added
+    accuracy is 1e-4 inside ``<OpenSimDocument>`` and 1e-5 without it."""
+    text = IK_20201.read_text(encoding="utf-8")
+    if not wrapped:
+        text = text.replace('<OpenSimDocument Version="20201">', "").replace(
+            "</OpenSimDocument>", "")
+    path = gait / IK_20201.name
+    path.write_text(text, encoding="utf-8")
+    mine = _same_ik_setup(opensim, path)
+    assert (mine.marker_file_raw, mine.time_range) == ("subject01_walk1.trc", (0.4, 1.6))
+    assert (mine.constraint_weight, mine.accuracy) == (20.0, 1e-4 if wrapped else 1e-5)
+    assert [t.name for t in mine.coordinate_tasks] == ["subtalar_angle_r"]
+    assert mine.ignored == ("include_markers",)
 
 
 def test_cmc_setup_20302(gait: Path, opensim) -> None:

@@ -11,6 +11,10 @@ renames old object types and old properties:
   ``<ForceSet>`` (:data:`TOP_RENAMES`; OpenSim does not look at the set's own tag);
 * properties of documents older than a version (:data:`PROPERTY_RENAMES`), e.g. a point
   actuator's ``body_B`` (the body it pushes) before 10905;
+* an IK setup of version 20201 or older keeps its trial in ``<IKTrialSet>``: the first
+  ``<IKTrial>``'s settings become the tool's, followed by ``constraint_weight`` 20 and
+  ``accuracy`` (1e-4 inside ``<OpenSimDocument>``, else 1e-5), which count only where
+  neither the tool nor the trial gives them (:data:`IK_TRIALS_UNTIL`);
 * before 10905 a point actuator's direction and a torque actuator's axis are reversed
   (:data:`REVERSED_BEFORE`): they were given for the other body, ``body_A``; a point
   actuator's force is then global unless the file says otherwise
@@ -27,6 +31,7 @@ from dataclasses import dataclass
 
 __all__ = [
     "GLOBAL_FORCE_BEFORE",
+    "IK_TRIALS_UNTIL",
     "PROPERTY_RENAMES",
     "REVERSED_BEFORE",
     "TOP_RENAMES",
@@ -89,6 +94,9 @@ documents older than the version."""
 GLOBAL_FORCE_BEFORE = 10905
 """Point actuators of documents older than this have ``force_is_global`` true by default."""
 
+IK_TRIALS_UNTIL = 20201
+"""IK setups up to this version hold their trial in an ``<IKTrialSet>``."""
+
 
 def _is_object(element: ET.Element, parents: dict[ET.Element, ET.Element],
                top: ET.Element) -> bool:
@@ -147,6 +155,8 @@ def modernise(top: ET.Element, parents: dict[ET.Element, ET.Element],
                 if child is not None and element.find(rename.new) is None:
                     originals.setdefault(child, child.tag)
                     child.tag = rename.new
+    if top.tag == "InverseKinematicsTool" and version <= IK_TRIALS_UNTIL:
+        _flatten_ik_trial(top, parents, originals, wrapped=parents.get(top) is not None)
     # Defaults first: an object without the vector takes its twin's converted value.
     ordered = sorted(elements, key=lambda e: parents.get(e) is None
                      or parents[e].tag != "defaults")
@@ -163,6 +173,30 @@ def modernise(top: ET.Element, parents: dict[ET.Element, ET.Element],
             parents[flag] = element
             originals[flag] = "force_is_global"
     return originals
+
+
+def _flatten_ik_trial(tool: ET.Element, parents: dict[ET.Element, ET.Element],
+                      originals: dict[ET.Element, str], *, wrapped: bool) -> None:
+    """Move the first ``IKTrialSet/objects/IKTrial``'s settings to ``tool``, then append
+    OpenSim's ``constraint_weight`` and ``accuracy`` (``wrapped``: the tool is inside
+    ``<OpenSimDocument>``); drop ``optimizer_algorithm``."""
+    trials = tool.find("IKTrialSet")
+    if trials is None:
+        return
+    trial = trials.find("objects/IKTrial")
+    tool.remove(trials)
+    optimizer = tool.find("optimizer_algorithm")
+    if optimizer is not None:
+        tool.remove(optimizer)
+    moved = [] if trial is None else list(trial)
+    for tag, text in (("constraint_weight", "20.0"), ("accuracy", "1e-4" if wrapped else "1e-5")):
+        added = ET.Element(tag)
+        added.text = text
+        originals[added] = tag
+        moved.append(added)
+    for element in moved:
+        tool.append(element)
+        parents[element] = tool
 
 
 def old_names(tag: str) -> tuple[str, ...]:
