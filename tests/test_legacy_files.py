@@ -172,6 +172,43 @@ def test_versioned_file_keeps_its_names(opensim, tmp_path: Path) -> None:
     assert mine[0].direction == (0.0, 1.0, 0.0) and mine[0].force_is_global is False
 
 
+_READ_TASK_SET = """
+import json, sys
+import opensim
+opensim.Logger.removeFileSink()
+tasks = opensim.CMC_TaskSet(sys.argv[1])
+joints = [opensim.CMC_Joint.safeDownCast(tasks.get(i)) for i in range(tasks.getSize())]
+print(json.dumps([[j.getName(), j.getCoordinateName(), j.getOn(), j.getActive(0),
+                   j.getWeight(0), j.getKP(0), j.getKV(0), j.getKA(0)] for j in joints]))
+"""
+
+TASKS_WITH_DEFAULTS = """<OpenSimDocument Version="20302"><rdCMC_TaskSet name="t">
+<defaults>
+  <rdCMC_Joint name="default"><kp> 7 </kp><on> false </on></rdCMC_Joint>
+  <CMC_Joint name="default"><kv> 3 </kv><weight> 2 2 2 </weight></CMC_Joint>
+</defaults>
+<objects>
+  <rdCMC_Joint name="a"><coordinate> q </coordinate><active> true false false </active>
+  </rdCMC_Joint>
+  <CMC_Joint name="b"><coordinate> r </coordinate><kp> 5 1 1 </kp></CMC_Joint>
+</objects>
+</rdCMC_TaskSet></OpenSimDocument>"""
+
+
+def test_task_defaults_agree_with_opensim(opensim, tmp_path: Path) -> None:
+    """The ``CMC_Joint`` default applies to ``rdCMC_Joint`` entries; an ``rdCMC_Joint``
+    default applies to none. OpenSim runs in a process of its own (it keeps defaults)."""
+    del opensim  # the fixture skips the test when OpenSim is not installed
+    path = _write(tmp_path, TASKS_WITH_DEFAULTS)
+    done = subprocess.run([sys.executable, "-c", _READ_TASK_SET, str(path)], check=True,
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    theirs = [tuple(row) for row in json.loads(done.stdout.splitlines()[-1])]
+    mine = [(t.name, t.coordinate, t.on, t.active, t.weight, t.kp, t.kv, t.ka)
+            for t in read_cmc_tasks(path)]
+    assert mine == theirs
+    assert mine[0][2:] == (True, True, 2.0, 1.0, 3.0, 1.0)
+
+
 # --- names and errors ---------------------------------------------------------------------
 
 

@@ -1,12 +1,15 @@
 """OpenSim setup XML files, read only: IK setup, CMC setup, CMC task set, actuator force set.
 
 The files are parsed with the standard library's expat without expanding entities: a
-document with a ``DOCTYPE`` (and so any ``ENTITY`` declaration) is rejected. Elements the
-readers do not know are ignored. A property missing from an object takes the value of the
-set's ``<defaults>`` object of the same type, then OpenSim's own default (as reported by
-OpenSim 4.6). A present but malformed property raises
-:class:`~tsmc.errors.FileFormatError` naming the file, the line and the element path,
-e.g. ``InverseKinematicsTool/IKTaskSet/objects/IKMarkerTask[@name='RASI']/weight``.
+document with a ``DOCTYPE`` (and so any ``ENTITY`` declaration) is rejected. Older
+OpenSim names (``rdCMC_TaskSet``, an ``ActuatorSet`` of ``Force`` and ``GeneralizedForce``,
+``IKTool``) are read as OpenSim 4.6 reads them (:mod:`tsmc.io.legacy`). Elements the
+readers do not know are not read; each setup lists them in its ``ignored`` field. A
+property missing from an object takes the value of the set's ``<defaults>`` object of the
+same type, then OpenSim's own default (as reported by OpenSim 4.6). A present but
+malformed property raises :class:`~tsmc.errors.FileFormatError` naming the file, the line
+and the element path, e.g.
+``InverseKinematicsTool/IKTaskSet/objects/IKMarkerTask[@name='RASI']/weight``.
 
 File paths inside a setup are resolved relative to the folder of the setup file (as
 OpenSim does; backslashes are read as folder separators); the text as written is kept in
