@@ -18,7 +18,7 @@ import pytest
 from tsmc.io.dynamics_setup import read_id_setup, read_so_setup
 from tsmc.io.ignored import ignored_notes
 from tsmc.io.loads import read_external_loads
-from tsmc.io.rra_setup import read_rra_setup
+from tsmc.io.rra_setup import read_control_constraints, read_rra_setup
 from tsmc.io.scale_setup import read_scale_setup
 from tsmc.io.setups import read_cmc_setup, read_ik_setup
 
@@ -231,3 +231,18 @@ def test_external_loads_20302(gait: Path, opensim) -> None:
         assert spec.disabled is not force.get_appliesForce()
     assert math.isfinite(float(mine.forces[0].force.sum()))
     assert mine.notes == ()
+
+
+@pytest.mark.parametrize("name", ["gait2354_RRA_ControlConstraints.xml",
+                                  "gait2354_CMC_ControlConstraints.xml"])
+def test_control_constraints_20302(gait: Path, opensim, name: str) -> None:
+    path = gait / _version(gait / name)
+    mine = read_control_constraints(path)
+    controls = opensim.ControlSet(str(path))
+    assert len(mine) == controls.getSize() > 0
+    for bounds, i in zip(mine, range(controls.getSize()), strict=True):
+        control = opensim.ControlLinear.safeDownCast(controls.get(i))
+        assert f"{bounds.name}.excitation" == control.getName() or \
+            bounds.name == control.getName()
+        assert (bounds.lower, bounds.upper) == (control.getDefaultParameterMin(),
+                                                control.getDefaultParameterMax())
