@@ -27,10 +27,25 @@ from collections.abc import Iterator, Sequence
 
 from tsmc.errors import NumericalError, TsmcError
 
-from . import analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, rra, scale, so
+from . import (
+    analyze,
+    batch,
+    c3d,
+    cmc,
+    compare,
+    convert,
+    id,
+    ik,
+    inspect,
+    render,
+    rra,
+    scale,
+    so,
+)
 from ._common import EXAMPLES_NOTE
 
-SUBCOMMANDS = (analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, rra, scale, so)
+SUBCOMMANDS = (analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, render, rra,
+               scale, so)
 
 EXIT_CODES = (
     (0, "success"),
@@ -102,8 +117,9 @@ def _main(argv: Sequence[str] | None) -> int:
     # synchronisation cost (2-3x slower on 2 cores), so every command runs on one thread.
     # threadpoolctl limits only the libraries already loaded, so numpy's and scipy's BLAS
     # are loaded first (the pipelines import them anyway).
-    # The command line renders nothing: MuJoCo need not load its OpenGL context.
-    os.environ.setdefault("MUJOCO_GL", "disable")
+    # Only `tsmc render` draws: the others keep MuJoCo from loading an OpenGL backend.
+    if not getattr(args, "needs_gl", False):
+        os.environ.setdefault("MUJOCO_GL", "disable")
     import numpy  # noqa: F401
     import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits

@@ -6,9 +6,11 @@ import os
 from pathlib import Path
 
 import pytest
+from gl_probe import use_headless_gl
 from threadpoolctl import threadpool_limits
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+use_headless_gl()  # before the tests import MuJoCo, which fixes its OpenGL backend then
 
 
 def _shared_data() -> Path:

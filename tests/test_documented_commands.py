@@ -19,6 +19,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from gl_probe import in_process_gl
 from tsmc.cli import main as cli_main
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -126,6 +127,9 @@ def test_documented_commands_run_as_written(tmp_path, monkeypatch, capsys):
         if SHARED in command and not shared.is_dir():
             skipped.append(command)
             continue
+        if command.startswith("tsmc render ") and in_process_gl():
+            skipped.append(command)  # tests/test_render.py draws in a subprocess instead
+            continue
         before = _snapshot(root)
         code = cli_main.main(shlex.split(command, comments=True)[1:])
         captured = capsys.readouterr()
@@ -150,4 +154,5 @@ def test_documented_commands_run_as_written(tmp_path, monkeypatch, capsys):
         assert _snapshot(REPO_ROOT / folder) == snapshot, f"the repository's {folder}/ changed"
     assert writers, "no command wrote anything"
     if skipped:
-        pytest.skip(f"reference data not found at {shared}: {len(skipped)} commands not run")
+        pytest.skip(f"{len(skipped)} commands not run (no reference data at {shared}, or no "
+                    f"OpenGL for tsmc render: {in_process_gl() or 'none missing'})")

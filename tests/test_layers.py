@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS = (
     ("tsmc.cli",),
     ("tsmc", "tsmc.batch"),
-    ("tsmc.pipelines",),
+    ("tsmc.pipelines", "tsmc.render"),
     ("tsmc.control", "tsmc.solvers", "tsmc.markers", "tsmc.reports", "tsmc.osim"),
     ("tsmc.plant", "tsmc.geometry", "tsmc.model", "tsmc.muscles"),
     ("tsmc.io",),

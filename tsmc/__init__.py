@@ -29,6 +29,11 @@ what it returned, atomically, and is what the subcommand calls next:
 * ``static_optimization(motion, *, model, external_loads, actuators, setup, filter_hz, t0,
   t1, use_muscle_physiology) -> SoResult``; ``write_static_optimization(result, outdir, *,
   trial, format) -> dict``;
+* ``render_motion(model, motion, *, markers, config) -> Rendering`` (the frames of a
+  coordinates file, with a ``.trc``'s markers); ``write_render(rendering, path) -> Path``
+  draws them with MuJoCo's offscreen renderer into an ``.mp4``, ``.gif`` or ``.png``
+  (needs ``tsmc[video]`` and, headless, ``MUJOCO_GL=egl`` or ``osmesa`` set before
+  ``mujoco`` is imported, see :func:`tsmc.render.backend.choose_backend`);
 * ``simulate(plant, tasks, *, config, q0, qd0) -> SimulationResult``, the torque-driven
   task-space simulation of a :class:`Plant` with :class:`TrackedTask` goals;
 * ``tsmc.batch.run(study, out, client)`` (``import tsmc.batch``): every trial step of a
@@ -103,6 +108,10 @@ _LAZY = {
     "write_static_optimization": "tsmc.pipelines.static_optimization:write_static_optimization",
     "SoResult": "tsmc.pipelines.static_optimization:SoResult",
     "ModelSummary": "tsmc.model.summary:ModelSummary",
+    "render_motion": "tsmc.render.scene:render_motion",
+    "write_render": "tsmc.render.video:write_render",
+    "RenderConfig": "tsmc.render.scene:RenderConfig",
+    "Rendering": "tsmc.render.scene:Rendering",
 }
 
 __all__ = [
