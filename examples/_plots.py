@@ -34,6 +34,14 @@ STYLES: Mapping[str, Mapping[str, object]] = {
     "goal": {"color": "black", "linestyle": "-", "linewidth": 0.8, "zorder": 3},
 }
 """Line properties by role: the constraint models ``'A'``, ``'B'``, ``'reference'``, ``'goal'``."""
+GAIT_STYLES: Mapping[str, Mapping[str, object]] = {
+    "tsdik": {"color": "#0072B2", "linestyle": "--", "linewidth": 1.6},
+    "opt": {"color": "#009E73", "linestyle": "-.", "linewidth": 1.4},
+    "opensim": {"color": "#D55E00", "linestyle": "-", "linewidth": 1.4},
+}
+"""Line properties of the gait figures by solution (Okabe–Ito colours): tsmc's task-space
+methods (TSDIK, TSCMC) blue dashed, tsmc's optimisation IK green, OpenSim's results
+vermilion solid (the paper draws CMC red solid and TSCMC blue dashed)."""
 
 DPI = 110
 MARGINS = {"left": 0.85, "right": 0.2, "wspace": 0.85, "top": 0.6, "hspace": 0.75, "bottom": 1.0}
