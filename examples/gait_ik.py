@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from _experiment import reference_experiment_main
@@ -41,6 +42,9 @@ from numpy.typing import NDArray
 import tsmc
 from tsmc.io.trc import read_trc
 from tsmc.reports.markers import MarkerErrors, marker_errors
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 T0 = 0.4  # [s] start of the IK setup's window
 DURATION = 1.2  # [s] the setup's window, 0.4-1.6 s
@@ -94,10 +98,10 @@ def opensim_errors(model_file: Path, motion: Path, trial: Path, names: tuple[str
                          analysis.marker_positions[keep][:, columns], measured)
 
 
-def plot_errors(solutions: dict[str, FrameErrors], path: Path) -> Path:
-    """Draw Fig. 7 into ``path``: one panel per solution (its RMS line and min–max band),
-    then the RMS of tsmc's solutions minus OpenSim's."""
-    from _plots import GAIT_STYLES, figure_legend, new_figure, save_figure
+def draw_errors(solutions: dict[str, FrameErrors]) -> Figure:
+    """Fig. 7: one panel per solution (its RMS line and min–max band), then the RMS of
+    tsmc's solutions minus OpenSim's (``solutions`` has the key ``'opensim'``)."""
+    from _plots import GAIT_STYLES, figure_legend, new_figure
 
     fig, axes = new_figure(1, len(solutions) + 1, title="Marker errors of a gait cycle "
                            "(walk1): TSDIK against optimisation IK (Fig. 7)",
@@ -125,7 +129,7 @@ def plot_errors(solutions: dict[str, FrameErrors], path: Path) -> Path:
         ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
     figure_legend(fig, axes, order=[f"{s.label}: RMS" for s in solutions.values()])
-    return save_figure(fig, path)
+    return fig
 
 
 def run_experiment(*, osim: Path, duration: float, outdir: Path,
@@ -146,7 +150,9 @@ def run_experiment(*, osim: Path, duration: float, outdir: Path,
                                        float(errors["tsdik"].time[-1]))
     solutions = {key: FrameErrors.of(LABELS[key], e) for key, e in errors.items()}
     if plot:
-        plot_errors(solutions, outdir / "gait_ik_marker_errors.png")
+        from _plots import save_figure
+
+        save_figure(draw_errors(solutions), outdir / "gait_ik_marker_errors.png")
     figures: dict[str, object] = {key: s.figures() for key, s in solutions.items()}
     figures["frames"] = int(errors["tsdik"].time.size)
     figures["markers"] = len(names)
