@@ -17,7 +17,8 @@ OpenSim (``examples/benchmarks/bench_pipeline.py --opensim`` runs that pairing l
 * Fig. S-9, the excitations: one panel per muscle, each titled with the Pearson r of the
   two series (tsmc's interpolated onto OpenSim's times,
   :func:`benchmarks.excitation_grid.excitation_correlations`; a muscle held at its floor
-  in either run is *flat* and has no r), drawn on two pages (right and left leg);
+  in either run is *flat* and has no r), drawn on two pages (the muscles of the right
+  side, then the left);
 * Fig. S-10, the six pelvis residuals FX, FY, FZ [N] and MX, MY, MZ [N m] over time.
 
 Printed JSON keys (last stdout line): ``median_r`` (over the muscles with r),
@@ -73,7 +74,7 @@ def _overlap(a: pd.DataFrame, b: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFra
 
 def draw_excitations(ours: pd.DataFrame, theirs: pd.DataFrame, r: dict[str, float]
                      ) -> dict[str, Figure]:
-    """Fig. S-9 as two pages by suffix, ``'_r'`` (the right leg's muscles) and ``'_l'``;
+    """Fig. S-9 as two pages by suffix, ``'_r'`` (the muscles of the right side) and ``'_l'``;
     ``r``: muscle → Pearson r (NaN: flat), the muscles drawn, in order."""
     from _plots import GAIT_STYLES, figure_legend, new_figure
 
@@ -83,7 +84,7 @@ def draw_excitations(ours: pd.DataFrame, theirs: pd.DataFrame, r: dict[str, floa
         rows = math.ceil(len(muscles) / GRID_COLUMNS)
         defined = [r[m] for m in muscles if np.isfinite(r[m])]
         fig, axes = new_figure(rows, GRID_COLUMNS, panel_size=(2.3, 1.3), title=(
-            f"Excitations of the {name} leg, TSCMC against CMC (Fig. S-9): median r = "
+            f"Excitations of the {name} side, TSCMC against CMC (Fig. S-9): median r = "
             f"{np.median(defined):.2f} over the {len(defined)} of {len(muscles)} that vary"))
         for j, ax in enumerate(axes.flat):
             if j >= len(muscles):
