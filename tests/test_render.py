@@ -178,3 +178,20 @@ def test_missing_encoder_names_the_video_extra(monkeypatch):
     with pytest.raises(InputError, match=r"imageio-ffmpeg.*pip install 'tsmc\[video\]'"):
         check_target("movie.mp4", still=False)
     assert check_target("movie.gif", still=False) == ".gif"  # Pillow is enough for a GIF
+
+
+@pytest.mark.parametrize("suffix", ["mp4", "gif"])
+def test_a_failure_while_drawing_leaves_no_file(tmp_path, monkeypatch, suffix):
+    from tsmc.render.scene import Rendering
+    from tsmc.render.video import write_render
+
+    def frames_then_failure(self):
+        yield np.zeros((self.config.height, self.config.width, 3), dtype=np.uint8)
+        raise InputError("no OpenGL context")
+
+    monkeypatch.setattr(Rendering, "frames", frames_then_failure)
+    rendering = render_motion(load_model(ARM26), SWING,
+                              config=RenderConfig(width=32, height=24, fps=4.0))
+    with pytest.raises(InputError, match="no OpenGL context"):
+        write_render(rendering, tmp_path / f"movie.{suffix}")
+    assert list(tmp_path.iterdir()) == []
