@@ -44,6 +44,20 @@ def register(sub) -> None:
         action="store_true",
         help="drop unsupported constraints with a warning instead of failing",
     )
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="compare the conversion with OpenSim 4.6 itself (needs the opensim package): "
+        "markers, bodies, path lengths, moment arms, reduced mass matrix and gravity at "
+        "sampled poses, printed as a table against the converter goals",
+    )
+    parser.add_argument(
+        "--check-poses",
+        type=int,
+        default=50,
+        metavar="N",
+        help="poses of --check (default 50, as the oracle files; the first is the default pose)",
+    )
     parser.set_defaults(run=run)
 
 
@@ -56,9 +70,24 @@ def run(args: argparse.Namespace) -> int:
     if output.resolve() == source.resolve():
         raise InputError(f"{output}: the output would overwrite the input model")
     check_outputs(files=[(output, "-o/--output")])
+    if args.check_poses < 1:
+        raise InputError(f"--check-poses must be at least 1, got {args.check_poses}")
+    opensim = None
+    if args.check:
+        from tsmc.osim.opensim_oracle import import_opensim
+
+        opensim = import_opensim()  # before converting: a missing package writes nothing
     xml, report = convert_osim(source, lenient=args.lenient)
     write_mjcf(xml, output)
     print(f"wrote {output}")
     if args.report:
         print(report.summary())
+    if args.check:
+        from tsmc.osim.opensim_oracle import check_against_opensim
+        from tsmc.osim.oracle_check import oracle_table
+
+        comparison = check_against_opensim(
+            source, xml, n_poses=args.check_poses, opensim=opensim
+        )
+        print(oracle_table([comparison]))
     return 0

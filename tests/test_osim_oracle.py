@@ -22,6 +22,7 @@ from tsmc.model.coupling import (
     qpos_from_coordinates,
 )
 from tsmc.osim.convert import convert_osim
+from tsmc.osim.oracle_check import coordinate_dynamics, rotation_angle
 from tsmc.plant import Plant
 from tsmc.plant.mujoco_compat import full_inertia, tendon_jacobian
 from tsmc.plant.stepping import project_state, rk4_step
@@ -41,13 +42,6 @@ OTHER_MODELS = (
 )
 
 
-def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    """Angle [rad] of R_aᵀ R_b, accurate near zero (from the skew part)."""
-    D = R_a.T @ R_b
-    skew = 0.5 * np.array([D[2, 1] - D[1, 2], D[0, 2] - D[2, 0], D[1, 0] - D[0, 1]])
-    return float(np.arctan2(np.linalg.norm(skew), 0.5 * (np.trace(D) - 1.0)))
-
-
 def _name_ids(m, kind, names):
     ids = [mujoco.mj_name2id(m, kind, str(n)) for n in names]
     assert min(ids, default=0) >= 0
@@ -59,18 +53,15 @@ def _body_name(m, b):
 
 
 def _opensim_coordinate_dynamics(z, pose):
-    """OpenSim's tree mass matrix and gravity forces over coordinate rates.
-
-    For FreeJoint/BallJoint rotations the mobilities u are angular velocities, not Euler
-    angle rates: with q̇_coord = N_c u, M_coord = N_c⁻ᵀ M_u N_c⁻¹ and g_coord = N_c⁻ᵀ g_u.
-    """
+    """OpenSim's tree mass matrix and gravity forces over coordinate rates
+    (:func:`tsmc.osim.oracle_check.coordinate_dynamics`: for FreeJoint/BallJoint rotations
+    the mobilities u are angular velocities, not Euler angle rates)."""
     n = z["coord_names"].size
     if "N_qdot_from_u" in z.files:
         N_c = z["N_qdot_from_u"][pose][z["coord_q_index"]]
     else:
         N_c = np.eye(n)[z["coord_u_index"]]
-    N_inv = np.linalg.inv(N_c)
-    return N_inv.T @ z["mass_matrix_u"][pose] @ N_inv, N_inv.T @ z["gravity_u"][pose]
+    return coordinate_dynamics(N_c, z["mass_matrix_u"][pose], z["gravity_u"][pose])
 
 
 @pytest.mark.parametrize("key", list(ORACLE_MODELS))

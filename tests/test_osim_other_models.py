@@ -24,6 +24,7 @@ from test_osim_oracle import OTHER_MODELS, _body_name, _name_ids
 
 from tsmc.model.coupling import coupling_matrix, independent_dofs, qpos_from_coordinates
 from tsmc.osim.convert import convert_osim
+from tsmc.osim.opensim_oracle import OpenSimEvaluator
 from tsmc.plant.mujoco_compat import full_inertia, tendon_jacobian
 
 N_POSES = 15
@@ -31,10 +32,6 @@ POSE_SEED = 3
 """Poses of ``opensim_poses`` (seed 0 is the body/marker test's, seed 1 the converter's)."""
 TWIN_ORACLES = {"upper_limb/MoBL_ARMS_module3_samemuscles.osim": "mobl_arms_module3_pathact"}
 """Models measured at the poses of another model's oracle file (same coordinates)."""
-STEP = 1e-5
-"""Central-difference step [rad | m] along the constraint manifold."""
-ASSEMBLY_ACCURACY = 1e-12
-"""OpenSim's assembly tolerance here (the files say 1e-9, which is 1e-4 of a 1e-5 step)."""
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -46,157 +43,12 @@ def _quiet_opensim(opensim):
     opensim.Logger.setLevelString(level)
 
 
-class _OpenSimSide:
-    """An OpenSim model and its state, evaluated at given coordinate values.
-
-    Coordinates in CoordinateSet order (nc), independent ones (ni: neither the dependent
-    coordinate of a CoordinateCouplerConstraint nor locked) in that order, paths = every
-    PathActuator-derived force (np) in ForceSet order.
-    """
-
-    def __init__(self, opensim, path):
-        self.model = opensim.Model(str(path))
-        self.model.set_assembly_accuracy(ASSEMBLY_ACCURACY)
-        self.state = self.model.initSystem()
-        coordinate_set = self.model.getCoordinateSet()
-        self.coordinates = [coordinate_set.get(i) for i in range(coordinate_set.getSize())]
-        self.names = [c.getName() for c in self.coordinates]
-        constraints = self.model.getConstraintSet()
-        self.couplers = [
-            c
-            for c in (
-                opensim.CoordinateCouplerConstraint.safeDownCast(constraints.get(i))
-                for i in range(constraints.getSize())
-            )
-            if c is not None and c.isEnforced(self.state)
-        ]
-        dependent = {c.getDependentCoordinateName() for c in self.couplers}
-        self.independent = [
-            k
-            for k, c in enumerate(self.coordinates)
-            if c.getName() not in dependent and not c.getLocked(self.state)
-        ]
-        forces = self.model.getForceSet()
-        actuators = [
-            opensim.PathActuator.safeDownCast(forces.get(i)) for i in range(forces.getSize())
-        ]
-        self.path_names = [a.getName() for a in actuators if a is not None]
-        self.paths = [a.getGeometryPath() for a in actuators if a is not None]
-        bodies = self.model.getBodySet()
-        self.total_mass = sum(bodies.get(i).getMass() for i in range(bodies.getSize()))
-        self._opensim = opensim
-        self._u_index = self._mobility_index()
-
-    def _mobility_index(self) -> list[int]:
-        """Mobility (entry of u) of each coordinate; checks q̇ = u (no Ball/Free joints), so
-        that mobility-space M and g are the coordinate-rate ones after a permutation."""
-        nu = self.state.getNU()
-        index = []
-        for c in self.coordinates:
-            self.state.setU(self._opensim.Vector(nu, 0.0))
-            c.setSpeedValue(self.state, 1.0)
-            u = _array(self.state.getU())
-            assert np.count_nonzero(u) == 1 and u.max() == 1.0
-            index.append(int(np.flatnonzero(u)[0]))
-        assert sorted(index) == list(range(nu))
-        u = np.random.default_rng(0).normal(size=nu)
-        self.state.setU(self._opensim.Vector(u.tolist()))
-        self.model.realizeVelocity(self.state)
-        np.testing.assert_array_equal(_array(self.state.getQDot()), u)
-        self.state.setU(self._opensim.Vector(nu, 0.0))
-        return index
-
-    def set(self, q: np.ndarray) -> None:
-        """Coordinate values ``q`` (nc,) [rad | m] as given (no assembly), realized to
-        positions."""
-        for c, value in zip(self.coordinates, q, strict=True):
-            c.setValue(self.state, float(value), False)
-        self.model.realizePosition(self.state)
-
-    def q(self) -> np.ndarray:
-        """Current coordinate values (nc,) [rad | m]."""
-        return np.array([c.getValue(self.state) for c in self.coordinates])
-
-    def lengths(self) -> np.ndarray:
-        """``GeometryPath.getLength`` of every path (np,) [m] at the current state."""
-        self.model.realizePosition(self.state)
-        return np.array([p.getLength(self.state) for p in self.paths])
-
-    def dynamics(self) -> tuple[np.ndarray, np.ndarray]:
-        """Tree mass matrix (nc, nc) (``SimbodyMatterSubsystem.calcM``, constraints
-        ignored) and gravity generalized forces (nc,) [N | N m] acting on the system
-        (``getGravityBodyForces`` through the system Jacobian transpose), coordinate order,
-        at the current positions and zero velocity."""
-        opensim = self._opensim
-        self.model.realizeVelocity(self.state)
-        matter = self.model.getMatterSubsystem()
-        M = opensim.Matrix()
-        matter.calcM(self.state, M)
-        M_u = np.array([[M.get(r, c) for c in range(M.ncol())] for r in range(M.nrow())])
-        g = opensim.Vector()
-        matter.multiplyBySystemJacobianTranspose(
-            self.state, self.model.getGravityBodyForces(self.state), g
-        )
-        u = self._u_index
-        return M_u[np.ix_(u, u)], _array(g)[u]
-
-    def manifold_derivatives(self, q: np.ndarray, *, h: float = STEP):
-        """dq/dq_ind (nc, ni) and moment arms −dL/dq_ind (np, ni) at ``q`` (nc,).
-
-        Central differences: each independent coordinate is set to ±h with the other
-        coordinates at ``q``, OpenSim assembles the dependent ones, and the differences of
-        the assembled coordinates and path lengths are divided by the actual change of the
-        independent coordinate (assembly may nudge it). Returns also the largest change of
-        the other independent coordinates [rad | m].
-        """
-        G = np.zeros((len(self.names), len(self.independent)))
-        arms = np.zeros((len(self.paths), len(self.independent)))
-        moved = 0.0
-        for col, k in enumerate(self.independent):
-            sides = []
-            for sign in (1.0, -1.0):
-                shifted = np.array(q, dtype=float)
-                shifted[k] += sign * h
-                self.set(shifted)
-                if self.couplers:
-                    self.model.assemble(self.state)
-                sides.append((self.q(), self.lengths()))
-            (q_plus, L_plus), (q_minus, L_minus) = sides
-            dq = q_plus - q_minus
-            others = np.delete(dq[self.independent], col)
-            moved = max(moved, float(np.abs(others).max(initial=0.0)))
-            G[:, col] = dq / dq[k]
-            arms[:, col] = -(L_plus - L_minus) / dq[k]
-        return G, arms, moved
-
-    def coupler_matrix(self, q: np.ndarray) -> np.ndarray:
-        """dq/dq_ind (nc, ni) from the couplers' functions: q_dep = s · f(q_ind), so row
-        ``dep`` holds s · ∂f/∂x_i in the column of each of its independent coordinates."""
-        opensim = self._opensim
-        G = np.eye(len(self.names))[:, self.independent]
-        for coupler in self.couplers:
-            row = self.names.index(coupler.getDependentCoordinateName())
-            names = coupler.getIndependentCoordinateNames()
-            drivers = [self.names.index(names.get(i)) for i in range(names.getSize())]
-            assert set(drivers) <= set(self.independent)  # no chains in these models
-            x = opensim.Vector([float(q[k]) for k in drivers])
-            scale = float(coupler.getPropertyByName("scale_factor").toString())
-            for i, k in enumerate(drivers):
-                slope = coupler.getFunction().calcDerivative([i], x)
-                G[row, self.independent.index(k)] = scale * slope
-        return G
-
-
-def _array(vector) -> np.ndarray:
-    return np.array([vector.get(i) for i in range(vector.size())])
-
-
 def _relative(a: np.ndarray, b: np.ndarray) -> float:
     """max |a − b| / max |b| (as the oracle test measures M and g)."""
     return float(np.abs(a - b).max() / np.abs(b).max())
 
 
-def _static_errors(side: _OpenSimSide, z, pose: int) -> tuple[float, float, float]:
+def _static_errors(side: OpenSimEvaluator, z, pose: int) -> tuple[float, float, float]:
     """At oracle ``pose`` (the side is left there): largest length error [m] and relative
     errors of M and g against the oracle file ``z``."""
     side.set(z["q"][pose])
@@ -213,7 +65,7 @@ def test_opensim_side_matches_the_oracle_file(data_dir, opensim):
     the oracle's own poses: lengths, M and g to 1e-12, −∂L/∂q to 1e-9 m of the oracle's
     central differences and 1e-6 m of OpenSim's ``computeMomentArm``."""
     z = np.load(data_dir / "oracle" / "ORACLE_gait2354_subject01_simbody.npz")
-    side = _OpenSimSide(opensim, data_dir / "gait2354" / "subject01_simbody.osim")
+    side = OpenSimEvaluator(opensim, data_dir / "gait2354" / "subject01_simbody.osim")
     assert side.names == [str(n) for n in z["coord_names"]]
     assert side.path_names == [str(n) for n in z["muscle_names"]]
     assert [side.names[k] for k in side.independent] == [str(n) for n in z["ind_coord_names"]]
@@ -242,7 +94,7 @@ def test_opensim_manifold_derivatives_match_couplers_and_oracle(data_dir, opensi
     matches ORACLE_mobl_arms_module3_pathact's to 1e-6 m at its first 5 poses."""
     z = np.load(data_dir / "oracle" / "ORACLE_mobl_arms_module3_pathact.npz")
     path = data_dir / "upper_limb" / "MoBL_ARMS_module3_samemuscles_pathact.osim"
-    side = _OpenSimSide(opensim, path)
+    side = OpenSimEvaluator(opensim, path)
     assert len(side.couplers) == 13
     assert [side.names[k] for k in side.independent] == [str(n) for n in z["ind_coord_names"]]
     e_L = e_M = e_g = e_coupler = e_oracle = e_arm = moved_max = 0.0
@@ -287,7 +139,7 @@ def test_other_model_matches_opensim(data_dir, opensim, relpath):
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
     start = time.perf_counter()
-    side = _OpenSimSide(opensim, path)
+    side = OpenSimEvaluator(opensim, path)
     ind_names = [side.names[k] for k in side.independent]
     assert set(report.coordinates) == set(side.names)
     assert set(report.independent) == set(ind_names)

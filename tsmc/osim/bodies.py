@@ -102,3 +102,49 @@ def physical_inertia(inertia: NDArray[np.float64]) -> tuple[NDArray[np.float64],
         [fixed[0, 0], fixed[1, 1], fixed[2, 2], fixed[0, 1], fixed[0, 2], fixed[1, 2]]
     )
     return vector, deficit
+
+
+LEAST_MASS = 1e-12
+"""Mass given to a moving body that carries none [kg]: 1000 × MuJoCo's ``mjMINVAL``
+(1e-15), the bound its compiler checks, so that round-off never takes it below."""
+
+
+def _carries_mass(body: ET.Element) -> bool:
+    """Whether the MJCF ``body`` or a body welded to it (a descendant reached through bodies
+    without joints) has an ``<inertial>`` with a positive mass; MuJoCo accepts a moving
+    body on that condition."""
+    inertial = body.find("inertial")
+    if inertial is not None and float(inertial.get("mass", "0")) > 0.0:
+        return True
+    return any(
+        _carries_mass(child)
+        for child in body.findall("body")
+        if child.find("joint") is None and child.find("freejoint") is None
+    )
+
+
+def give_least_mass(world: ET.Element) -> tuple[str, ...]:
+    """Give every moving MJCF body under ``world`` that carries no mass (see
+    :func:`_carries_mass`) the mass :data:`LEAST_MASS` at its origin and the inertia
+    ``MIN_MOMENT · I₃``; returns their names, in tree order.
+
+    A body of mass m at distance r from a joint axis adds m r² to the mass matrix entry of
+    that joint: 1e-12 kg at 1 m is 1e-12 kg m², below any measurable share of a limb's
+    inertia, and gravity m g r ≈ 1e-11 N m.
+    """
+    given = []
+    for body in world.iter("body"):
+        moving = body.find("joint") is not None or body.find("freejoint") is not None
+        if not moving or _carries_mass(body):
+            continue
+        if body.find("inertial") is not None:
+            body.remove(body.find("inertial"))
+        inertial = ET.Element(
+            "inertial",
+            pos="0 0 0",
+            mass=repr(LEAST_MASS),
+            diaginertia=" ".join([repr(MIN_MOMENT)] * 3),
+        )
+        body.insert(0, inertial)
+        given.append(body.get("name", ""))
+    return tuple(given)

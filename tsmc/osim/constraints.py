@@ -1,4 +1,9 @@
-"""OpenSim constraints: CoordinateCouplerConstraint, PointConstraint, WeldConstraint."""
+"""OpenSim constraints: CoordinateCouplerConstraint, PointConstraint, WeldConstraint and
+PointOnLineConstraint.
+
+Any other type (e.g. ``ConstantDistanceConstraint``) is refused with its XML path and the
+supported types, or dropped with a warning when reading leniently.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +19,12 @@ from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import FrameRef, FrameTable, offset_transform
 from tsmc.osim.functions import read_function, wrapped_function
 
-SUPPORTED_CONSTRAINTS = ("CoordinateCouplerConstraint", "PointConstraint", "WeldConstraint")
+SUPPORTED_CONSTRAINTS = (
+    "CoordinateCouplerConstraint",
+    "PointConstraint",
+    "WeldConstraint",
+    "PointOnLineConstraint",
+)
 
 
 @dataclass(frozen=True)
@@ -49,7 +59,26 @@ class WeldConstraint:
     frame2: FrameRef
 
 
-Constraint = Coupler | PointConstraint | WeldConstraint
+@dataclass(frozen=True)
+class PointOnLineConstraint:
+    """Point ``p_follower`` (3,) [m] of ``follower`` stays on the line through ``p_line``
+    (3,) [m] along the unit vector ``direction`` d (3,), both in ``line_body``'s frame: two
+    equations, (I − d dᵀ)(p − p_line) = 0 with p the follower point in the line body's
+    frame [m].
+
+    As OpenSim's Simbody constraint, the points and the direction are in the frames of the
+    bodies the sockets' frames are fixed to (an offset frame's own offset is not applied).
+    """
+
+    name: str
+    line_body: str
+    p_line: NDArray[np.float64]
+    direction: NDArray[np.float64]
+    follower: str
+    p_follower: NDArray[np.float64]
+
+
+Constraint = Coupler | PointConstraint | WeldConstraint | PointOnLineConstraint
 
 
 def _enforced(doc: OsimDocument, elem: ET.Element) -> bool:
@@ -137,6 +166,8 @@ def read_constraints(
                     ref2.X_body_frame.apply(local2),
                 )
             )
+        elif elem.tag == "PointOnLineConstraint":
+            out.append(_point_on_line(doc, frames, elem, name, owner))
         else:
             refs = []
             for index in (1, 2):
@@ -151,3 +182,24 @@ def read_constraints(
                 refs.append(FrameRef(ref.body, ref.X_body_frame @ X))
             out.append(WeldConstraint(name, refs[0], refs[1]))
     return tuple(out), tuple(dropped)
+
+
+def _point_on_line(doc, frames, elem, name, owner) -> PointOnLineConstraint:
+    """The ``<PointOnLineConstraint>`` ``elem`` (sockets ``line_body`` and
+    ``follower_body``, OpenSim 3's ``<line_body>``/``<follower_body>`` names)."""
+    bodies = []
+    for socket in ("line_body", "follower_body"):
+        path = doc.socket(elem, socket) or doc.text(elem, socket)
+        bodies.append(frames.resolve(path, owner, elem).body)
+    direction = doc.floats(elem, "line_direction_vec", 3, "0 0 0")
+    length = float(np.linalg.norm(direction))
+    if not length > 0.0:
+        raise doc.error(elem, "<line_direction_vec> must be a nonzero vector")
+    return PointOnLineConstraint(
+        name,
+        bodies[0],
+        doc.floats(elem, "point_on_line", 3, "0 0 0"),
+        direction / length,
+        bodies[1],
+        doc.floats(elem, "point_on_follower", 3, "0 0 0"),
+    )

@@ -20,9 +20,12 @@ coordinate whose joint value is ``a · q`` (no unit-slope axis) has the custom n
 
 Constraints: CoordinateCouplerConstraint → joint equality (fit as above);
 PointConstraint → ``connect`` between two sites; WeldConstraint → ``weld`` between two
-sites; locked coordinates → a joint equality fixing the value (the joint stays a degree of
-freedom of the tree, so the mass matrix keeps its structure). All equalities are stiff,
-``solref="0.002 1"`` (time constant 2 ms, critical damping) and
+sites; PointOnLineConstraint → a body ``<name>-line`` on the line body at the line's point,
+with one slide joint ``<name>-line_slide`` along the line (joint group 3, not a coordinate),
+and a ``connect`` between its origin and the follower point, which together leave exactly
+the point's motion along the line; locked coordinates → a joint equality fixing the value
+(the joint stays a degree of freedom of the tree, so the mass matrix keeps its structure).
+All equalities are stiff, ``solref="0.002 1"`` (time constant 2 ms, critical damping) and
 ``solimp="0.9999 0.9999 0.001"`` (impedance 0.9999 at any violation), because the
 task-space controller treats them as hard constraints; ``timestep`` is 1 ms (at least half
 the time constant, as MuJoCo requires) with the ``implicitfast`` integrator.
@@ -32,6 +35,12 @@ sites, wrapping geoms and, for moving points a fixed site cannot follow, carrier
 in :mod:`tsmc.osim.path_builder`. Actuators (muscles, path, coordinate actuators) are named
 as in OpenSim and mapped as in :mod:`tsmc.osim.muscles`; muscle ``lengthrange`` comes from
 a sampled search of the coordinate box.
+
+Moving bodies without mass (MuJoCo refuses them) get the least mass of
+:func:`tsmc.osim.bodies.give_least_mass`, as do the line bodies; each line slide gets the
+armature of the least eigenvalue of the mass matrix over the other joints at the default
+pose, so the mass matrix stays as well conditioned as the model's own, and the report lists
+the bodies given a mass.
 
 Ground is the world body; gravity comes from ``<gravity>``; contacts are disabled. The
 keyframe ``default`` holds the OpenSim default coordinate values with dependent joints
@@ -60,10 +69,16 @@ from tsmc.model.keys import (
     DEPENDENT_TEXT,
     MUSCLE_PREFIX,
     SCALE_PREFIX,
+    body_id,
 )
 from tsmc.muscles.muscle_set import MuscleSet
-from tsmc.osim.bodies import physical_inertia
-from tsmc.osim.constraints import Coupler, PointConstraint, WeldConstraint
+from tsmc.osim.bodies import LEAST_MASS, MIN_MOMENT, give_least_mass, physical_inertia
+from tsmc.osim.constraints import (
+    Coupler,
+    PointConstraint,
+    PointOnLineConstraint,
+    WeldConstraint,
+)
 from tsmc.osim.frames import GROUND, Transform
 from tsmc.osim.functions import affine_quartic, fit_quartic
 from tsmc.osim.joints import Decomposition, decompose
@@ -83,6 +98,7 @@ from tsmc.osim.muscles import (
 )
 from tsmc.osim.path_builder import PathBuilder
 from tsmc.osim.report import ConversionReport, FitRecord, PathRecord
+from tsmc.plant.mujoco_compat import full_inertia
 
 EQUALITY_SOLREF = (0.002, 1.0)
 EQUALITY_SOLIMP = (0.9999, 0.9999, 0.001)
@@ -117,6 +133,8 @@ class _Builder(PathBuilder):
         self.site_elems: dict[str, ET.Element] = {}
         self.exact_moving: list[str] = []
         self.carriers: list[str] = []
+        self.line_slides: list[tuple[str, PointOnLineConstraint]] = []
+        self.least_mass: tuple[str, ...] = ()
         self.custom = ET.Element("custom")  # put in the tree by build()
 
     # ---- skeleton --------------------------------------------------------------------------
@@ -171,6 +189,7 @@ class _Builder(PathBuilder):
         self.body_elems = body_elems
         self._couplers_and_locks()
         self._loop_constraints(body_elems)
+        self.least_mass = give_least_mass(world)
         self.root.append(self.equality)  # carriers may add to it later
         custom = self.custom
         self.root.append(custom)
@@ -385,19 +404,85 @@ class _Builder(PathBuilder):
                 s2 = self._site(body_elems, con.body2, Transform(np.eye(3), con.p2), f"{name}_2")
                 ET.SubElement(self.equality, "connect", name=name, site1=s1, site2=s2)
                 self.loops.append(f"connect {name}")
+            elif isinstance(con, PointOnLineConstraint):
+                s1 = self._line_slide(body_elems, con, name)
+                s2 = self._site(
+                    body_elems, con.follower, Transform(np.eye(3), con.p_follower), f"{name}_2"
+                )
+                ET.SubElement(self.equality, "connect", name=name, site1=s1, site2=s2)
+                self.loops.append(f"point-on-line {name} (slide {name}-line_slide + connect)")
             elif isinstance(con, WeldConstraint):
                 s1 = self._site(body_elems, con.frame1.body, con.frame1.X_body_frame, f"{name}_1")
                 s2 = self._site(body_elems, con.frame2.body, con.frame2.X_body_frame, f"{name}_2")
                 ET.SubElement(self.equality, "weld", name=name, site1=s1, site2=s2)
                 self.loops.append(f"weld {name}")
 
+    def _line_slide(self, body_elems, con: PointOnLineConstraint, name: str) -> str:
+        """The body ``<name>-line`` at the line's point on the line body, with its slide
+        along the line and the least mass; returns the name of the site at its origin."""
+        body = ET.SubElement(body_elems[con.line_body], "body", name=f"{name}-line")
+        body.set("pos", mjcf_numbers(con.p_line))
+        ET.SubElement(
+            body,
+            "inertial",
+            pos="0 0 0",
+            mass=mjcf_numbers(LEAST_MASS),
+            diaginertia=mjcf_numbers([MIN_MOMENT] * 3),
+        )
+        joint = f"{name}-line_slide"
+        ET.SubElement(
+            body,
+            "joint",
+            name=joint,
+            type="slide",
+            axis=mjcf_numbers(con.direction),
+            group=str(DEPENDENT_GROUP),
+            limited="false",
+        )
+        self.line_slides.append((joint, con))
+        return self._site({name: body}, name, Transform(), f"{name}_1")
+
+    def set_slide_armature(self, compiled: mujoco.MjModel) -> None:
+        """Each line slide's armature: the least eigenvalue of the mass matrix at the default
+        pose over the joints other than the line slides (floor :data:`MIN_MOMENT`)."""
+        if not self.line_slides:
+            return
+        data = mujoco.MjData(compiled)
+        data.qpos[:] = self.keyframe(compiled)
+        mujoco.mj_forward(compiled, data)
+        M = full_inertia(compiled, data)  # noqa: N806
+        slides = [
+            int(compiled.jnt_dofadr[mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_JOINT, j)])
+            for j, _ in self.line_slides
+        ]
+        keep = np.setdiff1d(np.arange(compiled.nv), slides)
+        least = float(np.linalg.eigvalsh(M[np.ix_(keep, keep)])[0]) if keep.size else 0.0
+        armature = max(least, MIN_MOMENT)
+        for elem in self.root.iter("joint"):
+            if any(elem.get("name") == j for j, _ in self.line_slides):
+                elem.set("armature", mjcf_numbers(armature))
+
     def keyframe(self, spec_model: mujoco.MjModel) -> np.ndarray:
-        """Default pose: coordinates at their defaults, dependent joints from equalities."""
+        """Default pose: coordinates at their defaults, dependent joints from equalities,
+        each line slide at the projection of its follower point on the line."""
         qpos = spec_model.qpos0.copy()
         for coord in self.model.coordinates:
             jid = mujoco.mj_name2id(spec_model, mujoco.mjtObj.mjOBJ_JOINT, coord.name)
             qpos[spec_model.jnt_qposadr[jid]] = self.scales.get(coord.name, 1.0) * coord.default
-        return complete_qpos(spec_model, qpos)
+        qpos = complete_qpos(spec_model, qpos)
+        if self.line_slides:
+            data = mujoco.MjData(spec_model)
+            data.qpos[:] = qpos
+            mujoco.mj_kinematics(spec_model, data)
+            for joint, con in self.line_slides:
+                jid = mujoco.mj_name2id(spec_model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+                line = body_id(spec_model, con.line_body)
+                follower = body_id(spec_model, con.follower)
+                p_world = data.xpos[follower] + data.xmat[follower].reshape(3, 3) @ con.p_follower
+                R_world_line = data.xmat[line].reshape(3, 3)  # noqa: N806
+                p_line = R_world_line.T @ (p_world - data.xpos[line])
+                qpos[spec_model.jnt_qposadr[jid]] = float(con.direction @ (p_line - con.p_line))
+        return qpos
 
 
 def _compile(root: ET.Element, path: str | Path) -> mujoco.MjModel:
@@ -426,7 +511,9 @@ def convert_osim(path: str | Path, *, lenient: bool = False) -> tuple[str, Conve
     model = read_model(path, lenient=lenient)
     builder = _Builder(model)
     root = builder.build()
-    builder.add_paths(_compile(root, path))
+    first = _compile(root, path)
+    builder.set_slide_armature(first)
+    builder.add_paths(first)
     builder.list_derived()
     if builder.wrapped_moving:
         builder.refit_wrapped_moving(_compile(root, path))
@@ -462,6 +549,7 @@ def convert_osim(path: str | Path, *, lenient: bool = False) -> tuple[str, Conve
         dropped=tuple(builder.dropped),
         total_mass=float(sum(b.mass for b in model.bodies)),
         seconds=time.perf_counter() - start,
+        least_mass=builder.least_mass,
     )
     return xml, report
 

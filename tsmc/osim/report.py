@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tsmc.osim.bodies import LEAST_MASS, MIN_MOMENT
 from tsmc.osim.functions import QuarticFit
 from tsmc.osim.muscle_fit import ACTIVATIONS, N_LENGTHS, SPEEDS, MuscleFit
 
@@ -90,6 +91,8 @@ class ConversionReport:
         dropped: Components not converted.
         total_mass: [kg].
         seconds: Conversion wall time [s].
+        least_mass: Moving bodies without mass in the file, given MuJoCo's least
+            (:func:`tsmc.osim.bodies.give_least_mass`).
     """
 
     source: str
@@ -114,6 +117,7 @@ class ConversionReport:
     dropped: tuple[str, ...]
     total_mass: float
     seconds: float
+    least_mass: tuple[str, ...] = ()
 
     def max_fit_error(self, unit: str) -> float:
         """Largest fit error among equalities in ``unit`` (``"m"`` or ``"rad"``)."""
@@ -169,6 +173,11 @@ class ConversionReport:
                 lines.append(f"    {f.joint} = poly({f.driver})  [{f.source}]  {shown}")
         lines.extend(f"  exact: {line}" for line in self.exact_moving)
         lines.extend(f"  approximated: {a}" for a in self.approximations)
+        if self.least_mass:
+            lines.append(
+                f"  moving bodies without mass, given {LEAST_MASS:g} kg and {MIN_MOMENT:g} "
+                f"kg m^2 (MuJoCo refuses a massless one): {', '.join(self.least_mass)}"
+            )
         for name, a in self.scales.items():
             lines.append(f"  joint '{name}' carries {a:.6g} × the coordinate (custom numeric)")
         if self.dropped:
