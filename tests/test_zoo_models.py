@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import mujoco
@@ -20,8 +21,9 @@ import numpy as np
 import pytest
 from conftest import _shared_data
 from test_osim_oracle import ORACLE_MODELS
+from tsmc.cli.main import main
 
-from tsmc.model.loading import load_model_any
+from tsmc.model.loading import load_mjcf_text, load_model_any
 from tsmc.osim.bodies import LEAST_MASS
 from tsmc.osim.oracle_check import Oracle, compare_to_oracle, oracle_table
 
@@ -116,3 +118,49 @@ def test_point_on_line_leaves_only_the_motion_along_the_line(data_dir):
                 rows = (d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == eq)
                 residual = float(np.linalg.norm(d.efc_pos[rows]))
                 assert residual == pytest.approx(np.sqrt(x * x + z * z + delta**2), abs=1e-12)
+
+
+@pytest.mark.parametrize("stem", ["Tug_of_War_Millard", "bouncing_block"])
+def test_check_agrees_with_the_stored_oracle(data_dir, opensim, stem):
+    """``tsmc convert --check`` computes with OpenSim what the stored oracle holds, at the
+    same poses: every figure of the comparison agrees with the stored oracle's. OpenSim's
+    assembly tolerance differs (1e-12 here), which moves poses by up to 3e-9 (measured);
+    1e-7 in every figure is thirty times that."""
+    from tsmc.osim.opensim_oracle import check_against_opensim
+
+    path = data_dir / "zoo" / f"{stem}.osim"
+    xml = load_mjcf_text(path)
+    computed = check_against_opensim(path, xml, opensim=opensim)
+    key = oracle_key(f"zoo/{stem}.osim")
+    oracle = Oracle.from_npz(np.load(data_dir / "oracle" / f"ORACLE_{key}.npz"))
+    stored = compare_to_oracle(mujoco.MjModel.from_xml_string(xml), oracle, name=path.name)
+    print(f"\n--check:\n{oracle_table([computed])}\nstored oracle:\n{oracle_table([stored])}")
+    assert computed.n_poses == stored.n_poses == 50
+    assert computed.singular_poses == stored.singular_poses
+    for field in ("body_error", "marker_error", "rotation_error", "path_median", "path_p95",
+                  "arm_median", "arm_p95", "mass_matrix_error", "gravity_error"):
+        a, b = getattr(computed, field), getattr(stored, field)
+        assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-7, field
+    assert computed.failures() == stored.failures() == ()
+
+
+def test_convert_check_prints_the_table(data_dir, opensim, tmp_path, capsys):
+    output = tmp_path / "model.xml"
+    code = main(["convert", str(data_dir / "zoo" / "Tug_of_War_Millard.osim"), "-o",
+                 str(output), "--check", "--check-poses", "5"])
+    out = capsys.readouterr().out
+    print(out)
+    assert code == 0 and output.is_file()
+    row = next(line for line in out.splitlines() if line.startswith("Tug_of_War_Millard.osim"))
+    assert row.split()[1] == "5" and row.endswith("ok")
+
+
+def test_convert_check_without_opensim_names_the_package(data_dir, tmp_path, capsys,
+                                                         monkeypatch):
+    monkeypatch.setitem(sys.modules, "opensim", None)  # import opensim raises ImportError
+    output = tmp_path / "model.xml"
+    code = main(["convert", str(data_dir / "zoo" / "double_pendulum.osim"), "-o", str(output),
+                 "--check"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and not output.exists()
+    assert len(err.splitlines()) == 1 and "'opensim'" in err and "not installed" in err

@@ -18,7 +18,8 @@ model's own equalities):
   pose) triples where |r_os| > 1 mm: |r_mj − r_os| [m], median, 95th percentile, max;
 * reduced mass matrix Gᵀ M G and gravity Gᵀ g (each side with its own G = dq/dq_ind):
   max |Δ| / max |OpenSim's|, or the absolute max |Δ| in SI units when OpenSim's are zero
-  (a model without mass), flagged by ``absolute``;
+  (a model without mass, or no gravity along the coordinates), flagged by
+  ``mass_matrix_absolute`` and ``gravity_absolute``;
 * cond(M) of MuJoCo's full mass matrix and of OpenSim's coordinate-rate one, and the
   largest ratio of the two over the poses (OpenSim's cond is infinite when its M is
   singular, e.g. massless bodies).
@@ -182,7 +183,8 @@ class OracleComparison:
     n_arms: int
     mass_matrix_error: float
     gravity_error: float
-    absolute: bool
+    mass_matrix_absolute: bool
+    gravity_absolute: bool
     singular_poses: int
     cond_mujoco: float
     cond_opensim: float
@@ -261,7 +263,7 @@ def compare_to_oracle(m: mujoco.MjModel, oracle: Oracle, *, name: str = "") -> O
         )
     columns = [dof_names.index(n) for n in oracle.ind_coord_names]
     e_body = e_marker = e_rot = e_M = e_g = 0.0
-    absolute = False
+    absolute_M = absolute_g = False  # noqa: N806
     lengths, arms = [], []
     cond_mj, cond_os = [], []
     singular = 0
@@ -301,7 +303,7 @@ def compare_to_oracle(m: mujoco.MjModel, oracle: Oracle, *, name: str = "") -> O
                 error_M, zero_M = _relative(G.T @ M @ G, G_os.T @ M_os @ G_os)  # noqa: N806
                 error_g, zero_g = _relative(G.T @ -d.qfrc_bias, G_os.T @ oracle.gravity[pose])
                 e_M, e_g = max(e_M, error_M), max(e_g, error_g)
-                absolute = absolute or zero_M or zero_g
+                absolute_M, absolute_g = absolute_M or zero_M, absolute_g or zero_g  # noqa: N806
             cond_mj.append(np.linalg.cond(M))
             cond_os.append(np.linalg.cond(M_os) if np.abs(M_os).max() > 0 else np.inf)
     finally:
@@ -325,7 +327,8 @@ def compare_to_oracle(m: mujoco.MjModel, oracle: Oracle, *, name: str = "") -> O
         n_arms=n_arms,
         mass_matrix_error=e_M,
         gravity_error=e_g,
-        absolute=absolute,
+        mass_matrix_absolute=absolute_M,
+        gravity_absolute=absolute_g,
         singular_poses=singular,
         cond_mujoco=float(max(cond_mj, default=np.nan)),
         cond_opensim=float(max(cond_os, default=np.nan)),
@@ -341,21 +344,21 @@ def oracle_table(comparisons: Sequence[OracleComparison], goals: Goals = GOALS) 
     """A fixed-width table of ``comparisons``: one row per model, millimetres for
     positions, paths and arms, then the goals and, per model, the goals missed."""
     header = (
-        f"{'model':<34} {'poses':>5} {'body mm':>8} {'marker':>7} {'rot rad':>8} "
+        f"{'model':<40} {'poses':>5} {'body mm':>8} {'marker':>7} {'rot rad':>8} "
         f"{'L med':>7} {'L p95':>7} {'r med':>7} {'r p95':>7} {'M rel':>8} {'g rel':>8} "
         f"{'cond MJ/OS':>10}  status"
     )
     lines = [header]
     for c in comparisons:
-        flag = " abs" if c.absolute else ""
-        if c.singular_poses:
-            flag += f" ({c.singular_poses} singular)"
+        flag = f" ({c.singular_poses} singular)" if c.singular_poses else ""
+        e_M = f"{c.mass_matrix_error:.1e}" + ("a" if c.mass_matrix_absolute else "")  # noqa: N806
+        e_g = f"{c.gravity_error:.1e}" + ("a" if c.gravity_absolute else "")
         failures = c.failures(goals)
         lines.append(
-            f"{c.name[:34]:<34} {c.n_poses:>5} {_mm(c.body_error):>8} {_mm(c.marker_error):>7} "
+            f"{c.name[:40]:<40} {c.n_poses:>5} {_mm(c.body_error):>8} {_mm(c.marker_error):>7} "
             f"{c.rotation_error:>8.1e} {_mm(c.path_median):>7} {_mm(c.path_p95):>7} "
-            f"{_mm(c.arm_median):>7} {_mm(c.arm_p95):>7} {c.mass_matrix_error:>8.1e} "
-            f"{c.gravity_error:>8.1e}{flag} {c.cond_ratio:>10.3g}  "
+            f"{_mm(c.arm_median):>7} {_mm(c.arm_p95):>7} {e_M:>8} {e_g:>8}{flag} "
+            f"{c.cond_ratio:>10.3g}  "
             + ("ok" if not failures else "FAIL: " + "; ".join(failures))
         )
     lines.append(
@@ -363,7 +366,7 @@ def oracle_table(comparisons: Sequence[OracleComparison], goals: Goals = GOALS) 
         f"{goals.rotation:g} rad; path lengths median <= {goals.path_median * 1e3:g} mm, p95 <= "
         f"{goals.path_p95 * 1e3:g} mm; moment arms (|r| > {ARM_RELEVANT * 1e3:g} mm) median <= "
         f"{goals.arm_median * 1e3:g} mm, p95 <= {goals.arm_p95 * 1e3:g} mm; reduced M and g "
-        f"<= {goals.dynamics:g} relative (abs: OpenSim's are zero, absolute SI); cond(M) "
-        f"MuJoCo <= {goals.cond_ratio:g} x OpenSim's"
+        f"<= {goals.dynamics:g} relative (suffix a: OpenSim's are zero, absolute in SI "
+        f"units); cond(M) MuJoCo <= {goals.cond_ratio:g} x OpenSim's"
     )
     return "\n".join(lines)
