@@ -3,7 +3,8 @@
 MuJoCo spatial tendons pass through fixed sites only. For a path with conditional or
 moving points the sites are chosen so that the tendon length matches OpenSim's path length
 ``L(q)`` over the range of the coordinates those points depend on (the other coordinates
-at their default values):
+at their default values). A coupled coordinate is sampled through the independent
+coordinate that drives it (:func:`_driver`), so that the samples move the model:
 
 - every moving point becomes a site on the body that carries it best: the body, and the
   point fixed on it, closest in the least-squares sense to the moving point over random
@@ -49,7 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
-from tsmc.model.coupling import coordinate_scale, qpos_from_coordinates
+from tsmc.model.coupling import coordinate_scale, joint_equalities, qpos_from_coordinates
 from tsmc.model.keys import body_id
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
@@ -109,6 +110,19 @@ def _samples(involved, coords, n_samples: int) -> NDArray[np.float64]:
         return np.linspace(lo, hi, n_samples)
     rng = np.random.default_rng(0)
     return lo + rng.random((4 * n_samples, len(involved))) * (hi - lo)
+
+
+def _driver(model: mujoco.MjModel, coordinate: str) -> str:
+    """The coordinate that moves ``coordinate``: itself when independent, else (a coupled
+    coordinate, set by a joint equality) the independent coordinate its equalities lead
+    to, so that samples of the path's coordinates move the model."""
+    ties = {e.joint1: e.joint2 for e in joint_equalities(model) if e.joint2 >= 0}
+    jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, coordinate)
+    seen = set()
+    while jid in ties and jid not in seen:
+        seen.add(jid)
+        jid = ties[jid]
+    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, jid) or coordinate
 
 
 def _assembled(
@@ -210,6 +224,21 @@ def carrying_body(
     return Carrier(name, x, rms)
 
 
+def _chain_parts(kept, free, site_body, xpos, xmat, fixed_world):
+    """The kept points' world positions as ``base + R_free @ x``: ``base`` (S, n_kept, 3)
+    holds the fixed points and the site bodies' origins of the free ones, ``R_free``
+    (S, n_free, 3, 3) the site bodies' rotations and ``at`` the free points' places in the
+    chain."""
+    S = next(iter(xpos.values())).shape[0]  # noqa: N806
+    base = np.zeros((S, len(kept), 3))
+    for k, i in enumerate(kept):
+        base[:, k] = fixed_world[i] if i in fixed_world else xpos[site_body[i]]
+    R_free = np.zeros((S, len(free), 3, 3))  # noqa: N806
+    for j, i in enumerate(free):
+        R_free[:, j] = xmat[site_body[i]]
+    return base, R_free, np.array([kept.index(i) for i in free], dtype=np.int64)
+
+
 def plan_sites(
     path: GeometryPath,
     model: mujoco.MjModel,
@@ -245,6 +274,7 @@ def plan_sites(
         {points[i].coordinate for i in special if points[i].kind == "conditional"}
         | {c for i in special if points[i].functions for c, _ in points[i].functions}
     )
+    involved = sorted({_driver(model, c) for c in involved})
     data = mujoco.MjData(model)
     moving = [i for i in special if points[i].kind == "moving"]
     if moving and poses is None:
@@ -259,6 +289,7 @@ def plan_sites(
     xmat = {b: np.zeros((S, 3, 3)) for b in body_ids}
     true_world = np.zeros((S, len(points), 3))
     active = np.zeros((S, len(points)), dtype=bool)
+    condition = np.zeros((S, len(points)))  # a conditional point's coordinate, assembled
     axes = np.zeros((S, len(involved), 3))
     joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, c) for c in involved]
     for s, row in enumerate(grid):
@@ -274,6 +305,8 @@ def plan_sites(
         for k, p in enumerate(points):
             true_world[s, k] = xpos[p.body][s] + xmat[p.body][s] @ p.p_body(values)
             active[s, k] = p.active(values)
+            if p.kind == "conditional":
+                condition[s, k] = values[p.coordinate]
     true_length = np.zeros(S)
     for s in range(S):
         chain = true_world[s, active[s]]
@@ -297,34 +330,32 @@ def plan_sites(
         x0 = np.concatenate(start or [np.zeros(0)])
         pull = _WRAPPED_PULL if wrapped else _PULL
 
-        def chain_of(x, kept=kept, free=free, fixed_world=fixed_world):
-            chain = []
-            for i in kept:
-                if i in fixed_world:
-                    chain.append(fixed_world[i])
-                else:
-                    j = free.index(i)
-                    body = site_body[i]
-                    chain.append(xpos[body] + xmat[body] @ x[3 * j : 3 * j + 3])
-            return np.stack(chain, axis=1)  # (S, n_kept, 3)
+        base, R_free, at = _chain_parts(kept, free, site_body, xpos, xmat, fixed_world)
+
+        last: dict[str, np.ndarray] = {}  # the segments of the last x (jac follows fun)
+
+        def segments_of(x, base=base, R_free=R_free, at=at, last=last):  # noqa: N803
+            if "x" in last and np.array_equal(last["x"], x):
+                return last["delta"], last["length"]
+            chain = base.copy()  # (S, n_kept, 3)
+            local = x.reshape(-1, 3)
+            chain[:, at] += (R_free[..., 0] * local[:, 0, None] + R_free[..., 1] * local[:, 1, None]
+                             + R_free[..., 2] * local[:, 2, None])
+            delta = np.diff(chain, axis=1)
+            length = np.linalg.norm(delta, axis=2)
+            last.update(x=x.copy(), delta=delta, length=length)
+            return delta, length
 
         def residual(x, x0=x0, pull=pull):
-            segments = np.linalg.norm(np.diff(chain_of(x), axis=1), axis=2)
-            return np.concatenate([segments.sum(axis=1) - true_length, pull * (x - x0)])
+            return np.concatenate([segments_of(x)[1].sum(axis=1) - true_length, pull * (x - x0)])
 
-        def jacobian(x, kept=kept, free=free, pull=pull):
-            chain = chain_of(x)
-            delta = np.diff(chain, axis=1)
-            unit = delta / np.linalg.norm(delta, axis=2, keepdims=True)  # (S, n_kept-1, 3)
-            J = np.zeros((S + x.size, x.size))
-            for j, i in enumerate(free):
-                k = kept.index(i)
-                grad = np.zeros((S, 3))  # ∂L/∂p_world of point k
-                if k > 0:
-                    grad += unit[:, k - 1]
-                if k < len(kept) - 1:
-                    grad -= unit[:, k]
-                J[:S, 3 * j : 3 * j + 3] = np.einsum("si,sij->sj", grad, xmat[site_body[i]])
+        def jacobian(x, R_free=R_free, at=at, pull=pull):  # noqa: N803
+            delta, length = segments_of(x)
+            padded = np.zeros((S, delta.shape[1] + 2, 3))
+            padded[:, 1:-1] = delta / length[..., None]
+            grad = (padded[:, :-1] - padded[:, 1:])[:, at]  # ∂L/∂p_world of each free point
+            J = np.empty((S + x.size, x.size))  # noqa: N806
+            J[:S] = np.einsum("sfi,sfij->sfj", grad, R_free).reshape(S, -1)
             J[S:] = pull * np.eye(x.size)
             return J
 
@@ -334,7 +365,7 @@ def plan_sites(
         if best is None or rms < best[1]:
             best = (error, rms, kept, free, x)
     error, rms, kept, free, x = best
-    jump = _largest_jump(points, conditional, grid, involved, true_world, active)
+    jump = _largest_jump(points, conditional, condition, true_world, active)
     cylinder = _fit_cylinder(
         path, special, involved, joint_ids, model, axes, xpos, xmat, true_world, true_length
     )
@@ -370,13 +401,14 @@ def plan_sites(
     return SitePlan(tuple(sites), error, tuple(involved), note, tuple(kept))
 
 
-def _largest_jump(points, conditional, grid, involved, true_world, active) -> str:
+def _largest_jump(points, conditional, condition, true_world, active) -> str:
     """Report text: the largest step of OpenSim's path length where a conditional point
-    switches (the point's detour at the sample nearest each end of its range), which no
+    switches (the point's detour at the sample nearest each end of its range, ``condition``
+    (S, n_points) holding each conditional point's coordinate at the samples), which no
     continuous path can follow; empty when below 0.1 mm."""
     worst = 0.0
     for i in conditional:
-        column = grid[:, involved.index(points[i].coordinate)] if grid.ndim > 1 else grid
+        column = condition[:, i]
         lo, hi = points[i].active_range
         for end in (lo, hi):
             s = int(np.argmin(np.abs(column - end)))
