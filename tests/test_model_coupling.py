@@ -7,11 +7,13 @@ of :class:`tsmc.plant.Plant` (``φ = 0`` and ``J_c G = 0`` on the manifold).
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 from numpy.polynomial import polynomial as npoly
 
 from tsmc.model.coupling import (
     Coupling,
+    driving_joint,
     polynomial_curvature,
     polynomial_rise,
     polynomial_slope,
@@ -85,3 +87,17 @@ def test_coupling_is_exact_and_its_matrix_is_the_derivative():
         fd = (coupling.complete(up) - coupling.complete(down)) / (2 * h)
         np.testing.assert_allclose(G[:, 0], fd, rtol=1e-8, atol=1e-9)
         assert not np.isnan(G).any()
+
+
+def test_driving_joint_follows_the_chain_of_equalities():
+    """c = P(b), b = P(a): a drives c and b; a drives itself; a joint set to a constant
+    (d) is its own end of the chain."""
+    m = mujoco.MjModel.from_xml_string("""
+    <mujoco><worldbody><body><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
+      <joint name="a" type="hinge"/><joint name="b" type="hinge" axis="1 0 0"/>
+      <joint name="c" type="slide"/><joint name="d" type="slide" axis="0 1 0"/>
+    </body></worldbody>
+    <equality><joint joint1="b" joint2="a" polycoef="0 2 0 0 0"/>
+      <joint joint1="c" joint2="b" polycoef="0 0.5 0 0 0"/>
+      <joint joint1="d" polycoef="0.1 0 0 0 0"/></equality></mujoco>""")
+    assert [driving_joint(m, j) for j in "abcd"] == ["a", "a", "a", "d"]

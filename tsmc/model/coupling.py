@@ -331,3 +331,16 @@ def qpos_from_coordinates(
             raise UnknownNameError("coordinate", name, valid, where="model")
         qpos[model.jnt_qposadr[jid]] = coordinate_scale(model, name) * value
     return complete_qpos(model, qpos)
+
+
+def driving_joint(model: mujoco.MjModel, joint: str) -> str:
+    """The independent joint that moves the hinge or slide ``joint``: ``joint`` itself when
+    no joint equality sets it, else the joint its chain of equalities ends at (a joint set
+    to a constant ends the chain at itself)."""
+    ties = {e.joint1: e.joint2 for e in joint_equalities(model) if e.joint2 >= 0}
+    jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+    seen = set()
+    while jid in ties and jid not in seen:
+        seen.add(jid)
+        jid = ties[jid]
+    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, jid) or joint

@@ -4,7 +4,8 @@ MuJoCo spatial tendons pass through fixed sites only. For a path with conditiona
 moving points the sites are chosen so that the tendon length matches OpenSim's path length
 ``L(q)`` over the range of the coordinates those points depend on (the other coordinates
 at their default values). A coupled coordinate is sampled through the independent
-coordinate that drives it (:func:`_driver`), so that the samples move the model:
+coordinate that drives it (:func:`tsmc.model.coupling.driving_joint`), so that the samples
+move the model:
 
 - every moving point becomes a site on the body that carries it best: the body, and the
   point fixed on it, closest in the least-squares sense to the moving point over random
@@ -50,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
-from tsmc.model.coupling import coordinate_scale, joint_equalities, qpos_from_coordinates
+from tsmc.model.coupling import coordinate_scale, driving_joint, qpos_from_coordinates
 from tsmc.model.keys import body_id
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
@@ -110,19 +111,6 @@ def _samples(involved, coords, n_samples: int) -> NDArray[np.float64]:
         return np.linspace(lo, hi, n_samples)
     rng = np.random.default_rng(0)
     return lo + rng.random((4 * n_samples, len(involved))) * (hi - lo)
-
-
-def _driver(model: mujoco.MjModel, coordinate: str) -> str:
-    """The coordinate that moves ``coordinate``: itself when independent, else (a coupled
-    coordinate, set by a joint equality) the independent coordinate its equalities lead
-    to, so that samples of the path's coordinates move the model."""
-    ties = {e.joint1: e.joint2 for e in joint_equalities(model) if e.joint2 >= 0}
-    jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, coordinate)
-    seen = set()
-    while jid in ties and jid not in seen:
-        seen.add(jid)
-        jid = ties[jid]
-    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, jid) or coordinate
 
 
 def _assembled(
@@ -225,10 +213,9 @@ def carrying_body(
 
 
 def _chain_parts(kept, free, site_body, xpos, xmat, fixed_world):
-    """The kept points' world positions as ``base + R_free @ x``: ``base`` (S, n_kept, 3)
-    holds the fixed points and the site bodies' origins of the free ones, ``R_free``
-    (S, n_free, 3, 3) the site bodies' rotations and ``at`` the free points' places in the
-    chain."""
+    """The kept points' world positions as ``base + R_free @ x``: ``base`` (S, n_kept, 3) holds
+    the fixed points and the free ones' site-body origins, ``R_free`` (S, n_free, 3, 3) the
+    site bodies' rotations, ``at`` the free points' places in the chain."""
     S = next(iter(xpos.values())).shape[0]  # noqa: N806
     base = np.zeros((S, len(kept), 3))
     for k, i in enumerate(kept):
@@ -274,7 +261,7 @@ def plan_sites(
         {points[i].coordinate for i in special if points[i].kind == "conditional"}
         | {c for i in special if points[i].functions for c, _ in points[i].functions}
     )
-    involved = sorted({_driver(model, c) for c in involved})
+    involved = sorted({driving_joint(model, c) for c in involved})
     data = mujoco.MjData(model)
     moving = [i for i in special if points[i].kind == "moving"]
     if moving and poses is None:
