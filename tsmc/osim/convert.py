@@ -16,7 +16,10 @@ reported), which MuJoCo's own solver uses; the exact OpenSim function of such a 
 recorded as the custom numeric ``tsmc_coupling_<joint>``
 (:data:`tsmc.model.keys.COUPLING_PREFIX`), which tsmc's plant and coupling evaluate. A
 coordinate whose joint value is ``a · q`` (no unit-slope axis) has the custom numeric
-``tsmc_scale_<coordinate>`` = ``a``.
+``tsmc_scale_<coordinate>`` = ``a``. A dependent coordinate none of whose axes is affine
+(a patellofemoral joint's) has its joint on a carrier body
+(:mod:`tsmc.osim.coordinate_carriers`), and the quartics of the axes it drives are fitted
+over the range its coupler drives it over.
 
 Constraints: CoordinateCouplerConstraint → joint equality (fit as above);
 PointConstraint → ``connect`` between two sites; WeldConstraint → ``weld`` between two
@@ -64,6 +67,7 @@ from tsmc.model.keys import (
 from tsmc.muscles.muscle_set import MuscleSet
 from tsmc.osim.bodies import physical_inertia
 from tsmc.osim.constraints import Coupler, PointConstraint, WeldConstraint
+from tsmc.osim.coordinate_carriers import carrier_armature, carrier_body, driven_range
 from tsmc.osim.frames import GROUND, Transform
 from tsmc.osim.functions import affine_quartic, fit_quartic
 from tsmc.osim.joints import Decomposition, decompose
@@ -117,6 +121,7 @@ class _Builder(PathBuilder):
         self.site_elems: dict[str, ET.Element] = {}
         self.exact_moving: list[str] = []
         self.carriers: list[str] = []
+        self.carried: dict[str, ET.Element] = {}  # coordinate -> its joint on a carrier
         self.custom = ET.Element("custom")  # put in the tree by build()
 
     # ---- skeleton --------------------------------------------------------------------------
@@ -145,7 +150,9 @@ class _Builder(PathBuilder):
         body_elems = {GROUND: world}
         decomps: dict[str, Decomposition] = {}
         for joint in self.model.joints:
-            decomps[joint.child.body] = decompose(self.doc, joint)
+            decomps[joint.child.body] = decompose(
+                self.doc, joint, carried=frozenset(self.coupled)
+            )
         by_name = {b.name: b for b in self.model.bodies}
         joint_of = {j.child.body: j for j in self.model.joints}
         pending = [b.name for b in self.model.bodies]
@@ -207,6 +214,11 @@ class _Builder(PathBuilder):
             )
         self.scales.update(decomp.scales)
         self.coupled_motion.update(decomp.coupled)
+        for coordinate, kind in decomp.carried:
+            carrier = carrier_body(parent_elem, coordinate, kind, joint.parent.X_body_frame)
+            self.carriers.append(carrier.get("name"))
+            self.carried[coordinate] = carrier.find("joint")
+            self.motion[coordinate] = "m" if kind == "slide" else "rad"
         for dof in decomp.dofs:
             attrs = {"name": dof.name, "type": dof.kind, "axis": mjcf_numbers(dof.axis)}
             if dof.kind == "hinge":
@@ -245,7 +257,7 @@ class _Builder(PathBuilder):
         if affine is not None:
             fit = affine_quartic(affine[0] / a, affine[1])
         else:
-            lo, hi = sorted((a * coord.range[0], a * coord.range[1]))
+            lo, hi = sorted(a * v for v in self._coordinate_range(coordinate))
             if hi - lo < 1e-12:
                 raise self.doc.error(
                     coord.element,
@@ -264,6 +276,32 @@ class _Builder(PathBuilder):
             polycoef=mjcf_numbers(fit.coefficients),
         )
         self.fits.append(FitRecord(joint1, coordinate, source, fit, self.motion[joint1]))
+
+    def _coordinate_range(self, coordinate: str) -> tuple[float, float]:
+        """``[lo, hi]`` of ``coordinate`` [rad | m]: its range, or for a coordinate on a
+        carrier the values its coupler gives it over the independent coordinate's range
+        (:func:`driven_range`; OpenSim files give such coordinates ranges such as ±1e5)."""
+        con = self.coupled.get(coordinate)
+        if coordinate not in self.carried or con is None:
+            return self.coords[coordinate].range
+        return driven_range(
+            Multiplier(con.function, con.scale), self._coordinate_range(con.independent)
+        )
+
+    def set_carrier_armatures(self, compiled: mujoco.MjModel) -> None:
+        """The armature of every carrier joint (:func:`carrier_armature`) on ``compiled``,
+        the model as built."""
+        carried = []
+        for coordinate in self.carried:
+            con = self.coupled[coordinate]
+            a = self.scales.get(con.independent, 1.0)
+            value = Multiplier(con.function, con.scale)
+            lo, hi = sorted(a * v for v in self._coordinate_range(con.independent))
+            carried.append(
+                (coordinate, con.independent, value if a == 1.0 else Rescaled(value, a), (lo, hi))
+            )
+        for joint, armature in carrier_armature(compiled, self.keyframe(compiled), carried).items():
+            self.carried[joint].set("armature", mjcf_numbers(armature))
 
     def _couplers_and_locks(self) -> None:
         for dep, con in self.coupled.items():
@@ -426,6 +464,8 @@ def convert_osim(path: str | Path, *, lenient: bool = False) -> tuple[str, Conve
     model = read_model(path, lenient=lenient)
     builder = _Builder(model)
     root = builder.build()
+    if builder.carried:
+        builder.set_carrier_armatures(_compile(root, path))
     builder.add_paths(_compile(root, path))
     builder.list_derived()
     if builder.wrapped_moving:

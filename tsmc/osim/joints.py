@@ -21,7 +21,11 @@ T(x, y, z) Rot(x) Rot(y) Rot(z); PlanarJoint: T(x, y) Rot(z); WeldJoint: identit
 - any other axis becomes a dependent joint named ``<joint>_<axis>_<coordinate>`` whose
   value is the axis function of the coordinate (tied by a joint equality);
 - a coordinate with no ``q + b`` axis but an axis ``a q + b`` (``a ≠ 0``) gets its joint
-  on that axis with value ``a q`` (its *scale* ``a`` is reported).
+  on that axis with value ``a q`` (its *scale* ``a`` is reported);
+- a coordinate with no affine axis at all (every axis a spline or other nonlinear function
+  of it, as in the patellofemoral joints) gets no joint on the body when a coupler makes it
+  dependent (``carried``): the converter gives it a joint on a carrier body of its own and
+  every axis it drives becomes a dependent joint as above.
 """
 
 from __future__ import annotations
@@ -310,12 +314,15 @@ class Decomposition:
         dofs: MuJoCo joints in application order.
         scales: ``{coordinate: a}`` for coordinates whose joint value is ``a · q``.
         coupled: Coordinates of OpenSim motion type *Coupled* (see :func:`coupled_coordinates`).
+        carried: Coordinates with no joint on the body (no affine axis; module docstring),
+            each with the kind (``"hinge"`` or ``"slide"``) of the first axis it drives.
     """
 
     X_parent_body: Transform
     dofs: tuple[MjDof, ...]
     scales: dict[str, float]
     coupled: frozenset[str] = frozenset()
+    carried: tuple[tuple[str, str], ...] = ()
 
 
 def coupled_coordinates(joint: Joint) -> frozenset[str]:
@@ -337,8 +344,11 @@ def coupled_coordinates(joint: Joint) -> frozenset[str]:
     )
 
 
-def _primary_axes(doc: OsimDocument, joint: Joint) -> dict[str, tuple[TransformAxis, float]]:
-    """For each coordinate: the axis carrying its joint, and the scale of that joint."""
+def _primary_axes(
+    doc: OsimDocument, joint: Joint, carried: frozenset[str]
+) -> dict[str, tuple[TransformAxis, float]]:
+    """For each coordinate: the axis carrying its joint, and the scale of that joint; a
+    coordinate of ``carried`` may have none."""
     order = sorted(joint.axes, key=lambda a: (a.kind == "translation", a.name))
     chosen: dict[str, tuple[TransformAxis, float]] = {}
     for want_unit in (True, False):
@@ -350,26 +360,29 @@ def _primary_axes(doc: OsimDocument, joint: Joint) -> dict[str, tuple[TransformA
                 continue
             chosen[axis.coordinate] = (axis, aff[0])
     for coord in joint.coordinates:
-        if coord.name not in chosen:
+        if coord.name not in chosen and coord.name not in carried:
             raise doc.error(
                 coord.element,
                 f"coordinate '{coord.name}' drives no axis of joint "
                 f"'{joint.name}' linearly (an axis function a·q + b is needed for its own "
-                "MuJoCo joint)",
+                "MuJoCo joint unless a CoordinateCouplerConstraint makes it dependent)",
             )
     return chosen
 
 
-def decompose(doc: OsimDocument, joint: Joint) -> Decomposition:
-    """MuJoCo joints of ``joint``'s child body and the body's rest pose (see module doc)."""
-    primary = _primary_axes(doc, joint)
+def decompose(
+    doc: OsimDocument, joint: Joint, *, carried: frozenset[str] = frozenset()
+) -> Decomposition:
+    """MuJoCo joints of ``joint``'s child body and the body's rest pose (see module doc);
+    ``carried``: the dependent coordinates (of couplers), which may lack an affine axis."""
+    primary = _primary_axes(doc, joint, carried)
     scales = {name: a for name, (_, a) in primary.items() if a != 1.0}
     p_const = np.zeros(3)
     R_pending = np.eye(3)
     planned: list[tuple[str, str, NDArray[np.float64], str, Function | None, str]] = []
     for axis in joint.axes:
         aff = axis.function.affine()
-        is_primary = axis.coordinate is not None and primary[axis.coordinate][0] is axis
+        is_primary = axis.coordinate in primary and primary[axis.coordinate][0] is axis
         if axis.coordinate is None or (aff is not None and aff[0] == 0.0):
             constant = float(axis.function(0.0)) if aff is None else aff[1]
             if axis.kind == "translation":
@@ -406,4 +419,11 @@ def decompose(doc: OsimDocument, joint: Joint) -> Decomposition:
         )
         for kind, name, direction, coordinate, function, axis_name in planned
     )
-    return Decomposition(A @ C, dofs, scales, coupled_coordinates(joint))
+    first = {}
+    for axis in sorted(joint.axes, key=lambda a: (a.kind == "translation", a.name)):
+        if axis.coordinate is not None:
+            first.setdefault(axis.coordinate, "slide" if axis.kind == "translation" else "hinge")
+    unjointed = tuple(
+        (c.name, first.get(c.name, "hinge")) for c in joint.coordinates if c.name not in primary
+    )
+    return Decomposition(A @ C, dofs, scales, coupled_coordinates(joint), unjointed)
