@@ -16,6 +16,7 @@ columns are left out of the derivative comparisons. Figures are printed per mode
 
 from __future__ import annotations
 
+import json
 import time
 
 import mujoco
@@ -23,13 +24,22 @@ import numpy as np
 import pytest
 from test_osim_oracle import _body_name, _name_ids, _opensim_coordinate_dynamics, rotation_angle
 from test_osim_other_models import _relative
+from tsmc.cli.main import main
 
+from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
+from tsmc.io.storage import read_storage
+from tsmc.io.trc import write_trc
+from tsmc.model.coordinates import qpos_labels
 from tsmc.model.coupling import (
+    complete_qpos,
     coordinate_scale,
     coupling_matrix,
+    default_qpos,
     independent_dofs,
     qpos_from_coordinates,
 )
+from tsmc.model.keys import DEFAULT_KEYFRAME
+from tsmc.model.summary import summarize_model
 from tsmc.osim.convert import convert_osim
 from tsmc.plant.mujoco_compat import full_inertia, tendon_jacobian
 
@@ -117,3 +127,81 @@ def test_patella_model_matches_oracle(data_dir, key):
     assert np.median(length_errors) <= 1e-3 and np.percentile(length_errors, 95) <= 5e-3
     assert np.median(arm_errors) <= 2e-3 and np.percentile(arm_errors, 95) <= 10e-3
     assert e_M <= 1e-3 and e_g <= 1e-3
+
+
+RAJAGOPAL = "zoo/RajagopalLaiUhlrich2023.osim"
+RATE = 100.0  # [Hz] of the synthetic trial
+DURATION = 0.5  # [s]
+MOTION = {  # coordinate: (start, end) [rad] of a minimum-jerk move from the default pose
+    "knee_angle_r": (0.1, 1.2),
+    "knee_angle_l": (0.8, 0.2),
+    "hip_flexion_r": (0.0, 0.6),
+    "ankle_angle_l": (0.0, -0.3),
+}
+PATELLA_JOINTS = ("patellofemoral_r", "patellofemoral_l", "knee_angle_r_beta", "knee_angle_l_beta")
+
+
+@pytest.fixture(scope="module")
+def rajagopal(data_dir, tmp_path_factory):
+    """RajagopalLaiUhlrich2023 converted by ``tsmc convert``: the MJCF file and model."""
+    path = tmp_path_factory.mktemp("rajagopal") / "rajagopal.xml"
+    assert main(["convert", str(data_dir / RAJAGOPAL), "-o", str(path)]) == 0
+    return path, mujoco.MjModel.from_xml_path(str(path))
+
+
+def _patella_dofs(m) -> list[int]:
+    """DoFs of the patellofemoral joints' dependent joints and of the beta coordinates."""
+    dofs = []
+    for j in range(m.njnt):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+        if name.startswith(PATELLA_JOINTS):
+            dofs.append(int(m.jnt_dofadr[j]))
+    return dofs
+
+
+def test_rajagopal_ik_and_torque_cmc_hold_the_patella(rajagopal, tmp_path):
+    """``tsmc ik`` tracks a trial made from the model's own markers along a knee and hip
+    motion to ≤ 1 mm RMS, and a 0.2 s torque-driven ``tsmc cmc`` of the solved coordinates
+    keeps every patella joint on its exact coupling to ≤ 1e-8 (rad, m)."""
+    path, m = rajagopal
+    d = mujoco.MjData(m)
+    assert len(_patella_dofs(m)) == 8  # rotation1, translation1, translation2, beta per side
+    labels = summarize_model(m).markers
+    sites = _name_ids(m, mujoco.mjtObj.mjOBJ_SITE, labels)
+    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, DEFAULT_KEYFRAME)
+    assert key >= 0
+    time_s = np.arange(int(DURATION * RATE) + 1) / RATE
+    s = time_s / DURATION
+    blend = 10 * s**3 - 15 * s**4 + 6 * s**5
+    positions = []
+    for b in blend:
+        qpos = default_qpos(m)
+        for name, (q0, q1) in MOTION.items():
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+            qpos[m.jnt_qposadr[jid]] = q0 + (q1 - q0) * b
+        d.qpos[:] = complete_qpos(m, qpos)
+        mujoco.mj_kinematics(m, d)
+        positions.append(d.site_xpos[sites].copy())
+    n = time_s.size
+    header = TrcHeader("4", "synthetic.trc", RATE, RATE, n, len(labels), "m", RATE, 1, n)
+    trial = tmp_path / "synthetic.trc"
+    write_trc(trial, MarkerTrajectory(time_s, np.arange(1, n + 1), labels,
+                                      np.array(positions), "m", header))
+    assert main(["ik", str(trial), "--model", str(path), "-o", str(tmp_path / "ik"),
+                 "--quiet"]) == 0
+    errors, _ = read_storage(tmp_path / "ik" / "synthetic_marker_errors.sto")
+    rms = errors["marker_error_RMS"].to_numpy()
+    motion = tmp_path / "ik" / "synthetic_ik.mot"
+    assert main(["cmc", str(motion), "--model", str(path), "--actuation", "torque", "--t0",
+                 "0.1", "--t1", "0.3", "-o", str(tmp_path / "cmc"), "--quiet"]) == 0
+    states, _ = read_storage(tmp_path / "cmc" / "synthetic_ik_states.sto")
+    q = states[[f"{label}/value" for label in qpos_labels(m)]].to_numpy()
+    patella = [k for k, label in enumerate(qpos_labels(m)) if label.startswith(PATELLA_JOINTS)]
+    coupling = np.abs(q - complete_qpos(m, q))[:, patella].max()
+    summary = json.loads((tmp_path / "cmc" / "synthetic_ik_summary.json").read_text())
+    print(f"\nRajagopal IK on {len(labels)} own markers, {n} frames: marker RMS max "
+          f"{rms.max() * 1e3:.4f} mm; torque CMC 0.2 s: patella couplings {coupling:.1e}, "
+          f"constraint violation max {summary['constraint_violation_max']:.1e}")
+    assert np.all(np.isfinite(q))
+    assert rms.max() <= 1e-3
+    assert coupling <= 1e-8
