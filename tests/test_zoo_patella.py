@@ -22,10 +22,12 @@ import time
 import mujoco
 import numpy as np
 import pytest
+from test_osim_convert import _CONST, _DOC4, _axis, _body, _coords, _joint, kinematic_errors
 from test_osim_oracle import _body_name, _name_ids, _opensim_coordinate_dynamics, rotation_angle
 from test_osim_other_models import _relative
 from tsmc.cli.main import main
 
+from tsmc.errors import FileFormatError
 from tsmc.io.marker_trajectory import MarkerTrajectory, TrcHeader
 from tsmc.io.storage import read_storage
 from tsmc.io.trc import write_trc
@@ -127,6 +129,11 @@ def test_patella_model_matches_oracle(data_dir, key):
     assert np.median(length_errors) <= 1e-3 and np.percentile(length_errors, 95) <= 5e-3
     assert np.median(arm_errors) <= 2e-3 and np.percentile(arm_errors, 95) <= 10e-3
     assert e_M <= 1e-3 and e_g <= 1e-3
+    # the carriers weigh nothing measurable and keep M as well conditioned as OpenSim's
+    assert np.delete(m.body_mass, carriers).sum() == pytest.approx(float(z["total_mass"]),
+                                                                   rel=1e-12)
+    assert m.body_mass[carriers].sum() <= 1e-8
+    assert 1 / 100 <= min(cond_ratio) and max(cond_ratio) <= 100
 
 
 RAJAGOPAL = "zoo/RajagopalLaiUhlrich2023.osim"
@@ -205,3 +212,135 @@ def test_rajagopal_ik_and_torque_cmc_hold_the_patella(rajagopal, tmp_path):
     assert np.all(np.isfinite(q))
     assert rms.max() <= 1e-3
     assert coupling <= 1e-8
+
+
+@pytest.mark.parametrize("key", ["zoo_leg6dof9musc", "zoo_rajagopallaiuhlrich2023"])
+def test_patella_fits_against_opensim_functions(data_dir, opensim, key):
+    """Each patella axis is recorded exactly, and the fit error the report gives is that of
+    its quartic against OpenSim's own ``Function.calcValue`` over the range the coupler
+    drives the patella coordinate over (the knee's range mapped by the coupler), which is
+    also the range the MuJoCo equality holds on (the knee axes: the knee's own range)."""
+    path = data_dir / PATELLA_MODELS[key]
+    model = opensim.Model(str(path))
+    model.initSystem()
+    xml, report = convert_osim(path)
+    m = mujoco.MjModel.from_xml_string(xml)
+    couplings = coupling_functions_by_joint(m)
+    checked = patella = 0
+    for fit in report.fits:
+        joint_name, _, rest = fit.joint.partition("_rotation")
+        if not rest:
+            joint_name, _, rest = fit.joint.partition("_translation")
+            axis_name = "translation" + rest[:1]
+        else:
+            axis_name = "rotation" + rest[:1]
+        if not model.getJointSet().contains(joint_name) or fit.fit.exact:
+            continue
+        joint = opensim.CustomJoint.safeDownCast(model.getJointSet().get(joint_name))
+        axis = next(joint.getSpatialTransform().getTransformAxis(i) for i in range(6)
+                    if joint.getSpatialTransform().getTransformAxis(i).getName() == axis_name)
+        coordinate = axis.getCoordinateNamesInArray().get(0)
+        assert coordinate == fit.driver
+        couplers = [
+            c for c in (opensim.CoordinateCouplerConstraint.safeDownCast(
+                model.getConstraintSet().get(i)) for i in range(model.getConstraintSet().getSize()))
+            if c is not None and c.getDependentCoordinateName() == coordinate]
+        if couplers:  # the patella: the knee's range mapped by the coupler
+            knee = model.getCoordinateSet().get(couplers[0].getIndependentCoordinateNames().get(0))
+            knee_values = np.linspace(knee.getRangeMin(), knee.getRangeMax(), 401)
+            scale = float(couplers[0].getPropertyByName("scale_factor").toString())
+            driven = np.array([
+                scale * couplers[0].getFunction().calcValue(opensim.Vector([float(v)]))
+                for v in knee_values])
+            patella += 1
+        else:
+            own = model.getCoordinateSet().get(coordinate)
+            driven = np.array([own.getRangeMin(), own.getRangeMax()])
+        x = np.linspace(driven.min(), driven.max(), 1602)  # the report's dense grid
+        expected = np.array([axis.getFunction().calcValue(opensim.Vector([float(v)]))
+                             for v in x])
+        exact = couplings[fit.joint](x)
+        quartic = np.polynomial.polynomial.polyval(x, fit.fit.coefficients)
+        measured = np.abs(quartic - expected).max()
+        print(f"\n{key} {fit.joint}: over [{x[0]:.4f}, {x[-1]:.4f}] quartic error "
+              f"{measured:.3e} (reported {fit.fit.max_error:.3e}), exact record "
+              f"{np.abs(exact - expected).max():.1e}")
+        assert np.abs(exact - expected).max() <= 1e-12
+        assert measured == pytest.approx(fit.fit.max_error, rel=1e-6, abs=1e-12)
+        checked += 1
+    assert patella == (3 if key == "zoo_leg6dof9musc" else 6) and checked > patella
+
+
+def coupling_functions_by_joint(m) -> dict:
+    """``{joint name: exact function}`` of the joint equalities with a recorded function."""
+    from tsmc.model.coupling import coupling_functions
+
+    return {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.eq_obj1id[e])): f
+            for e, f in coupling_functions(m).items()}
+
+
+def _patella_osim(*, coupled: bool) -> str:
+    """A thigh on a pin (``knee``, range −2…0.2) and a patella on a CustomJoint whose
+    rotation and two translations are splines of ``beta`` (range ±1e5, as Rajagopal's), with
+    ``beta = 0.5 · (1.2 knee + 0.1)`` by a coupler when ``coupled``."""
+    spline = ('<SimmSpline name="function"><x>-1.2 -0.8 -0.4 0 0.4</x><y>{}</y></SimmSpline>')
+    spatial = (
+        "<SpatialTransform>"
+        + _axis("rotation1", "beta", "0 0 1", spline.format("0.1 -0.2 -0.5 -0.3 0.05"))
+        + _axis("rotation2", "", "0 1 0", _CONST.format(0.0))
+        + _axis("rotation3", "", "1 0 0", _CONST.format(0.0))
+        + _axis("translation1", "beta", "1 0 0", spline.format("0.04 0.05 0.045 0.03 0.02"))
+        + _axis("translation2", "beta", "0 1 0", spline.format("-0.02 -0.03 -0.025 -0.01 0"))
+        + _axis("translation3", "", "0 0 1", _CONST.format(0.0))
+        + "</SpatialTransform>"
+    )
+    joints = (
+        _joint("PinJoint", "hip", "ground", "thigh", _coords("knee", rng="-2 0.2"), "", 1)
+        + _joint("CustomJoint", "pat", "thigh", "patella", _coords("beta", rng="-99999 99999"),
+                 spatial, 2)
+    )
+    constraint = (
+        '<CoordinateCouplerConstraint name="beta_from_knee"><coupled_coordinates_function>'
+        "<LinearFunction><coefficients>1.2 0.1</coefficients></LinearFunction>"
+        "</coupled_coordinates_function><independent_coordinate_names>knee"
+        "</independent_coordinate_names><dependent_coordinate_name>beta"
+        "</dependent_coordinate_name><scale_factor>0.5</scale_factor>"
+        "</CoordinateCouplerConstraint>"
+    ) if coupled else ""
+    markers = ('<Marker name="PAT"><socket_parent_frame>/bodyset/patella</socket_parent_frame>'
+               "<location>0.02 0.01 0.005</location></Marker>")
+    return _DOC4.format(bodies=_body("thigh", 1) + _body("patella", 2), joints=joints,
+                        constraints=constraint, markers=markers)
+
+
+def test_inline_patella_is_exact_against_opensim(opensim, tmp_path):
+    """The patella of :func:`_patella_osim` follows OpenSim's to 1e-10 (its splines agree to
+    1e-15; OpenSim assembles the coupler iteratively), its coordinate rides a carrier body of
+    1e-9 kg, and the quartics are fitted over beta's driven range [−1.15, 0.17], not ±1e5."""
+    path = tmp_path / "patella.osim"
+    path.write_text(_patella_osim(coupled=True))
+    xml, report = convert_osim(path)
+    m = mujoco.MjModel.from_xml_string(xml)
+    carrier = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "beta-carrier")
+    assert carrier > 0 and m.body_mass[carrier] <= 1e-8
+    assert m.jnt_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "beta")] == carrier
+    fitted = {f.joint: f for f in report.fits if not f.fit.exact}
+    assert set(fitted) == {f"pat_{a}_beta" for a in ("rotation1", "translation1",
+                                                      "translation2")}
+    lo, hi = 0.5 * (1.2 * -2 + 0.1), 0.5 * (1.2 * 0.2 + 0.1)
+    for fit in fitted.values():  # a quartic over ±1e5 would miss by far more than 0.1
+        x = np.linspace(lo, hi, 1602)
+        assert np.abs(np.polynomial.polynomial.polyval(x, fit.fit.coefficients)
+                      - coupling_functions_by_joint(m)[fit.joint](x)).max() <= fit.fit.max_error
+        assert fit.fit.max_error <= 0.1
+    e_pos, e_rot = kinematic_errors(opensim, path, xml)
+    print(f"\ninline patella: position {e_pos:.2e} m, rotation {e_rot:.2e}")
+    assert e_pos < 1e-10 and e_rot < 1e-10
+
+
+def test_uncoupled_coordinate_without_an_affine_axis_is_refused(tmp_path):
+    path = tmp_path / "patella.osim"
+    path.write_text(_patella_osim(coupled=False))
+    with pytest.raises(FileFormatError, match="coordinate 'beta' drives no axis of joint 'pat' "
+                       r"linearly .* unless a CoordinateCouplerConstraint makes it dependent"):
+        convert_osim(path)
