@@ -363,8 +363,13 @@ def _static_fiber_length(model: Millard2012, k: _Flat, L, a) -> NDArray:
             trial = np.where(tiny, lce_prev[s] - np.sign(delta) * SQRT_EPS,
                              lce_prev[s] + delta)
             h[s] = np.where(tiny, 0.0, h[s])
-            lce[i[s]] = np.maximum(trial, k.lmin[i[s]])
-            ferr[i[s]] = balance(i[s], lce[i[s]])[0]
+            at = i[s]
+            lce[at] = np.maximum(trial, k.lmin[at])
+            # a step clamped back onto l_min leaves l_m, hence the error, as it was
+            moved = lce[at] != lce_prev[s]
+            ferr[at] = ferr_prev[s]
+            if moved.any():
+                ferr[at[moved]] = balance(at[moved], lce[at[moved]])[0]
             stop = h[s] <= SQRT_EPS
             h[s] = np.where(stop, h[s], 0.5 * h[s])
             searching[s] = ~stop & (np.abs(ferr[i[s]]) >= np.abs(ferr_prev[s]))
