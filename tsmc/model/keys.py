@@ -18,8 +18,8 @@ joints evaluated from their joint equalities (``qpos`` (nq,) [rad, m])."""
 
 DEPENDENT_GROUP = 3
 """Joint group of the joints a joint equality sets: derived joints (SpatialTransform axes
-that are functions of a coordinate), coordinates a CoordinateCouplerConstraint sets and the
-slides of moving-point carriers."""
+that are functions of a coordinate), coordinates a CoordinateCouplerConstraint sets (some on
+coordinate carriers) and the slides of moving-point carriers."""
 
 DEPENDENT_TEXT = "tsmc_dependent_joints"
 """Custom text: space-separated names of the joints a joint equality sets, as listed under
@@ -30,9 +30,11 @@ COUPLED_TEXT = "tsmc_coupled_coordinates"
 (``-`` when there are none)."""
 
 CARRIERS_TEXT = "tsmc_carrier_bodies"
-"""Custom text: space-separated names of the moving-point carrier bodies (massless bodies
-that carry a path point moving with a coordinate; not OpenSim bodies; ``-`` when there
-are none)."""
+"""Custom text: space-separated names of the carrier bodies, which are not OpenSim bodies
+(``-`` when there are none): moving-point carriers (massless bodies that carry a path point
+moving with a coordinate) and coordinate carriers ``<coordinate>-carrier`` (massless bodies
+that hold the joint of a dependent coordinate none of whose axes is affine,
+:mod:`tsmc.osim.coordinate_carriers`)."""
 
 MUSCLE_PREFIX = "tsmc_muscle_"
 """Prefix of the custom numeric ``tsmc_muscle_<muscle>``: ``[type code, parameters…]``, the
