@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import re
 import time
+from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -73,36 +75,73 @@ def _opensim_coordinate_dynamics(z, pose):
     return N_inv.T @ z["mass_matrix_u"][pose] @ N_inv, N_inv.T @ z["gravity_u"][pose]
 
 
-@pytest.mark.parametrize("key", list(ORACLE_MODELS))
-def test_against_oracle(data_dir, key):
+@dataclass(frozen=True)
+class Converted:
+    """A model converted for comparison with its oracle file ``z``: the compiled model,
+    the report, the conversion time [s], the oracle's coordinate and independent-coordinate
+    names, the MuJoCo ids of its bodies and markers and the joint name of each independent
+    DoF (columns of the coupling G)."""
+
+    z: Any
+    m: mujoco.MjModel
+    report: Any
+    seconds: float
+    names: list[str]
+    ind_names: list[str]
+    bodies: list[int]
+    markers: list[int]
+    dof_names: list[str]
+
+
+def converted_with_oracle(data_dir, key: str, relpath: str) -> Converted:
+    """Convert ``relpath`` (under ``data_dir``) and load ``ORACLE_<key>.npz``; checks that
+    both have the same coordinates and independent coordinates."""
     z = np.load(data_dir / "oracle" / f"ORACLE_{key}.npz")
     start = time.perf_counter()
-    xml, report = convert_osim(data_dir / ORACLE_MODELS[key])
+    xml, report = convert_osim(data_dir / relpath)
     seconds = time.perf_counter() - start
     m = mujoco.MjModel.from_xml_string(xml)
-    d = mujoco.MjData(m)
     names = [str(n) for n in z["coord_names"]]
     ind_names = [str(n) for n in z["ind_coord_names"]]
     assert set(report.coordinates) == set(names)
     assert set(report.independent) == set(ind_names)
-    bodies = _name_ids(m, mujoco.mjtObj.mjOBJ_BODY, z["body_names"])
-    markers = _name_ids(m, mujoco.mjtObj.mjOBJ_SITE, z["marker_names"])
     dof_names = [
         mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, m.dof_jntid[k]) for k in independent_dofs(m)
     ]
-    columns = [dof_names.index(n) for n in ind_names]
+    return Converted(z, m, report, seconds, names, ind_names,
+                     _name_ids(m, mujoco.mjtObj.mjOBJ_BODY, z["body_names"]),
+                     _name_ids(m, mujoco.mjtObj.mjOBJ_SITE, z["marker_names"]), dof_names)
+
+
+def posed_errors(c: Converted, d, pose: int) -> tuple[np.ndarray, float, float, float]:
+    """Set ``d`` to the oracle's ``pose`` (dependent joints completed, zero velocity) and run
+    ``mj_forward``; returns ``qpos`` and the largest body-origin and marker errors [m] and
+    body-orientation error [rad] against the oracle."""
+    z, m = c.z, c.m
+    qpos = qpos_from_coordinates(m, dict(zip(c.names, z["q"][pose], strict=True)))
+    d.qpos[:] = qpos
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    e_body = float(np.abs(d.xpos[c.bodies] - z["body_pos"][pose]).max())
+    e_marker = (float(np.abs(d.site_xpos[c.markers] - z["marker_pos"][pose]).max())
+                if c.markers else 0.0)
+    e_rot = max(rotation_angle(d.xmat[b].reshape(3, 3), z["body_rot"][pose, k])
+                for k, b in enumerate(c.bodies))
+    return qpos, e_body, e_marker, e_rot
+
+
+@pytest.mark.parametrize("key", list(ORACLE_MODELS))
+def test_against_oracle(data_dir, key):
+    c = converted_with_oracle(data_dir, key, ORACLE_MODELS[key])
+    z, m, report, seconds, names = c.z, c.m, c.report, c.seconds, c.names
+    bodies = c.bodies
+    d = mujoco.MjData(m)
+    columns = [c.dof_names.index(n) for n in c.ind_names]
     e_body = e_marker = e_rot = e_M = e_g = e_loop = 0.0
     cond_mj, cond_os, cond_u = [], [], []
     for pose in range(z["q"].shape[0]):
-        qpos = qpos_from_coordinates(m, dict(zip(names, z["q"][pose], strict=True)))
-        d.qpos[:] = qpos
-        d.qvel[:] = 0.0
-        mujoco.mj_forward(m, d)
-        e_body = max(e_body, np.abs(d.xpos[bodies] - z["body_pos"][pose]).max())
-        if markers:
-            e_marker = max(e_marker, np.abs(d.site_xpos[markers] - z["marker_pos"][pose]).max())
-        for k, b in enumerate(bodies):
-            e_rot = max(e_rot, rotation_angle(d.xmat[b].reshape(3, 3), z["body_rot"][pose, k]))
+        qpos, *errors = posed_errors(c, d, pose)
+        e_body, e_marker, e_rot = np.maximum((e_body, e_marker, e_rot), errors)
         rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
         # joint equalities hold MuJoCo's quartic where tsmc evaluates the exact function
         rows &= m.eq_type[d.efc_id] != mujoco.mjtEq.mjEQ_JOINT

@@ -17,13 +17,18 @@ columns are left out of the derivative comparisons. Figures are printed per mode
 from __future__ import annotations
 
 import json
-import time
 
 import mujoco
 import numpy as np
 import pytest
 from test_osim_convert import _CONST, _DOC4, _axis, _body, _coords, _joint, kinematic_errors
-from test_osim_oracle import _body_name, _name_ids, _opensim_coordinate_dynamics, rotation_angle
+from test_osim_oracle import (
+    _body_name,
+    _name_ids,
+    _opensim_coordinate_dynamics,
+    converted_with_oracle,
+    posed_errors,
+)
 from test_osim_other_models import _relative
 from tsmc.cli.main import main
 
@@ -38,7 +43,6 @@ from tsmc.model.coupling import (
     coupling_matrix,
     default_qpos,
     independent_dofs,
-    qpos_from_coordinates,
 )
 from tsmc.model.keys import DEFAULT_KEYFRAME
 from tsmc.model.summary import summarize_model
@@ -58,18 +62,10 @@ difference (1/2); assembly nudges the others by at most 2.3e-7 (the oracle's che
 
 @pytest.mark.parametrize("key", list(PATELLA_MODELS))
 def test_patella_model_matches_oracle(data_dir, key):
-    z = np.load(data_dir / "oracle" / f"ORACLE_{key}.npz")
-    start = time.perf_counter()
-    xml, report = convert_osim(data_dir / PATELLA_MODELS[key])
-    seconds = time.perf_counter() - start
-    m = mujoco.MjModel.from_xml_string(xml)
+    c = converted_with_oracle(data_dir, key, PATELLA_MODELS[key])
+    z, m, report, seconds, names = c.z, c.m, c.report, c.seconds, c.names
+    ind_names, dof_names = c.ind_names, c.dof_names
     d = mujoco.MjData(m)
-    names = [str(n) for n in z["coord_names"]]
-    ind_names = [str(n) for n in z["ind_coord_names"]]
-    assert set(report.coordinates) == set(names)
-    assert set(report.independent) == set(ind_names)
-    bodies = _name_ids(m, mujoco.mjtObj.mjOBJ_BODY, z["body_names"])
-    markers = _name_ids(m, mujoco.mjtObj.mjOBJ_SITE, z["marker_names"])
     tendons = _name_ids(m, mujoco.mjtObj.mjOBJ_TENDON, z["muscle_names"])
     dof_names = [
         mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, m.dof_jntid[k]) for k in independent_dofs(m)
@@ -86,15 +82,8 @@ def test_patella_model_matches_oracle(data_dir, key):
     e_body = e_marker = e_rot = e_M = e_g = e_G = 0.0
     length_errors, arm_errors, cond_ratio = [], [], []
     for pose in range(z["q"].shape[0]):
-        qpos = qpos_from_coordinates(m, dict(zip(names, z["q"][pose], strict=True)))
-        d.qpos[:] = qpos
-        d.qvel[:] = 0.0
-        mujoco.mj_forward(m, d)
-        e_body = max(e_body, np.abs(d.xpos[bodies] - z["body_pos"][pose]).max())
-        if markers:
-            e_marker = max(e_marker, np.abs(d.site_xpos[markers] - z["marker_pos"][pose]).max())
-        for k, b in enumerate(bodies):
-            e_rot = max(e_rot, rotation_angle(d.xmat[b].reshape(3, 3), z["body_rot"][pose, k]))
+        qpos, *errors = posed_errors(c, d, pose)
+        e_body, e_marker, e_rot = np.maximum((e_body, e_marker, e_rot), errors)
         G_os = z["coupling_dq_dqind"][pose][:, free]
         central = np.abs(G_os[own_rows, np.arange(len(free))] - 1.0) <= ONE_SIDED
         one_sided += int(np.count_nonzero(~central))

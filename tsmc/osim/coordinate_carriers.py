@@ -31,8 +31,7 @@ import numpy as np
 from tsmc.model.functions import Function
 from tsmc.model.keys import DEPENDENT_GROUP
 from tsmc.osim.frames import Transform
-from tsmc.osim.mjcf import mjcf_numbers, set_pose
-from tsmc.osim.path_builder import CARRIER_INERTIA, CARRIER_MASS, CARRIER_SHARE
+from tsmc.osim.path_builder import CARRIER_SHARE, carrier_element
 from tsmc.plant.mujoco_compat import full_inertia
 
 CARRIER_SUFFIX = "-carrier"
@@ -46,15 +45,7 @@ def carrier_body(parent: ET.Element, coordinate: str, kind: str, X_parent_frame:
     docstring) at ``X_parent_frame`` (the joint's parent frame in that body), holding the
     ``kind`` (``"hinge"`` or ``"slide"``) joint named as the coordinate along the frame's z
     axis, in :data:`~tsmc.model.keys.DEPENDENT_GROUP`, unlimited. Returns the body."""
-    body = ET.SubElement(parent, "body", name=f"{coordinate}{CARRIER_SUFFIX}")
-    set_pose(body, X_parent_frame)
-    ET.SubElement(
-        body,
-        "inertial",
-        pos="0 0 0",
-        mass=mjcf_numbers(CARRIER_MASS),
-        diaginertia=mjcf_numbers([CARRIER_INERTIA] * 3),
-    )
+    body = carrier_element(parent, f"{coordinate}{CARRIER_SUFFIX}", X_parent_frame)
     ET.SubElement(body, "joint", name=coordinate, type=kind, axis="0 0 1",
                   group=str(DEPENDENT_GROUP), limited="false")
     return body

@@ -350,16 +350,9 @@ class PathBuilder:
     def _carried_site(self, point: PathPoint, name: str) -> str:
         """Site ``name`` of the moving ``point`` on a carrier body whose dependent slide
         joints follow the point's location functions (module doc); returns the site name."""
-        carrier = ET.SubElement(self.body_elems[point.body], "body", name=f"{name}-carrier")
+        carrier = carrier_element(self.body_elems[point.body], f"{name}-carrier",
+                                  point.X_body_frame)
         self.carriers.append(carrier.get("name"))
-        set_pose(carrier, point.X_body_frame)
-        ET.SubElement(
-            carrier,
-            "inertial",
-            pos="0 0 0",
-            mass=mjcf_numbers(CARRIER_MASS),
-            diaginertia=mjcf_numbers([CARRIER_INERTIA] * 3),
-        )
         affine = [f.affine() for _, f in point.functions]
         moving = [k for k, a in enumerate(affine) if a is None or a[0] != 0.0]
         drivers = {point.functions[k][0] for k in moving}
@@ -417,6 +410,21 @@ class PathBuilder:
         slope = float(np.max(np.abs(np.gradient(s, q)))) / abs(a) if np.ptp(q) > 0 else 0.0
         share = CARRIER_SHARE * self.inertia.diagonal[coordinate] / max(slope, 1e-12) ** 2
         return max(self.inertia.least, share)
+
+
+def carrier_element(parent: ET.Element, name: str, X_parent_body: Transform) -> ET.Element:
+    """Add to the MJCF body ``parent`` the carrier body ``name`` at ``X_parent_body``, with
+    :data:`CARRIER_MASS` and :data:`CARRIER_INERTIA` at its origin; returns it."""
+    body = ET.SubElement(parent, "body", name=name)
+    set_pose(body, X_parent_body)
+    ET.SubElement(
+        body,
+        "inertial",
+        pos="0 0 0",
+        mass=mjcf_numbers(CARRIER_MASS),
+        diaginertia=mjcf_numbers([CARRIER_INERTIA] * 3),
+    )
+    return body
 
 
 @dataclass(frozen=True)
