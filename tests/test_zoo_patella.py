@@ -44,9 +44,11 @@ from tsmc.model.coupling import (
     default_qpos,
     independent_dofs,
 )
+from tsmc.model.functions import Polynomial
 from tsmc.model.keys import DEFAULT_KEYFRAME
 from tsmc.model.summary import summarize_model
 from tsmc.osim.convert import convert_osim
+from tsmc.osim.coordinate_carriers import driven_range
 from tsmc.plant.mujoco_compat import full_inertia, tendon_jacobian
 
 PATELLA_MODELS = {
@@ -333,3 +335,11 @@ def test_uncoupled_coordinate_without_an_affine_axis_is_refused(tmp_path):
     with pytest.raises(FileFormatError, match="coordinate 'beta' drives no axis of joint 'pat' "
                        r"linearly .* unless a CoordinateCouplerConstraint makes it dependent"):
         convert_osim(path)
+
+
+def test_driven_range_finds_interior_extrema():
+    """``driven_range`` of q_d = −x² + 2x over [0, 3] is [−3, 1] (the maximum at x = 1,
+    between samples: within (Δx/2)² = 5.6e-7 of it), and of an affine map its two ends."""
+    lo, hi = driven_range(Polynomial((-1.0, 2.0, 0.0)), (0.0, 3.0))
+    assert lo == pytest.approx(-3.0, abs=1e-15) and 1.0 - 6e-7 <= hi <= 1.0
+    assert driven_range(Polynomial((-0.5, 0.2)), (-2.0, 0.4)) == pytest.approx((0.0, 1.2))
