@@ -5,11 +5,13 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.osim.document import OsimDocument, named_children
 from tsmc.osim.frames import GROUND
+from tsmc.plant.mujoco_compat import full_inertia
 
 MIN_MOMENT = 1e-12
 """Smallest principal moment of inertia written to MJCF [kg m^2] (MuJoCo needs > 0)."""
@@ -148,3 +150,17 @@ def give_least_mass(world: ET.Element) -> tuple[str, ...]:
         body.insert(0, inertial)
         given.append(body.get("name", ""))
     return tuple(given)
+
+
+def least_moment(compiled: mujoco.MjModel, qpos: NDArray[np.float64],
+                 excluded: set[str]) -> float:
+    """The least eigenvalue of the mass matrix of ``compiled`` at ``qpos`` over the joints
+    not named in ``excluded`` [kg m², kg], at least :data:`MIN_MOMENT`."""
+    data = mujoco.MjData(compiled)
+    data.qpos[:] = qpos
+    mujoco.mj_forward(compiled, data)
+    M = full_inertia(compiled, data)  # noqa: N806
+    left = [mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_JOINT, j) for j in excluded]
+    keep = np.setdiff1d(np.arange(compiled.nv), [int(compiled.jnt_dofadr[j]) for j in left])
+    least = float(np.linalg.eigvalsh(M[np.ix_(keep, keep)])[0]) if keep.size else 0.0
+    return max(least, MIN_MOMENT)

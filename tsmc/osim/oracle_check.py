@@ -23,6 +23,9 @@ model's own equalities):
 * cond(M) of MuJoCo's full mass matrix and of OpenSim's coordinate-rate one, and the
   largest ratio of the two over the poses (OpenSim's cond is infinite when its M is
   singular, e.g. massless bodies).
+
+Moment arms, mass matrix and gravity leave out, pose by pose, the coordinates whose oracle
+column is a one-sided difference (:data:`ONE_SIDED`).
 """
 
 from __future__ import annotations
@@ -146,6 +149,11 @@ class Oracle:
         )
 
 
+ONE_SIDED = 1e-3
+"""An oracle column whose own dq_k/dq_k differs from 1 by more than this came from a
+one-sided difference at a clamped coordinate's range end (OpenSim's then reads 1/2): the
+pose's moment arms, reduced mass matrix and gravity leave that coordinate out."""
+
 SINGULAR_MAP = 1e8
 """cond(N_c) above which a pose's coordinates do not map to its mobilities (Euler angles at
 gimbal lock), so OpenSim's M and g over coordinate rates are not defined there."""
@@ -262,6 +270,7 @@ def compare_to_oracle(m: mujoco.MjModel, oracle: Oracle, *, name: str = "") -> O
             f"coordinates {', '.join(missing)} are not independent in the converted model"
         )
     columns = [dof_names.index(n) for n in oracle.ind_coord_names]
+    own_rows = [oracle.coord_names.index(n) for n in oracle.ind_coord_names]
     e_body = e_marker = e_rot = e_M = e_g = 0.0
     absolute_M = absolute_g = False  # noqa: N806
     lengths, arms = [], []
@@ -286,11 +295,14 @@ def compare_to_oracle(m: mujoco.MjModel, oracle: Oracle, *, name: str = "") -> O
             for k, b in enumerate(bodies):
                 e_rot = max(e_rot, rotation_angle(d.xmat[b].reshape(3, 3),
                                                    oracle.body_rot[pose, k]))
-            G = coupling.matrix(qpos)[:, columns]  # noqa: N806
+            G_os = oracle.coupling[pose]  # noqa: N806
+            central = np.abs(G_os[own_rows, np.arange(len(own_rows))] - 1.0) <= ONE_SIDED
+            G_os = G_os[:, central]  # noqa: N806
+            G = coupling.matrix(qpos)[:, columns][:, central]  # noqa: N806
             if tendons:
                 lengths.append(np.abs(d.ten_length[tendons] - oracle.path_length[pose]))
                 r_mj = -(tendon_jacobian(m, d)[tendons] @ G)
-                r_os = oracle.moment_arm[pose]
+                r_os = oracle.moment_arm[pose][:, central]
                 relevant = np.abs(r_os) > ARM_RELEVANT
                 arms.append(np.abs(r_mj - r_os)[relevant])
             M_os = oracle.mass_matrix[pose]  # noqa: N806
@@ -298,7 +310,6 @@ def compare_to_oracle(m: mujoco.MjModel, oracle: Oracle, *, name: str = "") -> O
                 singular += 1
                 continue
             M = full_inertia(m, d)  # noqa: N806
-            G_os = oracle.coupling[pose]  # noqa: N806
             if G.shape[1]:
                 error_M, zero_M = _relative(G.T @ M @ G, G_os.T @ M_os @ G_os)  # noqa: N806
                 error_g, zero_g = _relative(G.T @ -d.qfrc_bias, G_os.T @ oracle.gravity[pose])
