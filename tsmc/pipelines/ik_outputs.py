@@ -33,6 +33,7 @@ from tsmc.io.frame_times import FrameTimes
 from tsmc.io.goals import GoalSet, write_goals
 from tsmc.io.storage import FORMATS, write_storage
 from tsmc.reports.markers import MarkerErrors, marker_error_table
+from tsmc.reports.quality import quality, quality_payload, report_lines
 
 __all__ = [
     "GOALS_DIGITS",
@@ -121,8 +122,14 @@ class IkRun:
     filter_hz: float | None = None
     marker_filter_hz: float | None = None
 
+    def marker_peaks(self) -> dict[str, float | None]:
+        """``marker_rms_max_m`` (the worst frame's RMS) and ``marker_error_max_m`` [m]."""
+        return {"marker_rms_max_m": _finite(np.nanmax(self.errors.rms)),
+                "marker_error_max_m": _finite(np.nanmax(self.errors.max))}
+
     def summary(self, wall_s: float) -> dict:
-        """The ``_summary.json`` content (:data:`SUMMARY_KEYS` first), JSON-ready."""
+        """The ``_summary.json`` content (:data:`SUMMARY_KEYS` first), JSON-ready; its
+        ``quality`` is :func:`tsmc.reports.quality.quality_payload` of the marker peaks."""
         rms = self.errors.rms
         return {
             "method": self.method,
@@ -143,6 +150,8 @@ class IkRun:
             "timings_s": {k: float(v) for k, v in self.timings.items()},
             "iterations": int(self.iterations.sum()),
             "notes": list(self.notes),
+            "quality": quality_payload(self.marker_peaks()),
+            "command": "ik",
         }
 
 
@@ -240,7 +249,8 @@ def brief(run: IkRun) -> str:
 
 
 def format_report(run: IkRun) -> str:
-    """The Markdown report: summary, per-marker errors, worst frames, tasks, notes."""
+    """The Markdown report: summary, per-marker errors, worst frames, tasks, quality,
+    notes."""
     e = run.errors
     lines = [
         f"# IK report: {run.trial.name}",
@@ -286,7 +296,8 @@ def format_report(run: IkRun) -> str:
         value = run.task_errors.get(s.name, math.nan)
         shown = "-" if not math.isfinite(value) else f"{value:.3g}"
         lines.append(f"| {s.name} | {s.type} | {s.target} | {s.priority} | {shown} |")
-    lines += ["", "## Notes (approximated, dropped, left out)", ""]
+    lines += ["", *report_lines(quality(run.marker_peaks()))]
+    lines += ["## Notes (approximated, dropped, left out)", ""]
     lines += [f"- {note}" for note in run.notes] or ["- none"]
     lines += ["", "## Timings", ""]
     lines += [f"- {k}: {v:.3f} s" for k, v in run.timings.items()]

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError
 
-__all__ = ["DISTANCE_SUFFIX", "MarkerErrors", "marker_error_table", "marker_errors"]
+__all__ = ["DISTANCE_SUFFIX", "MarkerErrors", "marker_error_table", "marker_errors", "per_marker"]
 
 DISTANCE_SUFFIX = "_distance"
 """Suffix of the per-marker distance columns of :func:`marker_error_table`."""
@@ -53,14 +53,20 @@ class MarkerErrors:
 
     def per_marker(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(rms (M,), max (M,))`` [m] of each marker over the frames it is measured in."""
-        measured = np.isfinite(self.distances)
-        count = measured.sum(axis=0)
-        sq = np.where(measured, self.distances, 0.0) ** 2
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rms = np.where(count > 0, np.sqrt(sq.sum(axis=0) / np.maximum(count, 1)), np.nan)
-        worst = np.where(count > 0, np.where(measured, self.distances, -np.inf).max(axis=0),
-                         np.nan)
-        return rms, worst
+        return per_marker(self.distances)
+
+
+def per_marker(distances: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(rms (M,), max (M,))`` [m] of each column of ``distances`` ``(T, M)`` [m] over
+    its finite entries (NaN for a marker never measured)."""
+    distances = np.asarray(distances, dtype=np.float64)
+    measured = np.isfinite(distances)
+    count = measured.sum(axis=0)
+    sq = np.where(measured, distances, 0.0) ** 2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.where(count > 0, np.sqrt(sq.sum(axis=0) / np.maximum(count, 1)), np.nan)
+    worst = np.where(count > 0, np.where(measured, distances, -np.inf).max(axis=0), np.nan)
+    return rms, worst
 
 
 def marker_errors(

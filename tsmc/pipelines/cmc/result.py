@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from tsmc.io.kinematics_filter import KinematicsFilter
 from tsmc.pipelines.cmc.actuators import Actuators
+from tsmc.reports.quality import quality, quality_payload, report_lines
 
 __all__ = ["CmcResult"]
 
@@ -122,6 +123,24 @@ class CmcResult:
         k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
         return (self.actuators.names[j], float(gap[k, j]), float(self.time[k]))
 
+    def reserve_share(self) -> dict[str, float | str] | None:
+        """The reserve whose peak |β| is the largest share of the peak |τ| of its DoF:
+        ``{"reserve", "reserve_max", "joint_torque_max", "share"}`` [N m or N; share a
+        fraction], or ``None`` without reserves."""
+        reserves = np.flatnonzero(~self.actuators.residual)
+        if not reserves.size:
+            return None
+        peak_reserve = np.max(np.abs(self.actuator_force[:, reserves]), axis=0)
+        peak_joint = np.max(np.abs(self.tau[:, self.actuators.dofs[reserves]]), axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share = np.where(peak_joint > 0.0, peak_reserve / peak_joint,
+                             np.where(peak_reserve > 0.0, np.inf, 0.0))
+        k = int(np.argmax(share))
+        return {"reserve": self.actuators.names[reserves[k]],
+                "reserve_max": float(peak_reserve[k]),
+                "joint_torque_max": float(peak_joint[k]),
+                "share": float(share[k]) if np.isfinite(share[k]) else None}
+
     def task_stats(self) -> list[tuple[str, str, float, float]]:
         """Per task part: ``(name, unit, rms, max)`` of the error norm [m or rad]."""
         out = []
@@ -131,7 +150,9 @@ class CmcResult:
         return out
 
     def summary(self, wall_s: float) -> dict:
-        """The ``<trial>_summary.json`` payload (keys as documented by ``tsmc cmc``)."""
+        """The ``<trial>_summary.json`` payload (keys as documented by ``tsmc cmc``); its
+        ``quality`` is :func:`tsmc.reports.quality.quality_payload` of the residual maxima
+        and :meth:`reserve_share`."""
         res = self.residual_stats()
         forces = [r for r, j in zip(res, np.flatnonzero(self.actuators.residual),
                                     strict=True) if self.actuators.translational[j]]
@@ -139,7 +160,7 @@ class CmcResult:
                                      strict=True) if not self.actuators.translational[j]]
         reserves = self.reserve_stats()
         tasks = self.task_stats()
-        return {
+        summary = {
             "mode": self.mode,
             "actuation": self.actuation,
             "wall_s": float(wall_s),
@@ -160,6 +181,10 @@ class CmcResult:
             "activation_mean": (float(np.mean(self.activation)) if self.activation.size
                                 else None),
         }
+        summary["reserve_share_max"] = self.reserve_share()
+        summary["command"] = "cmc"
+        summary["quality"] = quality_payload(summary)
+        return summary
 
     # -------------------------------------------------------------- files
 
@@ -213,7 +238,8 @@ class CmcResult:
         for name, unit, rms, mx in self.task_stats():
             scale, shown = (1e3, "mm") if unit == "m" else (180.0 / math.pi, "deg")
             lines.append(f"| {name} | {rms * scale:.4g} {shown} | {mx * scale:.4g} {shown} |")
-        return "\n".join(lines) + "\n"
+        lines += ["", *report_lines(quality(self.summary(wall_s)))]
+        return "\n".join(lines)
 
     def stdout_summary(self, wall_s: float) -> str:
         """A few lines for the terminal."""

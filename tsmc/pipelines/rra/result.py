@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from tsmc.pipelines.cmc.actuators import Actuators
 from tsmc.pipelines.rra.adjustment import ComAdjustment, time_average
 from tsmc.pipelines.rra.loop import TrackedRun
+from tsmc.reports.quality import quality, quality_payload, report_lines
 
 __all__ = ["RraResult"]
 
@@ -77,13 +78,14 @@ class RraResult:
 
     def summary(self, wall_s: float) -> dict:
         """The ``<trial>_summary.json`` payload: the residual keys of ``tsmc cmc``'s summary,
-        the adjustment and the tracking errors."""
+        the adjustment, the tracking errors and the ``quality`` of the residual maxima
+        (:func:`tsmc.reports.quality.quality_payload`)."""
         res = self.actuator_stats(True)
         forces = [r for r in res if r[1] == "N"]
         moments = [r for r in res if r[1] == "N m"]
         adj = self.adjustment
         tracking = self.tracking_stats()
-        return {
+        summary = {
             "wall_s": float(wall_s),
             "sim_t0": float(self.run.time[0]),
             "sim_t1": float(self.run.time[-1]),
@@ -109,6 +111,9 @@ class RraResult:
             "bounded_solves": int(np.sum(self.run.bounded)),
             "constraint_violation_max": float(np.max(self.run.constraint_violation)),
         }
+        summary["quality"] = quality_payload(summary)
+        summary["command"] = "rra"
+        return summary
 
     # -------------------------------------------------------------- files
 
@@ -166,7 +171,8 @@ class RraResult:
         for name, unit, rms, mx in self.tracking_stats():
             scale, shown = (1e3, "mm") if unit == "m" else (180.0 / math.pi, "deg")
             lines.append(f"| {name} | {rms * scale:.4g} {shown} | {mx * scale:.4g} {shown} |")
-        return "\n".join(lines) + "\n"
+        lines += ["", *report_lines(quality(self.summary(wall_s)))]
+        return "\n".join(lines)
 
     def stdout_summary(self, wall_s: float) -> str:
         """A few lines for the terminal."""
