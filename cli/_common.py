@@ -9,6 +9,7 @@ import textwrap
 from collections.abc import Iterable
 from pathlib import Path
 
+from tsmc.errors import FileFormatError, InputError
 from tsmc.io.atomic import atomic_text
 from tsmc.io.destinations import check_output_file, check_output_folder
 from tsmc.pipelines.options import add_format_option as add_format_option
@@ -97,3 +98,45 @@ def write_json(target: str, payload: dict) -> None:
         return
     with atomic_text(target) as handle:
         handle.write(text)
+
+
+def add_plot_options(parser: argparse.ArgumentParser, *, reference: str | None = None
+                     ) -> None:
+    """``--plot`` (PNG files beside the outputs) and, for ``reference='ik'``, ``--reference
+    Q.mot``; for ``'cmc'``, ``--reference CONTROLS`` and ``--reference-forces FILE``."""
+    parser.add_argument("--plot", action="store_true",
+                        help="also draw the run's figures as PNG files beside its outputs "
+                        "(needs pip install 'tsmc[plot]')")
+    if reference == "ik":
+        parser.add_argument("--reference", metavar="Q.mot", default=None,
+                            help="with --plot: a reference motion drawn under the "
+                            "coordinates (e.g. OpenSim's IK .mot)")
+    elif reference == "cmc":
+        parser.add_argument("--reference", metavar="CONTROLS", default=None,
+                            help="with --plot: reference controls (e.g. OpenSim CMC's "
+                            "_controls.sto) drawn under the excitations, r in each title")
+        parser.add_argument("--reference-forces", metavar="FORCES", default=None,
+                            help="with --plot: reference actuator forces (e.g. OpenSim "
+                            "CMC's _Actuation_force.sto) drawn under the residuals")
+
+
+def check_plot_options(args: argparse.Namespace) -> None:
+    """Before any work: matplotlib is there when ``--plot`` is given, and the reference
+    files exist and come with ``--plot``."""
+    references = [(getattr(args, name, None), option) for name, option in (
+        ("reference", "--reference"), ("reference_forces", "--reference-forces"))]
+    for path, option in references:
+        if path is not None and not getattr(args, "plot", False):
+            raise InputError(f"{option} draws under the figures: give --plot too")
+        if path is not None and not Path(path).is_file():
+            raise FileFormatError(path, f"no such file ({option})")
+    if getattr(args, "plot", False):
+        from tsmc.plots.figures import require_matplotlib
+
+        require_matplotlib()
+
+
+def print_figures(paths: Iterable[Path], *, stream=None) -> None:
+    """``wrote PATH`` for each figure written."""
+    for path in paths:
+        print(f"wrote {path}", file=stream or sys.stdout)

@@ -12,8 +12,11 @@ from tsmc.pipelines.options import add_cmc_options, cmc_config
 from ._common import (
     GAIT,
     add_json_option,
+    add_plot_options,
     add_subcommand,
     check_outputs,
+    check_plot_options,
+    print_figures,
     write_json,
 )
 
@@ -58,6 +61,7 @@ def register(sub) -> None:
     add_cmc_options(parser)
     parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
     add_json_option(parser)
+    add_plot_options(parser, reference="cmc")
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
     parser.set_defaults(run=run)
 
@@ -69,19 +73,28 @@ def run(args: argparse.Namespace) -> int:
     from tsmc.plant import Plant
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
+    check_plot_options(args)
     config = cmc_config(args)
     plant = Plant(load_model_any(args.model))
     run = run_cmc(plant, args.goals, config=config, tasks=args.tasks,
                   external_loads=args.external_loads, actuators=args.actuators)
-    with output_set():  # the outputs and the --json file: all or none
+    paths = output_paths(run, args.outdir, trial=args.trial, format=args.format or "sto")
+    figures = []
+    with output_set():  # the outputs, the figures and the --json file: all or none
         summary = write_cmc(run, args.outdir, trial=args.trial, format=args.format or "sto")
+        if args.plot:
+            from tsmc.plots.runs import cmc_plots, summary_stem, write_figures
+
+            figures = write_figures(cmc_plots(
+                run.result.tables(), summary, stem=summary_stem(paths["summary"]),
+                reference=args.reference, reference_forces=args.reference_forces), args.outdir)
         if args.json is not None:
             write_json(args.json, summary)
     if not args.quiet:
         # with --json - stdout carries only the JSON; the lines go to stderr then
         stream = sys.stderr if args.json == "-" else sys.stdout
         stream.write(run.result.stdout_summary(summary["wall_s"]))
-        for path in output_paths(run, args.outdir, trial=args.trial,
-                                 format=args.format or "sto").values():
+        for path in paths.values():
             print(f"wrote {path}", file=stream)
+        print_figures(figures, stream=stream)
     return 0

@@ -11,8 +11,11 @@ from tsmc.pipelines.options import add_ik_options, ik_config
 from ._common import (
     GAIT,
     add_json_option,
+    add_plot_options,
     add_subcommand,
     check_outputs,
+    check_plot_options,
+    print_figures,
     write_json,
 )
 
@@ -52,6 +55,9 @@ def register(sub) -> None:
             "tsmc ik examples/data/arm26_reach.trc --model models/arm26.xml -o out/ik",
             f"tsmc ik {GAIT}/subject01_walk1.trc --model {GAIT}/subject01_simbody.osim "
             f"--setup {GAIT}/subject01_Setup_IK.xml --method opt -o out/ik_walk1_opt",
+            f"tsmc ik {GAIT}/subject01_walk1.trc --model {GAIT}/subject01_simbody.osim "
+            f"--setup {GAIT}/subject01_Setup_IK.xml --plot "
+            f"--reference {GAIT}/reference/subject01_walk1_ik.mot -o out/ik_walk1_plot",
         ),
     )
     parser.add_argument("trial", metavar="TRIAL.trc", help="marker trial (TRC, or C3D with "
@@ -60,6 +66,7 @@ def register(sub) -> None:
     parser.add_argument("-o", "--outdir", metavar="OUTDIR", default=None,
                         help="output folder (default: beside the trial)")
     add_json_option(parser)
+    add_plot_options(parser, reference="ik")
     parser.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     parser.set_defaults(run=run)
 
@@ -73,12 +80,20 @@ def run(args: argparse.Namespace) -> int:
     paths = output_paths(args.trial, args.outdir, format=args.format or "sto")
     check_outputs(folders=[(paths["motion"].parent, option)],
                   files=[*((path, option) for path in paths.values()), (args.json, "--json")])
+    check_plot_options(args)
     config = ik_config(args)
     progress = None if args.quiet else ProgressBar(f"ik {args.method}")
     result = run_ik(args.model, args.trial, setup=args.setup, config=config,
                     progress=progress)
-    with output_set():  # the outputs and the --json file: all or none
+    figures = []
+    with output_set():  # the outputs, the figures and the --json file: all or none
         summary = write_ik(result, args.outdir, format=args.format or "sto")
+        if args.plot:
+            from tsmc.plots.runs import ik_run_plots, summary_stem, write_figures
+
+            figures = write_figures(ik_run_plots(result, stem=summary_stem(paths["summary"]),
+                                                 reference=args.reference),
+                                    paths["motion"].parent)
         if args.json is not None:
             write_json(args.json, summary)
     if not args.quiet:
@@ -87,4 +102,5 @@ def run(args: argparse.Namespace) -> int:
         print(brief(result), file=stream)
         for path in summary["outputs"].values():
             print(f"wrote {path}", file=stream)
+        print_figures(figures, stream=stream)
     return 0
