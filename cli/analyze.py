@@ -7,7 +7,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import GAIT, add_format_option, add_subcommand, check_outputs
+from ._common import (
+    GAIT,
+    add_format_option,
+    add_plot_options,
+    add_subcommand,
+    check_outputs,
+    check_plot_options,
+)
 
 _HELP = (
     "for each row of a coordinates file, assemble the model and write marker positions "
@@ -65,6 +72,7 @@ def register(sub) -> None:
     parser.add_argument("--activation", type=float, default=None, metavar="A",
                         help="one activation in [0, 1] for every muscle")
     add_format_option(parser)
+    add_plot_options(parser)
     parser.set_defaults(run=run)
 
 
@@ -76,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from tsmc.pipelines.analyze_outputs import write_analyze
 
     check_outputs(folders=[(args.output, "-o/--output")])
+    check_plot_options(args)
     if args.muscles and (args.states is None) == (args.activation is None):
         raise InputError("--muscles needs the activations: give exactly one of --states "
                          "FILE or --activation A")
@@ -100,7 +109,15 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     name = args.name or Path(args.coordinates).stem
-    for path in write_analyze(result, args.output, name=name, format=args.format,
-                              muscles=muscles):
+    from tsmc.io.atomic import output_set
+
+    with output_set():  # the outputs and the figures: all or none
+        written = write_analyze(result, args.output, name=name, format=args.format,
+                                muscles=muscles)
+        if args.plot:
+            from tsmc.plots.runs import analyze_plots, write_figures
+
+            written += tuple(write_figures(analyze_plots(result, stem=name), args.output))
+    for path in written:
         print(f"wrote {path}")
     return 0

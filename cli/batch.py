@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from ._common import add_subcommand, check_outputs
+from ._common import add_plot_options, add_subcommand, check_outputs, check_plot_options
 
 _HELP = (
     "run a study (study.toml: subjects, trials, steps ik and cmc with their subcommands' "
@@ -88,6 +88,7 @@ def register(sub) -> None:
                         "OUT/study.toml)")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress bar or summary lines")
+    add_plot_options(parser)
     parser.set_defaults(run=run)
 
 
@@ -110,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("give the study file (or --init DIR)")
     if args.scheduler is not None and args.jobs is not None:
         raise InputError("--jobs is for local workers; a --scheduler's cluster has its own")
+    check_plot_options(args)
     shard = parse_shard(args.shard) if args.shard is not None else None
     progress = ProgressBar() if not args.quiet and sys.stderr.isatty() else None
     client = connect(args.scheduler) if args.scheduler is not None else None
@@ -120,6 +122,15 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if client is not None:
             client.close()
+    figures = []
+    if args.plot:
+        from tsmc.plots.batch import dashboard_figure
+        from tsmc.plots.runs import write_figures
+
+        figure = dashboard_figure(result.rows, title=f"{Path(args.study).stem}: worst first")
+        if figure is not None:
+            name = result.tables["csv"].name.replace("study_summary", "study_dashboard")
+            figures = write_figures([(name.replace(".csv", ".png"), figure)], args.outdir)
     if not args.quiet:
         counts = {s: sum(r["status"] == s for r in result.rows)
                   for s in ("ok", "failed", "skipped")}
@@ -130,6 +141,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"batch: {len(result.rows)} trial steps, {counts['ok']} ok, "
               f"{counts['failed']} failed, {counts['skipped']} skipped (up to date) in "
               f"{time.perf_counter() - started:.1f} s")
-        for path in result.tables.values():
+        for path in [*result.tables.values(), *figures]:
             print(f"wrote {path}")
     return 1 if result.failed else 0

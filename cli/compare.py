@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from tsmc.defaults import DEFAULT_ROTATIONAL
@@ -15,8 +16,10 @@ from ._common import (
     GAIT,
     add_format_option,
     add_json_option,
+    add_plot_options,
     add_subcommand,
     check_outputs,
+    check_plot_options,
     write_json,
 )
 
@@ -79,6 +82,7 @@ def register(sub) -> None:
         "--output", metavar="FILE", default=None, help="write the difference B - A (sto/csv)"
     )
     add_format_option(parser)
+    add_plot_options(parser)
     parser.set_defaults(run=run)
 
 
@@ -87,19 +91,34 @@ def run(args: argparse.Namespace) -> int:
     from tsmc.reports.compare import CompareConfig, run_compare, write_compare
 
     check_outputs(files=[(args.output, "--output"), (args.json, "--json")])
+    if args.plot and args.output is None:
+        raise InputError("--plot draws beside the difference file: give --output FILE too")
+    check_plot_options(args)
+    if args.plot:
+        from tsmc.plots.runs import check_comparison_plot
+
+        check_comparison_plot(args.a)
     config = CompareConfig(
         columns=args.columns,
         mapping=tuple(_parse_map(item) for item in args.map),
         rotational=args.rotational,
     )
     result = run_compare(args.a, args.b, config=config)
+    figures = []
     with output_set():  # --output and the --json file: all or none
         if args.output is not None:
             write_compare(result, args.output, format=args.format)
+        if args.plot:
+            from tsmc.plots.runs import compare_plots, write_figures
+
+            figures = write_figures(compare_plots(result, args.a, stem=Path(args.output).stem),
+                                    Path(args.output).parent)
         if args.json is not None:
             write_json(args.json, result.to_dict())
     if args.json != "-":
         sys.stdout.write(format_table(result))
+        for path in figures:
+            print(f"wrote {path}")
     return 0
 
 

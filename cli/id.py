@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from tsmc.io.atomic import output_set
 
@@ -11,8 +12,10 @@ from ._common import (
     GAIT,
     add_format_option,
     add_json_option,
+    add_plot_options,
     add_subcommand,
     check_outputs,
+    check_plot_options,
     cutoff_or_none,
     write_json,
 )
@@ -52,6 +55,7 @@ def add_motion_arguments(parser: argparse.ArgumentParser, *, setup: str, model: 
     parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
     add_format_option(parser)
     add_json_option(parser)
+    add_plot_options(parser)
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
 
 
@@ -64,6 +68,19 @@ def given_options(args: argparse.Namespace, *names: str) -> dict:
     :data:`FROM_SETUP`), under the library's keyword (``--filter`` → ``filter_hz``)."""
     return {_KEYWORDS.get(name, name): getattr(args, name) for name in names
             if getattr(args, name) is not FROM_SETUP}
+
+
+def plot_outputs(args: argparse.Namespace, command: str, tables, summary: dict,
+                 summary_path) -> list:
+    """With ``--plot``, write the figures of ``command``'s tables beside its summary file
+    (inside the caller's output set); returns the PNG files."""
+    if not args.plot:
+        return []
+    from tsmc.plots.runs import command_figures, summary_stem, write_figures
+
+    return write_figures(command_figures(command, tables, summary,
+                                         stem=summary_stem(summary_path)),
+                         Path(summary_path).parent)
 
 
 def print_outputs(args: argparse.Namespace, line: str, paths) -> None:
@@ -104,16 +121,19 @@ def run(args: argparse.Namespace) -> int:
     )
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
+    check_plot_options(args)
     given = given_options(args, "external_loads", "filter")
     result = inverse_dynamics(args.motion, model=args.model, setup=args.setup, t0=args.t0,
                               t1=args.t1, **given)
+    paths = output_paths(result, args.outdir, trial=args.trial, format=args.format)
     with output_set():
         summary = write_inverse_dynamics(result, args.outdir, trial=args.trial,
                                          format=args.format)
+        figures = plot_outputs(args, "id", {"forces": result.table()}, summary,
+                               paths["summary"])
         if args.json is not None:
             write_json(args.json, summary)
     print_outputs(args, f"inverse dynamics: {summary['frames']} frames, "
                   f"{summary['t0']:.4f}..{summary['t1']:.4f} s in {summary['wall_s']:.3f} s",
-                  output_paths(result, args.outdir, trial=args.trial,
-                               format=args.format).values())
+                  [*paths.values(), *figures])
     return 0

@@ -27,10 +27,25 @@ from collections.abc import Iterator, Sequence
 
 from tsmc.errors import NumericalError, TsmcError
 
-from . import analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, rra, scale, so
+from . import (
+    analyze,
+    batch,
+    c3d,
+    cmc,
+    compare,
+    convert,
+    id,
+    ik,
+    inspect,
+    plot,
+    rra,
+    scale,
+    so,
+)
 from ._common import EXAMPLES_NOTE
 
-SUBCOMMANDS = (analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, rra, scale, so)
+SUBCOMMANDS = (analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, plot, rra, scale,
+               so)
 
 EXIT_CODES = (
     (0, "success"),

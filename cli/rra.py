@@ -7,7 +7,16 @@ import sys
 
 from tsmc.io.atomic import output_set
 
-from ._common import GAIT, add_json_option, add_subcommand, check_outputs, write_json
+from ._common import (
+    GAIT,
+    add_json_option,
+    add_plot_options,
+    add_subcommand,
+    check_outputs,
+    check_plot_options,
+    print_figures,
+    write_json,
+)
 
 _HELP = ("residual reduction (OpenSim's RRA): shift a body's centre of mass, recommend mass "
          "changes and adjust the kinematics so that they agree with the measured loads")
@@ -99,6 +108,7 @@ def register(sub) -> None:
                         help="output file prefix (default: MOTION stem)")
     parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
     add_json_option(parser)
+    add_plot_options(parser)
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
     parser.set_defaults(run=run)
 
@@ -108,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     from tsmc.pipelines.rra import output_paths, rra_inputs, run_rra, write_rra
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
+    check_plot_options(args)
     given = {} if args.filter is _FROM_SETUP else {"filter_hz": args.filter}
     if args.com_body is not _FROM_SETUP:
         given["com_body"] = args.com_body
@@ -119,13 +130,22 @@ def run(args: argparse.Namespace) -> int:
         constraints=args.constraints, t0=args.t0, t1=args.t1, time_window=args.time_window,
         apply_mass_changes=args.apply_mass_changes, **given)
     run = run_rra(inputs)
-    with output_set():  # the outputs and the --json file: all or none
+    paths = output_paths(run, args.outdir, trial=args.trial)
+    figures = []
+    with output_set():  # the outputs, the figures and the --json file: all or none
         summary = write_rra(run, args.outdir, trial=args.trial)
+        if args.plot:
+            from tsmc.plots.runs import command_figures, summary_stem, write_figures
+
+            figures = write_figures(command_figures(
+                "rra", run.result.tables(), summary, stem=summary_stem(paths["summary"])),
+                args.outdir)
         if args.json is not None:
             write_json(args.json, summary)
     if not args.quiet:
         stream = sys.stderr if args.json == "-" else sys.stdout
         stream.write(run.result.stdout_summary(summary["wall_s"]))
-        for path in output_paths(run, args.outdir, trial=args.trial).values():
+        for path in paths.values():
             print(f"wrote {path}", file=stream)
+        print_figures(figures, stream=stream)
     return 0

@@ -6,8 +6,8 @@ import argparse
 
 from tsmc.io.atomic import output_set
 
-from ._common import GAIT, add_subcommand, check_outputs, write_json
-from .id import FROM_SETUP, add_motion_arguments, given_options, print_outputs
+from ._common import GAIT, add_subcommand, check_outputs, check_plot_options, write_json
+from .id import FROM_SETUP, add_motion_arguments, given_options, plot_outputs, print_outputs
 
 _HELP = ("static optimisation (OpenSim's StaticOptimization): muscle activations and "
          "actuator controls that meet the inverse-dynamics forces at every frame")
@@ -64,17 +64,19 @@ def run(args: argparse.Namespace) -> int:
     )
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
+    check_plot_options(args)
     given = given_options(args, "external_loads", "actuators", "filter")
     result = static_optimization(args.motion, model=args.model, setup=args.setup,
                                  t0=args.t0, t1=args.t1,
                                  use_muscle_physiology=args.physiology, **given)
+    paths = output_paths(result, args.outdir, trial=args.trial, format=args.format)
     with output_set():
         summary = write_static_optimization(result, args.outdir, trial=args.trial,
                                             format=args.format)
+        figures = plot_outputs(args, "so", result.tables(), summary, paths["summary"])
         if args.json is not None:
             write_json(args.json, summary)
     print_outputs(args, f"static optimisation: {summary['frames']} frames, "
                   f"{len(summary['failed_frames'])} failed, {summary['wall_s']:.3f} s",
-                  output_paths(result, args.outdir, trial=args.trial,
-                               format=args.format).values())
+                  [*paths.values(), *figures])
     return 0

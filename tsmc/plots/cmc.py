@@ -133,8 +133,8 @@ def reserve_figure(forces: pd.DataFrame, reserves: Sequence[str], *, title: str)
     if order:
         handles, labels = ax.get_legend_handles_labels()
         ax.legend(handles[::-1], labels[::-1], fontsize=7, frameon=False, ncol=3,
-                  loc="upper center", bbox_to_anchor=(0.5, -0.16))
-        fig.subplots_adjust(bottom=0.3)
+                  loc="upper center", bbox_to_anchor=(0.5, -0.2))
+        fig.subplots_adjust(bottom=0.36)
     return fig
 
 

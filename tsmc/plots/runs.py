@@ -33,6 +33,8 @@ from tsmc.plots.figures import require_matplotlib, save_figures
 __all__ = [
     "COMMANDS",
     "ResultFolder",
+    "analyze_plots",
+    "compare_plots",
     "cmc_plots",
     "command_of",
     "ik_plots",
@@ -148,6 +150,47 @@ def command_figures(command: str, tables: Mapping[str, pd.DataFrame],
     if command == "so":
         return dynamics.so_figures(tables["activation"], tables["force"], summary, stem=stem)
     raise InputError(f"no figures for command {command!r}")
+
+
+def analyze_plots(result: Any, *, stem: str) -> list[tuple[str, Any]]:
+    """The figures of a :class:`tsmc.pipelines.analyze.AnalysisResult`: its path lengths
+    [m] and body origins [m], as ``tsmc analyze`` writes them."""
+    from tsmc.plots.dynamics import analyze_figures
+
+    index = pd.Index(result.time, name="time")
+    tables = {"body_kinematics": pd.DataFrame(
+        {f"{body}_{axis}": result.body_positions[:, b, k] for b, body in
+         enumerate(result.bodies) for k, axis in enumerate("XYZ")}, index=index)}
+    if result.tendons:
+        tables["muscle_lengths"] = pd.DataFrame(result.tendon_lengths, index=index,
+                                                columns=list(result.tendons))
+    return analyze_figures(tables, stem=stem)
+
+
+def check_comparison_plot(path_a: str | Path) -> None:
+    """Refuse to draw a comparison of TRC files (before any work).
+
+    Raises:
+        InputError: ``path_a`` is a TRC file.
+    """
+    if Path(path_a).suffix.lower() == ".trc":
+        raise InputError(f"{path_a}: --plot draws storage comparisons (.sto/.mot/.csv), "
+                         "not TRC marker files")
+
+
+def compare_plots(result: Any, path_a: str | Path, *, stem: str) -> list[tuple[str, Any]]:
+    """The figures of ``tsmc compare`` (:func:`tsmc.plots.compare.compare_figures`) of two
+    storage files; A is read again, as the comparison read it (unconverted).
+
+    Raises:
+        InputError: A is a TRC file (marker comparisons are not drawn).
+    """
+    from tsmc.plots.compare import compare_figures
+
+    check_comparison_plot(path_a)
+    frame_a, _ = read_storage(path_a, to_radians=False)
+    frame_a = frame_a[~frame_a.index.duplicated(keep="last")]  # as the comparison keeps
+    return compare_figures(result, frame_a, stem=stem, degrees_a=result.converted == "A")
 
 
 def command_of(summary: Mapping[str, Any], path: Path) -> str:
