@@ -27,6 +27,7 @@ from tsmc.pipelines.options import (
     cmc_config,
     ik_config,
 )
+from tsmc.reports.quality import quality_payload
 
 METRICS = (
     "marker_rms_mean_m",
@@ -38,12 +39,16 @@ METRICS = (
     "task_error_rms_rad",
     "so_failures",
     "constraint_violation_max",
+    "quality",
+    "quality_issues",
 )
 """The study table's columns taken from a step's summary (``None`` where a step has none):
 marker RMS mean and max over the frames [m] (ik); the largest pelvis residual force [N]
 and moment [N m], the largest reserve [N m], the largest RMS task error among the tasks in
 metres and among those in radians, the failed muscle redundancy solves (cmc); the largest
-constraint violation [m, rad] (both)."""
+constraint violation [m, rad] (both); the quality verdict against OpenSim's best practices
+(``pass``, ``warning`` or ``fail``, :mod:`tsmc.reports.quality`) and its checks that did not
+pass, ``'; '``-separated."""
 
 
 class _StepParser(argparse.ArgumentParser):
@@ -189,5 +194,15 @@ def summary_metrics(summary: Mapping[str, Any]) -> dict[str, Any]:
                                         if k.endswith("[rad]")}),
         "so_failures": summary.get("so_failures"),
         "constraint_violation_max": summary.get("constraint_violation_max"),
+        **_quality(summary),
     }
+
+
+def _quality(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """``quality`` (the worst verdict) and ``quality_issues`` of a summary's ``quality``
+    (:func:`tsmc.reports.quality.quality_payload`, made from the summary if it has none)."""
+    payload = summary.get("quality") or quality_payload(summary)
+    issues = [f"{c['verdict']}: {c['check']} {c['value']:.3g} {c['unit']} "
+              f"(limit {c['limit']})" for c in payload["checks"] if c["verdict"] != "pass"]
+    return {"quality": payload["verdict"], "quality_issues": "; ".join(issues) or None}
 

@@ -23,6 +23,7 @@ from typing import Any
 from tsmc.batch.steps import STEPS
 from tsmc.batch.worker import ROW_KEYS
 from tsmc.io.atomic import atomic_text, output_set
+from tsmc.reports.quality import SOURCE
 
 Row = Mapping[str, Any]
 _WORST_BY = {"ik": "marker_rms_max_m", "cmc": "residual_force_max_N"}
@@ -77,17 +78,20 @@ def format_report(rows: Sequence[Row], *, study: Path, tsmc_version: str) -> str
         if step == "ik":
             lines += ["## ik, worst marker RMS first", "",
                       "| subject | trial | status | marker RMS mean [mm] | max [mm] | "
-                      "constraint violation | wall [s] |", "|---|---|---|---|---|---|---|"]
+                      "constraint violation | quality | wall [s] |",
+                      "|---|---|---|---|---|---|---|---|"]
             lines += [f"| {r['subject']} | {r['trial']} | {r['status']} | "
                       f"{_number(r['marker_rms_mean_m'], 1e3)} | "
                       f"{_number(r['marker_rms_max_m'], 1e3)} | "
                       f"{_number(r['constraint_violation_max'], 1.0, 6)} | "
+                      f"{r.get('quality') or '–'} | "
                       f"{_number(r['wall_s'])} |" for r in done]
         else:
             lines += ["## cmc, worst pelvis residual force first", "",
                       "| subject | trial | status | residual force max [N] | moment max "
                       "[N m] | reserve max [N m] | task RMS [mm] | task RMS [rad] | SO "
-                      "failures | wall [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
+                      "failures | quality | wall [s] |",
+                      "|---|---|---|---|---|---|---|---|---|---|---|"]
             lines += [f"| {r['subject']} | {r['trial']} | {r['status']} | "
                       f"{_number(r['residual_force_max_N'])} | "
                       f"{_number(r['residual_moment_max_Nm'])} | "
@@ -95,8 +99,15 @@ def format_report(rows: Sequence[Row], *, study: Path, tsmc_version: str) -> str
                       f"{_number(r['task_error_rms_m'], 1e3)} | "
                       f"{_number(r['task_error_rms_rad'], 1.0, 4)} | "
                       f"{r['so_failures'] if r['so_failures'] is not None else '–'} | "
+                      f"{r.get('quality') or '–'} | "
                       f"{_number(r['wall_s'])} |" for r in done]
         lines.append("")
+    issues = [r for r in rows if r.get("quality_issues")]
+    if issues:
+        lines += ["## Quality issues (OpenSim's best practices)", ""]
+        lines += [f"- {r['subject']}/{r['trial']}/{r['step']}: {r['quality_issues']}"
+                  for r in issues]
+        lines += ["", f"Limits: {SOURCE}.", ""]
     skipped = [r for r in rows if r["status"] == "skipped"]
     if skipped:
         lines += ["## Skipped (up to date)", ""]

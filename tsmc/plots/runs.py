@@ -290,9 +290,10 @@ def folder_figures(result: ResultFolder, *, reference: str | Path | None = None,
 
 
 def plot_folder(folder: str | Path, *, reference: str | Path | None = None,
-                reference_forces: str | Path | None = None) -> list[Path]:
-    """Draw the figures of a finished run into its folder (``tsmc plot``); returns the
-    PNG files written.
+                reference_forces: str | Path | None = None,
+                outdir: str | Path | None = None) -> list[Path]:
+    """Draw the figures of a finished run into ``outdir`` (default: its folder; ``tsmc
+    plot``); returns the PNG files written.
 
     Raises:
         PlotDependencyError: matplotlib is missing (checked first).
@@ -308,4 +309,4 @@ def plot_folder(folder: str | Path, *, reference: str | Path | None = None,
         raise InputError(f"--reference-forces is for cmc folders; {folder} is a "
                          f"{result.command} run's")
     figures = folder_figures(result, reference=reference, reference_forces=reference_forces)
-    return write_figures(figures, folder)
+    return write_figures(figures, folder if outdir is None else outdir)
