@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from tsmc.cli import main as cli_main
+
 from tsmc.io.storage import read_storage
 from tsmc.reports.quality import LIMITS, SOURCE, quality, quality_payload, report_lines
 
@@ -120,13 +121,13 @@ def test_tsmc_plot_redraws_a_finished_run(arm_ik, tmp_path):
 def test_ik_reference_grid_titles_each_coordinate_with_its_rms(arm_ik, tmp_path):
     """The run's own motion as reference: one panel per coordinate, RMS 0, both lines the
     file's column in degrees."""
-    from tsmc.plots.runs import read_result_folder, folder_figures
+    from tsmc.plots.runs import folder_figures, read_result_folder
 
     motion = arm_ik / "arm26_reach_ik.mot"
     figures = dict(folder_figures(read_result_folder(arm_ik), reference=motion))
     frame, header = read_storage(motion, to_radians=False)
     assert header.in_degrees
-    axes = [ax for ax in figures["arm26_reach_coordinates.png"].axes if ax.get_visible()]
+    axes = figures["arm26_reach_coordinates.png"].panels
     assert len(axes) == len(frame.columns)
     for ax, name in zip(axes, frame.columns, strict=True):
         assert ax.get_title() == f"{name}\nRMS 0 deg" and ax.get_ylabel() == "deg"
@@ -153,7 +154,7 @@ def test_cmc_plot_draws_the_output_files(arm_cmc):
     assert result.command == "cmc"
     figures = dict(folder_figures(result))
     controls = result.tables["controls"]
-    axes = [ax for ax in figures["arm26_reach_excitations.png"].axes if ax.get_visible()]
+    axes = figures["arm26_reach_excitations.png"].panels
     muscles = [c[:-11] for c in result.tables["states"].columns if c.endswith("/activation")]
     assert len(axes) == len(muscles) == 6
     for ax, name in zip(axes, muscles, strict=True):
@@ -165,9 +166,9 @@ def test_cmc_plot_draws_the_output_files(arm_cmc):
     drawn = _lines(reserves)
     for name, values in drawn.items():
         np.testing.assert_array_equal(values, forces[name].to_numpy())
-    (task,) = [ax for ax in figures["arm26_reach_task_errors.png"].axes if ax.get_visible()]
-    assert task.get_ylabel() == "error [mm]"
-    np.testing.assert_allclose(_lines(task)["x"],
+    (task,) = figures["arm26_reach_task_errors.png"].axes
+    assert task.get_ylabel() == "tracking error [mm]" and task.get_xlabel() == "time [s]"
+    np.testing.assert_allclose(_lines(task)["hand"],
                                result.tables["task_errors"]["hand/x"].to_numpy() * 1e3)
 
 
@@ -240,20 +241,44 @@ def test_grids_page_fifty_four_muscles():
     from tsmc.plots.figures import paged
 
     grids = paged([f"m{k}" for k in range(54)], title="t", per_page=24, cols=6)
-    assert [len(g.axes) for g in grids] == [24, 24, 6]
+    assert [len(g.panels) for g in grids] == [24, 24, 6]
     assert grids[0].figure.texts[0].get_text() == "t (page 1/3)"
-    assert sum(ax.get_visible() for ax in grids[2].figure.axes) == 6
+    assert len(grids[2].figure.panels) == 6 and len(grids[2].figure.axes) == 1
+
+
+def test_panels_keep_their_data_inside_their_own_cells():
+    from tsmc.plots.figures import paged, tidy
+
+    (grid,) = paged(["a", "b", "c", "d"], title="t", cols=2)
+    rng = np.random.default_rng(3)
+    time = np.linspace(0.2, 1.4, 30)
+    data = [rng.normal(scale=10.0 ** k, size=time.size) for k in range(4)]
+    for panel, values in zip(grid.panels, data, strict=True):
+        panel.plot(time, values, label="tsmc")
+    tidy(grid.panels)
+    boxes = [p.box for p in grid.panels]
+    for (x0, y0, w, h), other in zip(boxes, boxes[1:], strict=False):
+        assert x0 + w <= other[0] or y0 >= other[1] + other[3]  # cells do not overlap
+    for panel, values in zip(grid.panels, data, strict=True):
+        (line,) = panel.get_lines()
+        np.testing.assert_array_equal(line.get_ydata(), values)  # the data, as given
+        to_axes = line.get_transform() - panel.ax.transAxes
+        xy = to_axes.transform(np.column_stack([time, values]))
+        x0, y0, w, h = panel.box
+        assert np.all((xy[:, 0] >= x0 - 1e-12) & (xy[:, 0] <= x0 + w + 1e-12))
+        assert np.all((xy[:, 1] > y0) & (xy[:, 1] < y0 + h))
 
 
 def test_residual_panels_carry_units_and_the_limit_bands():
     import pandas as pd
+
     from tsmc.plots.cmc import residual_figure
 
     time = np.linspace(0.0, 1.0, 11)
     forces = pd.DataFrame({n: np.sin(time + k) * 5 for k, n in enumerate(
         ("FX", "FY", "FZ", "MX", "MY", "MZ"))}, index=pd.Index(time, name="time"))
     fig = residual_figure(forces, (["FX", "FY", "FZ"], ["MX", "MY", "MZ"]), title="r")
-    axes = fig.axes
+    axes = fig.panels
     assert [ax.get_ylabel() for ax in axes] == ["FX [N]", "FY [N]", "FZ [N]", "MX [N m]",
                                                 "MY [N m]", "MZ [N m]"]
     for ax, name in zip(axes, forces.columns, strict=True):
@@ -277,14 +302,14 @@ def test_compare_plot_overlays_a_and_b_and_their_difference(tmp_path):
     figures = dict(compare_plots(result, a, stem="diff"))
     frame_a, _ = read_storage(a, to_radians=False)
     worst = max(result.columns, key=lambda c: c.rms)
-    overlay = figures["diff_overlay.png"].axes[0]
+    overlay = figures["diff_overlay.png"].panels[0]
     assert overlay.get_title().startswith(worst.name)
     lines = _lines(overlay)
     diff = result.difference[worst.name].to_numpy()
     np.testing.assert_array_equal(lines["A"], frame_a[worst.name].reindex(
         result.difference.index).to_numpy())
     np.testing.assert_allclose(lines["B"] - lines["A"], diff, atol=1e-12)
-    np.testing.assert_array_equal(_lines(figures["diff_difference.png"].axes[0])["B − A"], diff)
+    np.testing.assert_array_equal(_lines(figures["diff_difference.png"].panels[0])["B − A"], diff)
 
 
 def test_batch_dashboard_ranks_trials_worst_first():
@@ -305,3 +330,49 @@ def test_batch_dashboard_ranks_trials_worst_first():
     assert [p.get_width() for p in moment.patches] == [80.0, 10.0, 1.0]
     metrics = summary_metrics({"residual_force_max_N": {"FX": 25.0}})
     assert metrics["quality"] == "fail" and "residual_force 25 N" in metrics["quality_issues"]
+
+
+def test_walk1_cmc_against_opensim_pages_the_muscles_and_titles_r(data_dir, tmp_path):
+    """Joint-space CMC on OpenSim's RRA kinematics over a short window: 54 muscles in three
+    pages, each title's r that of ``tsmc compare`` on the same columns, OpenSim's
+    residuals drawn from its file."""
+    from tsmc.reports.compare import compare_frames
+
+    gait = data_dir / "gait2354"
+    cmc = gait / "reference" / "ResultsCMC"
+    out = tmp_path / "cmc"
+    assert _run("cmc", gait / "reference" / "ResultsRRA" / "subject01_walk1_RRA_Kinematics_q.sto",
+                "--model", gait / "subject01_simbody_adjusted.osim",
+                "--tasks", gait / "gait2354_CMC_Tasks.xml",
+                "--actuators", gait / "gait2354_CMC_Actuators.xml",
+                "--external-loads", gait / "subject01_walk1_grf.xml", "--t0", 0.83, "--t1", 0.9,
+                "-o", out, "--plot", "--quiet",
+                "--reference", cmc / "subject01_walk1_controls.sto",
+                "--reference-forces", cmc / "subject01_walk1_Actuation_force.sto") == 0
+    stem = "subject01_walk1_RRA_Kinematics_q"
+    assert _pngs(out) == [f"{stem}_{part}.png" for part in (
+        "excitations_1", "excitations_2", "excitations_3", "reserves", "residuals",
+        "task_errors")]
+    from tsmc.plots.runs import folder_figures, read_result_folder
+
+    result = read_result_folder(out)
+    figures = dict(folder_figures(result, reference=cmc / "subject01_walk1_controls.sto",
+                                  reference_forces=cmc / "subject01_walk1_Actuation_force.sto"))
+    reference, _ = read_storage(cmc / "subject01_walk1_controls.sto")
+    ours = result.tables["controls"]
+    axes = [ax for k in (1, 2, 3) for ax in figures[f"{stem}_excitations_{k}.png"].panels]
+    assert len(axes) == 54
+    muscles = [ax.get_title().split()[0] for ax in axes]
+    stats = {c.name: c.r for c in compare_frames(ours[muscles], reference[muscles],
+                                                 angles=False).columns}
+    for ax, name in zip(axes, muscles, strict=True):
+        if math.isfinite(stats[name]):
+            assert ax.get_title() == f"{name}  r = {stats[name]:.2f}"
+        np.testing.assert_array_equal(_lines(ax)["reference"], reference[name].to_numpy())
+    forces, _ = read_storage(cmc / "subject01_walk1_Actuation_force.sto")
+    residuals = figures[f"{stem}_residuals.png"].panels
+    assert [ax.get_title() for ax in residuals] == ["FX", "FY", "FZ", "MX", "MY", "MZ"]
+    for ax in residuals:
+        np.testing.assert_array_equal(_lines(ax)["reference"], forces[ax.get_title()].to_numpy())
+        np.testing.assert_array_equal(_lines(ax)["tsmc"],
+                                      result.tables["actuation_force"][ax.get_title()].to_numpy())

@@ -25,6 +25,7 @@ from tsmc.plots.figures import (
     new_figure,
     page_names,
     paged,
+    tidy,
 )
 from tsmc.reports.quality import LIMITS
 
@@ -36,11 +37,13 @@ __all__ = [
     "reserve_names",
     "residual_figure",
     "residual_names",
-    "task_error_figures",
+    "task_error_figure",
 ]
 
 RESERVES_NAMED = 6
 """Reserves named in the legend of the reserve figure, largest first."""
+TASKS_NAMED = 5
+"""Tasks named in each panel of the task error figure, largest error first."""
 
 
 def muscle_names(states: pd.DataFrame) -> list[str]:
@@ -68,7 +71,7 @@ def excitation_figures(controls: pd.DataFrame, muscles: Sequence[str], *, title:
     muscle; with ``r`` (Pearson r of ours against the reference) each title carries it."""
     figures = []
     for grid in paged(muscles, title=title, per_page=24, cols=6):
-        for ax, name in zip(grid.axes, grid.names, strict=True):
+        for ax, name in zip(grid.panels, grid.names, strict=True):
             shown = name
             if reference is not None and name in reference.columns:
                 ax.plot(reference.index, reference[name].to_numpy(), **REFERENCE)
@@ -78,7 +81,8 @@ def excitation_figures(controls: pd.DataFrame, muscles: Sequence[str], *, title:
             ax.set_title(shown, fontsize=8)
             ax.set_ylim(0.0, 1.02)
             ax.set_ylabel("excitation", fontsize=7)
-        legend_below(grid.figure, grid.axes)
+        tidy(grid.panels)
+        legend_below(grid.figure, grid.panels)
         figures.append(grid.figure)
     return figures
 
@@ -87,31 +91,28 @@ def residual_figure(forces: pd.DataFrame, names: tuple[Sequence[str], Sequence[s
                     title: str, reference: pd.DataFrame | None = None) -> Any:
     """The residual forces [N] (top row) and moments [N m] (bottom row) over time, over
     the reference's, on the bands of :data:`tsmc.reports.quality.LIMITS` (pass shaded
-    green, warning yellow, the fail limit dashed)."""
+    green, warning yellow, the fail limit dashed); the figure's ``panels`` are the
+    residuals'."""
     rows = [(list(row), key) for row, key in zip(names, ("residual_force", "residual_moment"),
                                                  strict=True) if row]
     cols = max((len(row) for row, _ in rows), default=1)
-    fig, axes = new_figure(max(1, len(rows)), cols, title=title, sharex=False)
-    used = []
-    for i, (row, key) in enumerate(rows):
+    cells = [(row[j] if j < len(row) else None, key) for row, key in rows for j in range(cols)]
+    (grid,) = paged([c or "" for c, _ in cells], title=title, per_page=len(cells), cols=cols)
+    for panel, (name, key) in zip(grid.panels, cells, strict=True):
+        if name is None:
+            continue
         limit = LIMITS[key]
-        for j in range(cols):
-            ax = axes[i * cols + j]
-            if j >= len(row):
-                ax.set_visible(False)
-                continue
-            name = row[j]
-            if reference is not None and name in reference.columns:
-                ax.plot(reference.index, reference[name].to_numpy(), **REFERENCE)
-            ax.plot(forces.index, forces[name].to_numpy(), **OURS)
-            limit_band(ax, warn=limit.warn, fail=limit.fail)
-            ax.set_title(name, fontsize=9)
-            ax.set_ylabel(f"{name} [{limit.unit}]", fontsize=8)
-            ax.set_xlabel("time [s]", fontsize=8)
-            ax.tick_params(labelsize=7)
-            used.append(ax)
-    legend_below(fig, used)
-    return fig
+        if reference is not None and name in reference.columns:
+            panel.plot(reference.index, reference[name].to_numpy(), **REFERENCE)
+        panel.plot(forces.index, forces[name].to_numpy(), **OURS)
+        limit_band(panel, warn=limit.warn, fail=limit.fail)
+        panel.set_title(name)
+        panel.set_ylabel(f"{name} [{limit.unit}]")
+    used = [p for p, (name, _) in zip(grid.panels, cells, strict=True) if name is not None]
+    tidy(used)
+    legend_below(grid.figure, used)
+    grid.figure.panels = tuple(used)
+    return grid.figure
 
 
 def reserve_figure(forces: pd.DataFrame, reserves: Sequence[str], *, title: str) -> Any:
@@ -138,29 +139,38 @@ def reserve_figure(forces: pd.DataFrame, reserves: Sequence[str], *, title: str)
     return fig
 
 
-def task_error_figures(errors: pd.DataFrame, units: Mapping[str, str], *, title: str
-                       ) -> list[Any]:
-    """Paged grids of the tracking errors (goal − actual), one panel per task part with
-    its components; translations in mm, rotations in degrees (``units``: part → ``'m'``
-    or ``'rad'``)."""
+def task_error_figure(errors: pd.DataFrame, units: Mapping[str, str],
+                      worst: Mapping[str, float], *, title: str) -> Any:
+    """The tracking errors (goal − actual) of every task component over time, one panel
+    per unit (translations [mm], rotations [deg]); the :data:`TASKS_NAMED` tasks with the
+    largest ``worst`` value (the summary's ``task_error_max``) in colour and named, the
+    others grey (``units``: part → ``'m'`` or ``'rad'``)."""
     parts: dict[str, list[str]] = {}
     for column in errors.columns:
         parts.setdefault(column.split("/")[0], []).append(column)
-    figures = []
-    for grid in paged(list(parts), title=title, per_page=24, cols=6):
-        for ax, part in zip(grid.axes, grid.names, strict=True):
-            scale, unit = ((180.0 / math.pi, "deg") if units.get(part) == "rad"
-                           else (1e3, "mm"))
-            for k, column in enumerate(parts[part]):
-                label = column.split("/")[1] if "/" in column else "error"
-                ax.plot(errors.index, errors[column].to_numpy() * scale, lw=1.0,
-                        color=OKABE_ITO[[4, 5, 2, 0, 6, 1][k % 6]], label=label)
-            ax.axhline(0.0, color="0.5", lw=0.5)
-            ax.set_title(part, fontsize=8)
-            ax.set_ylabel(f"error [{unit}]", fontsize=7)
-        legend_below(grid.figure, grid.axes)
-        figures.append(grid.figure)
-    return figures
+    kinds = [u for u in ("m", "rad") if any(units.get(p, "m") == u for p in parts)]
+    fig, axes = new_figure(1, len(kinds), title=title, panel=(6.0, 3.0), sharex=False,
+                           wspace=1.0)
+    for ax, unit in zip(axes, kinds, strict=True):
+        scale, shown = (180.0 / math.pi, "deg") if unit == "rad" else (1e3, "mm")
+        names = [p for p in parts if units.get(p, "m") == unit]
+        ranked = sorted(names, key=lambda p: -worst.get(p, 0.0))[:TASKS_NAMED]
+        for part in names:
+            if part in ranked:
+                continue
+            for column in parts[part]:
+                ax.plot(errors.index, errors[column].to_numpy() * scale, lw=0.6,
+                        color="0.75")
+        for k, part in enumerate(ranked):
+            for j, column in enumerate(parts[part]):
+                ax.plot(errors.index, errors[column].to_numpy() * scale, lw=1.3,
+                        color=OKABE_ITO[[4, 5, 2, 6, 0][k % 5]],
+                        label=part if j == 0 else f"_{column}")
+        ax.axhline(0.0, color="0.3", lw=0.6)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(f"tracking error [{shown}]")
+        ax.legend(fontsize=7, frameon=False, loc="upper left")
+    return fig
 
 
 def task_units(summary: Mapping[str, Any]) -> dict[str, str]:
@@ -178,7 +188,7 @@ def cmc_figures(tables: Mapping[str, pd.DataFrame], summary: Mapping[str, Any], 
                 reference_forces: pd.DataFrame | None = None) -> list[tuple[str, Any]]:
     """Every figure of a CMC run as ``(file name, figure)``: ``<stem>_excitations*.png``
     (muscle runs), ``<stem>_residuals.png`` (with residuals), ``<stem>_reserves.png``
-    (with reserves) and ``<stem>_task_errors*.png``."""
+    (with reserves) and ``<stem>_task_errors.png``."""
     forces = tables["actuation_force"]
     muscles = muscle_names(tables["states"])
     residuals = residual_names(summary)
@@ -198,7 +208,9 @@ def cmc_figures(tables: Mapping[str, pd.DataFrame], summary: Mapping[str, Any], 
         figures.append((f"{stem}_reserves.png",
                         reserve_figure(forces, reserves, title=f"{stem}: reserves")))
     if len(tables["task_errors"].columns):
-        pages = task_error_figures(tables["task_errors"], task_units(summary),
-                                   title=f"{stem}: task tracking errors (goal − actual)")
-        figures += page_names(pages, f"{stem}_task_errors")
+        worst = {key.rpartition(" [")[0]: value
+                 for key, value in (summary.get("task_error_max") or {}).items()}
+        figures.append((f"{stem}_task_errors.png", task_error_figure(
+            tables["task_errors"], task_units(summary), worst,
+            title=f"{stem}: task tracking errors (goal − actual), largest named")))
     return figures

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from tsmc.plots.figures import OKABE_ITO, legend_below, page_names, paged
+from tsmc.plots.figures import OKABE_ITO, legend_below, page_names, paged, tidy
 
 __all__ = ["WORST_COLUMNS", "compare_figures", "worst_columns"]
 
@@ -68,10 +68,11 @@ def compare_figures(result: Any, frame_a: pd.DataFrame, *, stem: str,
     figures = []
     for grids, base in ((overlay, f"{stem}_overlay"), (difference, f"{stem}_difference")):
         for grid in grids:
-            legend_below(grid.figure, grid.axes)
+            tidy(grid.panels)
+            legend_below(grid.figure, grid.panels)
         figures += page_names([g.figure for g in grids], base)
     return figures
 
 
 def _axes(grids: Sequence[Any]) -> list[Any]:
-    return [ax for grid in grids for ax in grid.axes]
+    return [ax for grid in grids for ax in grid.panels]

@@ -16,7 +16,7 @@ from typing import Any
 import pandas as pd
 
 from tsmc.plots.cmc import reserve_figure, residual_figure, residual_names
-from tsmc.plots.figures import OKABE_ITO, OURS, legend_below, page_names, paged
+from tsmc.plots.figures import OKABE_ITO, OURS, legend_below, page_names, paged, tidy
 
 __all__ = ["analyze_figures", "id_figures", "rra_figures", "so_figures"]
 
@@ -28,13 +28,14 @@ def _series_grid(table: pd.DataFrame, columns: Sequence[str], *, title: str,
     ``unit_of(column)``, values multiplied by ``scale_of(column)``."""
     figures = []
     for grid in paged(list(columns), title=title, per_page=24, cols=6):
-        for ax, name in zip(grid.axes, grid.names, strict=True):
+        for ax, name in zip(grid.panels, grid.names, strict=True):
             scale = 1.0 if scale_of is None else scale_of(name)
             ax.plot(table.index, table[name].to_numpy() * scale, color=OURS["color"], lw=1.2)
             ax.set_title(name, fontsize=8)
             ax.set_ylabel(unit_of(name), fontsize=7)
             if ylim is not None:
                 ax.set_ylim(*ylim)
+        tidy(grid.panels)
         figures.append(grid.figure)
     return figures
 
@@ -101,13 +102,14 @@ def analyze_figures(tables: Mapping[str, pd.DataFrame], *, stem: str
         names = [c[:-2] for c in bodies.columns if c.endswith("_X")]
         pages = []
         for grid in paged(names, title=f"{stem}: body positions", per_page=24, cols=6):
-            for ax, body in zip(grid.axes, grid.names, strict=True):
+            for ax, body in zip(grid.panels, grid.names, strict=True):
                 for k, axis in enumerate("XYZ"):
                     ax.plot(bodies.index, bodies[f"{body}_{axis}"].to_numpy(), lw=1.1,
                             color=OKABE_ITO[(4, 5, 2)[k]], label=axis)
                 ax.set_title(body, fontsize=8)
                 ax.set_ylabel("position [m]", fontsize=7)
-            legend_below(grid.figure, grid.axes)
+            tidy(grid.panels)
+            legend_below(grid.figure, grid.panels)
             pages.append(grid.figure)
         figures += page_names(pages, f"{stem}_body_positions")
     return figures

@@ -27,6 +27,7 @@ __all__ = [
     "Grid",
     "PlotDependencyError",
     "legend_below",
+    "tidy",
     "limit_band",
     "matplotlib_modules",
     "new_figure",
@@ -82,61 +83,235 @@ def matplotlib_modules() -> tuple[Any, Any]:
 
 @dataclass(frozen=True)
 class Grid:
-    """A page of panels: ``rows`` × ``cols`` axes (an array), the figure and its names.
+    """A page of small panels (:class:`Panel`) on one figure.
 
     Attributes:
-        figure: The matplotlib figure.
-        axes: The panels, row by row (unused ones are hidden).
-        names: What each used panel shows, in ``axes`` order.
+        figure: The matplotlib figure; its ``panels`` attribute lists the panels too.
+        panels: The panels, row by row, one per name.
+        names: What each panel shows, in ``panels`` order.
     """
 
     figure: Any
-    axes: tuple[Any, ...]
+    panels: tuple[Panel, ...]
     names: tuple[str, ...]
 
 
+class Panel:
+    """One cell of a :class:`Grid`: lines drawn in the cell of a shared, axis-less Axes.
+
+    A page of real Axes costs tens of milliseconds per panel in matplotlib (tick objects),
+    so the cells of a page share one Axes: each line keeps its data (``get_xdata`` and
+    ``get_ydata`` are the values given to :meth:`plot`) and is placed in its cell by its
+    transform when :func:`tidy` lays the page out. The methods follow
+    :class:`matplotlib.axes.Axes`'.
+    """
+
+    def __init__(self, ax: Any, box: tuple[float, float, float, float], *,
+                 bottom: bool) -> None:
+        self.ax = ax
+        self.box = box  # (x0, y0, width, height) in the Axes' fraction
+        self.bottom = bottom  # no panel below: x tick labels and the x label here
+        self.lines: list[Any] = []
+        self.title = ""
+        self.ylabel = ""
+        self.xlabel = ""
+        self.ylim: tuple[float, float] | None = None
+        self.spans: list[tuple[float, float, dict[str, Any]]] = []
+        self.extent: list[float] = []  # values the y range must include
+
+    def plot(self, x: Any, y: Any, **style: Any) -> Any:
+        """Add a line of ``y`` against ``x`` (matplotlib line properties)."""
+        import numpy as np
+        from matplotlib.lines import Line2D
+
+        line = Line2D(np.asarray(x, dtype=float), np.asarray(y, dtype=float), **style)
+        self.ax.add_artist(line)
+        self.lines.append(line)
+        return line
+
+    def axhline(self, y: float, **style: Any) -> Any:
+        """A horizontal line at ``y`` across the cell (unlabelled)."""
+        line = self.plot([math.nan, math.nan], [y, y], label="_hline", **style)
+        line.hline = True
+        return line
+
+    def axhspan(self, low: float, high: float, **style: Any) -> None:
+        """Shade the band ``low``..``high`` across the cell (within the value range)."""
+        self.spans.append((float(low), float(high), style))
+
+    def set_title(self, text: str, **_: Any) -> None:
+        self.title = text
+
+    def get_title(self) -> str:
+        return self.title
+
+    def set_ylabel(self, text: str, **_: Any) -> None:
+        self.ylabel = text
+
+    def get_ylabel(self) -> str:
+        return self.ylabel
+
+    def set_xlabel(self, text: str, **_: Any) -> None:
+        self.xlabel = text
+
+    def set_ylim(self, low: float, high: float) -> None:
+        self.ylim = (float(low), float(high))
+
+    def get_lines(self) -> list[Any]:
+        return list(self.lines)
+
+    def get_visible(self) -> bool:
+        return True
+
+    def get_legend_handles_labels(self) -> tuple[list[Any], list[str]]:
+        labelled = [ln for ln in self.lines if not str(ln.get_label()).startswith("_")]
+        return labelled, [str(ln.get_label()) for ln in labelled]
+
+
 def new_figure(rows: int, cols: int, *, title: str, panel: tuple[float, float] = PANEL_IN,
-               sharex: bool = True) -> tuple[Any, list[Any]]:
-    """A titled figure with ``rows`` × ``cols`` panels and fixed margins (no layout
-    engine: it would cost more than the drawing)."""
-    Figure, FigureCanvasAgg = matplotlib_modules()
-    m = MARGIN_IN
-    width = m["left"] + cols * panel[0] + (cols - 1) * m["wspace"] + m["right"]
-    height = m["top"] + rows * panel[1] + (rows - 1) * m["hspace"] + m["bottom"]
-    fig = Figure(figsize=(width, height))
-    FigureCanvasAgg(fig)
+               sharex: bool = True, wspace: float | None = None) -> tuple[Any, list[Any]]:
+    """A titled figure with ``rows`` × ``cols`` Axes and fixed margins (no layout engine:
+    it would cost more than the drawing); ``wspace``: the space between columns [in]."""
+    m = dict(MARGIN_IN) if wspace is None else MARGIN_IN | {"wspace": wspace}
+    fig, (width, height) = _figure(rows, cols, title=title, panel=panel, margins=m)
     axes = fig.subplots(rows, cols, squeeze=False, sharex=sharex, gridspec_kw={
         "left": m["left"] / width, "right": 1.0 - m["right"] / width,
         "top": 1.0 - m["top"] / height, "bottom": m["bottom"] / height,
         "wspace": m["wspace"] / panel[0], "hspace": m["hspace"] / panel[1]})
-    fig.suptitle(title, y=1.0 - 0.1 / height, va="top", fontsize=11)
     return fig, [ax for row in axes for ax in row]
+
+
+def _figure(rows: int, cols: int, *, title: str, panel: tuple[float, float],
+            margins: dict[str, float] = MARGIN_IN) -> tuple[Any, tuple[float, float]]:
+    Figure, FigureCanvasAgg = matplotlib_modules()
+    m = margins
+    width = m["left"] + cols * panel[0] + (cols - 1) * m["wspace"] + m["right"]
+    height = m["top"] + rows * panel[1] + (rows - 1) * m["hspace"] + m["bottom"]
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    fig.suptitle(title, y=1.0 - 0.1 / height, va="top", fontsize=11)
+    return fig, (width, height)
 
 
 def paged(names: Sequence[str], *, title: str, per_page: int = 20, cols: int = 5,
           xlabel: str = "time [s]") -> list[Grid]:
-    """Grids of at most ``per_page`` panels, one per name, ``cols`` wide.
+    """Pages of at most ``per_page`` :class:`Panel` cells, one per name, ``cols`` wide.
 
     Each page is titled ``title`` (with ``(page i/n)`` when there are several); the panels
-    of the bottom row carry ``xlabel``.
+    with none below them carry ``xlabel``. Draw into the panels, then lay each page out
+    with :func:`tidy`.
     """
     names = list(names)
     pages = max(1, math.ceil(len(names) / per_page))
+    m = MARGIN_IN
     grids = []
     for p in range(pages):
         chunk = names[p * per_page:(p + 1) * per_page]
         ncols = min(cols, max(1, len(chunk)))
         nrows = max(1, math.ceil(len(chunk) / ncols))
         shown = title if pages == 1 else f"{title} (page {p + 1}/{pages})"
-        fig, axes = new_figure(nrows, ncols, title=shown)
-        for k, ax in enumerate(axes):
-            if k >= len(chunk):
-                ax.set_visible(False)
-            elif k >= len(chunk) - ncols:
-                ax.set_xlabel(xlabel, fontsize=8)
-            ax.tick_params(labelsize=7, labelbottom=True)
-        grids.append(Grid(fig, tuple(axes[:len(chunk)]), tuple(chunk)))
+        fig, (width, height) = _figure(nrows, ncols, title=shown, panel=PANEL_IN)
+        ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
+        ax.set_axis_off()
+        panels = []
+        for k in range(len(chunk)):
+            row, col = divmod(k, ncols)
+            x0 = (m["left"] + col * (PANEL_IN[0] + m["wspace"])) / width
+            y0 = 1.0 - (m["top"] + row * (PANEL_IN[1] + m["hspace"]) + PANEL_IN[1]) / height
+            panel = Panel(ax, (x0, y0, PANEL_IN[0] / width, PANEL_IN[1] / height),
+                          bottom=k + ncols >= len(chunk))
+            if panel.bottom:
+                panel.set_xlabel(xlabel)
+            panels.append(panel)
+        fig.panels = tuple(panels)
+        grids.append(Grid(fig, tuple(panels), tuple(chunk)))
     return grids
+
+
+def tidy(panels: Sequence[Panel], *, ticks: int = 3) -> None:
+    """Lay out a page's panels: each line placed in its cell (the page's time range, the
+    panel's own value range or its ``ylim``), a frame, light grid lines at up to
+    ``ticks`` + 1 values per axis with their labels, the title and the axis labels."""
+    import numpy as np
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Rectangle
+    from matplotlib.ticker import MaxNLocator
+    from matplotlib.transforms import Affine2D
+
+    if not panels:
+        return
+    ax = panels[0].ax
+    xs = [ln.get_xdata() for p in panels for ln in p.lines if not getattr(ln, "hline", False)]
+    finite = np.concatenate([x[np.isfinite(x)] for x in xs]) if xs else np.zeros(0)
+    x_lo, x_hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    if x_hi <= x_lo:
+        x_lo, x_hi = x_lo - 0.5, x_hi + 0.5
+    locator = MaxNLocator(nbins=ticks)
+    x_ticks = [v for v in locator.tick_values(x_lo, x_hi) if x_lo <= v <= x_hi]
+    segments = []
+    fig_w, fig_h = ax.figure.get_size_inches()
+    pad_x, pad_y = 0.05 / fig_w, 0.05 / fig_h
+    for k, p in enumerate(panels):
+        x0, y0, w, h = p.box
+        y_lo, y_hi = p.ylim if p.ylim is not None else _value_range(p)
+        left = panels[k - 1] if k and panels[k - 1].box[1] == y0 else None
+        repeated = (left is not None and p.ylim is not None and left.ylim == p.ylim
+                    and left.ylabel == p.ylabel)  # the panel to the left labels the row
+        place = (Affine2D().translate(-x_lo, -y_lo)
+                 .scale(w / (x_hi - x_lo), h / (y_hi - y_lo)).translate(x0, y0))
+        for line in p.lines:
+            if getattr(line, "hline", False):
+                line.set_xdata([x_lo, x_hi])
+            line.set_transform(place + ax.transAxes)
+            line.set_clip_box(None)
+            line.set_clip_on(False)
+        for low, high, style in p.spans:
+            low, high = max(low, y_lo), min(high, y_hi)
+            if high > low:
+                ax.add_patch(Rectangle((x_lo, low), x_hi - x_lo, high - low, zorder=0,
+                                       transform=place + ax.transAxes, **style))
+        ax.add_patch(Rectangle((x0, y0), w, h, transform=ax.transAxes, fill=False,
+                               lw=0.6, ec="0.35"))
+        for v in [v for v in locator.tick_values(y_lo, y_hi) if y_lo <= v <= y_hi]:
+            y = y0 + h * (v - y_lo) / (y_hi - y_lo)
+            segments.append([(x0, y), (x0 + w, y)])
+            if not repeated:
+                ax.text(x0 - pad_x, y, f"{v:.4g}", ha="right", va="center", fontsize=6,
+                        transform=ax.transAxes)
+        for v in x_ticks:
+            x = x0 + w * (v - x_lo) / (x_hi - x_lo)
+            segments.append([(x, y0), (x, y0 + h)])
+            if p.bottom:
+                ax.text(x, y0 - pad_y, f"{v:.4g}", ha="center", va="top", fontsize=6,
+                        transform=ax.transAxes)
+        ax.text(x0 + w / 2, y0 + h + pad_y, p.title, ha="center", va="bottom", fontsize=8,
+                transform=ax.transAxes)
+        if p.ylabel and not repeated:
+            ax.text(x0 - 6 * pad_x, y0 + h / 2, p.ylabel, ha="right", va="center",
+                    rotation=90, fontsize=7, transform=ax.transAxes)
+        if p.bottom and p.xlabel:
+            ax.text(x0 + w / 2, y0 - 3.5 * pad_y, p.xlabel, ha="center", va="top",
+                    fontsize=7, transform=ax.transAxes)
+    ax.add_collection(LineCollection(segments, colors="0.88", linewidths=0.5,
+                                     transform=ax.transAxes, zorder=0))
+
+
+def _value_range(panel: Panel) -> tuple[float, float]:
+    """The range of a panel's values, padded by 5 % (a flat series gets ±5 % of its
+    magnitude, or ±1 when it is zero)."""
+    import numpy as np
+
+    ys = [ln.get_ydata() for ln in panel.lines] + [np.asarray(panel.extent, dtype=float)]
+    values = np.concatenate(ys)
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return (-1.0, 1.0)
+    lo, hi = float(values.min()), float(values.max())
+    span = hi - lo
+    if span <= 1e-9 * max(abs(lo), abs(hi), 1e-300):
+        half = 0.05 * abs(lo) if lo != 0.0 else 1.0
+        return (lo - half, hi + half)
+    return (lo - 0.05 * span, hi + 0.05 * span)
 
 
 def legend_below(fig: Any, axes: Sequence[Any]) -> None:
@@ -150,18 +325,17 @@ def legend_below(fig: Any, axes: Sequence[Any]) -> None:
                    ncol=min(len(entries), 6), frameon=False, fontsize=8)
 
 
-def limit_band(ax: Any, *, warn: float, fail: float) -> None:
-    """Shade ±``warn`` (pass, light) and ``warn``..``fail`` (warning, darker) about zero,
-    and draw ±``fail`` as dashed lines, without changing the data limits."""
-    lower, upper = ax.get_ylim()
-    ax.axhspan(-warn, warn, color=OKABE_ITO[2], alpha=0.12, lw=0, zorder=0)
+def limit_band(panel: Panel, *, warn: float, fail: float) -> None:
+    """Shade ±``warn`` (pass, green) and ``warn``..``fail`` (warning, yellow) about zero
+    and draw ±``fail`` as dashed lines; the panel's range takes in ±1.05 ``fail``."""
+    panel.axhspan(-warn, warn, color=OKABE_ITO[2], alpha=0.12, lw=0)
     if fail > warn:
         for sign in (-1.0, 1.0):
-            ax.axhspan(sign * warn, sign * fail, color=OKABE_ITO[3], alpha=0.25, lw=0,
-                       zorder=0)
+            low, high = sorted((sign * warn, sign * fail))
+            panel.axhspan(low, high, color=OKABE_ITO[3], alpha=0.25, lw=0)
     for sign in (-1.0, 1.0):
-        ax.axhline(sign * fail, color=OKABE_ITO[5], lw=0.8, ls="--", zorder=1)
-    ax.set_ylim(min(lower, -1.05 * fail), max(upper, 1.05 * fail))
+        panel.axhline(sign * fail, color=OKABE_ITO[5], lw=0.8, ls="--")
+    panel.extent += [-1.05 * fail, 1.05 * fail]
 
 
 def save_figures(figures: Sequence[tuple[str, Any]], folder: str | Path) -> list[Path]:
@@ -170,7 +344,7 @@ def save_figures(figures: Sequence[tuple[str, Any]], folder: str | Path) -> list
     paths = []
     for name, fig in figures:
         buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=DPI)
+        fig.savefig(buffer, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
         path = Path(folder) / name
         with atomic_binary(path) as handle:
             handle.write(buffer.getvalue())

@@ -23,6 +23,7 @@ from tsmc.plots.figures import (
     new_figure,
     page_names,
     paged,
+    tidy,
 )
 from tsmc.reports.markers import DISTANCE_SUFFIX, per_marker
 
@@ -94,13 +95,14 @@ def coordinate_figures(ours: pd.DataFrame, reference: pd.DataFrame,
     rotational = set(rotational)
     figures = []
     for grid in paged(names, title=title, per_page=24, cols=6):
-        for ax, name in zip(grid.axes, grid.names, strict=True):
+        for ax, name in zip(grid.panels, grid.names, strict=True):
             scale, unit = (1.0, "deg") if name in rotational else (MM, "mm")
             ax.plot(reference.index, reference[name].to_numpy() * scale, **REFERENCE)
             ax.plot(ours.index, ours[name].to_numpy() * scale, **OURS)
             ax.set_title(f"{name}\nRMS {rms[name] * scale:.2g} {unit}", fontsize=8)
             ax.set_ylabel(unit, fontsize=7)
-        legend_below(grid.figure, grid.axes)
+        tidy(grid.panels)
+        legend_below(grid.figure, grid.panels)
         figures.append(grid.figure)
     return figures
 
