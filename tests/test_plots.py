@@ -257,7 +257,7 @@ def test_panels_keep_their_data_inside_their_own_cells():
         panel.plot(time, values, label="tsmc")
     tidy(grid.panels)
     boxes = [p.box for p in grid.panels]
-    for (x0, y0, w, h), other in zip(boxes, boxes[1:], strict=False):
+    for (x0, y0, w, _), other in zip(boxes, boxes[1:], strict=False):
         assert x0 + w <= other[0] or y0 >= other[1] + other[3]  # cells do not overlap
     for panel, values in zip(grid.panels, data, strict=True):
         (line,) = panel.get_lines()
