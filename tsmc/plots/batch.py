@@ -51,14 +51,15 @@ def dashboard_panels(rows: Sequence[Row]) -> list[tuple[str, list[str], list[flo
 
 def dashboard_figure(rows: Sequence[Row], *, title: str) -> Any | None:
     """Horizontal bars per trial for each of :data:`PANELS` that has rows, worst on top,
-    with the pass (green) and fail (vermillion) limits as vertical lines; ``None`` when no
-    row has any of the values."""
+    with the warning (green) and fail (vermillion) limits as dashed vertical lines;
+    ``None`` when no row has any of the values."""
     panels = {key: (labels, values) for key, labels, values in dashboard_panels(rows)}
     shown = [p for p in PANELS if p[1] in panels]
     if not shown:
         return None
     height = max(2.0, 0.28 * max(len(panels[p[1]][0]) for p in shown) + 0.6)
-    fig, axes = new_figure(1, len(shown), title=title, panel=(3.6, height), sharex=False)
+    fig, axes = new_figure(1, len(shown), title=title, panel=(3.6, height), sharex=False,
+                           margins={"left": 1.6, "wspace": 1.7, "bottom": 1.1})
     for ax, (step, key, second, scale, label, limit_key) in zip(axes, shown, strict=True):
         labels, values = panels[key]
         y = np.arange(len(labels))[::-1]
@@ -70,13 +71,13 @@ def dashboard_figure(rows: Sequence[Row], *, title: str) -> Any | None:
             ax.plot([by_label[n] * scale for n in labels], y, "o", color=OKABE_ITO[0],
                     ms=4, label="mean")
         limit = LIMITS[limit_key]
-        ax.axvline(limit.warn, color=OKABE_ITO[2], lw=1.0, ls="--")
         if limit.fail > limit.warn:
-            ax.axvline(limit.fail, color=OKABE_ITO[5], lw=1.0, ls="--")
+            ax.axvline(limit.warn, color=OKABE_ITO[2], lw=1.0, ls="--", label="warning above")
+        ax.axvline(limit.fail, color=OKABE_ITO[5], lw=1.0, ls="--", label="fail above")
         ax.set_yticks(y, labels, fontsize=7)
         ax.set_xlabel(label, fontsize=8)
         ax.set_title(f"{step}: limit {limit.cited}", fontsize=9)
         ax.tick_params(labelsize=7)
-        ax.legend(fontsize=7, frameon=False, loc="lower right")
-    fig.subplots_adjust(left=min(0.4, 1.6 / fig.get_figwidth()))
+        ax.legend(fontsize=7, frameon=False, loc="upper center", ncol=2,
+                  bbox_to_anchor=(0.5, -0.3))
     return fig

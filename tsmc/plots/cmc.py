@@ -118,24 +118,21 @@ def residual_figure(forces: pd.DataFrame, names: tuple[Sequence[str], Sequence[s
 def reserve_figure(forces: pd.DataFrame, reserves: Sequence[str], *, title: str) -> Any:
     """Every reserve over time [N m] in one panel, the :data:`RESERVES_NAMED` largest in
     colour and named, the others grey."""
-    fig, (ax,) = new_figure(1, 1, title=title, panel=(7.0, 3.2))
+    fig, (ax,) = new_figure(1, 1, title=title, panel=(7.0, 3.2), margins={"bottom": 1.3})
     peaks = {name: float(np.nanmax(np.abs(forces[name].to_numpy()))) for name in reserves}
     order = sorted(reserves, key=lambda n: -peaks[n])
-    for k, name in enumerate(reversed(order)):
-        rank = len(order) - 1 - k
-        if rank < RESERVES_NAMED:
-            ax.plot(forces.index, forces[name].to_numpy(), lw=1.4,
-                    color=OKABE_ITO[[4, 5, 2, 0, 6, 1][rank]], label=name)
-        else:
-            ax.plot(forces.index, forces[name].to_numpy(), lw=0.8, color="0.7")
+    _grey_lines(ax, forces, order[RESERVES_NAMED:], lw=0.8)
+    for rank in reversed(range(min(RESERVES_NAMED, len(order)))):
+        name = order[rank]
+        ax.plot(forces.index, forces[name].to_numpy(), lw=1.4,
+                color=OKABE_ITO[[4, 5, 2, 0, 6, 1][rank]], label=name)
     ax.axhline(0.0, color="0.3", lw=0.6)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("reserve [N m]")
     if order:
         handles, labels = ax.get_legend_handles_labels()
-        ax.legend(handles[::-1], labels[::-1], fontsize=7, frameon=False, ncol=3,
-                  loc="upper center", bbox_to_anchor=(0.5, -0.2))
-        fig.subplots_adjust(bottom=0.36)
+        fig.legend(handles[::-1], labels[::-1], fontsize=7, frameon=False, ncol=3,
+                   loc="lower center")
     return fig
 
 
@@ -150,17 +147,13 @@ def task_error_figure(errors: pd.DataFrame, units: Mapping[str, str],
         parts.setdefault(column.split("/")[0], []).append(column)
     kinds = [u for u in ("m", "rad") if any(units.get(p, "m") == u for p in parts)]
     fig, axes = new_figure(1, len(kinds), title=title, panel=(6.0, 3.0), sharex=False,
-                           wspace=1.0)
+                           margins={"wspace": 1.0})
     for ax, unit in zip(axes, kinds, strict=True):
         scale, shown = (180.0 / math.pi, "deg") if unit == "rad" else (1e3, "mm")
         names = [p for p in parts if units.get(p, "m") == unit]
         ranked = sorted(names, key=lambda p: -worst.get(p, 0.0))[:TASKS_NAMED]
-        for part in names:
-            if part in ranked:
-                continue
-            for column in parts[part]:
-                ax.plot(errors.index, errors[column].to_numpy() * scale, lw=0.6,
-                        color="0.75")
+        _grey_lines(ax, errors, [c for p in names if p not in ranked for c in parts[p]],
+                    scale=scale, lw=0.6)
         for k, part in enumerate(ranked):
             for j, column in enumerate(parts[part]):
                 ax.plot(errors.index, errors[column].to_numpy() * scale, lw=1.3,
@@ -171,6 +164,22 @@ def task_error_figure(errors: pd.DataFrame, units: Mapping[str, str],
         ax.set_ylabel(f"tracking error [{shown}]")
         ax.legend(fontsize=7, frameon=False, loc="upper left")
     return fig
+
+
+def _grey_lines(ax: Any, table: pd.DataFrame, columns: Sequence[str], *,
+                scale: float = 1.0, lw: float) -> None:
+    """The ``columns`` of ``table`` (× ``scale``) over time as one grey collection (the
+    context behind the named lines; one artist draws much faster than many)."""
+    if not columns:
+        return
+    from matplotlib.collections import LineCollection
+
+    time = table.index.to_numpy(dtype=np.float64)
+    values = table[list(columns)].to_numpy(dtype=np.float64) * scale
+    ax.add_collection(LineCollection([np.column_stack([time, v]) for v in values.T],
+                                     colors="0.72", linewidths=lw, zorder=1))
+    ax.update_datalim([(time[0], np.nanmin(values)), (time[-1], np.nanmax(values))])
+    ax.autoscale_view()
 
 
 def task_units(summary: Mapping[str, Any]) -> dict[str, str]:

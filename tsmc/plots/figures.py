@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -169,10 +169,12 @@ class Panel:
 
 
 def new_figure(rows: int, cols: int, *, title: str, panel: tuple[float, float] = PANEL_IN,
-               sharex: bool = True, wspace: float | None = None) -> tuple[Any, list[Any]]:
+               sharex: bool = True, margins: Mapping[str, float] | None = None
+               ) -> tuple[Any, list[Any]]:
     """A titled figure with ``rows`` × ``cols`` Axes and fixed margins (no layout engine:
-    it would cost more than the drawing); ``wspace``: the space between columns [in]."""
-    m = dict(MARGIN_IN) if wspace is None else MARGIN_IN | {"wspace": wspace}
+    it would cost more than the drawing); ``margins`` replace some of :data:`MARGIN_IN`
+    [in]."""
+    m = MARGIN_IN | dict(margins or {})
     fig, (width, height) = _figure(rows, cols, title=title, panel=panel, margins=m)
     axes = fig.subplots(rows, cols, squeeze=False, sharex=sharex, gridspec_kw={
         "left": m["left"] / width, "right": 1.0 - m["right"] / width,

@@ -69,7 +69,8 @@ def marker_bars_figure(errors: pd.DataFrame, *, title: str) -> Any:
     rms, _ = per_marker(distances)
     order = np.argsort(-np.nan_to_num(rms, nan=-1.0))
     width = max(6.0, 0.22 * len(names) + 1.0)
-    fig, (ax,) = new_figure(1, 1, title=title, panel=(width, 3.2), sharex=False)
+    fig, (ax,) = new_figure(1, 1, title=title, panel=(width, 3.2), sharex=False,
+                            margins={"bottom": 1.3})
     values = rms[order] * MM
     colours = [OKABE_ITO[5] if k < WORST_NAMED else OKABE_ITO[4] for k in range(len(order))]
     ax.bar(np.arange(len(order)), values, color=colours)
@@ -81,7 +82,6 @@ def marker_bars_figure(errors: pd.DataFrame, *, title: str) -> Any:
     ax.set_ylabel("marker RMS [mm]")
     if values.size and np.isfinite(values).any():
         ax.set_ylim(0.0, 1.45 * np.nanmax(values))
-    fig.subplots_adjust(bottom=min(0.5, 1.3 / fig.get_figheight()))
     return fig
 
 
