@@ -24,15 +24,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_startup import _tsmc_command  # this folder is on the path of a script
+
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _tsmc_command() -> list[str]:
-    script = Path(sys.executable).with_name("tsmc")
-    if script.is_file():
-        return [str(script)]
-    code = "import sys; from tsmc.cli.main import main; sys.exit(main(sys.argv[1:]))"
-    return [sys.executable, "-c", code]
 
 
 def _timed(argv: list[str], env: dict) -> tuple[float, float]:

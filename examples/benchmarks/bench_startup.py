@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SUBCOMMANDS = ("analyze", "batch", "cmc", "compare", "convert", "ik", "inspect")
+SUBCOMMANDS = ("analyze", "batch", "cmc", "compare", "convert", "ik", "inspect", "plot")
 OPENSIM_IK = """
 import sys
 import opensim

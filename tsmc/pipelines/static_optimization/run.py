@@ -13,6 +13,7 @@ are those of inverse dynamics (:mod:`tsmc.pipelines.inverse_dynamics.motion`).
 from __future__ import annotations
 
 import json
+import math
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,7 @@ from tsmc.pipelines.static_optimization.frames import (
     solve_frames,
 )
 from tsmc.plant.mujoco_compat import object_names
+from tsmc.reports.quality import quality, quality_payload, report_lines
 
 __all__ = ["SoResult", "output_paths", "static_optimization", "write_static_optimization"]
 
@@ -58,6 +60,9 @@ class SoResult:
         physiology: Whether F_cap has force–length–velocity.
         inputs: ``{name: path}`` of the files read; name: the trial.
         timings: Wall times of the stages [s]; started: ``perf_counter()`` at the start.
+        kinds: ``(k,)`` each actuator's kind (``'coordinate'``, ``'point'``, ``'torque'``);
+            targets: ``(k,)`` its coordinate or body.
+        coordinates: ``(n,)`` the coordinates of ``problems.b``'s columns.
     """
 
     times: NDArray[np.float64]
@@ -73,6 +78,9 @@ class SoResult:
     name: str
     timings: dict[str, float]
     started: float
+    kinds: tuple[str, ...] = ()
+    targets: tuple[str, ...] = ()
+    coordinates: tuple[str, ...] = ()
 
     def tables(self) -> dict[str, pd.DataFrame]:
         """``activation`` (muscle activations, then actuator controls) and ``force``
@@ -84,8 +92,35 @@ class SoResult:
                                            columns=columns),
                 "force": pd.DataFrame(force, index=index, columns=[*columns, *self.load_labels])}
 
+    def residuals_and_reserves(self) -> dict:
+        """The summary keys :mod:`tsmc.reports.quality` reads: the peak |force| of the
+        point actuators (``residual_force_max_N``) and of the torque actuators
+        (``residual_moment_max_Nm``), and the coordinate actuator whose peak |force| is the
+        largest share of the peak |τ_c| of its coordinate (``reserve_share_max``)."""
+        peaks = np.abs(self.solutions.forces[:, len(self.muscles):]).max(axis=0)
+        out: dict = {"residual_force_max_N": {}, "residual_moment_max_Nm": {},
+                     "reserve_share_max": None}
+        best = -1.0
+        for j, (name, kind) in enumerate(zip(self.actuators, self.kinds, strict=True)):
+            if kind == "point":
+                out["residual_force_max_N"][name] = float(peaks[j])
+            elif kind == "torque":
+                out["residual_moment_max_Nm"][name] = float(peaks[j])
+            elif self.targets[j] in self.coordinates:
+                joint = float(np.abs(self.problems.b[:, self.coordinates.index(
+                    self.targets[j])]).max())
+                share = peaks[j] / joint if joint > 0.0 else math.inf
+                if share > best:
+                    best = share
+                    out["reserve_share_max"] = {
+                        "reserve": name, "reserve_max": float(peaks[j]),
+                        "joint_torque_max": joint,
+                        "share": float(share) if math.isfinite(share) else None}
+        return out
+
     def summary(self, wall: float) -> dict:
-        """The ``_summary.json`` content."""
+        """The ``_summary.json`` content; its ``quality`` is
+        :func:`tsmc.reports.quality.quality_payload` of :meth:`residuals_and_reserves`."""
         sol = self.solutions
         m = len(self.muscles)
         failed = [float(t) for t, ok in zip(self.times, sol.converged, strict=True) if not ok]
@@ -101,6 +136,7 @@ class SoResult:
             "activation_range": [float(sol.controls[:, :m].min()),
                                  float(sol.controls[:, :m].max())],
             "inputs": self.inputs, "timings_s": self.timings, "wall_s": wall,
+            "quality": quality_payload(self.residuals_and_reserves()),
         }
 
     def report(self, wall: float) -> str:
@@ -129,7 +165,8 @@ class SoResult:
         for i in np.argsort(-sol.controls[:, :m].max(axis=0))[:10]:
             lines.append(f"| {self.muscles[i]} | {sol.controls[:, i].max():.3f} | "
                          f"{sol.controls[:, i].mean():.3f} |")
-        return "\n".join(lines) + "\n"
+        lines += ["", *report_lines(quality(self.residuals_and_reserves()))]
+        return "\n".join(lines)
 
 
 def _load_labels(dynamics: MotionDynamics) -> tuple[str, ...]:
@@ -206,7 +243,8 @@ def static_optimization(
     return SoResult(coordinates.times, muscles.names, tuple(s.name for s in specs),
                     problems, solutions, _load_labels(dynamics), lower, upper,
                     use_muscle_physiology, inputs, name, timings,
-                    started)
+                    started, tuple(s.kind for s in specs), tuple(s.target for s in specs),
+                    tuple(coordinates.names))
 
 
 def output_paths(result: SoResult, outdir: str | Path, *, trial: str | None = None,
