@@ -7,6 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from tsmc.io.atomic import output_set
+
 from ._common import (
     GAIT,
     add_format_option,
@@ -109,8 +111,6 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     name = args.name or Path(args.coordinates).stem
-    from tsmc.io.atomic import output_set
-
     with output_set():  # the outputs and the figures: all or none
         written = write_analyze(result, args.output, name=name, format=args.format,
                                 muscles=muscles)

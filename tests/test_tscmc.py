@@ -33,7 +33,8 @@ SUMMARY_KEYS = {
     "residual_force_max_N", "residual_moment_rms_Nm", "residual_moment_max_Nm",
     "reserve_max_Nm", "reserve_feedback_max_Nm", "task_error_rms", "task_error_max", "so_failures",
     "so_interior_point_solves",
-    "constraint_violation_max", "activation_mean", "filter_hz", "filter",
+    "constraint_violation_max", "activation_mean", "filter_hz", "filter", "reserve_share_max",
+    "quality", "command",
 }
 PARTS = ("controls", "states", "actuation_force", "task_errors")
 

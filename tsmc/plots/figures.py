@@ -117,6 +117,7 @@ class Panel:
         self.xlabel = ""
         self.ylim: tuple[float, float] | None = None
         self.spans: list[tuple[float, float, dict[str, Any]]] = []
+        self.hlines: list[Any] = []  # lines across the cell, laid out by :func:`tidy`
         self.extent: list[float] = []  # values the y range must include
 
     def plot(self, x: Any, y: Any, **style: Any) -> Any:
@@ -132,7 +133,7 @@ class Panel:
     def axhline(self, y: float, **style: Any) -> Any:
         """A horizontal line at ``y`` across the cell (unlabelled)."""
         line = self.plot([math.nan, math.nan], [y, y], label="_hline", **style)
-        line.hline = True
+        self.hlines.append(line)
         return line
 
     def axhspan(self, low: float, high: float, **style: Any) -> None:
@@ -243,7 +244,7 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3) -> None:
     if not panels:
         return
     ax = panels[0].ax
-    xs = [ln.get_xdata() for p in panels for ln in p.lines if not getattr(ln, "hline", False)]
+    xs = [ln.get_xdata() for p in panels for ln in p.lines if ln not in p.hlines]
     finite = np.concatenate([x[np.isfinite(x)] for x in xs]) if xs else np.zeros(0)
     x_lo, x_hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     if x_hi <= x_lo:
@@ -262,7 +263,7 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3) -> None:
         place = (Affine2D().translate(-x_lo, -y_lo)
                  .scale(w / (x_hi - x_lo), h / (y_hi - y_lo)).translate(x0, y0))
         for line in p.lines:
-            if getattr(line, "hline", False):
+            if line in p.hlines:
                 line.set_xdata([x_lo, x_hi])
             line.set_transform(place + ax.transAxes)
             line.set_clip_box(None)
