@@ -4,11 +4,20 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from tsmc.io.atomic import output_set
 from tsmc.pipelines.dynamics_options import add_id_options, id_keywords
 
-from ._common import GAIT, add_json_option, add_subcommand, check_outputs, write_json
+from ._common import (
+    GAIT,
+    add_json_option,
+    add_plot_options,
+    add_subcommand,
+    check_outputs,
+    check_plot_options,
+    write_json,
+)
 
 _HELP = ("inverse dynamics (OpenSim's InverseDynamicsTool): the generalized force of every "
          "coordinate along a motion, with the external loads")
@@ -30,7 +39,21 @@ def add_motion_arguments(parser: argparse.ArgumentParser, add_options) -> None:
     add_options(parser)
     parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
     add_json_option(parser)
+    add_plot_options(parser)
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
+
+
+def plot_outputs(args: argparse.Namespace, command: str, tables, summary: dict,
+                 summary_path) -> list:
+    """With ``--plot``, write the figures of ``command``'s tables beside its summary file
+    (inside the caller's output set); returns the PNG files."""
+    if not args.plot:
+        return []
+    from tsmc.plots.runs import command_figures, summary_stem, write_figures
+
+    return write_figures(command_figures(command, tables, summary,
+                                         stem=summary_stem(summary_path)),
+                         Path(summary_path).parent)
 
 
 def print_outputs(args: argparse.Namespace, line: str, paths) -> None:
@@ -70,14 +93,17 @@ def run(args: argparse.Namespace) -> int:
     )
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
+    check_plot_options(args)
     result = inverse_dynamics(args.motion, **id_keywords(args))
+    paths = output_paths(result, args.outdir, trial=args.trial, format=args.format)
     with output_set():
         summary = write_inverse_dynamics(result, args.outdir, trial=args.trial,
                                          format=args.format)
+        figures = plot_outputs(args, "id", {"forces": result.table()}, summary,
+                               paths["summary"])
         if args.json is not None:
             write_json(args.json, summary)
     print_outputs(args, f"inverse dynamics: {summary['frames']} frames, "
                   f"{summary['t0']:.4f}..{summary['t1']:.4f} s in {summary['wall_s']:.3f} s",
-                  output_paths(result, args.outdir, trial=args.trial,
-                               format=args.format).values())
+                  [*paths.values(), *figures])
     return 0

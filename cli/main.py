@@ -37,6 +37,7 @@ from . import (
     id,
     ik,
     inspect,
+    plot,
     render,
     rra,
     scale,
@@ -44,8 +45,8 @@ from . import (
 )
 from ._common import EXAMPLES_NOTE
 
-SUBCOMMANDS = (analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, render, rra,
-               scale, so)
+SUBCOMMANDS = (analyze, batch, c3d, cmc, compare, convert, id, ik, inspect, plot, render,
+               rra, scale, so)
 
 EXIT_CODES = (
     (0, "success"),

@@ -8,7 +8,16 @@ import sys
 from tsmc.io.atomic import output_set
 from tsmc.pipelines.dynamics_options import add_rra_options, rra_keywords
 
-from ._common import GAIT, add_json_option, add_subcommand, check_outputs, write_json
+from ._common import (
+    GAIT,
+    add_json_option,
+    add_plot_options,
+    add_subcommand,
+    check_outputs,
+    check_plot_options,
+    print_figures,
+    write_json,
+)
 
 _HELP = ("residual reduction (OpenSim's RRA): shift a body's centre of mass, recommend mass "
          "changes and adjust the kinematics so that they agree with the measured loads")
@@ -52,6 +61,7 @@ def register(sub) -> None:
     add_rra_options(parser)
     parser.add_argument("-o", "--outdir", default=".", help="output folder (default: .)")
     add_json_option(parser)
+    add_plot_options(parser)
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
     parser.set_defaults(run=run)
 
@@ -61,15 +71,25 @@ def run(args: argparse.Namespace) -> int:
     from tsmc.pipelines.rra import output_paths, rra_inputs, run_rra, write_rra
 
     check_outputs(folders=[(args.outdir, "-o/--outdir")], files=[(args.json, "--json")])
+    check_plot_options(args)
     inputs = rra_inputs(motion=args.motion, **rra_keywords(args))
     run = run_rra(inputs)
-    with output_set():  # the outputs and the --json file: all or none
+    paths = output_paths(run, args.outdir, trial=args.trial)
+    figures = []
+    with output_set():  # the outputs, the figures and the --json file: all or none
         summary = write_rra(run, args.outdir, trial=args.trial)
+        if args.plot:
+            from tsmc.plots.runs import command_figures, summary_stem, write_figures
+
+            figures = write_figures(command_figures(
+                "rra", run.result.tables(), summary, stem=summary_stem(paths["summary"])),
+                args.outdir)
         if args.json is not None:
             write_json(args.json, summary)
     if not args.quiet:
         stream = sys.stderr if args.json == "-" else sys.stdout
         stream.write(run.result.stdout_summary(summary["wall_s"]))
-        for path in output_paths(run, args.outdir, trial=args.trial).values():
+        for path in paths.values():
             print(f"wrote {path}", file=stream)
+        print_figures(figures, stream=stream)
     return 0
