@@ -8,6 +8,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from gl_probe import use_headless_gl
 from threadpoolctl import threadpool_limits
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -20,6 +21,8 @@ _OWN_CACHE = None
 if not os.environ.get("TSMC_CACHE_DIR"):
     _OWN_CACHE = tempfile.mkdtemp(prefix="tsmc-test-cache-")
     os.environ["TSMC_CACHE_DIR"] = _OWN_CACHE
+
+use_headless_gl()  # before the tests import MuJoCo, which fixes its OpenGL backend then
 
 
 def _shared_data() -> Path:

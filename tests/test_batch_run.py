@@ -307,6 +307,141 @@ cmc = {{ t0 = 0.9, t1 = 1.0 }}
     assert log.startswith("tsmc cmc ") and "--t0 0.9" in log
 
 
+def test_rra_id_and_so_steps_chain_as_their_commands_do(data_dir, tmp_path):
+    """ik -> rra -> cmc, id and so: cmc, id and so run on RRA's adjusted kinematics and
+    adjusted model, each step's files as its single command writes them."""
+    gait = data_dir / "gait2354"
+    acts, loads = gait / "gait2354_CMC_Actuators.xml", gait / "subject01_walk1_grf.xml"
+    study = tmp_path / "walk1.toml"
+    study.write_text(f"""\
+[defaults]
+steps = ["ik", "rra", "cmc", "id", "so"]
+rra = {{ setup = "{gait}/subject01_Setup_RRA.xml" }}
+cmc = {{ tasks = "{gait}/gait2354_CMC_Tasks.xml", actuators = "{acts}", t0 = 0.9, t1 = 1.0 }}
+id = {{ t0 = 0.9, t1 = 1.0 }}
+so = {{ actuators = "{acts}", t0 = 0.9, t1 = 1.0 }}
+[[subject]]
+name = "subject01"
+model = "{gait}/subject01_simbody.osim"
+ik_setup = "{gait}/subject01_Setup_IK.xml"
+[[subject.trial]]
+name = "walk1"
+markers = "{gait}/subject01_walk1.trc"
+external_loads = "{loads}"
+""")
+    out = tmp_path / "batch"
+    assert main(["batch", str(study), "-o", str(out), "--jobs", "1", "--quiet"]) == 0
+    single = tmp_path / "single" / "subject01" / "walk1"
+    model = gait / "subject01_simbody.osim"
+    assert main(["ik", str(gait / "subject01_walk1.trc"), "--model", str(model), "--setup",
+                 str(gait / "subject01_Setup_IK.xml"), "-o", str(single / "ik"),
+                 "--quiet"]) == 0
+    assert main(["rra", str(single / "ik" / "subject01_walk1_ik.mot"), "--model", str(model),
+                 "--setup", str(gait / "subject01_Setup_RRA.xml"), "--external-loads",
+                 str(loads), "-o", str(single / "rra"), "--quiet"]) == 0
+    kinematics = single / "rra" / "subject01_walk1_ik_rra_kinematics_q.sto"
+    adjusted = single / "rra" / "subject01_walk1_ik_adjusted_model.osim"
+    window = ["--t0", "0.9", "--t1", "1.0", "--external-loads", str(loads), "--quiet"]
+    assert main(["cmc", str(kinematics), "--model", str(adjusted), "--tasks",
+                 str(gait / "gait2354_CMC_Tasks.xml"), "--actuators", str(acts), *window,
+                 "-o", str(single / "cmc")]) == 0
+    assert main(["id", str(kinematics), "--model", str(adjusted), *window,
+                 "-o", str(single / "id")]) == 0
+    assert main(["so", str(kinematics), "--model", str(adjusted), "--actuators", str(acts),
+                 *window, "-o", str(single / "so")]) == 0
+    batch_files, single_files = _comparable(out), _comparable(tmp_path / "single")
+    assert sorted(batch_files) == sorted(single_files)
+    for name in ("cmc/subject01_walk1_ik_rra_kinematics_q_controls.sto",
+                 "id/subject01_walk1_ik_rra_kinematics_q_inverse_dynamics.sto",
+                 "so/subject01_walk1_ik_rra_kinematics_q_StaticOptimization_activation.sto"):
+        assert f"subject01/walk1/{name}" in single_files, sorted(single_files)
+    for name, value in single_files.items():
+        assert batch_files[name] == value, name
+    for step in ("cmc", "id", "so"):
+        log = (out / "subject01" / "walk1" / f"{step}.log").read_text().splitlines()[0]
+        assert f"--model {out}/subject01/walk1/rra/subject01_walk1_ik_adjusted_model.osim" \
+            in log, log
+
+
+def test_a_c3d_step_feeds_its_external_loads_to_the_steps_after_it(data_dir, tmp_path):
+    """c3d -> id: id reads the trial's motion with the ExternalLoads that the c3d step
+    wrote (no external_loads in the study), each step's files as its single command's."""
+    pytest.importorskip("ezc3d")
+    c3d, gait = data_dir / "c3d" / "walking2.c3d", data_dir / "gait2354"
+    motion, model = gait / "reference" / "subject01_walk1_ik.mot", gait / "subject01_simbody.osim"
+    study = tmp_path / "c3d.toml"
+    study.write_text(f"""\
+[defaults]
+steps = ["c3d", "id"]
+c3d = {{ rotate = "x:-90" }}
+id = {{ t0 = 0.9, t1 = 1.0 }}
+[[subject]]
+name = "s"
+model = "{model}"
+[[subject.trial]]
+name = "walking2"
+markers = "{c3d}"
+motion = "{motion}"
+""")
+    out = tmp_path / "batch"
+    assert main(["batch", str(study), "-o", str(out), "--jobs", "1", "--quiet"]) == 0
+    single = tmp_path / "single" / "s" / "walking2"
+    assert main(["c3d", str(c3d), "--rotate", "x:-90", "-o", str(single / "c3d"),
+                 "--quiet"]) == 0
+    assert main(["id", str(motion), "--model", str(model), "--t0", "0.9", "--t1", "1.0",
+                 "--external-loads", str(single / "c3d" / "walking2_grf.xml"),
+                 "-o", str(single / "id"), "--quiet"]) == 0
+    batch_files, single_files = _comparable(out), _comparable(tmp_path / "single")
+    assert sorted(batch_files) == sorted(single_files)
+    assert "s/walking2/c3d/walking2.trc" in single_files
+    for name, value in single_files.items():
+        assert batch_files[name] == value, name
+    log = (out / "s" / "walking2" / "id.log").read_text().splitlines()[0]
+    assert f"--external-loads {out}/s/walking2/c3d/walking2_grf.xml" in log, log
+
+
+def test_a_subject_scales_once_and_its_trials_take_the_scaled_model(data_dir, tmp_path):
+    """scale_setup: the subject's model is scaled before its trials, whose ik runs on the
+    scaled model's MJCF as after `tsmc scale`; the scale step's files are the command's."""
+    gait = data_dir / "gait2354"
+    setup = gait / "subject01_Setup_Scale.xml"
+    study = tmp_path / "scaled.toml"
+    study.write_text(f"""\
+[defaults]
+steps = ["ik"]
+ik = {{ t0 = 0.5, t1 = 0.7 }}
+[[subject]]
+name = "subject01"
+scale_setup = "{setup}"
+ik_setup = "{gait}/subject01_Setup_IK.xml"
+[[subject.trial]]
+name = "walk1"
+markers = "{gait}/subject01_walk1.trc"
+""")
+    out = tmp_path / "batch"
+    assert main(["batch", str(study), "-o", str(out), "--jobs", "2", "--quiet"]) == 0
+    single = tmp_path / "single" / "subject01"
+    assert main(["scale", "--setup", str(setup), "-o", str(single / "scale"), "--quiet"]) == 0
+    assert main(["ik", str(gait / "subject01_walk1.trc"), "--model",
+                 str(single / "scale" / "subject01_simbody.xml"), "--setup",
+                 str(gait / "subject01_Setup_IK.xml"), "--t0", "0.5", "--t1", "0.7",
+                 "-o", str(single / "walk1" / "ik"), "--quiet"]) == 0
+    batch_files, single_files = _comparable(out), _comparable(tmp_path / "single")
+    assert sorted(batch_files) == sorted(single_files)
+    for name, value in single_files.items():
+        assert batch_files[name] == value, name
+    rows = json.loads((out / "study_summary.json").read_text())
+    assert [(r["trial"], r["step"], r["status"]) for r in rows] == [
+        ("", "scale", "ok"), ("walk1", "ik", "ok")]
+    # the static pose's marker errors before placement (the generic markers on the scaled
+    # model): centimetres, not the metres of a wrong model or units
+    assert 0 < rows[0]["marker_rms_mean_m"] < rows[0]["marker_rms_max_m"] < 0.15
+    log = (out / "subject01" / "walk1" / "ik.log").read_text().splitlines()[0]
+    assert f"--model {out}/subject01/scale/subject01_simbody.xml" in log, log
+    assert (out / "subject01" / "scale.log").read_text().startswith(
+        f"tsmc scale --setup {setup} -o {out}/subject01/scale")
+
+
 def test_the_cli_prints_the_counts_and_draws_no_bar_off_a_terminal(local_run, tmp_path,
                                                                     capsys):
     study, copy = _copies(local_run, tmp_path)

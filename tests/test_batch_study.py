@@ -3,6 +3,7 @@ naming the key and its line; the starter study of ``--init``."""
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 from pathlib import Path
@@ -11,7 +12,9 @@ import pytest
 from tsmc.cli.main import main
 
 from tsmc.batch import read_study
+from tsmc.batch.runner import longest_first, tasks
 from tsmc.batch.starter import starter_study
+from tsmc.batch.steps import estimated_cost
 from tsmc.batch.toml_lines import key_lines, line_of
 from tsmc.errors import FileFormatError, TsmcError
 
@@ -90,8 +93,13 @@ def test_absolute_paths_work(folder, tmp_path):
      r"defaults\.ik\.method: argument --method: invalid choice: 'fast'"),
     (('ik = { method = "opt", filter = "none" }', '[defaults.ik]\nfilter = -3'), 4,
      r"defaults\.ik\.filter: argument --filter: expected a cutoff > 0"),
-    (('steps = ["ik", "cmc"]', 'steps = ["ik", "so"]'), 2,
-     r"defaults\.steps: unknown step 'so'; valid steps: ik, cmc"),
+    (('steps = ["ik", "cmc"]', 'steps = ["ik", "fly"]'), 2,
+     r"defaults\.steps: unknown step 'fly'; valid steps: c3d, ik, rra, cmc, id, so"),
+    (('steps = ["ik", "cmc"]', 'steps = ["scale", "ik"]'), 2,
+     r"defaults\.steps: scale is a subject's step, run before its trials: set the "
+     r"subject's scale_setup"),
+    (('model = "arm26.xml"', 'model = "arm26.xml"\nscale_setup = "arm26.xml"'), 8,
+     r"subject\.scale_setup: .*arm26\.xml"),
     (('markers = "reach.trc"\n\n', 'markers = "missing.trc"\n\n'), 11,
      r"subject\.trial\.markers: file not found: missing\.trc"),
     (('model = "arm26.xml"', 'model = "nowhere/arm26.xml"'), 7,
@@ -103,7 +111,10 @@ def test_absolute_paths_work(folder, tmp_path):
     (('t0 = 0.1', 't0 = "soon"'), 16, r"subject\.trial\.t0: expected a time \[s\]"),
     (('name = "b"', 'name = "b/c"'), 14, r"subject\.trial\.name: trial name 'b/c' must be"),
     (('steps = ["ik", "cmc"]', 'steps = ["cmc"]'), 9,
-     r"subject\.trial: the cmc step needs goals"),
+     r"subject\.trial: the cmc step needs the trial's goals or an earlier rra or ik "
+     r"step"),
+    (('steps = ["ik", "cmc"]', 'steps = ["id"]'), 9,
+     r"subject\.trial: the id step needs the trial's motion or an earlier rra or ik step"),
     (('[defaults]', '[defaults'), 1, r"not valid TOML"),
 ])
 def test_a_bad_study_is_one_line_naming_the_key_and_line(folder, edit, line, pattern):
@@ -161,6 +172,22 @@ def test_the_starter_study_of_the_gait_folder_reads(data_dir, tmp_path):
     assert "--setup" in ik.argv and ik.source.endswith("subject01_walk1.trc")
 
 
+def test_the_starter_study_of_the_c3d_folder_converts_then_tracks(data_dir, tmp_path):
+    study_file = tmp_path / "study.toml"
+    text = starter_study(data_dir / "c3d", study_file)
+    assert 'steps = ["c3d", "ik"]' in text  # its loads come from the c3d step
+    study_file.write_text(text.replace('"MODEL.osim"', json.dumps(
+        str(data_dir / "gait2354" / "subject01_simbody.osim"))))
+    (walking,) = [t for t in read_study(study_file).trials if t.name == "walking2"]
+    assert [s.name for s in walking.steps] == ["c3d", "ik"]
+    assert walking.steps[0].source.endswith("walking2.c3d") and walking.steps[1].source is None
+
+
+def test_the_starter_study_names_the_scale_setup_for_the_user_to_enable(data_dir, tmp_path):
+    text = starter_study(data_dir / "gait2354", tmp_path / "study.toml")
+    assert re.search(r'^# scale_setup = ".*subject01_Setup_Scale\.xml"', text, re.M), text
+
+
 def test_init_writes_a_study_and_keeps_an_existing_one(folder, tmp_path, capsys):
     out = tmp_path / "init"
     assert main(["batch", "--init", str(folder), "-o", str(out)]) == 0
@@ -175,3 +202,15 @@ def test_init_writes_a_study_and_keeps_an_existing_one(folder, tmp_path, capsys)
 def test_errors_are_tsmc_errors(folder):
     with pytest.raises(TsmcError, match="cannot read the study file"):
         read_study(folder / "none.toml")
+
+
+def test_trials_are_handed_out_costliest_first(folder, tmp_path):
+    """ik + cmc over 1 s (a, b; a tie keeps the study's order), then ik + cmc over 0.2 s
+    (d), then ik alone over 1 s (c): cmc costs ten times ik per second of motion."""
+    text = GOOD + ('[[subject.trial]]\nname = "c"\nmarkers = "reach.trc"\nsteps = ["ik"]\n'
+                   '[[subject.trial]]\nname = "d"\nmarkers = "reach.trc"\nt0 = 0.0\n'
+                   't1 = 0.2\n')
+    work = tasks(read_study(_write(folder, text)).trials, tmp_path, force=False)
+    assert [work[k]["trial"] for k in longest_first(work)] == ["a", "b", "d", "c"]
+    costs = [estimated_cost(w["steps"]) for w in work]
+    assert costs[0] == pytest.approx(costs[1]) and costs[0] > costs[3] > costs[2] > 0

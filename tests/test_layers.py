@@ -20,8 +20,9 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS = (
     ("tsmc.cli",),
     ("tsmc", "tsmc.batch"),
-    ("tsmc.pipelines",),
-    ("tsmc.control", "tsmc.solvers", "tsmc.markers", "tsmc.reports", "tsmc.osim"),
+    ("tsmc.pipelines", "tsmc.render"),
+    ("tsmc.control", "tsmc.solvers", "tsmc.markers", "tsmc.reports", "tsmc.osim",
+     "tsmc.plots"),
     ("tsmc.plant", "tsmc.geometry", "tsmc.model", "tsmc.muscles"),
     ("tsmc.io",),
     ("tsmc.errors", "tsmc.defaults"),

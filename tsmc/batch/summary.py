@@ -20,12 +20,20 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from tsmc.batch.steps import STEPS
+from tsmc.batch.steps import STEPS, SUBJECT_STEPS
 from tsmc.batch.worker import ROW_KEYS
 from tsmc.io.atomic import atomic_text, output_set
+from tsmc.reports.quality import SOURCE
 
 Row = Mapping[str, Any]
-_WORST_BY = {"ik": "marker_rms_max_m", "cmc": "residual_force_max_N"}
+_WORST_BY = {"scale": ("marker_rms_max_m", "static marker error"),
+             "c3d": ("wall_s", "wall time"),
+             "ik": ("marker_rms_max_m", "marker RMS"),
+             "rra": ("residual_force_max_N", "pelvis residual force"),
+             "cmc": ("residual_force_max_N", "pelvis residual force"),
+             "id": ("wall_s", "wall time"),
+             "so": ("so_failures", "failed frames")}
+"""Each step's report table: the column it is sorted by, worst first, and its name."""
 
 
 def table_paths(out: Path, suffix: str = "") -> dict[str, Path]:
@@ -68,26 +76,29 @@ def format_report(rows: Sequence[Row], *, study: Path, tsmc_version: str) -> str
         lines += [f"| {r['subject']} | {r['trial']} | {r['step']} | "
                   f"{str(r['reason']).replace('|', '/')} | {r['log']} |" for r in failed]
         lines.append("")
-    for step in STEPS:
+    for step in (*SUBJECT_STEPS, *STEPS):
         done = [r for r in rows if r["step"] == step and r["status"] != "failed"]
         if not done:
             continue
-        key = _WORST_BY[step]
+        key, label = _WORST_BY[step]
         done.sort(key=lambda r: -(r[key] if r[key] is not None else math.inf))
-        if step == "ik":
-            lines += ["## ik, worst marker RMS first", "",
+        if step in ("scale", "ik"):
+            lines += [f"## {step}, worst {label} first", "",
                       "| subject | trial | status | marker RMS mean [mm] | max [mm] | "
-                      "constraint violation | wall [s] |", "|---|---|---|---|---|---|---|"]
+                      "constraint violation | quality | wall [s] |",
+                      "|---|---|---|---|---|---|---|---|"]
             lines += [f"| {r['subject']} | {r['trial']} | {r['status']} | "
                       f"{_number(r['marker_rms_mean_m'], 1e3)} | "
                       f"{_number(r['marker_rms_max_m'], 1e3)} | "
                       f"{_number(r['constraint_violation_max'], 1.0, 6)} | "
+                      f"{r.get('quality') or '–'} | "
                       f"{_number(r['wall_s'])} |" for r in done]
         else:
-            lines += ["## cmc, worst pelvis residual force first", "",
+            lines += [f"## {step}, worst {label} first", "",
                       "| subject | trial | status | residual force max [N] | moment max "
-                      "[N m] | reserve max [N m] | task RMS [mm] | task RMS [rad] | SO "
-                      "failures | wall [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
+                      "[N m] | reserve max [N m] | task RMS [mm] | task RMS [rad] | "
+                      "failed solves | quality | wall [s] |",
+                      "|---|---|---|---|---|---|---|---|---|---|---|"]
             lines += [f"| {r['subject']} | {r['trial']} | {r['status']} | "
                       f"{_number(r['residual_force_max_N'])} | "
                       f"{_number(r['residual_moment_max_Nm'])} | "
@@ -95,8 +106,15 @@ def format_report(rows: Sequence[Row], *, study: Path, tsmc_version: str) -> str
                       f"{_number(r['task_error_rms_m'], 1e3)} | "
                       f"{_number(r['task_error_rms_rad'], 1.0, 4)} | "
                       f"{r['so_failures'] if r['so_failures'] is not None else '–'} | "
+                      f"{r.get('quality') or '–'} | "
                       f"{_number(r['wall_s'])} |" for r in done]
         lines.append("")
+    issues = [r for r in rows if r.get("quality_issues")]
+    if issues:
+        lines += ["## Quality issues (OpenSim's best practices)", ""]
+        lines += [f"- {r['subject']}/{r['trial']}/{r['step']}: {r['quality_issues']}"
+                  for r in issues]
+        lines += ["", f"Limits: {SOURCE}.", ""]
     skipped = [r for r in rows if r["status"] == "skipped"]
     if skipped:
         lines += ["## Skipped (up to date)", ""]

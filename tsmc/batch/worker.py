@@ -1,15 +1,16 @@
 """One trial's steps in order, in one process: the task that local workers and Dask run.
 
 :func:`run_trial` takes a task (a JSON-ready dict made by :func:`tsmc.batch.runner.tasks`:
-the output folder, the subject, the trial, ``force`` and each step's name, arguments and
-input) and returns one study-table row per step. Each step runs in
-``OUT/<subject>/<trial>/<step>/`` unless it is up to date
+the output folder, the subject, the trial, ``force``, each step's name, arguments and
+input, and the subject's ``scaled_model`` when it has one) and returns one study-table
+row per step. Each step runs in ``OUT/<subject>/<trial>/<step>/`` unless it is up to date
 (:func:`tsmc.batch.manifest.is_up_to_date`, status ``skipped``); its outputs appear all or
 none (:func:`tsmc.io.atomic.output_set`), then its manifest entry. A step that raises is
 ``failed`` with a one-line reason and the traceback in ``OUT/<subject>/<trial>/<step>.log``
 (every step writes that log: the equivalent command, the status, warnings); the steps
 after it are ``failed`` with the reason that it failed, and the trial's other work and
-every other trial go on.
+every other trial go on. A subject's scale is a task of its own with the trial ``""``:
+``OUT/<subject>/scale/``.
 
 ``python -m tsmc.batch.worker`` is a local worker: it reads one task a line (JSON) on
 stdin and writes each task's rows as one line on its original stdout (what the steps
@@ -46,14 +47,19 @@ from tsmc.batch.manifest import (
 from tsmc.batch.steps import (
     METRICS,
     STEPS,
+    SUBJECT_STEPS,
+    chained_inputs,
     command_line,
-    goals_of_ik,
     parse_step,
+    products,
     summary_metrics,
 )
 from tsmc.errors import TsmcError
 from tsmc.io.atomic import STAGING_PREFIX, atomic_text
 from tsmc.pipelines.options import PATH_OPTIONS
+
+KINDS = {**SUBJECT_STEPS, **STEPS}
+"""Every step a task can hold: a subject's (scale) or a trial's."""
 
 ROW_KEYS = ("subject", "trial", "step", "status", "wall_s", *METRICS, "reason", "log")
 """The columns of the study table, in order."""
@@ -88,24 +94,29 @@ def _remove_stale_staging(folder: Path) -> None:
             shutil.rmtree(path, ignore_errors=True)
 
 
-def _run_step(task: dict, step: dict, folders: dict[str, Path]) -> dict[str, Any]:
+def _run_step(task: dict, step: dict, folders: dict[str, Path],
+              produced: dict[str, dict[str, Path]]) -> dict[str, Any]:
+    """Run ``step`` (or skip it, up to date) and return its row; when it ends ``ok`` or
+    ``skipped``, ``produced[step]`` gets what later steps take from it."""
     out, subject, trial = Path(task["out"]), task["subject"], task["trial"]
-    kind = STEPS[step["name"]]
+    kind = KINDS[step["name"]]
     folder = folders[kind.name]
     log = Path(subject) / trial / f"{kind.name}.log"
-    if step["source"] is not None:
-        source = Path(step["source"])
-    else:  # the goals of the trial's ik step
-        markers = next(s["source"] for s in task["steps"] if s["name"] == "ik")
-        source = goals_of_ik(Path(markers), folders["ik"])
-    lines = [command_line(kind, source, step["argv"], folder)]
+    argv = list(step["argv"])
+    chained = None
+    if kind.name in STEPS:
+        chained, more = chained_inputs(kind.name, produced, argv)
+        argv += more  # the scaled model, rra's adjusted model, c3d's external loads
+    source = Path(step["source"]) if step["source"] is not None else chained
+    lines = [command_line(kind, source, argv, folder)]
     started = time.perf_counter()
     status, values = "ok", {}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            args = parse_step(kind, step["argv"])
-            files = {k: v for k, v in vars(args).items() if k in _FILE_DESTS and v is not None}
+            args = parse_step(kind, argv)
+            files = {k: v for k, v in vars(args).items()
+                     if k in _FILE_DESTS and isinstance(v, str)}
             inputs = input_hashes({**files, "source": source})
             key = step_key(tsmc.__version__, kind.name, args, inputs)
             entry_file = entry_path(out, subject, trial, kind.name)
@@ -114,15 +125,17 @@ def _run_step(task: dict, step: dict, folders: dict[str, Path]) -> dict[str, Any
                 status = "skipped"
                 recorded = entry.get("row", {})
                 values = {k: recorded.get(k) for k in ("wall_s", *METRICS)}
+                produced[kind.name] = products(kind.name, args, source, folder)
             else:
                 for stale in (folder, folder.parent, entry_file.parent):
                     _remove_stale_staging(stale)
                 summary = kind.run(args, source, folder)
                 values = {"wall_s": time.perf_counter() - started, **summary_metrics(summary)}
                 write_entry(entry_file, key=key, version=tsmc.__version__,
-                            options=list(step["argv"]), inputs=inputs,
+                            options=argv, inputs=inputs,
                             outputs=output_hashes(folder),
                             row=row(subject, trial, kind.name, "ok", **values, log=str(log)))
+            produced[kind.name] = products(kind.name, args, source, folder)
         except Exception as exc:
             status, values = "failed", {"reason": one_line(exc),
                                         "wall_s": time.perf_counter() - started}
@@ -140,15 +153,18 @@ def run_trial(task: dict) -> list[dict[str, Any]]:
     from threadpoolctl import threadpool_limits
 
     out = Path(task["out"]) / task["subject"] / task["trial"]
-    folders = {name: out / name for name in STEPS}
+    folders = {name: out / name for name in KINDS}
     rows: list[dict[str, Any]] = []
+    produced: dict[str, dict[str, Path]] = {}
+    if task.get("scaled_model"):
+        produced["scale"] = {"model": Path(task["scaled_model"])}
     with threadpool_limits(limits=1):
         for step in task["steps"]:
             if rows and rows[-1]["status"] == "failed":
                 rows.append(row(task["subject"], task["trial"], step["name"], "failed",
                                 reason=f"not run: step {rows[-1]['step']} failed"))
                 continue
-            rows.append(_run_step(task, step, folders))
+            rows.append(_run_step(task, step, folders, produced))
     return rows
 
 

@@ -1,12 +1,15 @@
 """OpenSim setup XML files, read only: IK setup, CMC setup, CMC task set, actuator force set.
 
 The files are parsed with the standard library's expat without expanding entities: a
-document with a ``DOCTYPE`` (and so any ``ENTITY`` declaration) is rejected. Elements the
-readers do not know are ignored. A property missing from an object takes the value of the
-set's ``<defaults>`` object of the same type, then OpenSim's own default (as reported by
-OpenSim 4.6). A present but malformed property raises
-:class:`~tsmc.errors.FileFormatError` naming the file, the line and the element path,
-e.g. ``InverseKinematicsTool/IKTaskSet/objects/IKMarkerTask[@name='RASI']/weight``.
+document with a ``DOCTYPE`` (and so any ``ENTITY`` declaration) is rejected. Older
+OpenSim names (``rdCMC_TaskSet``, an ``ActuatorSet`` of ``Force`` and ``GeneralizedForce``,
+``IKTool``) are read as OpenSim 4.6 reads them (:mod:`tsmc.io.legacy`). Elements the
+readers do not know are not read; each setup lists them in its ``ignored`` field. A
+property missing from an object takes the value of the set's ``<defaults>`` object of the
+same type, then OpenSim's own default (as reported by OpenSim 4.6). A present but
+malformed property raises :class:`~tsmc.errors.FileFormatError` naming the file, the line
+and the element path, e.g.
+``InverseKinematicsTool/IKTaskSet/objects/IKMarkerTask[@name='RASI']/weight``.
 
 File paths inside a setup are resolved relative to the folder of the setup file (as
 OpenSim does; backslashes are read as folder separators); the text as written is kept in
@@ -17,7 +20,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tsmc.io.xml import XmlDocument
@@ -79,6 +82,8 @@ class IkSetup:
         accuracy: Solver accuracy [1].
         marker_tasks: Marker tasks, in file order.
         coordinate_tasks: Coordinate tasks, in file order.
+        ignored: Settings the file gives that tsmc does not read (tags, in file order;
+            :meth:`~tsmc.io.xml.XmlDocument.unread`).
     """
 
     source: Path
@@ -94,6 +99,7 @@ class IkSetup:
     accuracy: float
     marker_tasks: tuple[IKMarkerTask, ...]
     coordinate_tasks: tuple[IKCoordinateTask, ...]
+    ignored: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -113,6 +119,7 @@ class CmcJointTask:
         kp: Position gain [1/s^2].
         kv: Velocity gain [1/s].
         ka: Acceleration gain [1].
+        where: ``file:line`` of the task, for messages (``""`` when not read from a file).
     """
 
     name: str
@@ -123,6 +130,7 @@ class CmcJointTask:
     kp: float
     kv: float
     ka: float
+    where: str = ""
 
 
 @dataclass(frozen=True)
@@ -188,6 +196,8 @@ class CmcSetup:
         cmc_time_window: Look-ahead window [s].
         lowpass_cutoff_frequency: Filter of the desired kinematics [Hz] (negative = none).
         use_fast_optimization_target: Whether the accelerations are hard constraints.
+        ignored: Settings the file gives that tsmc does not read (tags, in file order;
+            :meth:`~tsmc.io.xml.XmlDocument.unread`).
     """
 
     source: Path
@@ -210,6 +220,7 @@ class CmcSetup:
     cmc_time_window: float
     lowpass_cutoff_frequency: float
     use_fast_optimization_target: bool
+    ignored: tuple[str, ...] = ()
 
 
 def read_ik_setup(path: str | Path) -> IkSetup:
@@ -251,6 +262,7 @@ def read_ik_setup(path: str | Path) -> IkSetup:
         accuracy=accuracy,
         marker_tasks=marker_tasks,
         coordinate_tasks=coordinate_tasks,
+        ignored=doc.unread(tool, used=("IKTaskSet",)),
     )
 
 
@@ -323,7 +335,7 @@ def read_cmc_setup(path: str | Path) -> CmcSetup:
             tool.find("final_time"), f"final_time {final_time} is before initial_time "
             f"{initial_time}"
         )
-    return CmcSetup(
+    setup = CmcSetup(
         source=doc.path,
         name=tool.get("name", ""),
         model_file=doc.resolve(model_raw),
@@ -347,6 +359,7 @@ def read_cmc_setup(path: str | Path) -> CmcSetup:
             tool, "use_fast_optimization_target", default=True
         ),
     )
+    return replace(setup, ignored=doc.unread(tool))
 
 
 def read_cmc_tasks(path: str | Path) -> tuple[CmcJointTask, ...]:
@@ -383,6 +396,7 @@ def read_cmc_tasks(path: str | Path) -> tuple[CmcJointTask, ...]:
                 kp=first("kp", 1.0),
                 kv=first("kv", 0.5),
                 ka=first("ka", 1.0),
+                where=f"{doc.path}:{doc.lines.get(task, 0)}",
             )
         )
     return tuple(tasks)

@@ -16,13 +16,19 @@ reported), which MuJoCo's own solver uses; the exact OpenSim function of such a 
 recorded as the custom numeric ``tsmc_coupling_<joint>``
 (:data:`tsmc.model.keys.COUPLING_PREFIX`), which tsmc's plant and coupling evaluate. A
 coordinate whose joint value is ``a · q`` (no unit-slope axis) has the custom numeric
-``tsmc_scale_<coordinate>`` = ``a``.
+``tsmc_scale_<coordinate>`` = ``a``. A dependent coordinate none of whose axes is affine
+(a patellofemoral joint's) has its joint on a carrier body
+(:mod:`tsmc.osim.coordinate_carriers`), and the quartics of the axes it drives are fitted
+over the range its coupler drives it over.
 
 Constraints: CoordinateCouplerConstraint → joint equality (fit as above);
 PointConstraint → ``connect`` between two sites; WeldConstraint → ``weld`` between two
-sites; locked coordinates → a joint equality fixing the value (the joint stays a degree of
-freedom of the tree, so the mass matrix keeps its structure). All equalities are stiff,
-``solref="0.002 1"`` (time constant 2 ms, critical damping) and
+sites; PointOnLineConstraint → a body ``<name>-line`` on the line body at the line's point,
+with one slide joint ``<name>-line_slide`` along the line (joint group 3, not a coordinate),
+and a ``connect`` between its origin and the follower point, which together leave exactly
+the point's motion along the line; locked coordinates → a joint equality fixing the value
+(the joint stays a degree of freedom of the tree, so the mass matrix keeps its structure).
+All equalities are stiff, ``solref="0.002 1"`` (time constant 2 ms, critical damping) and
 ``solimp="0.9999 0.9999 0.001"`` (impedance 0.9999 at any violation), because the
 task-space controller treats them as hard constraints; ``timestep`` is 1 ms (at least half
 the time constant, as MuJoCo requires) with the ``implicitfast`` integrator.
@@ -32,6 +38,12 @@ sites, wrapping geoms and, for moving points a fixed site cannot follow, carrier
 in :mod:`tsmc.osim.path_builder`. Actuators (muscles, path, coordinate actuators) are named
 as in OpenSim and mapped as in :mod:`tsmc.osim.muscles`; muscle ``lengthrange`` comes from
 a sampled search of the coordinate box.
+
+Moving bodies without mass (MuJoCo refuses them) get the least mass of
+:func:`tsmc.osim.bodies.give_least_mass`, as do the line bodies; each line slide gets the
+armature of the least eigenvalue of the mass matrix over the other joints at the default
+pose, so the mass matrix stays as well conditioned as the model's own, and the report lists
+the bodies given a mass.
 
 Ground is the world body; gravity comes from ``<gravity>``; contacts are disabled. The
 keyframe ``default`` holds the OpenSim default coordinate values with dependent joints
@@ -60,10 +72,23 @@ from tsmc.model.keys import (
     DEPENDENT_TEXT,
     MUSCLE_PREFIX,
     SCALE_PREFIX,
+    body_id,
 )
 from tsmc.muscles.muscle_set import MuscleSet
-from tsmc.osim.bodies import physical_inertia
-from tsmc.osim.constraints import Coupler, PointConstraint, WeldConstraint
+from tsmc.osim.bodies import (
+    LEAST_MASS,
+    MIN_MOMENT,
+    give_least_mass,
+    least_moment,
+    physical_inertia,
+)
+from tsmc.osim.constraints import (
+    Coupler,
+    PointConstraint,
+    PointOnLineConstraint,
+    WeldConstraint,
+)
+from tsmc.osim.coordinate_carriers import carrier_armature, carrier_body, driven_range
 from tsmc.osim.frames import GROUND, Transform
 from tsmc.osim.functions import affine_quartic, fit_quartic
 from tsmc.osim.joints import Decomposition, decompose
@@ -117,6 +142,9 @@ class _Builder(PathBuilder):
         self.site_elems: dict[str, ET.Element] = {}
         self.exact_moving: list[str] = []
         self.carriers: list[str] = []
+        self.line_slides: list[tuple[str, PointOnLineConstraint]] = []
+        self.least_mass: tuple[str, ...] = ()
+        self.carried: dict[str, ET.Element] = {}  # coordinate -> its joint on a carrier
         self.custom = ET.Element("custom")  # put in the tree by build()
 
     # ---- skeleton --------------------------------------------------------------------------
@@ -145,7 +173,9 @@ class _Builder(PathBuilder):
         body_elems = {GROUND: world}
         decomps: dict[str, Decomposition] = {}
         for joint in self.model.joints:
-            decomps[joint.child.body] = decompose(self.doc, joint)
+            decomps[joint.child.body] = decompose(
+                self.doc, joint, carried=frozenset(self.coupled)
+            )
         by_name = {b.name: b for b in self.model.bodies}
         joint_of = {j.child.body: j for j in self.model.joints}
         pending = [b.name for b in self.model.bodies]
@@ -171,6 +201,7 @@ class _Builder(PathBuilder):
         self.body_elems = body_elems
         self._couplers_and_locks()
         self._loop_constraints(body_elems)
+        self.least_mass = give_least_mass(world)
         self.root.append(self.equality)  # carriers may add to it later
         custom = self.custom
         self.root.append(custom)
@@ -207,6 +238,11 @@ class _Builder(PathBuilder):
             )
         self.scales.update(decomp.scales)
         self.coupled_motion.update(decomp.coupled)
+        for coordinate, kind in decomp.carried:
+            carrier = carrier_body(parent_elem, coordinate, kind, joint.parent.X_body_frame)
+            self.carriers.append(carrier.get("name"))
+            self.carried[coordinate] = carrier.find("joint")
+            self.motion[coordinate] = "m" if kind == "slide" else "rad"
         for dof in decomp.dofs:
             attrs = {"name": dof.name, "type": dof.kind, "axis": mjcf_numbers(dof.axis)}
             if dof.kind == "hinge":
@@ -245,7 +281,7 @@ class _Builder(PathBuilder):
         if affine is not None:
             fit = affine_quartic(affine[0] / a, affine[1])
         else:
-            lo, hi = sorted((a * coord.range[0], a * coord.range[1]))
+            lo, hi = sorted(a * v for v in self._coordinate_range(coordinate))
             if hi - lo < 1e-12:
                 raise self.doc.error(
                     coord.element,
@@ -264,6 +300,32 @@ class _Builder(PathBuilder):
             polycoef=mjcf_numbers(fit.coefficients),
         )
         self.fits.append(FitRecord(joint1, coordinate, source, fit, self.motion[joint1]))
+
+    def _coordinate_range(self, coordinate: str) -> tuple[float, float]:
+        """``[lo, hi]`` of ``coordinate`` [rad | m]: its range, or for a coordinate on a
+        carrier the values its coupler gives it over the independent coordinate's range
+        (:func:`driven_range`; OpenSim files give such coordinates ranges such as ±1e5)."""
+        con = self.coupled.get(coordinate)
+        if coordinate not in self.carried or con is None:
+            return self.coords[coordinate].range
+        return driven_range(
+            Multiplier(con.function, con.scale), self._coordinate_range(con.independent)
+        )
+
+    def set_carrier_armatures(self, compiled: mujoco.MjModel) -> None:
+        """The armature of every carrier joint (:func:`carrier_armature`) on ``compiled``,
+        the model as built."""
+        carried = []
+        for coordinate in self.carried:
+            con = self.coupled[coordinate]
+            a = self.scales.get(con.independent, 1.0)
+            value = Multiplier(con.function, con.scale)
+            lo, hi = sorted(a * v for v in self._coordinate_range(con.independent))
+            carried.append(
+                (coordinate, con.independent, value if a == 1.0 else Rescaled(value, a), (lo, hi))
+            )
+        for joint, armature in carrier_armature(compiled, self.keyframe(compiled), carried).items():
+            self.carried[joint].set("armature", mjcf_numbers(armature))
 
     def _couplers_and_locks(self) -> None:
         for dep, con in self.coupled.items():
@@ -385,19 +447,75 @@ class _Builder(PathBuilder):
                 s2 = self._site(body_elems, con.body2, Transform(np.eye(3), con.p2), f"{name}_2")
                 ET.SubElement(self.equality, "connect", name=name, site1=s1, site2=s2)
                 self.loops.append(f"connect {name}")
+            elif isinstance(con, PointOnLineConstraint):
+                s1 = self._line_slide(body_elems, con, name)
+                s2 = self._site(
+                    body_elems, con.follower, Transform(np.eye(3), con.p_follower), f"{name}_2"
+                )
+                ET.SubElement(self.equality, "connect", name=name, site1=s1, site2=s2)
+                self.loops.append(f"point-on-line {name} (slide {name}-line_slide + connect)")
             elif isinstance(con, WeldConstraint):
                 s1 = self._site(body_elems, con.frame1.body, con.frame1.X_body_frame, f"{name}_1")
                 s2 = self._site(body_elems, con.frame2.body, con.frame2.X_body_frame, f"{name}_2")
                 ET.SubElement(self.equality, "weld", name=name, site1=s1, site2=s2)
                 self.loops.append(f"weld {name}")
 
+    def _line_slide(self, body_elems, con: PointOnLineConstraint, name: str) -> str:
+        """The body ``<name>-line`` at the line's point on the line body, with its slide
+        along the line and the least mass; returns the name of the site at its origin."""
+        body = ET.SubElement(body_elems[con.line_body], "body", name=f"{name}-line")
+        body.set("pos", mjcf_numbers(con.p_line))
+        ET.SubElement(
+            body,
+            "inertial",
+            pos="0 0 0",
+            mass=mjcf_numbers(LEAST_MASS),
+            diaginertia=mjcf_numbers([MIN_MOMENT] * 3),
+        )
+        joint = f"{name}-line_slide"
+        ET.SubElement(
+            body,
+            "joint",
+            name=joint,
+            type="slide",
+            axis=mjcf_numbers(con.direction),
+            group=str(DEPENDENT_GROUP),
+            limited="false",
+        )
+        self.line_slides.append((joint, con))
+        return self._site({name: body}, name, Transform(), f"{name}_1")
+
+    def set_slide_armature(self, compiled: mujoco.MjModel) -> None:
+        """Each line slide's armature: the least moment of the other joints at the default
+        pose (:func:`~tsmc.osim.bodies.least_moment`)."""
+        names = {j for j, _ in self.line_slides}
+        if names:
+            armature = mjcf_numbers(least_moment(compiled, self.keyframe(compiled), names))
+            for elem in self.root.iter("joint"):
+                if elem.get("name") in names:
+                    elem.set("armature", armature)
+
     def keyframe(self, spec_model: mujoco.MjModel) -> np.ndarray:
-        """Default pose: coordinates at their defaults, dependent joints from equalities."""
+        """Default pose: coordinates at their defaults, dependent joints from equalities,
+        each line slide at the projection of its follower point on the line."""
         qpos = spec_model.qpos0.copy()
         for coord in self.model.coordinates:
             jid = mujoco.mj_name2id(spec_model, mujoco.mjtObj.mjOBJ_JOINT, coord.name)
             qpos[spec_model.jnt_qposadr[jid]] = self.scales.get(coord.name, 1.0) * coord.default
-        return complete_qpos(spec_model, qpos)
+        qpos = complete_qpos(spec_model, qpos)
+        if self.line_slides:
+            data = mujoco.MjData(spec_model)
+            data.qpos[:] = qpos
+            mujoco.mj_kinematics(spec_model, data)
+            for joint, con in self.line_slides:
+                jid = mujoco.mj_name2id(spec_model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+                line = body_id(spec_model, con.line_body)
+                follower = body_id(spec_model, con.follower)
+                p_world = data.xpos[follower] + data.xmat[follower].reshape(3, 3) @ con.p_follower
+                R_world_line = data.xmat[line].reshape(3, 3)  # noqa: N806
+                p_line = R_world_line.T @ (p_world - data.xpos[line])
+                qpos[spec_model.jnt_qposadr[jid]] = float(con.direction @ (p_line - con.p_line))
+        return qpos
 
 
 def _compile(root: ET.Element, path: str | Path) -> mujoco.MjModel:
@@ -426,7 +544,11 @@ def convert_osim(path: str | Path, *, lenient: bool = False) -> tuple[str, Conve
     model = read_model(path, lenient=lenient)
     builder = _Builder(model)
     root = builder.build()
-    builder.add_paths(_compile(root, path))
+    first = _compile(root, path)  # armatures change no kinematics: one compile serves
+    builder.set_slide_armature(first)
+    if builder.carried:
+        builder.set_carrier_armatures(first)
+    builder.add_paths(first)
     builder.list_derived()
     if builder.wrapped_moving:
         builder.refit_wrapped_moving(_compile(root, path))
@@ -462,6 +584,7 @@ def convert_osim(path: str | Path, *, lenient: bool = False) -> tuple[str, Conve
         dropped=tuple(builder.dropped),
         total_mass=float(sum(b.mass for b in model.bodies)),
         seconds=time.perf_counter() - start,
+        least_mass=builder.least_mass,
     )
     return xml, report
 

@@ -28,6 +28,7 @@ import numpy as np
 from tsmc.defaults import DEFAULT_FILTER_HZ
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
+from tsmc.io.ignored import OWN_OUTPUT_NAMES, ignored_notes
 from tsmc.io.rra_setup import read_rra_setup
 from tsmc.io.storage import write_storage
 from tsmc.model.coordinates import HINGE, SLIDE
@@ -62,6 +63,7 @@ class RraInputs:
         tasks, actuators, external_loads, constraints: OpenSim files, or ``None``.
         config: Settings.
         com_body_source: Where the adjusted body was named (for the error message).
+        notes: The settings of the setup that tsmc does not apply.
     """
 
     model: Path
@@ -72,6 +74,7 @@ class RraInputs:
     constraints: Path | None
     config: RraConfig
     com_body_source: str
+    notes: tuple[str, ...] = ()
 
 
 def _heaviest_body(model_path: Path) -> str:
@@ -140,7 +143,10 @@ def rra_inputs(
         external_loads=_path(pick(external_loads, None if rra is None
                                   else rra.external_loads_file)),
         constraints=_path(pick(constraints, None if rra is None else rra.constraints_file)),
-        config=config, com_body_source=source)
+        config=config, com_body_source=source,
+        notes=() if rra is None else ignored_notes(rra.source, rra.ignored) + ignored_notes(
+            rra.source, ("output_model_file",) if rra.output_model_file else (),
+            reason=OWN_OUTPUT_NAMES))
 
 
 def _path(value: str | Path | None) -> Path | None:
@@ -222,25 +228,36 @@ def run_rra(inputs: RraInputs) -> RraRun:
                 "motion": inputs.motion.name}
     result = RraResult(run, problem.cmc.actuators, coordinates, tracked, adjustment,
                        config.apply_mass_changes, config.filter_hz, config.time_window,
-                       timings, metadata)
+                       timings, metadata,
+                       notes=inputs.notes + (() if problem.cmc.loads is None
+                                             else problem.cmc.loads.notes))
     return RraRun(result, inputs, osim_text, mjcf_text, started)
 
 
-def output_paths(run: RraRun, outdir: str | Path, *, trial: str | None = None
+def output_names(trial: str, outdir: str | Path, *, mjcf: bool, osim: bool
                  ) -> dict[str, Path]:
-    """The files :func:`write_rra` writes, in its order."""
+    """The files :func:`write_rra` writes for ``trial`` into ``outdir``, in its order;
+    ``mjcf``: with the adjusted model (a body was adjusted), ``osim``: also as ``.osim``
+    (the model was one)."""
     outdir = Path(outdir)
-    trial = trial or trial_name(run.inputs.motion)
     paths = {"kinematics_q": outdir / f"{trial}_rra_kinematics_q.sto",
              "actuation_force": outdir / f"{trial}_actuation_force.sto",
              "avg_residuals": outdir / f"{trial}_avg_residuals.txt"}
-    if run.adjusted_osim is not None:
+    if osim:
         paths["adjusted_osim"] = outdir / f"{trial}_adjusted_model.osim"
-    if run.adjusted_mjcf is not None:
+    if mjcf:
         paths["adjusted_mjcf"] = outdir / f"{trial}_adjusted_model.xml"
     paths["summary"] = outdir / f"{trial}_summary.json"
     paths["report"] = outdir / f"{trial}_report.md"
     return paths
+
+
+def output_paths(run: RraRun, outdir: str | Path, *, trial: str | None = None
+                 ) -> dict[str, Path]:
+    """The files :func:`write_rra` writes, in its order (:func:`output_names`)."""
+    return output_names(trial or trial_name(run.inputs.motion), outdir,
+                        mjcf=run.adjusted_mjcf is not None,
+                        osim=run.adjusted_osim is not None)
 
 
 def write_rra(run: RraRun, outdir: str | Path, *, trial: str | None = None) -> dict:

@@ -13,6 +13,7 @@ are those of inverse dynamics (:mod:`tsmc.pipelines.inverse_dynamics.motion`).
 from __future__ import annotations
 
 import json
+import math
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ from numpy.typing import NDArray
 from tsmc.errors import InputError
 from tsmc.io.atomic import atomic_text, output_set
 from tsmc.io.dynamics_setup import read_so_setup
+from tsmc.io.ignored import notes_section
 from tsmc.io.setups import read_actuator_set
 from tsmc.io.storage import resolve_format, write_storage
 from tsmc.muscles.muscle_set import MuscleSet
@@ -39,6 +41,7 @@ from tsmc.pipelines.static_optimization.frames import (
     solve_frames,
 )
 from tsmc.plant.mujoco_compat import object_names
+from tsmc.reports.quality import quality, quality_payload, report_lines
 
 __all__ = ["SoResult", "output_paths", "static_optimization", "write_static_optimization"]
 
@@ -58,6 +61,10 @@ class SoResult:
         physiology: Whether F_cap has force–length–velocity.
         inputs: ``{name: path}`` of the files read; name: the trial.
         timings: Wall times of the stages [s]; started: ``perf_counter()`` at the start.
+        notes: The settings of the setup and loads files that tsmc does not apply.
+        kinds: ``(k,)`` each actuator's kind (``'coordinate'``, ``'point'``, ``'torque'``);
+            targets: ``(k,)`` its coordinate or body.
+        coordinates: ``(n,)`` the coordinates of ``problems.b``'s columns.
     """
 
     times: NDArray[np.float64]
@@ -73,6 +80,10 @@ class SoResult:
     name: str
     timings: dict[str, float]
     started: float
+    notes: tuple[str, ...] = ()
+    kinds: tuple[str, ...] = ()
+    targets: tuple[str, ...] = ()
+    coordinates: tuple[str, ...] = ()
 
     def tables(self) -> dict[str, pd.DataFrame]:
         """``activation`` (muscle activations, then actuator controls) and ``force``
@@ -84,8 +95,35 @@ class SoResult:
                                            columns=columns),
                 "force": pd.DataFrame(force, index=index, columns=[*columns, *self.load_labels])}
 
+    def residuals_and_reserves(self) -> dict:
+        """The summary keys :mod:`tsmc.reports.quality` reads: the peak |force| of the
+        point actuators (``residual_force_max_N``) and of the torque actuators
+        (``residual_moment_max_Nm``), and the coordinate actuator whose peak |force| is the
+        largest share of the peak |τ_c| of its coordinate (``reserve_share_max``)."""
+        peaks = np.abs(self.solutions.forces[:, len(self.muscles):]).max(axis=0)
+        out: dict = {"residual_force_max_N": {}, "residual_moment_max_Nm": {},
+                     "reserve_share_max": None}
+        best = -1.0
+        for j, (name, kind) in enumerate(zip(self.actuators, self.kinds, strict=True)):
+            if kind == "point":
+                out["residual_force_max_N"][name] = float(peaks[j])
+            elif kind == "torque":
+                out["residual_moment_max_Nm"][name] = float(peaks[j])
+            elif self.targets[j] in self.coordinates:
+                joint = float(np.abs(self.problems.b[:, self.coordinates.index(
+                    self.targets[j])]).max())
+                share = peaks[j] / joint if joint > 0.0 else math.inf
+                if share > best:
+                    best = share
+                    out["reserve_share_max"] = {
+                        "reserve": name, "reserve_max": float(peaks[j]),
+                        "joint_torque_max": joint,
+                        "share": float(share) if math.isfinite(share) else None}
+        return out
+
     def summary(self, wall: float) -> dict:
-        """The ``_summary.json`` content."""
+        """The ``_summary.json`` content; its ``quality`` is
+        :func:`tsmc.reports.quality.quality_payload` of :meth:`residuals_and_reserves`."""
         sol = self.solutions
         m = len(self.muscles)
         failed = [float(t) for t, ok in zip(self.times, sol.converged, strict=True) if not ok]
@@ -101,6 +139,7 @@ class SoResult:
             "activation_range": [float(sol.controls[:, :m].min()),
                                  float(sol.controls[:, :m].max())],
             "inputs": self.inputs, "timings_s": self.timings, "wall_s": wall,
+            "quality": quality_payload(self.residuals_and_reserves()),
         }
 
     def report(self, wall: float) -> str:
@@ -129,6 +168,8 @@ class SoResult:
         for i in np.argsort(-sol.controls[:, :m].max(axis=0))[:10]:
             lines.append(f"| {self.muscles[i]} | {sol.controls[:, i].max():.3f} | "
                          f"{sol.controls[:, i].mean():.3f} |")
+        lines += ["", *report_lines(quality(self.residuals_and_reserves()))]
+        lines += notes_section(self.notes)
         return "\n".join(lines) + "\n"
 
 
@@ -206,7 +247,8 @@ def static_optimization(
     return SoResult(coordinates.times, muscles.names, tuple(s.name for s in specs),
                     problems, solutions, _load_labels(dynamics), lower, upper,
                     use_muscle_physiology, inputs, name, timings,
-                    started)
+                    started, loaded.notes, tuple(s.kind for s in specs),
+                    tuple(s.target for s in specs), tuple(coordinates.names))
 
 
 def output_paths(result: SoResult, outdir: str | Path, *, trial: str | None = None,
