@@ -147,7 +147,7 @@ def task_error_figure(errors: pd.DataFrame, units: Mapping[str, str],
         parts.setdefault(column.split("/")[0], []).append(column)
     kinds = [u for u in ("m", "rad") if any(units.get(p, "m") == u for p in parts)]
     fig, axes = new_figure(1, len(kinds), title=title, panel=(6.0, 3.0), sharex=False,
-                           margins={"wspace": 1.0})
+                           margins={"wspace": 1.0, "left": 1.0})
     for ax, unit in zip(axes, kinds, strict=True):
         scale, shown = (180.0 / math.pi, "deg") if unit == "rad" else (1e3, "mm")
         names = [p for p in parts if units.get(p, "m") == unit]
