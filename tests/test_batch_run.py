@@ -91,6 +91,16 @@ def _comparable(out: Path) -> dict[str, object]:
     return found
 
 
+def _same_files(out: Path, single: Path) -> dict[str, object]:
+    """Assert that the batch folder ``out`` holds exactly the files of the single commands'
+    folder ``single``, equal (:func:`_comparable`); return the single commands' files."""
+    batch_files, single_files = _comparable(out), _comparable(single)
+    assert sorted(batch_files) == sorted(single_files)
+    for name, value in single_files.items():
+        assert batch_files[name] == value, name
+    return single_files
+
+
 def _statuses(out: Path) -> dict[tuple[str, str, str], str]:
     rows = json.loads((out / "study_summary.json").read_text())
     return {(r["subject"], r["trial"], r["step"]): r["status"] for r in rows}
@@ -298,11 +308,8 @@ cmc = {{ t0 = 0.9, t1 = 1.0 }}
                  str(gait / "subject01_walk1_grf.xml"), "--actuators",
                  str(gait / "gait2354_CMC_Actuators.xml"), "--t0", "0.9", "--t1", "1.0",
                  "-o", str(single / "subject01" / "walk1" / "cmc"), "--quiet"]) == 0
-    batch_files, single_files = _comparable(out), _comparable(single)
-    assert sorted(batch_files) == sorted(single_files)
+    single_files = _same_files(out, single)
     assert any(name.endswith("_controls.sto") for name in single_files)
-    for name, value in single_files.items():
-        assert batch_files[name] == value, name
     log = (out / "subject01" / "walk1" / "cmc.log").read_text().splitlines()[0]
     assert log.startswith("tsmc cmc ") and "--t0 0.9" in log
 
@@ -349,14 +356,11 @@ external_loads = "{loads}"
                  "-o", str(single / "id")]) == 0
     assert main(["so", str(kinematics), "--model", str(adjusted), "--actuators", str(acts),
                  *window, "-o", str(single / "so")]) == 0
-    batch_files, single_files = _comparable(out), _comparable(tmp_path / "single")
-    assert sorted(batch_files) == sorted(single_files)
+    single_files = _same_files(out, tmp_path / "single")
     for name in ("cmc/subject01_walk1_ik_rra_kinematics_q_controls.sto",
                  "id/subject01_walk1_ik_rra_kinematics_q_inverse_dynamics.sto",
                  "so/subject01_walk1_ik_rra_kinematics_q_StaticOptimization_activation.sto"):
         assert f"subject01/walk1/{name}" in single_files, sorted(single_files)
-    for name, value in single_files.items():
-        assert batch_files[name] == value, name
     for step in ("cmc", "id", "so"):
         log = (out / "subject01" / "walk1" / f"{step}.log").read_text().splitlines()[0]
         assert f"--model {out}/subject01/walk1/rra/subject01_walk1_ik_adjusted_model.osim" \
@@ -391,11 +395,7 @@ motion = "{motion}"
     assert main(["id", str(motion), "--model", str(model), "--t0", "0.9", "--t1", "1.0",
                  "--external-loads", str(single / "c3d" / "walking2_grf.xml"),
                  "-o", str(single / "id"), "--quiet"]) == 0
-    batch_files, single_files = _comparable(out), _comparable(tmp_path / "single")
-    assert sorted(batch_files) == sorted(single_files)
-    assert "s/walking2/c3d/walking2.trc" in single_files
-    for name, value in single_files.items():
-        assert batch_files[name] == value, name
+    assert "s/walking2/c3d/walking2.trc" in _same_files(out, tmp_path / "single")
     log = (out / "s" / "walking2" / "id.log").read_text().splitlines()[0]
     assert f"--external-loads {out}/s/walking2/c3d/walking2_grf.xml" in log, log
 
@@ -426,10 +426,7 @@ markers = "{gait}/subject01_walk1.trc"
                  str(single / "scale" / "subject01_simbody.xml"), "--setup",
                  str(gait / "subject01_Setup_IK.xml"), "--t0", "0.5", "--t1", "0.7",
                  "-o", str(single / "walk1" / "ik"), "--quiet"]) == 0
-    batch_files, single_files = _comparable(out), _comparable(tmp_path / "single")
-    assert sorted(batch_files) == sorted(single_files)
-    for name, value in single_files.items():
-        assert batch_files[name] == value, name
+    _same_files(out, tmp_path / "single")
     rows = json.loads((out / "study_summary.json").read_text())
     assert [(r["trial"], r["step"], r["status"]) for r in rows] == [
         ("", "scale", "ok"), ("walk1", "ik", "ok")]
