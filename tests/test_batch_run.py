@@ -212,8 +212,18 @@ def _wait_for(condition, timeout: float = 60.0) -> None:
 
 
 def _entries(out: Path) -> set[tuple[str, ...]]:
+    """The manifest's entries, read while a worker may be making and removing staging
+    folders (``os.walk`` skips a folder that vanishes under it; ``rglob`` raises)."""
     folder = out / MANIFEST_FOLDER
-    return {p.relative_to(folder).with_suffix("").parts for p in folder.rglob("*.json")}
+    return {(Path(root) / name).relative_to(folder).with_suffix("").parts
+            for root, dirs, files in os.walk(folder)
+            if STAGING_PREFIX not in root for name in files if name.endswith(".json")}
+
+
+def _staging_folders(out: Path) -> list[Path]:
+    """The staging folders below ``out`` (read as :func:`_entries` reads)."""
+    return [Path(root) / name for root, dirs, _ in os.walk(out) for name in dirs
+            if name.startswith(STAGING_PREFIX)]
 
 
 KILL_STUDY = """\
@@ -236,7 +246,7 @@ def test_a_killed_run_resumes_with_only_the_unfinished_steps(tmp_path, sig):
     process.communicate(timeout=60)
     assert process.returncode == (143 if sig == signal.SIGTERM else -signal.SIGKILL)
     # the worker ends when its batch does, rolling back the step it was writing
-    _wait_for(lambda: not list(out.rglob(f"{STAGING_PREFIX}*")))
+    _wait_for(lambda: not _staging_folders(out))
     time.sleep(0.5)
     done = _entries(out)
     assert done and len(done) < 4

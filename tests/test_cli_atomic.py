@@ -271,3 +271,41 @@ def test_real_sigterm_during_a_gait_cmc_leaves_nothing(data_dir, tmp_path):
     err = "".join(line for line in err.splitlines(True) if not line.startswith("import time:"))
     assert (process.returncode, err) == (143, "tsmc: interrupted\n")
     assert _snapshot(out) == {"keep.txt": b"earlier file"}
+
+
+class _Stop(BaseException):
+    pass
+
+
+def _stop(signum, frame):
+    raise _Stop
+
+
+@pytest.mark.parametrize("where", ["tempfile.mkdtemp", "shutil.rmtree"])
+def test_a_signal_while_a_staging_folder_is_made_or_removed_leaves_none(
+        where, tmp_path, monkeypatch):
+    # SIGTERM lands just after the staging folder exists (mkdtemp) or just before it goes
+    # (rmtree): held, it is delivered once the folder is recorded or removed
+    module, name = where.split(".")
+    real = getattr(getattr(atomic, module), name)
+
+    def signalled(*args, **kwargs):
+        if name == "rmtree":
+            os.kill(os.getpid(), signal.SIGTERM)
+        result = real(*args, **kwargs)
+        if name == "mkdtemp":
+            os.kill(os.getpid(), signal.SIGTERM)
+        return result
+
+    monkeypatch.setattr(getattr(atomic, module), name, signalled)
+    previous = signal.signal(signal.SIGTERM, _stop)
+    try:
+        with pytest.raises(_Stop):
+            with atomic_text(tmp_path / "out" / "a.txt") as handle:
+                handle.write("a")
+                if name == "rmtree":
+                    raise ValueError("a writer that fails: its set is discarded")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert not (tmp_path / "out").exists()
+    assert list(tmp_path.iterdir()) == []

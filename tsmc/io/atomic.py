@@ -8,9 +8,10 @@ without an exception, :meth:`OutputSet.publish` moves the files into place one b
 copied) into the staging folder. An exception while writing or publishing, including
 ``KeyboardInterrupt`` and the CLI's SIGTERM exception, restores the previous state: files
 that did not exist are removed, replaced files are put back, folders the set created are
-removed, and the staging folders always go. SIGINT and SIGTERM arriving while files are
-being published or put back are held until that step ends (in the main thread), so that
-they cannot cut a rollback short; then the set is rolled back and the signal delivered.
+removed, and the staging folders always go. SIGINT and SIGTERM arriving while a staging
+folder is made or removed, or while files are published or put back, are held until that
+step ends (in the main thread), so that they cannot leave a folder unrecorded or cut a
+rollback short; then the set is rolled back and the signal delivered.
 
 A writer used outside any :func:`output_set` is its own one-file set. Sets nest: an inner
 :func:`output_set` joins the outer one, which publishes everything at its end.
@@ -54,15 +55,16 @@ class OutputSet:
         target = Path(os.path.abspath(target))
         folder = target.parent
         if folder not in self._staging:
-            missing = [p for p in (folder, *folder.parents) if not p.exists()]
-            for path in reversed(missing):
-                with contextlib.suppress(FileExistsError):
-                    path.mkdir()
-                    self._created.append(path)
-            staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=folder))
-            (staging / "new").mkdir()
-            (staging / "old").mkdir()
-            self._staging[folder] = staging
+            with _signals_held():  # a folder made is a folder recorded, for discard
+                missing = [p for p in (folder, *folder.parents) if not p.exists()]
+                for path in reversed(missing):
+                    with contextlib.suppress(FileExistsError):
+                        path.mkdir()
+                        self._created.append(path)
+                staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=folder))
+                self._staging[folder] = staging
+                (staging / "new").mkdir()
+                (staging / "old").mkdir()
         staged = self._staging[folder] / "new" / target.name
         self._staged.pop(target, None)  # written again: publish in the new order
         self._staged[target] = staged
@@ -96,14 +98,15 @@ class OutputSet:
 
     def discard(self) -> None:
         """Remove the staging folders and the folders created for the outputs (if empty)."""
-        for staging in self._staging.values():
-            shutil.rmtree(staging, ignore_errors=True)
-        self._staging.clear()
-        self._staged.clear()
-        for path in reversed(self._created):
-            with contextlib.suppress(OSError):
-                path.rmdir()
-        self._created.clear()
+        with _signals_held():  # a signal cannot leave half a staging folder behind
+            for staging in self._staging.values():
+                shutil.rmtree(staging, ignore_errors=True)
+            self._staging.clear()
+            self._staged.clear()
+            for path in reversed(self._created):
+                with contextlib.suppress(OSError):
+                    path.rmdir()
+            self._created.clear()
 
 
 @contextlib.contextmanager
