@@ -214,3 +214,18 @@ def test_trials_are_handed_out_costliest_first(folder, tmp_path):
     assert [work[k]["trial"] for k in longest_first(work)] == ["a", "b", "d", "c"]
     costs = [estimated_cost(w["steps"]) for w in work]
     assert costs[0] == pytest.approx(costs[1]) and costs[0] > costs[3] > costs[2] > 0
+
+
+def test_a_larger_model_costs_more_by_its_coordinates(tmp_path):
+    """Trials that differ only in their model's size: the cost scales with its number of
+    coordinates (6 of the gait model's 23 here), so the big model's trials go first."""
+    small, big = tmp_path / "pelvis.osim", tmp_path / "full.osim"
+    small.write_text("".join(f'<Coordinate name="q{k}"/>' for k in range(6)))
+    big.write_text("".join(f'<Coordinate name="q{k}"/>' for k in range(23)))
+    steps = {path: [{"name": "ik", "argv": ["--model", str(path), "--t0", "0", "--t1", "1"]}]
+             for path in (small, big, tmp_path / "missing.osim")}
+    costs = {path.name: estimated_cost(s) for path, s in steps.items()}
+    assert costs["pelvis.osim"] == pytest.approx(costs["full.osim"] * 6 / 23)
+    assert costs["missing.osim"] == pytest.approx(costs["full.osim"])  # unknown: full size
+    work = [{"steps": steps[small]}, {"steps": steps[big]}]
+    assert longest_first(work) == [1, 0]

@@ -24,6 +24,7 @@ subject's ScaleTool setup: every trial step that takes a model takes the scaled 
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import shlex
 from collections.abc import Callable, Mapping
@@ -296,17 +297,39 @@ def _option_value(argv: list[str], option: str) -> float | None:
         return None
 
 
+GAIT_COORDINATES = 23
+"""Coordinates of the gait model that :attr:`StepKind.cost_s` is given for (gait2354)."""
+
+
+@functools.lru_cache(maxsize=256)
+def _model_size(path: str) -> float:
+    """The coordinates of the model at ``path`` over :data:`GAIT_COORDINATES` (its
+    ``<Coordinate`` elements, or an MJCF's ``<joint`` elements); 1 if it cannot be read."""
+    try:
+        text = Path(path).read_bytes()
+    except OSError:
+        return 1.0
+    count = text.count(b"<Coordinate ") + text.count(b"<Coordinate>") or text.count(b"<joint")
+    return count / GAIT_COORDINATES if count else 1.0
+
+
 def estimated_cost(steps: list[dict]) -> float:
-    """A trial's rough cost [CPU s]: Σ over its steps of ``cost_s`` × the step's time range.
+    """A trial's rough cost [CPU s]: Σ over its steps of ``cost_s`` × the step's time range
+    × the size of its ``--model`` (:func:`_model_size`: a pelvis-only model of 6
+    coordinates tracks its markers about six times faster than the full gait model).
 
     ``steps`` are a task's steps (``name``, ``argv``); a step without both ``--t0`` and
-    ``--t1`` counts as one second of motion.
+    ``--t1`` counts as one second of motion, a step without ``--model`` (it takes an
+    earlier step's) as a model of the gait model's size.
     """
     total = 0.0
     for step in steps:
-        t0, t1 = (_option_value(step["argv"], o) for o in ("--t0", "--t1"))
+        argv = step["argv"]
+        t0, t1 = (_option_value(argv, o) for o in ("--t0", "--t1"))
         seconds = t1 - t0 if t0 is not None and t1 is not None and t1 > t0 else 1.0
-        total += (STEPS.get(step["name"]) or SUBJECT_STEPS[step["name"]]).cost_s * seconds
+        models = [argv[k + 1] for k in range(len(argv) - 1) if argv[k] == "--model"]
+        size = _model_size(models[-1]) if models else 1.0
+        total += (STEPS.get(step["name"]) or SUBJECT_STEPS[step["name"]]).cost_s * seconds * size
     return total
 
 
