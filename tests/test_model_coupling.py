@@ -1,8 +1,9 @@
 """The joint-equality polynomial and the coupling built on it (:mod:`tsmc.model.coupling`).
 
 ``P``, ``P′`` and ``P″`` are checked against :mod:`numpy.polynomial`; the coupling
-``q(u)``/``G`` of :class:`Coupling` against finite differences and against the joint rows
-of :class:`tsmc.plant.Plant` (``φ = 0`` and ``J_c G = 0`` on the manifold).
+``q(u)``/``G``/``q̈`` of :class:`Coupling` against finite differences and against the joint
+rows of :class:`tsmc.plant.Plant` (``φ = 0``, ``J_c G = 0`` and ``J_c q̈ = b`` on the
+manifold).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 from numpy.polynomial import polynomial as npoly
+from numpy.typing import NDArray
 
 from tsmc.model.coupling import (
     Coupling,
@@ -87,6 +89,37 @@ def test_coupling_is_exact_and_its_matrix_is_the_derivative():
         fd = (coupling.complete(up) - coupling.complete(down)) / (2 * h)
         np.testing.assert_allclose(G[:, 0], fd, rtol=1e-8, atol=1e-9)
         assert not np.isnan(G).any()
+
+
+def test_accelerations_meet_the_constraint_rows_and_finite_differences():
+    """Along a path a(t), the dependent accelerations of ``accelerations`` equal the second
+    central difference of the completed pose and satisfy J_c q̈ = b; a batch equals the
+    frames one by one."""
+    plant = Plant.from_xml_string(CHAIN_MJCF)
+    model = plant.model
+    coupling = Coupling(model)
+    rng = np.random.default_rng(10)
+    a0, v0, acc0 = (rng.uniform(-1.0, 1.0, size=5) for _ in range(3))
+    h = 1e-4
+
+    def pose(s: NDArray[np.float64]) -> NDArray[np.float64]:
+        batch = np.tile(model.qpos0, (s.size, 1))
+        batch[:, 0] = a0 + v0 * s + 0.5 * acc0 * s * s
+        return coupling.complete(batch)
+
+    zero = np.zeros(5)
+    poses = pose(zero)
+    qvel = np.einsum("fvn,fn->fv", coupling.matrix(poses), v0[:, None])
+    qacc = np.zeros((5, model.nv))
+    qacc[:, 0] = acc0
+    qacc = coupling.accelerations(poses, qvel, qacc)
+    fd = (pose(zero - h) - 2.0 * poses + pose(zero + h)) / h**2
+    np.testing.assert_allclose(qacc, fd, rtol=1e-5, atol=1e-6)
+    assert not np.isnan(qacc).any()
+    for k in range(5):
+        assert coupling.accelerations(poses[k], qvel[k], qacc[k]).tolist() == qacc[k].tolist()
+        plant.set_state(poses[k], qvel[k])
+        np.testing.assert_allclose(plant.J_c @ qacc[k], plant.b, rtol=1e-12, atol=1e-12)
 
 
 def test_driving_joint_follows_the_chain_of_equalities():

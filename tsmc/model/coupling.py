@@ -259,6 +259,40 @@ class Coupling:
             rows[d1] = slope * rows[d2]
         return G
 
+    def accelerations(self, qpos: ArrayLike, qvel: ArrayLike, qacc: ArrayLike
+                      ) -> NDArray[np.float64]:
+        """``qacc`` (…, nv) with every joint set by a joint equality recomputed from it.
+
+        Differentiating ``y = y0 + P(x)`` twice in time gives ``ÿ = P′(x) ẍ + P″(x) ẋ²``
+        (:func:`polynomial_slope`, :func:`polynomial_curvature`, or ``F′``, ``F″`` with a
+        recorded function; a constant's ÿ = 0), evaluated drivers first, so the result
+        satisfies the equality rows ``J_c q̈ = b`` of :class:`tsmc.plant.Plant`.
+
+        Args:
+            qpos: ``(…, nq)`` completed poses (:meth:`complete`) [rad, m].
+            qvel: ``(…, nv)`` speeds that satisfy the equalities (``G q̇_ind``).
+            qacc: ``(…, nv)`` accelerations; the dependent entries are overwritten.
+
+        Returns:
+            A new array, the shape of ``qacc`` [rad/s², m/s²].
+        """
+        out = np.array(qacc, dtype=np.float64, copy=True)
+        q = np.moveaxis(np.asarray(qpos, dtype=np.float64), -1, 0)
+        v = np.moveaxis(np.asarray(qvel, dtype=np.float64), -1, 0)
+        a = np.moveaxis(out, -1, 0)  # a view: a[d] is the batch's (…,) of DoF d
+        q0 = self._qpos0
+        for _, d1, a2, d2, c, function in self._rows:
+            if a2 < 0:
+                a[d1] = 0.0
+                continue
+            x = q[a2] - q0[a2]
+            if function is None:
+                slope, curvature = polynomial_slope(c, x), polynomial_curvature(c, x)
+            else:
+                _, slope, curvature = function.derivatives(x)
+            a[d1] = slope * a[d2] + curvature * v[d2] ** 2
+        return out
+
 
 def complete_qpos(model: mujoco.MjModel, qpos: NDArray[np.float64]) -> NDArray[np.float64]:
     """``qpos`` (nq,) with every joint set by a joint equality recomputed from it.

@@ -16,8 +16,9 @@ every sample time of the window are the spline's value and derivatives.
 
 **Dynamics.** At each frame the dependent joints follow from the coordinates,
 q̇ = G q̇_c with G = ∂q/∂q_c (:meth:`Coupling.matrix`), the dependent accelerations from
-the equality rows J_c q̈ = b (:attr:`tsmc.plant.Plant.b`), and the coordinates'
-generalized forces are
+the equalities differentiated twice (:meth:`Coupling.accelerations`, which meets the
+equality rows J_c q̈ = b of :attr:`tsmc.plant.Plant.b`), all frames at once, and the
+coordinates' generalized forces are
 
     τ_c = Gᵀ (M q̈ + f − τ_e),
 
@@ -201,36 +202,35 @@ class MotionDynamics:
         where = {int(d): i for i, d in enumerate(ind)}
         self._columns = np.array([where[int(d)] for d in self._dofs], dtype=np.int64)
         self._scale = self._coupling.scale[self._columns]
-        self._dep = np.setdiff1d(np.arange(model.nv), ind)
+        dependent = model.nv - ind.size
         plant.set_state(default_qpos(model), np.zeros(model.nv))
-        if plant.nc != self._dep.size:
+        if plant.nc != dependent:
             raise InputError("inverse dynamics supports joint equalities (derived joints and "
                              f"coordinate couplers) only; the model has {plant.nc} constraint "
-                             f"rows for {self._dep.size} dependent joints (closed loops)")
-        self._ind = ind
+                             f"rows for {dependent} dependent joints (closed loops)")
         poses = np.tile(default_qpos(model), (motion.times.size, 1))
         poses[:, self._qpos] = self._scale * motion.q
         self._poses = self._coupling.complete(poses)  # (F, nq), every frame at once
         self._G = self._coupling.matrix(self._poses)[:, :, self._columns]  # (F, nv, n)
+        self._qvel = np.einsum("fvn,fn->fv", self._G, motion.qd)
+        qacc = np.zeros((motion.times.size, model.nv))
+        qacc[:, self._dofs] = self._scale * motion.qdd
+        self._qacc = self._coupling.accelerations(self._poses, self._qvel, qacc)
         self._samples = None if loads is None else loads.samples(motion.times)
         self.G = np.zeros((model.nv, len(motion.names)))
         self.wrenches: list = []
 
     def at(self, k: int) -> NDArray[np.float64]:
         """``(n,)`` τ_c [N m, N] at frame k; the plant is left at the frame's state."""
-        plant, motion = self.plant, self.motion
-        G = self._G[k]  # noqa: N806 - the symbol
-        plant.set_state(self._poses[k], G @ motion.qd[k])
-        qdd = np.zeros(plant.nv)
-        qdd[self._dofs] = self._scale * motion.qdd[k]
-        if self._dep.size:
-            J = plant.J_c  # noqa: N806
-            qdd[self._dep] = np.linalg.solve(J[:, self._dep],
-                                             plant.b - J[:, self._ind] @ qdd[self._ind])
-        tau = plant.M @ qdd + plant.f
+        plant = self.plant
+        data = plant.data  # the motion's frames are finite: written without re-checking
+        data.qpos[:] = self._poses[k]
+        data.qvel[:] = self._qvel[k]
+        plant.update()
+        tau = plant.M @ self._qacc[k] + plant.f
         self.wrenches = [] if self.loads is None else self.loads.wrenches(
-            plant, float(motion.times[k]), sampled=self._samples[k])
+            plant, float(self.motion.times[k]), sampled=self._samples[k])
         for body, force, torque, point in self.wrenches:
             tau -= plant.wrench_to_generalized(body, force=force, torque=torque, point=point)
-        self.G = G
-        return G.T @ tau
+        self.G = self._G[k]
+        return self.G.T @ tau
