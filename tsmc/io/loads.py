@@ -293,13 +293,15 @@ def _spec(doc: XmlDocument, node: ET.Element) -> ExternalForceSpec:
 
 
 def _columns(
-    data: pd.DataFrame, header: StorageHeader, identifier: str, datafile: Path, owner: str
+    data: pd.DataFrame, header: StorageHeader, identifier: str, datafile: Path, owner: str,
+    where: dict[str, int], table: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    """(T, 3) columns ``identifier + x/y/z`` of ``data``; zeros for an empty identifier."""
+    """(T, 3) columns ``identifier + x/y/z`` of ``data``; zeros for an empty identifier.
+    ``where`` maps each label to its column of ``table``, the values of ``data``."""
     if not identifier:
         return np.zeros((len(data.index), 3))
     names = [identifier + axis for axis in _AXES]
-    missing = [c for c in names if c not in data.columns]
+    missing = [c for c in names if c not in where]
     if missing:
         shown = ", ".join(map(str, data.columns[:40])) + (", ..." if data.shape[1] > 40 else "")
         raise FileFormatError(
@@ -308,7 +310,7 @@ def _columns(
             f"columns: {shown}",
             line=header.first_data_line - 1,
         )
-    values = data[names].to_numpy(dtype=np.float64)
+    values = table[:, [where[c] for c in names]]
     bad = np.nonzero(~(np.abs(values) <= MAGNITUDE_LIMIT))  # NaN, or implausibly large
     if bad[0].size:
         row, col = int(bad[0][0]), int(bad[1][0])
@@ -319,13 +321,14 @@ def _columns(
             datafile,
             f"{owner}: column '{names[col]}' has {what}",
             line=header.first_data_line + row,
-            column=int(data.columns.get_loc(names[col])) + 2,
+            column=where[names[col]] + 2,
         )
     return values
 
 
 def read_external_loads(
-    path: str | Path, *, datafile: str | Path | None = None, lowpass_hz: float | None = None
+    path: str | Path, *, datafile: str | Path | None = None, lowpass_hz: float | None = None,
+    window: tuple[float, float] | None = None,
 ) -> ExternalLoads:
     """Read an OpenSim ``ExternalLoads`` XML file and the storage file it names.
 
@@ -336,9 +339,13 @@ def read_external_loads(
             folder, as any argument).
         lowpass_hz: when given, force, point and torque are filtered with :func:`lowpass`
             at this cutoff [Hz] (4th-order zero-lag Butterworth).
+        window: ``(t0, t1)`` [s] the loads are wanted in: only the data rows that
+            :meth:`ExternalForceSeries.at` reads there are kept and checked
+            (``read_storage(window=...)``); ignored with ``lowpass_hz``, whose filter
+            needs every sample.
 
     Returns:
-        The forces with their samples (T = rows of the data file).
+        The forces with their samples (T = rows of the data file, or those kept).
 
     Raises:
         FileFormatError: malformed XML or data, missing elements or columns (see
@@ -374,8 +381,11 @@ def read_external_loads(
             )
     else:
         source = Path(datafile)
-    data, header = read_storage(source, to_radians=False)
+    data, header = read_storage(source, to_radians=False,
+                                window=None if lowpass_hz is not None else window)
     times = data.index.to_numpy(dtype=np.float64)
+    where = {str(label): k for k, label in enumerate(data.columns)}
+    table = data.to_numpy(dtype=np.float64)
     steps = np.diff(times)
     if times.size == 0 or np.any(steps <= 0.0):
         row = int(np.argmax(steps <= 0.0)) + 1 if times.size else 0
@@ -387,7 +397,7 @@ def read_external_loads(
     for spec in specs:
         owner = f"ExternalForce '{spec.name}' of {path.name}"
         force, point, torque = (
-            _columns(data, header, ident, source, owner)
+            _columns(data, header, ident, source, owner, where, table)
             for ident in (spec.force_identifier, spec.point_identifier, spec.torque_identifier)
         )
         if lowpass_hz is not None:

@@ -170,6 +170,7 @@ def read_storage(
     rotational: Rotational = None,
     to_radians: bool = True,
     format: str | None = None,
+    window: tuple[float, float] | None = None,
 ) -> tuple[pd.DataFrame, StorageHeader]:
     """Read an OpenSim ``.sto``/``.mot`` file or a CSV file with a ``time`` column.
 
@@ -189,6 +190,10 @@ def read_storage(
         to_radians: convert rotational columns of a file in degrees (see Units).
         format: ``'sto'``, ``'csv'`` or ``None`` (from the extension, see
             :func:`resolve_format`).
+        window: ``(t0, t1)`` [s]: return only the rows that linear interpolation inside
+            it reads, with two rows to spare on each side (the other rows' times and
+            field counts are checked, their cells not read; ``header.first_data_line`` is the first
+            returned row's line). ``None``: every row.
 
     Returns:
         ``(data, header)``: ``data`` is indexed by time [s] (float index named ``time``),
@@ -203,7 +208,7 @@ def read_storage(
     fmt = resolve_format(path, format)
     text = read_text(path)
     parse = parse_csv if fmt == "csv" else parse_sto
-    header, labels, times, values = parse(text, path)
+    header, labels, times, values = parse(text, path, window=window)
     matrix = np.array(values, dtype=np.float64)  # contiguous, owned by the frame
     if header.in_degrees and to_radians and rotational is not None:
         mask = np.array(_rotational_mask(labels[1:], rotational), dtype=bool)

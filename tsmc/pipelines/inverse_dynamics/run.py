@@ -167,8 +167,9 @@ def load_inputs(spec: IdSetup | SoSetup | None, *, model: str | Path | None,
     mj = load_model_any(Path(model))
     names = model_coordinates(mj, model)
     coordinates = read_motion(motion, mj, names, filter_hz=filter_hz, t0=t0, t1=t1)
-    loads = (None if external_loads is None
-             else apply_external_loads(mj, read_external_loads(external_loads)))
+    window = (float(coordinates.times[0]), float(coordinates.times[-1]))
+    loads = (None if external_loads is None else apply_external_loads(
+        mj, read_external_loads(external_loads, window=window)))
     files = {"model": str(model), "motion": str(motion)}
     if external_loads is not None:
         files["external_loads"] = str(external_loads)
