@@ -1,7 +1,7 @@
 """Reading a storage file in a time window (``read_storage(window=...)``,
 ``read_external_loads(window=...)``): the rows kept are those of the whole file, the
-interpolated loads are the same bits, and malformed rows are reported as without a window
-where the window reads them."""
+interpolated loads are the same bits, malformed rows are reported as without a window where
+the window reads them, and the times and the row count hold outside it."""
 
 from __future__ import annotations
 
@@ -52,13 +52,15 @@ def test_every_shared_file_in_a_window_is_the_slice_of_the_whole(data_dir):
             assert part_header.metadata == header.metadata, path
 
 
-def test_a_bad_cell_is_reported_where_the_window_reads_it(tmp_path):
+@pytest.mark.parametrize(("cell", "match"), [("x", r":43:3: column 3"),
+                                             ("20\t40", r":43: row has 4 fields")])
+def test_a_bad_row_is_reported_where_the_window_reads_it(tmp_path, cell, match):
     path = tmp_path / "w.sto"
-    path.write_text(_text(bad_row=35))
+    path.write_text(_text(bad_row=35, cell=cell))
     data, header = read_storage(path, window=(0.5, 1.5))  # rows 3..17 are kept
     assert data.index[0] == pytest.approx(0.3) and data.index[-1] == pytest.approx(1.7)
     assert header.first_data_line == 8 + 3
-    with pytest.raises(FileFormatError, match=r":43:3: column 3") as whole:
+    with pytest.raises(FileFormatError, match=match) as whole:
         read_storage(path)
     with pytest.raises(FileFormatError) as windowed:
         read_storage(path, window=(3.3, 3.6))
@@ -71,10 +73,9 @@ def test_a_bad_cell_is_reported_where_the_window_reads_it(tmp_path):
         (_text().replace("3.0\t30", "2.0\t30"), r":38:1: time 2\.0 is before the previous"),
         (_text().replace("nRows=40", "nRows=41"), r"nRows=41 but the file has 40"),
         (_text().replace("3.0\t30\t60\n", "\n3.0\t30\t60\n"), r"blank line"),
-        (_text().replace("3.0\t30\t60", "3.0\t30"), r":38: row has 2 fields, expected 3"),
     ],
 )
-def test_time_order_and_row_count_hold_outside_the_window(tmp_path, text, match):
+def test_times_and_row_count_hold_outside_the_window(tmp_path, text, match):
     path = tmp_path / "w.sto"
     path.write_text(text)
     with pytest.raises(FileFormatError, match=match):
@@ -93,3 +94,13 @@ def test_windowed_loads_interpolate_to_the_same_bits(data_dir):
         assert a.at(1.6)[0].tobytes() == b.at(1.6)[0].tobytes()
     filtered = read_external_loads(xml, lowpass_hz=20.0, window=(0.4, 1.6))
     assert filtered.forces[0].time.size == whole.forces[0].time.size
+
+
+def test_csv_in_a_window_is_the_slice_of_the_whole(tmp_path):
+    path = tmp_path / "w.csv"
+    path.write_text("time,a,b\n" + "".join(f"{0.1 * k:.1f},{k},{2 * k}\n" for k in range(40)))
+    whole, _ = read_storage(path)
+    part, header = read_storage(path, window=(1.05, 2.0))  # rows 8..22
+    assert part.index.tolist() == whole.index[8:23].tolist()
+    assert np.array_equal(part.to_numpy(), whole.to_numpy()[8:23])
+    assert header.first_data_line == 2 + 8

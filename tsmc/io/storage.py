@@ -191,8 +191,8 @@ def read_storage(
         format: ``'sto'``, ``'csv'`` or ``None`` (from the extension, see
             :func:`resolve_format`).
         window: ``(t0, t1)`` [s]: return only the rows that linear interpolation inside
-            it reads, with two rows to spare on each side (the other rows' times and
-            field counts are checked, their cells not read; ``header.first_data_line`` is the first
+            it reads, with two rows to spare on each side (the other rows' times are
+            checked, their other cells not read; ``header.first_data_line`` is the first
             returned row's line). ``None``: every row.
 
     Returns:

@@ -28,8 +28,8 @@ by any whitespace. Choices where real files or OpenSim leave room:
 
 Every violation raises :class:`~tsmc.errors.FileFormatError` naming the file and the
 1-based line (and column, for a cell or label). A reader given a time window (a consumer
-that interpolates inside it) reads only each row's time and number of fields outside the
-window, so the rules on cells hold for the rows it returns.
+that interpolates inside it) reads only each row's time outside the window, so the rules
+on rows and cells hold for the rows it returns.
 """
 
 from __future__ import annotations
@@ -236,39 +236,39 @@ def _checked_rows(
     return times, values
 
 
-def _in_window(
-    rows: Sequence[tuple[int, list[str]]], n_labels: int, window: tuple[float, float] | None
-) -> tuple[Sequence[tuple[int, list[str]]], int | None]:
-    """``(rows kept, number of data rows)`` for a time window ``(t0, t1)`` [s].
+def _window_slice(
+    heads: Sequence[list[str]], window: tuple[float, float] | None
+) -> tuple[int, int, int | None]:
+    """``(lo, hi, number of data rows)``: the data rows ``lo:hi`` to read for a time window
+    ``(t0, t1)`` [s], given each row's leading fields (``[]`` for a blank row).
 
     Kept are the rows from two before the last one at or before t0 to two after the first
     one at or after t1 (so linear interpolation anywhere in the window reads the same
-    samples), when every row has ``n_labels`` fields, the times read as finite numbers
-    and do not decrease; otherwise (or without a window) every row, and ``None`` for the count,
-    which :func:`_parse_rows` then checks and counts.
+    samples), when the rows are not blank (but at the end) and their times read as finite
+    numbers that do not decrease; otherwise (or without a window) every row, and ``None``
+    for the count, which :func:`_parse_rows` then checks and counts.
     """
-    end = len(rows)
-    while end and not rows[end - 1][1]:
+    end = len(heads)
+    while end and not heads[end - 1]:
         end -= 1
-    if window is None or any(len(fields) != n_labels for _, fields in rows[:end]):
-        return rows, None
+    if window is None or not all(heads[:end]):
+        return 0, len(heads), None
     try:
-        times = np.fromiter((float(fields[0]) for _, fields in rows[:end]),
-                            dtype=np.float64, count=end)
+        times = np.fromiter((float(h[0]) for h in heads[:end]), dtype=np.float64, count=end)
     except ValueError:
-        return rows, None
+        return 0, len(heads), None
     if not np.all(np.isfinite(times)) or np.any(np.diff(times) < 0.0):
-        return rows, None
+        return 0, len(heads), None
     lo = max(int(np.searchsorted(times, window[0], side="right")) - 3, 0)
     hi = min(int(np.searchsorted(times, window[1], side="left")) + 3, end)
-    return (rows[lo:hi], end) if lo < hi else (rows, None)
+    return (lo, hi, end) if lo < hi else (0, len(heads), None)
 
 
 def parse_sto(
     text: str, path: Path, *, window: tuple[float, float] | None = None
 ) -> tuple[StorageHeader, list[str], NDArray[np.float64], NDArray[np.float64]]:
     """``(header, labels, times (T,) [s], values (T, C))`` of a ``.sto``/``.mot`` text;
-    with a ``window`` only the rows :func:`_in_window` keeps (``first_data_line`` is then
+    with a ``window`` only the rows :func:`_window_slice` keeps (``first_data_line`` is then
     that of the first kept row)."""
     lines = [s.removesuffix("\r") for s in text.split("\n")]
     if not text.strip():
@@ -324,11 +324,13 @@ def parse_sto(
     if end + 1 >= len(lines) or not lines[end + 1].strip():
         raise FileFormatError(path, "no column labels after 'endheader'", line=end + 2)
     labels = _check_read_labels(_split_labels(lines[end + 1]), path, end + 2)
-    first = end + 3
-    rows, count = _in_window(
-        [(first + k, s.split()) for k, s in enumerate(lines[end + 2:])], len(labels), window
+    data = lines[end + 2:]
+    lo, hi, count = (_window_slice([s.split(None, 1) for s in data], window) if window
+                     else (0, len(data), None))
+    first = end + 3 + lo
+    times, values = _parse_rows(
+        [(first + k, s.split()) for k, s in enumerate(data[lo:hi])], labels, path
     )
-    times, values = _parse_rows(rows, labels, path)
     for key, actual in (("nColumns", len(labels)), ("nRows", count or len(times))):
         if key in metadata:
             said = _int_value(path, key, metadata[key], key_line[key])
@@ -345,7 +347,7 @@ def parse_sto(
         metadata=MappingProxyType(metadata),
         comments=tuple(comments),
         format="sto",
-        first_data_line=rows[0][0] if count else first,
+        first_data_line=first,
     )
     return header, labels, times, values
 
@@ -374,14 +376,13 @@ def parse_csv(
                 line=1, column=k,
             )
     labels = _check_read_labels(first, path, 1)
-    rows, count = _in_window(
-        [(line, [] if cells in ([], [""]) else cells) for line, cells in records[1:]],
-        len(labels), window,
-    )
+    rows = [(line, [] if cells in ([], [""]) else cells) for line, cells in records[1:]]
+    lo, hi, _ = _window_slice([cells for _, cells in rows], window)
+    rows = rows[lo:hi]
     times, values = _parse_rows(rows, labels, path)
     header = StorageHeader(
         name="", version=0, in_degrees=False, metadata=MappingProxyType({}), comments=(),
-        format="csv", first_data_line=rows[0][0] if count else 2,
+        format="csv", first_data_line=rows[0][0] if lo else 2,
     )
     return header, labels, times, values
 

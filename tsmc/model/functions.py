@@ -224,7 +224,7 @@ class Knotted(Function):
         return cls(tuple(x.tolist()), tuple(y.tolist()), kind, tuple(m.tolist()))
 
     def derivatives(self, x: ArrayLike) -> Derivatives:
-        xs, ys, ms = (np.asarray(v) for v in (self.x, self.y, self.m))
+        xs, ys, ms = self._arrays
         t = np.asarray(x, dtype=np.float64)
         if xs.size == 1:
             return np.full(t.shape, ys[0]), np.zeros(t.shape), np.zeros(t.shape)
@@ -253,6 +253,11 @@ class Knotted(Function):
         return {"simm": "SimmSpline", "natural": "NaturalCubicSpline"}.get(
             self.kind, "PiecewiseLinearFunction"
         )
+
+    @functools.cached_property
+    def _arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``(x, y, m)`` as arrays, made once for the vectorised evaluations."""
+        return np.asarray(self.x), np.asarray(self.y), np.asarray(self.m)
 
     @functools.cached_property
     def _end_slopes(self) -> tuple[float, float]:

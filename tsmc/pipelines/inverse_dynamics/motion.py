@@ -141,7 +141,8 @@ def read_motion(path: str | Path, model: mujoco.MjModel, names: tuple[str, ...],
         raise InputError(f"{path}: a motion needs 2 or more strictly increasing times")
     given = [n for n in names if n in columns]
     picked = [columns[n] for n in given]
-    chosen = data.iloc[:, picked].to_numpy(dtype=np.float64)
+    table = data.to_numpy(dtype=np.float64)
+    chosen = table[:, picked]
     first_line = header.first_data_line or None
     check_values(path, chosen, [str(data.columns[k]) for k in picked], first_line,
                  gaps="a motion has no gaps (fill them first)", columns=picked)
@@ -149,7 +150,7 @@ def read_motion(path: str | Path, model: mujoco.MjModel, names: tuple[str, ...],
     default = default_qpos(model)
     joints = object_names(model, mujoco.mjtObj.mjOBJ_JOINT)
     values = np.column_stack([
-        data.iloc[:, columns[n]].to_numpy(dtype=np.float64) if n in columns
+        table[:, columns[n]] if n in columns
         else np.full(times.size, default[model.jnt_qposadr[joints.index(n)]])
         for n in names])
     if filter_hz is None:
