@@ -45,7 +45,7 @@ def test_walk1_matches_opensims_inverse_dynamics(walk1, data_dir):
 def test_forces_equal_mj_inverse_with_finite_difference_couplings(data_dir):
     """τ_c = Zᵀ (qfrc_inverse − τ_e): MuJoCo's own inverse dynamics (equalities off), the
     dependent accelerations by central differences of the completed pose along the motion,
-    Z the least-squares null basis of J_c."""
+    Z the least-squares null basis of J_c; ``forces`` equals ``at`` frame by frame."""
     gait = data_dir / "gait2354"
     inputs = load_inputs(None, model=gait / "subject01_simbody.osim",
                          motion=gait / "reference" / "subject01_walk1_ik.mot",
@@ -63,8 +63,10 @@ def test_forces_equal_mj_inverse_with_finite_difference_couplings(data_dir):
     free.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
     data = mujoco.MjData(free)
     h = 1e-4
+    every = dynamics.forces()  # the kinematics-only path of inverse_dynamics
     for k in (0, 20, 41, 72):
         tau = dynamics.at(k)
+        np.testing.assert_allclose(every[k], tau, rtol=1e-10, atol=1e-9)
         q, qd = plant.q, plant.qd
         poses = []
         for s in (-h, 0.0, h):

@@ -45,6 +45,33 @@ def test_mass_matrix_and_bias_forces_match_mj_inverse():
         np.testing.assert_allclose(plant.solve_M(plant.M @ x), x, rtol=1e-9, atol=1e-10)
 
 
+def test_inverse_dynamics_of_the_kinematics_stage_matches_the_full_state():
+    """update_kinematics + inverse_dynamics give M q̈ + f of set_state (springs and dampers
+    included) and the same frame Jacobians; M, f and J_c wait for update."""
+    full, light = Plant.from_xml_string(MIXED), Plant.from_xml_string(MIXED)
+    m = full.model
+    frame = full.frame(body="base", point=[0.1, 0.0, 0.05])
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        q, qd = random_state(m, rng)
+        qdd = rng.normal(size=m.nv)
+        full.set_state(q, qd)
+        light.data.qpos[:], light.data.qvel[:] = q, qd
+        light.update_kinematics()
+        np.testing.assert_allclose(light.inverse_dynamics(qdd), full.M @ qdd + full.f,
+                                   rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(light.frame_jacobian(frame), full.frame_jacobian(frame),
+                                   rtol=1e-12, atol=1e-12)
+        assert np.any(light.data.qfrc_passive != 0.0)
+        for name in ("M", "f", "J_c", "b"):
+            with pytest.raises(InputError, match="update_kinematics builds no M"):
+                getattr(light, name)
+    light.update()
+    np.testing.assert_allclose(light.M, full.M, rtol=1e-12, atol=1e-12)
+    with pytest.raises(InputError, match="set_state"):
+        Plant.from_xml_string(MIXED).inverse_dynamics(np.zeros(m.nv))
+
+
 def _fd_derivative(model, fun, q, qd, h=1e-6):
     return (fun(integrate(model, q, qd, h)) - fun(integrate(model, q, qd, -h))) / (2 * h)
 

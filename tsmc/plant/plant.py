@@ -75,7 +75,8 @@ class Frame:
 class Plant:
     """One owner of a MuJoCo model and data, giving the quantities of Eqs. (8)–(11).
 
-    Call :meth:`set_state` (or :meth:`update` after changing ``data`` directly) before
+    Call :meth:`set_state` (or :meth:`update` after changing ``data`` directly;
+    :meth:`update_kinematics` for poses, Jacobians and :meth:`inverse_dynamics` only) before
     reading any state-dependent quantity; all of them refer to that state until the next
     call. Returned arrays are read-only views of the cache: copy them to modify.
 
@@ -110,7 +111,8 @@ class Plant:
         self._b = np.zeros(0)
         self._phi = np.zeros(0)
         self._labels: tuple[str, ...] = ()
-        self._ready = False
+        self._ready = False  # M, f, J_c, b, φ are those of data's state
+        self._kinematic = False  # data's poses and velocities are current
 
     # ------------------------------------------------------------------ construction
 
@@ -230,10 +232,43 @@ class Plant:
         if ext is not None:
             self._f -= ext
         self._build_constraints()
-        self._ready = True
+        self._ready = self._kinematic = True
+
+    def update_kinematics(self) -> None:
+        """Run MuJoCo's position and velocity stages (``mj_fwdPosition``,
+        ``mj_fwdVelocity``) on ``data.qpos`` and ``data.qvel`` and nothing more.
+
+        Frame poses and Jacobians, :meth:`wrench_to_generalized`, :meth:`inverse_dynamics`
+        and the actuator lengths, moments and velocities of ``data`` then refer to that
+        state; M, f, J_c, b and φ are not built (reading them raises until :meth:`update`
+        or :meth:`set_state`).
+        """
+        mujoco.mj_fwdPosition(self._m, self._d)
+        mujoco.mj_fwdVelocity(self._m, self._d)
+        self._ready, self._kinematic = False, True
+
+    def inverse_dynamics(self, qdd: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``(nv,)`` [N, N m] M(q) q̈ + f(q, q̇) at the current state (Eq. 8 with no external
+        load): MuJoCo's sparse M times q̈ (``mj_mulM``) plus ``qfrc_bias − qfrc_passive``.
+
+        Args:
+            qdd: ``(nv,)`` C-contiguous generalized accelerations [m/s², rad/s²].
+        """
+        self._need_kinematics()
+        out = np.empty(self.nv)
+        mujoco.mj_mulM(self._m, self._d, out, qdd)
+        out += self._d.qfrc_bias
+        out -= self._d.qfrc_passive
+        return out
 
     def _need_state(self) -> None:
         if not self._ready:
+            raise InputError("the plant has no state yet: call Plant.set_state(q, qd) first"
+                             + (" (update_kinematics builds no M, f or constraint rows)"
+                                if self._kinematic else ""))
+
+    def _need_kinematics(self) -> None:
+        if not self._kinematic:
             raise InputError("the plant has no state yet: call Plant.set_state(q, qd) first")
 
     @staticmethod
@@ -376,7 +411,7 @@ class Plant:
 
     def frame_position(self, frame: Frame) -> NDArray[np.float64]:
         """``(3,)`` [m] ground position of the frame origin."""
-        self._need_state()
+        self._need_kinematics()
         return self._frame_origin(frame).copy()
 
     def _frame_origin(self, frame: Frame) -> NDArray[np.float64]:
@@ -390,7 +425,7 @@ class Plant:
 
     def frame_quat(self, frame: Frame) -> NDArray[np.float64]:
         """``(4,)`` wxyz orientation of the frame in the ground frame."""
-        self._need_state()
+        self._need_kinematics()
         d = self._d
         quat = np.empty(4)
         if frame.site_id >= 0:
@@ -408,7 +443,7 @@ class Plant:
             ``(J (6, nv), J̇ q̇ (6,))``, rows [angular; linear] [rad/s², m/s²]; ``J`` is a
             new array.
         """
-        self._need_state()
+        self._need_kinematics()
         m, d = self._m, self._d
         point = self._frame_origin(frame)
         jac, jac_dot = self._jac, self._jac_dot
@@ -428,7 +463,7 @@ class Plant:
             ``(J (3n, nv), J̇ q̇ (3n,))``: rows 3i..3i+2 map q̇ to the velocity of site i
             [m/s] and give its J̇ q̇ [m/s²]; new arrays.
         """
-        self._need_state()
+        self._need_kinematics()
         m, d = self._m, self._d
         n = len(sites)
         jac, jac_dot = np.empty((3 * n, self.nv)), np.empty((3 * n, self.nv))
@@ -446,7 +481,7 @@ class Plant:
         Rows 0–2 map q̇ to the angular velocity ω [rad/s], rows 3–5 to the velocity of the
         frame origin [m/s] (the paper's spatial order).
         """
-        self._need_state()
+        self._need_kinematics()
         jac = self._jac
         mujoco.mj_jac(self._m, self._d, jac[3:], jac[:3], self._frame_origin(frame),
                       frame.body_id)
@@ -457,7 +492,7 @@ class Plant:
 
         The acceleration of the frame is J q̈ + J̇ q̇ (Eq. 22); a task's bias is −J̇ q̇.
         """
-        self._need_state()
+        self._need_kinematics()
         jac_dot = self._jac_dot
         mujoco.mj_jacDot(self._m, self._d, jac_dot[3:], jac_dot[:3],
                          self._frame_origin(frame), frame.body_id)
@@ -486,7 +521,7 @@ class Plant:
         Returns:
             ``(nv,)`` [N, N m] with the current kinematics.
         """
-        self._need_state()
+        self._need_kinematics()
         out = np.zeros(self.nv)
         mujoco.mj_applyFT(
             self._m,

@@ -223,12 +223,32 @@ class MotionDynamics:
 
     def at(self, k: int) -> NDArray[np.float64]:
         """``(n,)`` τ_c [N m, N] at frame k; the plant is left at the frame's state."""
-        plant = self.plant
-        data = plant.data  # the motion's frames are finite: written without re-checking
+        plant = self._write(k)
+        plant.update()
+        return self._coordinate_forces(k, plant.M @ self._qacc[k] + plant.f)
+
+    def forces(self) -> NDArray[np.float64]:
+        """``(F, n)`` τ_c [N m, N] at every frame, as :meth:`at` but with only the kinematics
+        of each frame (:meth:`Plant.update_kinematics`, M q̈ + f by
+        :meth:`Plant.inverse_dynamics`); the plant is left at the last frame's kinematics."""
+        out = np.empty((self.motion.times.size, len(self.motion.names)))
+        for k in range(out.shape[0]):
+            plant = self._write(k)
+            plant.update_kinematics()
+            out[k] = self._coordinate_forces(k, plant.inverse_dynamics(self._qacc[k]))
+        return out
+
+    def _write(self, k: int) -> Plant:
+        """The plant with frame k's q and q̇ written to its data (the motion's frames are
+        finite: not re-checked)."""
+        data = self.plant.data
         data.qpos[:] = self._poses[k]
         data.qvel[:] = self._qvel[k]
-        plant.update()
-        tau = plant.M @ self._qacc[k] + plant.f
+        return self.plant
+
+    def _coordinate_forces(self, k: int, tau: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Gᵀ (τ − τ_e) at frame k from τ = M q̈ + f; sets :attr:`G` and :attr:`wrenches`."""
+        plant = self.plant
         self.wrenches = [] if self.loads is None else self.loads.wrenches(
             plant, float(self.motion.times[k]), sampled=self._samples[k])
         for body, force, torque, point in self.wrenches:

@@ -202,7 +202,7 @@ def inverse_dynamics(
                          filter_hz=filter_hz, t0=t0, t1=t1)
     read = _time.perf_counter()
     dynamics = MotionDynamics(inputs.plant, inputs.motion, inputs.loads)
-    forces = np.array([dynamics.at(k) for k in range(inputs.motion.times.size)])
+    forces = dynamics.forces()
     coordinates = inputs.motion
     return IdResult(coordinates.times, output_labels(coordinates), forces, coordinates,
                     inputs.files,
