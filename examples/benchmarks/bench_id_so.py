@@ -18,8 +18,9 @@ On gait2354 walk1 (``../shared/data/gait2354``), 0.4–1.6 s, coordinates filter
   reserve and residual of each, the failed frames and the time ratio.
 
 Wall times are those of the library calls and of OpenSim's ``run()``, each the best of
-``--repeats`` runs, reading the inputs included (the ``.osim`` converted and cached
-before), writing excluded. BLAS threads are limited to one, as the ``tsmc`` command does.
+``--repeats`` runs (the best CPU times, ``time.process_time``, are printed too), reading
+the inputs included (the ``.osim`` converted and cached before), writing excluded. BLAS
+threads are limited to one, as the ``tsmc`` command does.
 
 Run: ``python examples/benchmarks/bench_id_so.py [--opensim] [--repeats N]``; the last
 stdout line is one JSON object.
@@ -56,13 +57,20 @@ ID_SETUP = DATA / "subject01_Setup_InverseDynamics.xml"
 T0, T1, CUTOFF = 0.4, 1.6, 6.0
 
 
-def _best(run, repeats: int):
-    """``(best wall time [s], last result)`` of ``repeats`` calls."""
-    best, result = np.inf, None
+CPU_S: dict[str, float] = {}
+"""Best CPU time (``time.process_time``) [s] of each timed tool, by name."""
+
+
+def _best(run, repeats: int, name: str):
+    """``(best wall time [s], last result)`` of ``repeats`` calls; the best CPU time goes
+    to :data:`CPU_S` under ``name``."""
+    best, cpu, result = np.inf, np.inf, None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = run()
         best = min(best, time.perf_counter() - start)
+        cpu = min(cpu, time.process_time() - start_cpu)
+    CPU_S[name] = cpu
     return best, result
 
 
@@ -90,7 +98,7 @@ def _opensim_id(opensim, folder: Path, repeats: int):
     here = Path.cwd()
     os.chdir(folder)
     try:
-        wall, _ = _best(run, repeats)
+        wall, _ = _best(run, repeats, "opensim_id")
     finally:
         os.chdir(here)
     table, _ = read_storage(folder / "ResultsInverseDynamics" / "inverse_dynamics.sto")
@@ -124,7 +132,7 @@ def _opensim_so(opensim, folder: Path, repeats: int):
     def run():
         assert opensim.AnalyzeTool(str(setup)).run()
 
-    wall, _ = _best(run, repeats)
+    wall, _ = _best(run, repeats, "opensim_so")
     activation, _ = read_storage(folder / "results" / "walk1_StaticOptimization_activation.sto")
     force, _ = read_storage(folder / "results" / "walk1_StaticOptimization_force.sto")
     return wall, activation, force
@@ -138,7 +146,8 @@ def main() -> int:
     load_model_any(MODEL)  # converted and cached once
     report: dict = {"date": time.strftime("%Y-%m-%d"), "frames": None}
 
-    id_wall, ours_id = _best(lambda: inverse_dynamics(MOTION, setup=ID_SETUP), args.repeats)
+    id_wall, ours_id = _best(lambda: inverse_dynamics(MOTION, setup=ID_SETUP), args.repeats,
+                             "tsmc_id")
     shipped, _ = read_storage(DATA / "reference" / "ResultsInverseDynamics"
                               / "inverse_dynamics.sto")
     report["frames"] = int(ours_id.times.size)
@@ -147,7 +156,7 @@ def main() -> int:
 
     so_wall, ours_so = _best(lambda: static_optimization(
         MOTION, model=MODEL, external_loads=LOADS, actuators=ACTUATORS, filter_hz=CUTOFF,
-        t0=T0, t1=T1), args.repeats)
+        t0=T0, t1=T1), args.repeats, "tsmc_so")
     m = len(ours_so.muscles)
     report["so"] = {"tsmc_s": so_wall,
                     "failed_frames": int((~ours_so.solutions.converged).sum()),
@@ -185,6 +194,7 @@ def main() -> int:
                 (ours_so.solutions.forces[:, m:] - actuators) ** 2, axis=0)).max()),
         })
 
+    report["cpu_s"] = dict(CPU_S)
     idr, sor = report["id"], report["so"]
     worst = max(idr["vs_shipped"]["per_coordinate"].items(),
                 key=lambda kv: kv[1]["share_of_range"])
@@ -200,6 +210,7 @@ def main() -> int:
              f" {sor['worst_r_muscle']}), RMS median {sor['activation_rms_median']:.4f} "
              f"(worst {sor['activation_rms_worst']:.3f} {sor['worst_rms_muscle']})"
              if "opensim_s" in sor else ""))
+    print("CPU " + ", ".join(f"{name} {1e3 * v:.1f} ms" for name, v in CPU_S.items()))
     print(json.dumps(report))
     return 0
 
