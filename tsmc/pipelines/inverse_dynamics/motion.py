@@ -178,7 +178,7 @@ class MotionDynamics:
         loads: The external loads, or ``None``.
 
     Attributes:
-        G: ``(nv, n)`` ∂q̇/∂q̇_c at the last frame set by :meth:`at`, columns in
+        G: ``(nv, n)`` ∂q̇/∂q̇_c at the last frame :meth:`at` or :meth:`forces` set, columns in
             ``motion.names`` order.
         wrenches: The external loads at that frame, ground-frame ``(body, force [N],
             torque [N m], point [m])`` each (:meth:`AppliedLoads.wrenches`).
