@@ -16,8 +16,9 @@ every sample time of the window are the spline's value and derivatives.
 
 **Dynamics.** At each frame the dependent joints follow from the coordinates,
 q̇ = G q̇_c with G = ∂q/∂q_c (:meth:`Coupling.matrix`), the dependent accelerations from
-the equality rows J_c q̈ = b (:attr:`tsmc.plant.Plant.b`), and the coordinates'
-generalized forces are
+the equalities differentiated twice (:meth:`Coupling.accelerations`, which meets the
+equality rows J_c q̈ = b of :attr:`tsmc.plant.Plant.b`), all frames at once, and the
+coordinates' generalized forces are
 
     τ_c = Gᵀ (M q̈ + f − τ_e),
 
@@ -140,7 +141,8 @@ def read_motion(path: str | Path, model: mujoco.MjModel, names: tuple[str, ...],
         raise InputError(f"{path}: a motion needs 2 or more strictly increasing times")
     given = [n for n in names if n in columns]
     picked = [columns[n] for n in given]
-    chosen = data.iloc[:, picked].to_numpy(dtype=np.float64)
+    table = data.to_numpy(dtype=np.float64)
+    chosen = table[:, picked]
     first_line = header.first_data_line or None
     check_values(path, chosen, [str(data.columns[k]) for k in picked], first_line,
                  gaps="a motion has no gaps (fill them first)", columns=picked)
@@ -148,7 +150,7 @@ def read_motion(path: str | Path, model: mujoco.MjModel, names: tuple[str, ...],
     default = default_qpos(model)
     joints = object_names(model, mujoco.mjtObj.mjOBJ_JOINT)
     values = np.column_stack([
-        data.iloc[:, columns[n]].to_numpy(dtype=np.float64) if n in columns
+        table[:, columns[n]] if n in columns
         else np.full(times.size, default[model.jnt_qposadr[joints.index(n)]])
         for n in names])
     if filter_hz is None:
@@ -176,7 +178,7 @@ class MotionDynamics:
         loads: The external loads, or ``None``.
 
     Attributes:
-        G: ``(nv, n)`` ∂q̇/∂q̇_c at the last frame set by :meth:`at`, columns in
+        G: ``(nv, n)`` ∂q̇/∂q̇_c at the last frame :meth:`at` or :meth:`forces` set, columns in
             ``motion.names`` order.
         wrenches: The external loads at that frame, ground-frame ``(body, force [N],
             torque [N m], point [m])`` each (:meth:`AppliedLoads.wrenches`).
@@ -201,36 +203,55 @@ class MotionDynamics:
         where = {int(d): i for i, d in enumerate(ind)}
         self._columns = np.array([where[int(d)] for d in self._dofs], dtype=np.int64)
         self._scale = self._coupling.scale[self._columns]
-        self._dep = np.setdiff1d(np.arange(model.nv), ind)
+        dependent = model.nv - ind.size
         plant.set_state(default_qpos(model), np.zeros(model.nv))
-        if plant.nc != self._dep.size:
+        if plant.nc != dependent:
             raise InputError("inverse dynamics supports joint equalities (derived joints and "
                              f"coordinate couplers) only; the model has {plant.nc} constraint "
-                             f"rows for {self._dep.size} dependent joints (closed loops)")
-        self._ind = ind
+                             f"rows for {dependent} dependent joints (closed loops)")
         poses = np.tile(default_qpos(model), (motion.times.size, 1))
         poses[:, self._qpos] = self._scale * motion.q
         self._poses = self._coupling.complete(poses)  # (F, nq), every frame at once
         self._G = self._coupling.matrix(self._poses)[:, :, self._columns]  # (F, nv, n)
+        self._qvel = np.einsum("fvn,fn->fv", self._G, motion.qd)
+        qacc = np.zeros((motion.times.size, model.nv))
+        qacc[:, self._dofs] = self._scale * motion.qdd
+        self._qacc = self._coupling.accelerations(self._poses, self._qvel, qacc)
         self._samples = None if loads is None else loads.samples(motion.times)
         self.G = np.zeros((model.nv, len(motion.names)))
         self.wrenches: list = []
 
     def at(self, k: int) -> NDArray[np.float64]:
         """``(n,)`` τ_c [N m, N] at frame k; the plant is left at the frame's state."""
-        plant, motion = self.plant, self.motion
-        G = self._G[k]  # noqa: N806 - the symbol
-        plant.set_state(self._poses[k], G @ motion.qd[k])
-        qdd = np.zeros(plant.nv)
-        qdd[self._dofs] = self._scale * motion.qdd[k]
-        if self._dep.size:
-            J = plant.J_c  # noqa: N806
-            qdd[self._dep] = np.linalg.solve(J[:, self._dep],
-                                             plant.b - J[:, self._ind] @ qdd[self._ind])
-        tau = plant.M @ qdd + plant.f
+        plant = self._write(k)
+        plant.update()
+        return self._coordinate_forces(k, plant.M @ self._qacc[k] + plant.f)
+
+    def forces(self) -> NDArray[np.float64]:
+        """``(F, n)`` τ_c [N m, N] at every frame, as :meth:`at` but with only the kinematics
+        of each frame (:meth:`Plant.update_kinematics`, M q̈ + f by
+        :meth:`Plant.inverse_dynamics`); the plant is left at the last frame's kinematics."""
+        out = np.empty((self.motion.times.size, len(self.motion.names)))
+        for k in range(out.shape[0]):
+            plant = self._write(k)
+            plant.update_kinematics()
+            out[k] = self._coordinate_forces(k, plant.inverse_dynamics(self._qacc[k]))
+        return out
+
+    def _write(self, k: int) -> Plant:
+        """The plant with frame k's q and q̇ written to its data (the motion's frames are
+        finite: not re-checked)."""
+        data = self.plant.data
+        data.qpos[:] = self._poses[k]
+        data.qvel[:] = self._qvel[k]
+        return self.plant
+
+    def _coordinate_forces(self, k: int, tau: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Gᵀ (τ − τ_e) at frame k from τ = M q̈ + f; sets :attr:`G` and :attr:`wrenches`."""
+        plant = self.plant
         self.wrenches = [] if self.loads is None else self.loads.wrenches(
-            plant, float(motion.times[k]), sampled=self._samples[k])
+            plant, float(self.motion.times[k]), sampled=self._samples[k])
         for body, force, torque, point in self.wrenches:
             tau -= plant.wrench_to_generalized(body, force=force, torque=torque, point=point)
-        self.G = G
-        return G.T @ tau
+        self.G = self._G[k]
+        return self.G.T @ tau
