@@ -160,13 +160,13 @@ def test_cmc_plot_draws_the_output_files(arm_cmc):
     for ax, name in zip(axes, muscles, strict=True):
         assert ax.get_title() == name and ax.get_ylabel() == "excitation"
         np.testing.assert_array_equal(_lines(ax)["tsmc"], controls[name].to_numpy())
-    (reserves,) = figures["arm26_reach_reserves.png"].axes
+    (reserves,) = figures["arm26_reach_reserves.png"].panels
     assert reserves.get_ylabel() == "reserve [N m]"
     forces = result.tables["actuation_force"]
     drawn = _lines(reserves)
     for name, values in drawn.items():
         np.testing.assert_array_equal(values, forces[name].to_numpy())
-    (task,) = figures["arm26_reach_task_errors.png"].axes
+    (task,) = figures["arm26_reach_task_errors.png"].panels
     assert task.get_ylabel() == "tracking error [mm]" and task.get_xlabel() == "time [s]"
     np.testing.assert_allclose(_lines(task)["hand"],
                                result.tables["task_errors"]["hand/x"].to_numpy() * 1e3)

@@ -20,9 +20,9 @@ from tsmc.plots.figures import (
     OKABE_ITO,
     OURS,
     REFERENCE,
+    legend,
     legend_below,
     limit_band,
-    new_figure,
     page_names,
     paged,
     tidy,
@@ -117,23 +117,22 @@ def residual_figure(forces: pd.DataFrame, names: tuple[Sequence[str], Sequence[s
 
 def reserve_figure(forces: pd.DataFrame, reserves: Sequence[str], *, title: str) -> Any:
     """Every reserve over time [N m] in one panel, the :data:`RESERVES_NAMED` largest in
-    colour and named, the others grey."""
-    fig, (ax,) = new_figure(1, 1, title=title, panel=(7.0, 3.2), margins={"bottom": 1.3})
+    colour and named, the others grey; the figure's ``panels`` hold the one panel."""
+    (grid,) = paged([""], title=title, per_page=1, cols=1, panel=(7.0, 3.2),
+                    margins={"bottom": 1.3})
+    (panel,) = grid.panels
     peaks = {name: float(np.nanmax(np.abs(forces[name].to_numpy()))) for name in reserves}
     order = sorted(reserves, key=lambda n: -peaks[n])
-    _grey_lines(ax, forces, order[RESERVES_NAMED:], lw=0.8)
+    _grey_lines(panel, forces, order[RESERVES_NAMED:], lw=0.8)
     for rank in reversed(range(min(RESERVES_NAMED, len(order)))):
         name = order[rank]
-        ax.plot(forces.index, forces[name].to_numpy(), lw=1.4,
-                color=OKABE_ITO[[4, 5, 2, 0, 6, 1][rank]], label=name)
-    ax.axhline(0.0, color="0.3", lw=0.6)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("reserve [N m]")
-    if order:
-        handles, labels = ax.get_legend_handles_labels()
-        fig.legend(handles[::-1], labels[::-1], fontsize=7, frameon=False, ncol=3,
-                   loc="lower center")
-    return fig
+        panel.plot(forces.index, forces[name].to_numpy(), lw=1.4,
+                   color=OKABE_ITO[[4, 5, 2, 0, 6, 1][rank]], label=name)
+    panel.axhline(0.0, color="0.3", lw=0.6)
+    panel.set_ylabel("reserve [N m]")
+    tidy(grid.panels, ticks=6, fontsize=8)
+    legend_below(grid.figure, grid.panels, ncol=3, fontsize=7, reverse=True)
+    return grid.figure
 
 
 def task_error_figure(errors: pd.DataFrame, units: Mapping[str, str],
@@ -141,45 +140,44 @@ def task_error_figure(errors: pd.DataFrame, units: Mapping[str, str],
     """The tracking errors (goal − actual) of every task component over time, one panel
     per unit (translations [mm], rotations [deg]); the :data:`TASKS_NAMED` tasks with the
     largest ``worst`` value (the summary's ``task_error_max``) in colour and named, the
-    others grey (``units``: part → ``'m'`` or ``'rad'``)."""
+    others grey (``units``: part → ``'m'`` or ``'rad'``); the figure's ``panels`` are the
+    units'."""
     parts: dict[str, list[str]] = {}
     for column in errors.columns:
         parts.setdefault(column.split("/")[0], []).append(column)
     kinds = [u for u in ("m", "rad") if any(units.get(p, "m") == u for p in parts)]
-    fig, axes = new_figure(1, len(kinds), title=title, panel=(6.0, 3.0), sharex=False,
-                           margins={"wspace": 1.0, "left": 1.0})
-    for ax, unit in zip(axes, kinds, strict=True):
+    (grid,) = paged(kinds, title=title, per_page=len(kinds), cols=len(kinds),
+                    panel=(6.0, 3.0), margins={"wspace": 1.0, "left": 1.0})
+    for panel, unit in zip(grid.panels, kinds, strict=True):
         scale, shown = (180.0 / math.pi, "deg") if unit == "rad" else (1e3, "mm")
         names = [p for p in parts if units.get(p, "m") == unit]
         ranked = sorted(names, key=lambda p: -worst.get(p, 0.0))[:TASKS_NAMED]
-        _grey_lines(ax, errors, [c for p in names if p not in ranked for c in parts[p]],
+        _grey_lines(panel, errors, [c for p in names if p not in ranked for c in parts[p]],
                     scale=scale, lw=0.6)
         for k, part in enumerate(ranked):
             for j, column in enumerate(parts[part]):
-                ax.plot(errors.index, errors[column].to_numpy() * scale, lw=1.3,
-                        color=OKABE_ITO[[4, 5, 2, 6, 0][k % 5]],
-                        label=part if j == 0 else f"_{column}")
-        ax.axhline(0.0, color="0.3", lw=0.6)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel(f"tracking error [{shown}]")
-        ax.legend(fontsize=7, frameon=False, loc="upper left")
-    return fig
+                panel.plot(errors.index, errors[column].to_numpy() * scale, lw=1.3,
+                           color=OKABE_ITO[[4, 5, 2, 6, 0][k % 5]],
+                           label=part if j == 0 else f"_{column}")
+        panel.axhline(0.0, color="0.3", lw=0.6)
+        panel.set_ylabel(f"tracking error [{shown}]")
+    tidy(grid.panels, ticks=6, fontsize=8)
+    width, height = grid.figure.get_size_inches()
+    for panel in grid.panels:
+        x0, y0, _, h = panel.box
+        legend(grid.figure, list(zip(*panel.get_legend_handles_labels(), strict=True)),
+               at=(x0 + 0.12 / width, y0 + h - 0.15 / height))
+    return grid.figure
 
 
-def _grey_lines(ax: Any, table: pd.DataFrame, columns: Sequence[str], *,
+def _grey_lines(panel: Any, table: pd.DataFrame, columns: Sequence[str], *,
                 scale: float = 1.0, lw: float) -> None:
-    """The ``columns`` of ``table`` (× ``scale``) over time as one grey collection (the
-    context behind the named lines; one artist draws much faster than many)."""
-    if not columns:
-        return
-    from matplotlib.collections import LineCollection
-
-    time = table.index.to_numpy(dtype=np.float64)
-    values = table[list(columns)].to_numpy(dtype=np.float64) * scale
-    ax.add_collection(LineCollection([np.column_stack([time, v]) for v in values.T],
-                                     colors="0.72", linewidths=lw, zorder=1))
-    ax.update_datalim([(time[0], np.nanmin(values)), (time[-1], np.nanmax(values))])
-    ax.autoscale_view()
+    """The ``columns`` of ``table`` (× ``scale``) over time as one grey collection behind
+    the named lines (:meth:`tsmc.plots.figures.Panel.plot_many`)."""
+    if columns:
+        panel.plot_many(table.index.to_numpy(dtype=np.float64),
+                        table[list(columns)].to_numpy(dtype=np.float64) * scale,
+                        colors="0.72", linewidths=lw, zorder=1)
 
 
 def task_units(summary: Mapping[str, Any]) -> dict[str, str]:

@@ -26,6 +26,7 @@ __all__ = [
     "REFERENCE",
     "Grid",
     "PlotDependencyError",
+    "legend",
     "legend_below",
     "tidy",
     "limit_band",
@@ -52,6 +53,10 @@ PANEL_IN = (2.7, 1.8)
 MARGIN_IN = {"left": 0.75, "right": 0.25, "top": 0.65, "bottom": 0.75, "wspace": 0.65,
              "hspace": 0.6}
 """Space around and between panels [in], for tick labels, titles and the legend."""
+LEGEND_LINE_IN = 0.35
+"""Length of a legend entry's line sample [in]."""
+LEGEND_ROW_EM = 1.6
+"""Distance between legend rows [em of the legend's font size]."""
 
 
 class PlotDependencyError(InputError):
@@ -112,6 +117,7 @@ class Panel:
         self.box = box  # (x0, y0, width, height) in the Axes' fraction
         self.bottom = bottom  # no panel below: x tick labels and the x label here
         self.lines: list[Any] = []
+        self.collections: list[tuple[Any, Any]] = []  # (LineCollection, its x values)
         self.title = ""
         self.ylabel = ""
         self.xlabel = ""
@@ -129,6 +135,23 @@ class Panel:
         self.ax.add_artist(line)
         self.lines.append(line)
         return line
+
+    def plot_many(self, x: Any, ys: Any, **style: Any) -> Any:
+        """Add the columns of ``ys`` (T, n) against ``x`` (T,) as one unlabelled
+        ``LineCollection`` (LineCollection properties): many context lines drawn as one
+        artist."""
+        import numpy as np
+        from matplotlib.collections import LineCollection
+
+        x = np.asarray(x, dtype=float)
+        ys = np.asarray(ys, dtype=float)
+        lines = LineCollection([np.column_stack([x, y]) for y in ys.T], **style)
+        self.ax.add_collection(lines, autolim=False)
+        self.collections.append((lines, x))
+        finite = ys[np.isfinite(ys)]
+        if finite.size:
+            self.extent += [float(finite.min()), float(finite.max())]
+        return lines
 
     def axhline(self, y: float, **style: Any) -> Any:
         """A horizontal line at ``y`` across the cell (unlabelled)."""
@@ -154,6 +177,9 @@ class Panel:
 
     def set_xlabel(self, text: str, **_: Any) -> None:
         self.xlabel = text
+
+    def get_xlabel(self) -> str:
+        return self.xlabel
 
     def set_ylim(self, low: float, high: float) -> None:
         self.ylim = (float(low), float(high))
@@ -197,8 +223,10 @@ def _figure(rows: int, cols: int, *, title: str, panel: tuple[float, float],
 
 
 def paged(names: Sequence[str], *, title: str, per_page: int = 20, cols: int = 5,
-          xlabel: str = "time [s]") -> list[Grid]:
-    """Pages of at most ``per_page`` :class:`Panel` cells, one per name, ``cols`` wide.
+          xlabel: str = "time [s]", panel: tuple[float, float] = PANEL_IN,
+          margins: Mapping[str, float] | None = None) -> list[Grid]:
+    """Pages of at most ``per_page`` :class:`Panel` cells, one per name, ``cols`` wide,
+    each ``panel`` [in] (width, height); ``margins`` replace some of :data:`MARGIN_IN`.
 
     Each page is titled ``title`` (with ``(page i/n)`` when there are several); the panels
     with none below them carry ``xlabel``. Draw into the panels, then lay each page out
@@ -206,35 +234,36 @@ def paged(names: Sequence[str], *, title: str, per_page: int = 20, cols: int = 5
     """
     names = list(names)
     pages = max(1, math.ceil(len(names) / per_page))
-    m = MARGIN_IN
+    m = MARGIN_IN | dict(margins or {})
     grids = []
     for p in range(pages):
         chunk = names[p * per_page:(p + 1) * per_page]
         ncols = min(cols, max(1, len(chunk)))
         nrows = max(1, math.ceil(len(chunk) / ncols))
         shown = title if pages == 1 else f"{title} (page {p + 1}/{pages})"
-        fig, (width, height) = _figure(nrows, ncols, title=shown, panel=PANEL_IN)
+        fig, (width, height) = _figure(nrows, ncols, title=shown, panel=panel, margins=m)
         ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
         ax.set_axis_off()
         panels = []
         for k in range(len(chunk)):
             row, col = divmod(k, ncols)
-            x0 = (m["left"] + col * (PANEL_IN[0] + m["wspace"])) / width
-            y0 = 1.0 - (m["top"] + row * (PANEL_IN[1] + m["hspace"]) + PANEL_IN[1]) / height
-            panel = Panel(ax, (x0, y0, PANEL_IN[0] / width, PANEL_IN[1] / height),
-                          bottom=k + ncols >= len(chunk))
-            if panel.bottom:
-                panel.set_xlabel(xlabel)
-            panels.append(panel)
+            x0 = (m["left"] + col * (panel[0] + m["wspace"])) / width
+            y0 = 1.0 - (m["top"] + row * (panel[1] + m["hspace"]) + panel[1]) / height
+            cell = Panel(ax, (x0, y0, panel[0] / width, panel[1] / height),
+                         bottom=k + ncols >= len(chunk))
+            if cell.bottom:
+                cell.set_xlabel(xlabel)
+            panels.append(cell)
         fig.panels = tuple(panels)
         grids.append(Grid(fig, tuple(panels), tuple(chunk)))
     return grids
 
 
-def tidy(panels: Sequence[Panel], *, ticks: int = 3) -> None:
+def tidy(panels: Sequence[Panel], *, ticks: int = 3, fontsize: float = 6) -> None:
     """Lay out a page's panels: each line placed in its cell (the page's time range, the
     panel's own value range or its ``ylim``), a frame, light grid lines at up to
-    ``ticks`` + 1 values per axis with their labels, the title and the axis labels."""
+    ``ticks`` + 1 values per axis with their labels (``fontsize`` [pt]; the title and the
+    axis labels are 2 and 1 pt larger)."""
     import numpy as np
     from matplotlib.collections import LineCollection
     from matplotlib.patches import Rectangle
@@ -245,15 +274,17 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3) -> None:
         return
     ax = panels[0].ax
     xs = [ln.get_xdata() for p in panels for ln in p.lines if ln not in p.hlines]
+    xs += [x for p in panels for _, x in p.collections]
     finite = np.concatenate([x[np.isfinite(x)] for x in xs]) if xs else np.zeros(0)
     x_lo, x_hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     if x_hi <= x_lo:
         x_lo, x_hi = x_lo - 0.5, x_hi + 0.5
-    locator = MaxNLocator(nbins=ticks)
+    locator = MaxNLocator(nbins=ticks, steps=[1, 2, 2.5, 5, 10])
     x_ticks = [v for v in locator.tick_values(x_lo, x_hi) if x_lo <= v <= x_hi]
     segments = []
     fig_w, fig_h = ax.figure.get_size_inches()
     pad_x, pad_y = 0.05 / fig_w, 0.05 / fig_h
+    em = fontsize / 72.0  # [in]
     for k, p in enumerate(panels):
         x0, y0, w, h = p.box
         y_lo, y_hi = p.ylim if p.ylim is not None else _value_range(p)
@@ -268,6 +299,9 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3) -> None:
             line.set_transform(place + ax.transAxes)
             line.set_clip_box(None)
             line.set_clip_on(False)
+        for lines, _ in p.collections:
+            lines.set_transform(place + ax.transAxes)
+            lines.set_clip_on(False)
         for low, high, style in p.spans:
             low, high = max(low, y_lo), min(high, y_hi)
             if high > low:
@@ -275,28 +309,36 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3) -> None:
                                        transform=place + ax.transAxes, **style))
         ax.add_patch(Rectangle((x0, y0), w, h, transform=ax.transAxes, fill=False,
                                lw=0.6, ec="0.35"))
-        for v in [v for v in locator.tick_values(y_lo, y_hi) if y_lo <= v <= y_hi]:
+        y_ticks = [v for v in locator.tick_values(y_lo, y_hi) if y_lo <= v <= y_hi]
+        for v in y_ticks:
             y = y0 + h * (v - y_lo) / (y_hi - y_lo)
             segments.append([(x0, y), (x0 + w, y)])
             if not repeated:
-                ax.text(x0 - pad_x, y, f"{v:.4g}", ha="right", va="center", fontsize=6,
+                ax.text(x0 - pad_x, y, _tick(v), ha="right", va="center", fontsize=fontsize,
                         transform=ax.transAxes)
         for v in x_ticks:
             x = x0 + w * (v - x_lo) / (x_hi - x_lo)
             segments.append([(x, y0), (x, y0 + h)])
             if p.bottom:
-                ax.text(x, y0 - pad_y, f"{v:.4g}", ha="center", va="top", fontsize=6,
+                ax.text(x, y0 - pad_y, _tick(v), ha="center", va="top", fontsize=fontsize,
                         transform=ax.transAxes)
-        ax.text(x0 + w / 2, y0 + h + pad_y, p.title, ha="center", va="bottom", fontsize=8,
-                transform=ax.transAxes)
-        if p.ylabel and not repeated:
-            ax.text(x0 - 6 * pad_x, y0 + h / 2, p.ylabel, ha="right", va="center",
-                    rotation=90, fontsize=7, transform=ax.transAxes)
+        if p.title:
+            ax.text(x0 + w / 2, y0 + h + pad_y, p.title, ha="center", va="bottom",
+                    fontsize=fontsize + 2, transform=ax.transAxes)
+        if p.ylabel and not repeated:  # clear of the widest tick label (0.6 em a character)
+            widest = max((len(_tick(v)) for v in y_ticks), default=0) * 0.6 * em
+            ax.text(x0 - pad_x - (widest + 0.08) / fig_w, y0 + h / 2, p.ylabel, ha="right",
+                    va="center", rotation=90, fontsize=fontsize + 1, transform=ax.transAxes)
         if p.bottom and p.xlabel:
-            ax.text(x0 + w / 2, y0 - 3.5 * pad_y, p.xlabel, ha="center", va="top",
-                    fontsize=7, transform=ax.transAxes)
+            ax.text(x0 + w / 2, y0 - pad_y - 1.5 * em / fig_h, p.xlabel, ha="center", va="top",
+                    fontsize=fontsize + 1, transform=ax.transAxes)
     ax.add_collection(LineCollection(segments, colors="0.88", linewidths=0.5,
                                      transform=ax.transAxes, zorder=0))
+
+
+def _tick(value: float) -> str:
+    """A tick label: 4 significant digits, a minus sign (U+2212) for negatives."""
+    return f"{value:.4g}".replace("-", "\u2212")
 
 
 def _value_range(panel: Panel) -> tuple[float, float]:
@@ -317,15 +359,56 @@ def _value_range(panel: Panel) -> tuple[float, float]:
     return (lo - 0.05 * span, hi + 0.05 * span)
 
 
-def legend_below(fig: Any, axes: Sequence[Any]) -> None:
-    """One legend below the panels with every label drawn in ``axes``."""
+def legend_below(fig: Any, axes: Sequence[Any], *, ncol: int = 6, fontsize: float = 8,
+                 reverse: bool = False) -> None:
+    """One legend centred below the panels with every label drawn in ``axes`` (in the
+    order drawn, or the last drawn first with ``reverse``; :func:`legend`, ``ncol``
+    entries a row)."""
     entries: dict[str, Any] = {}
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             entries.setdefault(label, handle)
+    if reverse:
+        entries = dict(reversed(entries.items()))
     if entries:
-        fig.legend(list(entries.values()), list(entries), loc="lower center",
-                   ncol=min(len(entries), 6), frameon=False, fontsize=8)
+        ncol = min(ncol, len(entries))
+        rows = math.ceil(len(entries) / ncol)
+        height = fig.get_size_inches()[1]
+        legend(fig, [(h, label) for label, h in entries.items()], ncol=ncol,
+               fontsize=fontsize, centred=True,
+               at=(0.5, (0.2 + (rows - 1) * LEGEND_ROW_EM * fontsize / 72.0) / height))
+
+
+def legend(fig: Any, entries: Sequence[tuple[Any, str]], *, at: tuple[float, float],
+           ncol: int = 1, fontsize: float = 7, centred: bool = False) -> None:
+    """Legend entries, each a short sample of its line (``handle``'s colour, width, style
+    and alpha) and its label, ``ncol`` to a row from ``at`` (figure fraction: the middle
+    of the first entry's line sample, or with ``centred`` the middle of the rows).
+
+    Columns are as wide as the longest label, taken as 0.6 em a character (DejaVu Sans
+    averages about 0.55 em). matplotlib's ``Legend`` is not used: its layout of a few
+    entries costs as much as drawing a page of panels.
+    """
+    from matplotlib.lines import Line2D
+
+    if not entries:
+        return
+    width, height = fig.get_size_inches()
+    em = fontsize / 72.0  # [in]
+    gap = 0.3  # between columns [in]
+    column = LEGEND_LINE_IN + 0.1 + 0.6 * em * max(len(label) for _, label in entries) + gap
+    ncol = max(1, min(ncol, len(entries)))
+    x0 = at[0] - (ncol * column - gap) / (2.0 * width) if centred else at[0]
+    for k, (handle, label) in enumerate(entries):
+        row, col = divmod(k, ncol)
+        x = x0 + col * column / width
+        y = at[1] - row * LEGEND_ROW_EM * em / height
+        fig.add_artist(Line2D([x, x + LEGEND_LINE_IN / width], [y, y],
+                              transform=fig.transFigure, color=handle.get_color(),
+                              linewidth=handle.get_linewidth(),
+                              linestyle=handle.get_linestyle(), alpha=handle.get_alpha()))
+        fig.text(x + (LEGEND_LINE_IN + 0.08) / width, y, label, ha="left", va="center",
+                 fontsize=fontsize)
 
 
 def limit_band(panel: Panel, *, warn: float, fail: float) -> None:
