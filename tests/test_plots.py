@@ -184,19 +184,19 @@ def test_cmc_summary_and_report_carry_the_quality_verdict(arm_cmc):
 
 
 def test_an_interrupted_plot_leaves_no_output(tmp_path, monkeypatch, capsys):
-    """An interrupt while the second figure is saved: no PNG and no other output."""
-    from matplotlib.figure import Figure
+    """An interrupt while the second figure is drawn: no PNG and no other output."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     saved = []
-    original = Figure.savefig
+    original = FigureCanvasAgg.draw
 
-    def savefig(self, *args, **kwargs):
+    def draw(self, *args, **kwargs):
         if saved:
             raise KeyboardInterrupt
         saved.append(1)
         return original(self, *args, **kwargs)
 
-    monkeypatch.setattr(Figure, "savefig", savefig)
+    monkeypatch.setattr(FigureCanvasAgg, "draw", draw)
     out = tmp_path / "cmc"
     assert _run("cmc", ARM_GOALS, "--model", ARM, "-o", out, "--plot", "--quiet") == 130
     assert saved and not out.exists()
@@ -243,7 +243,7 @@ def test_grids_page_fifty_four_muscles():
     grids = paged([f"m{k}" for k in range(54)], title="t", per_page=24, cols=6)
     assert [len(g.panels) for g in grids] == [24, 24, 6]
     assert grids[0].figure.texts[0].get_text() == "t (page 1/3)"
-    assert len(grids[2].figure.panels) == 6 and len(grids[2].figure.axes) == 1
+    assert len(grids[2].figure.panels) == 6 and not grids[2].figure.axes
 
 
 def test_panels_keep_their_data_inside_their_own_cells():
@@ -262,7 +262,7 @@ def test_panels_keep_their_data_inside_their_own_cells():
     for panel, values in zip(grid.panels, data, strict=True):
         (line,) = panel.get_lines()
         np.testing.assert_array_equal(line.get_ydata(), values)  # the data, as given
-        to_axes = line.get_transform() - panel.ax.transAxes
+        to_axes = line.get_transform() - panel.figure.transFigure
         xy = to_axes.transform(np.column_stack([time, values]))
         x0, y0, w, h = panel.box
         assert np.all((xy[:, 0] >= x0 - 1e-12) & (xy[:, 0] <= x0 + w + 1e-12))

@@ -102,19 +102,20 @@ class Grid:
 
 
 class Panel:
-    """One cell of a :class:`Grid`: lines drawn in the cell of a shared, axis-less Axes.
+    """One cell of a :class:`Grid`: lines drawn straight on the figure, in the cell's box.
 
     A page of real Axes costs tens of milliseconds per panel in matplotlib (tick objects),
-    so the cells of a page share one Axes: each line keeps its data (``get_xdata`` and
-    ``get_ydata`` are the values given to :meth:`plot`) and is placed in its cell by its
-    transform when :func:`tidy` lays the page out. The methods follow
+    so a page has no Axes: each line keeps its data (``get_xdata`` and ``get_ydata`` are
+    the values given to :meth:`plot`) and is placed in its cell by its transform when
+    :func:`tidy` lays the page out (figure artists are neither clipped nor counted into
+    data limits, which an Axes does for each artist added). The methods follow
     :class:`matplotlib.axes.Axes`'.
     """
 
-    def __init__(self, ax: Any, box: tuple[float, float, float, float], *,
+    def __init__(self, figure: Any, box: tuple[float, float, float, float], *,
                  bottom: bool) -> None:
-        self.ax = ax
-        self.box = box  # (x0, y0, width, height) in the Axes' fraction
+        self.figure = figure
+        self.box = box  # (x0, y0, width, height) in the figure's fraction
         self.bottom = bottom  # no panel below: x tick labels and the x label here
         self.lines: list[Any] = []
         self.collections: list[tuple[Any, Any]] = []  # (LineCollection, its x values)
@@ -132,7 +133,7 @@ class Panel:
         from matplotlib.lines import Line2D
 
         line = Line2D(np.asarray(x, dtype=float), np.asarray(y, dtype=float), **style)
-        self.ax.add_artist(line)
+        self.figure.add_artist(line)
         self.lines.append(line)
         return line
 
@@ -146,7 +147,7 @@ class Panel:
         x = np.asarray(x, dtype=float)
         ys = np.asarray(ys, dtype=float)
         lines = LineCollection([np.column_stack([x, y]) for y in ys.T], **style)
-        self.ax.add_collection(lines, autolim=False)
+        self.figure.add_artist(lines)
         self.collections.append((lines, x))
         finite = ys[np.isfinite(ys)]
         if finite.size:
@@ -216,7 +217,7 @@ def _figure(rows: int, cols: int, *, title: str, panel: tuple[float, float],
     m = margins
     width = m["left"] + cols * panel[0] + (cols - 1) * m["wspace"] + m["right"]
     height = m["top"] + rows * panel[1] + (rows - 1) * m["hspace"] + m["bottom"]
-    fig = Figure(figsize=(width, height))
+    fig = Figure(figsize=(width, height), dpi=DPI)
     FigureCanvasAgg(fig)
     fig.suptitle(title, y=1.0 - 0.1 / height, va="top", fontsize=11)
     return fig, (width, height)
@@ -242,14 +243,12 @@ def paged(names: Sequence[str], *, title: str, per_page: int = 20, cols: int = 5
         nrows = max(1, math.ceil(len(chunk) / ncols))
         shown = title if pages == 1 else f"{title} (page {p + 1}/{pages})"
         fig, (width, height) = _figure(nrows, ncols, title=shown, panel=panel, margins=m)
-        ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
-        ax.set_axis_off()
         panels = []
         for k in range(len(chunk)):
             row, col = divmod(k, ncols)
             x0 = (m["left"] + col * (panel[0] + m["wspace"])) / width
             y0 = 1.0 - (m["top"] + row * (panel[1] + m["hspace"]) + panel[1]) / height
-            cell = Panel(ax, (x0, y0, panel[0] / width, panel[1] / height),
+            cell = Panel(fig, (x0, y0, panel[0] / width, panel[1] / height),
                          bottom=k + ncols >= len(chunk))
             if cell.bottom:
                 cell.set_xlabel(xlabel)
@@ -272,7 +271,8 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3, fontsize: float = 6) -> Non
 
     if not panels:
         return
-    ax = panels[0].ax
+    fig = panels[0].figure
+    to_fig = fig.transFigure
     xs = [ln.get_xdata() for p in panels for ln in p.lines if ln not in p.hlines]
     xs += [x for p in panels for _, x in p.collections]
     finite = np.concatenate([x[np.isfinite(x)] for x in xs]) if xs else np.zeros(0)
@@ -282,7 +282,7 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3, fontsize: float = 6) -> Non
     locator = MaxNLocator(nbins=ticks, steps=[1, 2, 2.5, 5, 10])
     x_ticks = [v for v in locator.tick_values(x_lo, x_hi) if x_lo <= v <= x_hi]
     segments = []
-    fig_w, fig_h = ax.figure.get_size_inches()
+    fig_w, fig_h = fig.get_size_inches()
     pad_x, pad_y = 0.05 / fig_w, 0.05 / fig_h
     em = fontsize / 72.0  # [in]
     for k, p in enumerate(panels):
@@ -296,44 +296,44 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3, fontsize: float = 6) -> Non
         for line in p.lines:
             if line in p.hlines:
                 line.set_xdata([x_lo, x_hi])
-            line.set_transform(place + ax.transAxes)
+            line.set_transform(place + to_fig)
             line.set_clip_box(None)
             line.set_clip_on(False)
         for lines, _ in p.collections:
-            lines.set_transform(place + ax.transAxes)
+            lines.set_transform(place + to_fig)
             lines.set_clip_on(False)
         for low, high, style in p.spans:
             low, high = max(low, y_lo), min(high, y_hi)
             if high > low:
-                ax.add_patch(Rectangle((x_lo, low), x_hi - x_lo, high - low, zorder=0,
-                                       transform=place + ax.transAxes, **style))
-        ax.add_patch(Rectangle((x0, y0), w, h, transform=ax.transAxes, fill=False,
+                fig.add_artist(Rectangle((x_lo, low), x_hi - x_lo, high - low, zorder=0,
+                                       transform=place + to_fig, **style))
+        fig.add_artist(Rectangle((x0, y0), w, h, transform=to_fig, fill=False,
                                lw=0.6, ec="0.35"))
         y_ticks = [v for v in locator.tick_values(y_lo, y_hi) if y_lo <= v <= y_hi]
         for v in y_ticks:
             y = y0 + h * (v - y_lo) / (y_hi - y_lo)
             segments.append([(x0, y), (x0 + w, y)])
             if not repeated:
-                ax.text(x0 - pad_x, y, _tick(v), ha="right", va="center", fontsize=fontsize,
-                        transform=ax.transAxes)
+                fig.text(x0 - pad_x, y, _tick(v), ha="right", va="center", fontsize=fontsize,
+                        transform=to_fig)
         for v in x_ticks:
             x = x0 + w * (v - x_lo) / (x_hi - x_lo)
             segments.append([(x, y0), (x, y0 + h)])
             if p.bottom:
-                ax.text(x, y0 - pad_y, _tick(v), ha="center", va="top", fontsize=fontsize,
-                        transform=ax.transAxes)
+                fig.text(x, y0 - pad_y, _tick(v), ha="center", va="top", fontsize=fontsize,
+                        transform=to_fig)
         if p.title:
-            ax.text(x0 + w / 2, y0 + h + pad_y, p.title, ha="center", va="bottom",
-                    fontsize=fontsize + 2, transform=ax.transAxes)
+            fig.text(x0 + w / 2, y0 + h + pad_y, p.title, ha="center", va="bottom",
+                    fontsize=fontsize + 2, transform=to_fig)
         if p.ylabel and not repeated:  # clear of the widest tick label (0.6 em a character)
             widest = max((len(_tick(v)) for v in y_ticks), default=0) * 0.6 * em
-            ax.text(x0 - pad_x - (widest + 0.08) / fig_w, y0 + h / 2, p.ylabel, ha="right",
-                    va="center", rotation=90, fontsize=fontsize + 1, transform=ax.transAxes)
+            fig.text(x0 - pad_x - (widest + 0.08) / fig_w, y0 + h / 2, p.ylabel, ha="right",
+                    va="center", rotation=90, fontsize=fontsize + 1, transform=to_fig)
         if p.bottom and p.xlabel:
-            ax.text(x0 + w / 2, y0 - pad_y - 1.5 * em / fig_h, p.xlabel, ha="center", va="top",
-                    fontsize=fontsize + 1, transform=ax.transAxes)
-    ax.add_collection(LineCollection(segments, colors="0.88", linewidths=0.5,
-                                     transform=ax.transAxes, zorder=0))
+            fig.text(x0 + w / 2, y0 - pad_y - 1.5 * em / fig_h, p.xlabel, ha="center", va="top",
+                    fontsize=fontsize + 1, transform=to_fig)
+    fig.add_artist(LineCollection(segments, colors="0.88", linewidths=0.5,
+                                     transform=to_fig, zorder=0))
 
 
 def _tick(value: float) -> str:
@@ -425,12 +425,22 @@ def limit_band(panel: Panel, *, warn: float, fail: float) -> None:
 
 
 def save_figures(figures: Sequence[tuple[str, Any]], folder: str | Path) -> list[Path]:
-    """Write each ``(file name, figure)`` as a PNG in ``folder`` through the current
-    :func:`tsmc.io.atomic.output_set` (all or none); returns the paths."""
+    """Write each ``(file name, figure)`` as an RGB PNG in ``folder`` through the current
+    :func:`tsmc.io.atomic.output_set` (all or none); returns the paths.
+
+    The figure is drawn on its Agg canvas at its own dpi (:data:`DPI`) and encoded by
+    Pillow at zlib level 1 without the alpha channel (the figures are opaque): a quarter
+    less data to filter and compress than ``savefig``'s RGBA.
+    """
+    import numpy as np
+    from PIL import Image
+
     paths = []
     for name, fig in figures:
+        fig.canvas.draw()
         buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
+        Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB").save(
+            buffer, format="png", compress_level=1)
         path = Path(folder) / name
         with atomic_binary(path) as handle:
             handle.write(buffer.getvalue())
