@@ -130,7 +130,7 @@ def reserve_figure(forces: pd.DataFrame, reserves: Sequence[str], *, title: str)
                    color=OKABE_ITO[[4, 5, 2, 0, 6, 1][rank]], label=name)
     panel.axhline(0.0, color="0.3", lw=0.6)
     panel.set_ylabel("reserve [N m]")
-    tidy(grid.panels, ticks=6, fontsize=8)
+    tidy(grid.panels, ticks=8, fontsize=9)
     legend_below(grid.figure, grid.panels, ncol=3, fontsize=7, reverse=True)
     return grid.figure
 
@@ -161,7 +161,7 @@ def task_error_figure(errors: pd.DataFrame, units: Mapping[str, str],
                            label=part if j == 0 else f"_{column}")
         panel.axhline(0.0, color="0.3", lw=0.6)
         panel.set_ylabel(f"tracking error [{shown}]")
-    tidy(grid.panels, ticks=6, fontsize=8)
+    tidy(grid.panels, ticks=8, fontsize=9)
     width, height = grid.figure.get_size_inches()
     for panel in grid.panels:
         x0, y0, _, h = panel.box

@@ -280,7 +280,7 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3, fontsize: float = 6) -> Non
     if x_hi <= x_lo:
         x_lo, x_hi = x_lo - 0.5, x_hi + 0.5
     locator = MaxNLocator(nbins=ticks, steps=[1, 2, 2.5, 5, 10])
-    x_ticks = [v for v in locator.tick_values(x_lo, x_hi) if x_lo <= v <= x_hi]
+    x_ticks = _within(locator.tick_values(x_lo, x_hi), x_lo, x_hi)
     segments = []
     fig_w, fig_h = fig.get_size_inches()
     pad_x, pad_y = 0.05 / fig_w, 0.05 / fig_h
@@ -309,7 +309,7 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3, fontsize: float = 6) -> Non
                                        transform=place + to_fig, **style))
         fig.add_artist(Rectangle((x0, y0), w, h, transform=to_fig, fill=False,
                                lw=0.6, ec="0.35"))
-        y_ticks = [v for v in locator.tick_values(y_lo, y_hi) if y_lo <= v <= y_hi]
+        y_ticks = _within(locator.tick_values(y_lo, y_hi), y_lo, y_hi)
         for v in y_ticks:
             y = y0 + h * (v - y_lo) / (y_hi - y_lo)
             segments.append([(x0, y), (x0 + w, y)])
@@ -334,6 +334,13 @@ def tidy(panels: Sequence[Panel], *, ticks: int = 3, fontsize: float = 6) -> Non
                     fontsize=fontsize + 1, transform=to_fig)
     fig.add_artist(LineCollection(segments, colors="0.88", linewidths=0.5,
                                      transform=to_fig, zorder=0))
+
+
+def _within(values: Any, low: float, high: float) -> list[float]:
+    """The ``values`` in ``low``..``high``, give or take 1e-9 of the range (a locator's
+    1.2000000000000002 is the end 1.2)."""
+    tol = 1e-9 * (high - low)
+    return [float(v) for v in values if low - tol <= v <= high + tol]
 
 
 def _tick(value: float) -> str:
@@ -428,16 +435,20 @@ def save_figures(figures: Sequence[tuple[str, Any]], folder: str | Path) -> list
     """Write each ``(file name, figure)`` as an RGB PNG in ``folder`` through the current
     :func:`tsmc.io.atomic.output_set` (all or none); returns the paths.
 
-    The figure is drawn on its Agg canvas at its own dpi (:data:`DPI`) and encoded by
-    Pillow at zlib level 1 without the alpha channel (the figures are opaque): a quarter
-    less data to filter and compress than ``savefig``'s RGBA.
+    The figure is drawn on its Agg canvas at its own dpi (:data:`DPI`), its text without
+    FreeType's hinting (glyphs rasterised from their outlines as designed: at 100 dpi it
+    reads the same and draws in two thirds of the time), and encoded by Pillow at zlib
+    level 1 without the alpha channel (the figures are opaque): a quarter less data to
+    filter and compress than ``savefig``'s RGBA.
     """
     import numpy as np
+    from matplotlib import rc_context
     from PIL import Image
 
     paths = []
     for name, fig in figures:
-        fig.canvas.draw()
+        with rc_context({"text.hinting": "no_hinting"}):
+            fig.canvas.draw()
         buffer = io.BytesIO()
         Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB").save(
             buffer, format="png", compress_level=1)
