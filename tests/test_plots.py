@@ -289,6 +289,33 @@ def test_residual_panels_carry_units_and_the_limit_bands():
         assert dashed == [-fail, fail]
 
 
+def test_reserve_legend_names_the_largest_first_in_their_line_colours():
+    import pandas as pd
+    from matplotlib.lines import Line2D
+
+    from tsmc.plots.cmc import RESERVES_NAMED, reserve_figure
+
+    time = np.linspace(0.0, 1.0, 11)
+    names = [f"r{k}" for k in range(RESERVES_NAMED + 3)]
+    forces = pd.DataFrame({n: (k + 1) * np.sin(3 * time) for k, n in enumerate(names)},
+                          index=pd.Index(time, name="time"))
+    fig = reserve_figure(forces, names, title="reserves")
+    (panel,) = fig.panels
+    largest = names[::-1][:RESERVES_NAMED]
+    labels = [t for t in fig.texts if t.get_text() in names]
+    assert [t.get_text() for t in labels] == largest
+    drawn = {line.get_label(): line for line in panel.get_lines()}
+    samples = [a for a in fig.artists if isinstance(a, Line2D) and a not in panel.lines]
+    assert len(samples) == RESERVES_NAMED
+    for sample, label in zip(samples, labels, strict=True):
+        assert sample.get_color() == drawn[label.get_text()].get_color()
+        # the label sits right of its sample, on its height [figure fraction]
+        assert label.get_position()[0] > max(sample.get_xdata())
+        assert label.get_position()[1] == pytest.approx(sample.get_ydata()[0])
+    grey = panel.collections[0][0]  # the unnamed reserves as one collection
+    assert len(grey.get_segments()) == len(names) - RESERVES_NAMED
+
+
 def test_compare_plot_overlays_a_and_b_and_their_difference(tmp_path):
     a = REPO / "examples" / "data" / "arm26_swing_rk4.mot"
     b = REPO / "examples" / "data" / "arm26_swing_implicit.mot"
