@@ -160,13 +160,13 @@ def test_cmc_plot_draws_the_output_files(arm_cmc):
     for ax, name in zip(axes, muscles, strict=True):
         assert ax.get_title() == name and ax.get_ylabel() == "excitation"
         np.testing.assert_array_equal(_lines(ax)["tsmc"], controls[name].to_numpy())
-    (reserves,) = figures["arm26_reach_reserves.png"].axes
+    (reserves,) = figures["arm26_reach_reserves.png"].panels
     assert reserves.get_ylabel() == "reserve [N m]"
     forces = result.tables["actuation_force"]
     drawn = _lines(reserves)
     for name, values in drawn.items():
         np.testing.assert_array_equal(values, forces[name].to_numpy())
-    (task,) = figures["arm26_reach_task_errors.png"].axes
+    (task,) = figures["arm26_reach_task_errors.png"].panels
     assert task.get_ylabel() == "tracking error [mm]" and task.get_xlabel() == "time [s]"
     np.testing.assert_allclose(_lines(task)["hand"],
                                result.tables["task_errors"]["hand/x"].to_numpy() * 1e3)
@@ -184,19 +184,19 @@ def test_cmc_summary_and_report_carry_the_quality_verdict(arm_cmc):
 
 
 def test_an_interrupted_plot_leaves_no_output(tmp_path, monkeypatch, capsys):
-    """An interrupt while the second figure is saved: no PNG and no other output."""
-    from matplotlib.figure import Figure
+    """An interrupt while the second figure is drawn: no PNG and no other output."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     saved = []
-    original = Figure.savefig
+    original = FigureCanvasAgg.draw
 
-    def savefig(self, *args, **kwargs):
+    def draw(self, *args, **kwargs):
         if saved:
             raise KeyboardInterrupt
         saved.append(1)
         return original(self, *args, **kwargs)
 
-    monkeypatch.setattr(Figure, "savefig", savefig)
+    monkeypatch.setattr(FigureCanvasAgg, "draw", draw)
     out = tmp_path / "cmc"
     assert _run("cmc", ARM_GOALS, "--model", ARM, "-o", out, "--plot", "--quiet") == 130
     assert saved and not out.exists()
@@ -243,7 +243,7 @@ def test_grids_page_fifty_four_muscles():
     grids = paged([f"m{k}" for k in range(54)], title="t", per_page=24, cols=6)
     assert [len(g.panels) for g in grids] == [24, 24, 6]
     assert grids[0].figure.texts[0].get_text() == "t (page 1/3)"
-    assert len(grids[2].figure.panels) == 6 and len(grids[2].figure.axes) == 1
+    assert len(grids[2].figure.panels) == 6 and not grids[2].figure.axes
 
 
 def test_panels_keep_their_data_inside_their_own_cells():
@@ -262,7 +262,7 @@ def test_panels_keep_their_data_inside_their_own_cells():
     for panel, values in zip(grid.panels, data, strict=True):
         (line,) = panel.get_lines()
         np.testing.assert_array_equal(line.get_ydata(), values)  # the data, as given
-        to_axes = line.get_transform() - panel.ax.transAxes
+        to_axes = line.get_transform() - panel.figure.transFigure
         xy = to_axes.transform(np.column_stack([time, values]))
         x0, y0, w, h = panel.box
         assert np.all((xy[:, 0] >= x0 - 1e-12) & (xy[:, 0] <= x0 + w + 1e-12))
@@ -287,6 +287,33 @@ def test_residual_panels_carry_units_and_the_limit_bands():
         dashed = sorted(float(line.get_ydata()[0]) for line in ax.get_lines()
                         if line.get_linestyle() == "--")
         assert dashed == [-fail, fail]
+
+
+def test_reserve_legend_names_the_largest_first_in_their_line_colours():
+    import pandas as pd
+    from matplotlib.lines import Line2D
+
+    from tsmc.plots.cmc import RESERVES_NAMED, reserve_figure
+
+    time = np.linspace(0.0, 1.0, 11)
+    names = [f"r{k}" for k in range(RESERVES_NAMED + 3)]
+    forces = pd.DataFrame({n: (k + 1) * np.sin(3 * time) for k, n in enumerate(names)},
+                          index=pd.Index(time, name="time"))
+    fig = reserve_figure(forces, names, title="reserves")
+    (panel,) = fig.panels
+    largest = names[::-1][:RESERVES_NAMED]
+    labels = [t for t in fig.texts if t.get_text() in names]
+    assert [t.get_text() for t in labels] == largest
+    drawn = {line.get_label(): line for line in panel.get_lines()}
+    samples = [a for a in fig.artists if isinstance(a, Line2D) and a not in panel.lines]
+    assert len(samples) == RESERVES_NAMED
+    for sample, label in zip(samples, labels, strict=True):
+        assert sample.get_color() == drawn[label.get_text()].get_color()
+        # the label sits right of its sample, on its height [figure fraction]
+        assert label.get_position()[0] > max(sample.get_xdata())
+        assert label.get_position()[1] == pytest.approx(sample.get_ydata()[0])
+    grey = panel.collections[0][0]  # the unnamed reserves as one collection
+    assert len(grey.get_segments()) == len(names) - RESERVES_NAMED
 
 
 def test_compare_plot_overlays_a_and_b_and_their_difference(tmp_path):
