@@ -246,17 +246,20 @@ class FiberMuscles:
 
 def _bracket(x: NDArray[np.float64], r: NDArray[np.float64], f: NDArray[np.float64]):
     """``(lo, hi, r(lo), r(hi), f(lo), f(hi))`` ``(m,)``: per column of the trial lengths
-    ``x`` (K, m) with residuals ``r`` and tendon forces ``f``, the adjacent pair (in
-    increasing x) where r turns from < 0 to ≥ 0 (NaN bounds where it does not); a point
-    with r = 0 closes the bracket on itself."""
-    order = np.argsort(x, axis=0, kind="stable")
-    x, r, f = (np.take_along_axis(v, order, 0) for v in (x, r, f))
-    nonneg = np.where(np.isnan(r), False, r >= 0.0)
+    ``x`` (K, m) with residuals ``r`` and tendon forces ``f``, hi the shortest trial length
+    with r ≥ 0 and lo the longest one below it with r < 0 (NaN bounds where there is no
+    such pair; NaN residuals count as neither); a point with r = 0 and none below closes
+    the bracket on itself."""
     columns = np.arange(x.shape[1])
-    first = np.argmax(nonneg, axis=0)  # first r ≥ 0 (0 when none or the first)
-    found = nonneg[first, columns] & (first > 0)
-    exact = nonneg[0] & (r[0] == 0.0)
-    below = np.where(found, first - 1, 0)
-    closed = found | exact
-    pick = [(x, below), (x, first), (r, below), (r, first), (f, below), (f, first)]
+    with np.errstate(invalid="ignore"):
+        nonneg, negative = r >= 0.0, r < 0.0
+    upper = np.argmin(np.where(nonneg, x, np.inf), axis=0)
+    x_hi = np.where(nonneg[upper, columns], x[upper, columns], np.nan)
+    with np.errstate(invalid="ignore"):
+        below = negative & (x < x_hi)
+    lower = np.argmax(np.where(below, x, -np.inf), axis=0)
+    found = below[lower, columns]
+    closed = found | (np.isfinite(x_hi) & (r[upper, columns] == 0.0))
+    lower = np.where(found, lower, upper)
+    pick = [(x, lower), (x, upper), (r, lower), (r, upper), (f, lower), (f, upper)]
     return tuple(np.where(closed, v[rows, columns], np.nan) for v, rows in pick)
