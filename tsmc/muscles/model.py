@@ -30,6 +30,7 @@ __all__ = [
     "parse_rows",
     "read_items",
     "sample_inputs",
+    "tiled_rows",
 ]
 
 T = TypeVar("T")
@@ -253,15 +254,44 @@ def flat_entries(model: object, shape: tuple[int, int], **inputs: ArrayLike) -> 
     """Every array field of the dataclass ``model`` (one entry per muscle) and every input
     broadcast to ``shape`` ``(samples, m)`` and flattened in C order, with ``column``, the
     muscle of each entry. The float fields are tiled as one stacked ``(fields, m)`` array,
-    built once per model."""
+    built once per model (and once per sample count up to :data:`TILE_CACHE_ROWS`)."""
     names, stacked, others = _stacked_fields(model)
     n = shape[0]
-    tiled = stacked if n == 1 else np.tile(stacked, (1, n))
-    out = dict(zip(names, tiled, strict=True))
-    out |= {k: v if n == 1 else np.tile(v, n) for k, v in others.items()}
-    out |= {k: np.broadcast_to(np.asarray(v), shape).reshape(-1) for k, v in inputs.items()}
-    out["column"] = np.tile(np.arange(shape[1]), n)
+    out = dict(zip(names, tiled_rows(model, "_stacked", stacked, n), strict=True))
+    out |= {k: tiled_rows(model, k, v[None, :], n)[0] for k, v in others.items()}
+    out |= {k: _flattened(v, shape) for k, v in inputs.items()}
+    out["column"] = tiled_rows(model, "column", np.arange(shape[1])[None, :], n)[0]
     return SimpleNamespace(**out)
+
+
+def _flattened(values: ArrayLike, shape: tuple[int, int]) -> NDArray:
+    """``values`` broadcast to ``shape`` and flattened in C order."""
+    values = np.asarray(values)
+    return (values if values.shape == shape else np.broadcast_to(values, shape)).reshape(-1)
+
+
+TILE_CACHE_ROWS = 64
+"""Sample counts up to which :func:`tiled_rows` keeps its tiles (the few small counts a
+time-stepping loop calls with over and over)."""
+
+
+def tiled_rows(model: object, key: str, rows: NDArray, n: int) -> NDArray:
+    """``rows`` ``(k, m)`` tiled n times along its columns, ``(k, n m)`` (read-only), kept
+    on the (frozen) ``model`` under ``key`` for n ≤ :data:`TILE_CACHE_ROWS`."""
+    if n == 1:
+        return rows
+    if n > TILE_CACHE_ROWS:
+        return np.tile(rows, (1, n))
+    cache = model.__dict__.get("_tiles")
+    if cache is None:
+        cache = {}
+        object.__setattr__(model, "_tiles", cache)
+    tiled = cache.get((key, n))
+    if tiled is None:
+        tiled = np.tile(rows, (1, n))
+        tiled.flags.writeable = False
+        cache[(key, n)] = tiled
+    return tiled
 
 
 def _stacked_fields(model: object) -> tuple[tuple[str, ...], NDArray[np.float64], dict]:

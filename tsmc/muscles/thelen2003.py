@@ -38,6 +38,7 @@ from tsmc.muscles.model import (
     parse_rows,
     read_items,
     sample_inputs,
+    tiled_rows,
 )
 from tsmc.muscles.pennation import (
     fiber_length_from_path,
@@ -215,7 +216,7 @@ class Thelen2003(MuscleArrays):
                                      self.maximum_pennation_angle),
                 np.maximum(1e-8 * self.max_isometric_force, 10.0 * SIGNIFICANT)])
             object.__setattr__(self, "_derived", derived)
-        tiled = derived if shape[0] == 1 else np.tile(derived, (1, shape[0]))
+        tiled = tiled_rows(self, "_derived", derived, shape[0])
         p.height, p.minimum_length, p.tolerance = tiled
         return p
 
@@ -224,13 +225,17 @@ class Thelen2003(MuscleArrays):
         """The fibre state at the fibre-length state ``fiber_length`` (N,) [m]."""
         rigid = p.ignore_tendon_compliance
         l0, ls, f0 = p.optimal_fiber_length, p.tendon_slack_length, p.max_isometric_force
-        rigid_length = fiber_length_from_path(p.mt_length, ls, p.height, p.minimum_length,
-                                              p.maximum_pennation_angle)
-        lce = np.where(rigid, rigid_length, np.maximum(p.minimum_length, fiber_length))
+        any_rigid = bool(rigid.any())
+        lce = np.maximum(p.minimum_length, fiber_length)
+        if any_rigid:
+            lce = np.where(rigid, fiber_length_from_path(
+                p.mt_length, ls, p.height, p.minimum_length, p.maximum_pennation_angle), lce)
         phi = pennation_angle(lce, p.height, p.pennation_angle_at_optimal,
                               p.maximum_pennation_angle, p.minimum_length)
         cos = np.cos(phi)
-        tl = np.where(rigid, ls, p.mt_length - lce * cos)
+        tl = p.mt_length - lce * cos
+        if any_rigid:
+            tl = np.where(rigid, ls, tl)
         lce_n = lce / l0
         strain = tl / ls - 1.0
         fal = active_force_length(lce_n, p.KshapeActive)
@@ -245,7 +250,7 @@ class Thelen2003(MuscleArrays):
         held = ~rigid & (fiber_length <= p.minimum_length) & (dlce_n <= 0.0)
         dlce = np.where(held, 0.0, dlce_n * p.max_contraction_velocity * l0)
         fv = np.where(held, 1.0, fv)
-        if rigid.any():
+        if any_rigid:
             dlce = np.where(rigid, fiber_velocity_from_path(cos, p.mt_speed, 0.0), dlce)
             fv_rigid = force_velocity_multiplier(
                 a, fal, dlce / (p.max_contraction_velocity * l0), tolerance=_RIGID_TOLERANCE,
