@@ -140,9 +140,14 @@ def fiber_velocity_from_force(
 ) -> NDArray:
     """ṽ for an active fibre force F = a f_L f_V (per F0), Eqs. (6)–(7) with OpenSim's
     linear extrapolation below F = 0 and above F = θ a f_L F_len."""
+    return _velocity_and_slope(activation, fal, active_force, af, flen, threshold)[0]
+
+
+def _velocity_and_slope(activation, fal, active_force, af, flen, threshold):
+    """(ṽ, dṽ/dF) of :func:`fiber_velocity_from_force` and its slope, from one evaluation."""
     on_curve, at, force, velocity, slope = _curve_and_ends(activation, fal, active_force, af,
                                                            flen, threshold)
-    return np.where(on_curve, velocity, velocity + slope * (force - at))
+    return np.where(on_curve, velocity, velocity + slope * (force - at)), slope
 
 
 def fiber_velocity_from_force_slope(
@@ -180,9 +185,9 @@ def force_velocity_multiplier(
         if not active.any():
             break
         k = np.flatnonzero(active)
-        kwargs = {"af": af[k], "flen": flen[k], "threshold": threshold[k]}
-        error[k] = fiber_velocity_from_force(a[k], fal[k], force[k], **kwargs) - target[k]
-        slope = fiber_velocity_from_force_slope(a[k], fal[k], force[k], **kwargs)
+        velocity, slope = _velocity_and_slope(a[k], fal[k], force[k], af[k], flen[k],
+                                              threshold[k])
+        error[k] = velocity - target[k]
         moves = np.abs(slope) > SIGNIFICANT
         with np.errstate(divide="ignore", invalid="ignore"):
             force[k] = np.where(moves, force[k] - error[k] / slope, force[k])
