@@ -11,12 +11,7 @@ from tsmc.model.coupling import coupling_matrix, independent_dofs, qpos_from_coo
 from tsmc.osim.convert import convert_osim
 from tsmc.osim.frames import GROUND, Transform
 from tsmc.osim.model import read_model
-from tsmc.osim.path_sites import (
-    carrying_body,
-    plan_sites,
-    sampled_poses,
-    tendon_site_gradients,
-)
+from tsmc.osim.path_sites import carrying_body, plan_sites, sampled_poses
 from tsmc.osim.wrap_fitting import fit_cylinder, fit_sphere
 from tsmc.osim.wrap_geometry import (
     axis_frame,
@@ -27,6 +22,7 @@ from tsmc.osim.wrap_geometry import (
 )
 from tsmc.osim.wrap_objects import WrapGeom, WrapObject, geom_path_length, read_wrap_objects
 from tsmc.osim.wrap_reference import PosedWrap, multi_wrap_path_length
+from tsmc.osim.wrapped_refit import tendon_site_gradients
 from tsmc.plant.mujoco_compat import full_inertia, tendon_jacobian
 
 _JOINT = (

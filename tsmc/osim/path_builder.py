@@ -46,12 +46,7 @@ from tsmc.model.functions import Linear
 from tsmc.model.keys import DEPENDENT_GROUP, body_id
 from tsmc.osim.frames import Transform
 from tsmc.osim.mjcf import mjcf_numbers, mjcf_quat, set_pose, unique_name
-from tsmc.osim.path_sites import (
-    SitePlan,
-    plan_sites,
-    refit_wrapped_moving_sites,
-    sampled_poses,
-)
+from tsmc.osim.path_sites import SitePlan, plan_sites, sampled_poses
 from tsmc.osim.paths import GeometryPath, PathPoint
 from tsmc.osim.report import PathRecord
 from tsmc.osim.wrap_fitting import ellipsoid_geom, shared_segment_error
@@ -65,6 +60,7 @@ from tsmc.osim.wrap_objects import (
     wrap_geom,
 )
 from tsmc.osim.wrap_reference import PosedWrap
+from tsmc.osim.wrapped_refit import refit_wrapped_moving_sites
 from tsmc.plant.mujoco_compat import full_inertia
 
 EXACT_MOVING_ABOVE = 5e-3  # [m] fixed sites' length error beyond which moving points are exact
