@@ -334,9 +334,10 @@ def test_path_lengths_against_oracle(data_dir, key):
 
 
 def test_fitted_paths_match_opensim_within_their_reported_error(data_dir, opensim):
-    """Sweep the coordinate of each approximated gait2354 path (others at defaults) at
-    points other than the fit's samples: the tendon length stays within the reported fit
-    error of OpenSim's own path length."""
+    """Sweep the coordinate of each approximated gait2354 path fitted over one coordinate,
+    and 23 random poses of the coordinates of a path fitted over several (others at
+    defaults), at points other than the fit's samples: the tendon length stays within the
+    reported fit error of OpenSim's own path length."""
     path = data_dir / "gait2354" / "subject01_simbody.osim"
     xml, report = convert_osim(path)
     m = mujoco.MjModel.from_xml_string(xml)
@@ -347,29 +348,36 @@ def test_fitted_paths_match_opensim_within_their_reported_error(data_dir, opensi
     defaults = {
         coords.get(i).getName(): coords.get(i).getDefaultValue() for i in range(coords.getSize())
     }
+    rng = np.random.default_rng(4)
     checked = 0
     for record in report.paths:
         if not record.fitted_over:
             continue
         name, reported = record.name, record.max_error
-        (fitted_over,) = record.fitted_over
-        coord = coords.get(fitted_over)
+        lo = np.array([coords.get(c).getRangeMin() for c in record.fitted_over])
+        hi = np.array([coords.get(c).getRangeMax() for c in record.fitted_over])
+        if len(record.fitted_over) == 1:
+            poses = np.linspace(lo, hi, 23)[1:-1]
+        else:
+            poses = lo + rng.random((23, lo.size)) * (hi - lo)
         muscle = opensim.PathActuator.safeDownCast(model.getForceSet().get(name))
         tendon = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TENDON, name)
         worst = 0.0
-        for value in np.linspace(coord.getRangeMin(), coord.getRangeMax(), 23)[1:-1]:
-            for other, v in defaults.items():
+        for pose in poses:
+            values = {**defaults, **dict(zip(record.fitted_over, pose.tolist(), strict=True))}
+            for other, v in values.items():
                 coords.get(other).setValue(state, v, False)
-            coord.setValue(state, float(value))
+            model.assemble(state)
             model.realizePosition(state)
             expected = muscle.getGeometryPath().getLength(state)
-            d.qpos[:] = qpos_from_coordinates(m, {**defaults, fitted_over: float(value)})
+            d.qpos[:] = qpos_from_coordinates(m, values)
             mujoco.mj_fwdPosition(m, d)
             worst = max(worst, abs(d.ten_length[tendon] - expected))
         print(
-            f"{name}: |L - L_opensim| ≤ {worst * 1e3:.2f} mm over {fitted_over} "
-            f"(reported {reported * 1e3:.2f} mm)"
+            f"{name}: |L - L_opensim| ≤ {worst * 1e3:.2f} mm over "
+            f"{', '.join(record.fitted_over)} (reported {reported * 1e3:.2f} mm)"
         )
-        assert worst <= 1.1 * reported + 1e-5  # 10 µm: the fit's sampling, not the knee
+        # 1.1x and 10 µm: the reported maximum is over the fit's samples, not these poses
+        assert worst <= 1.1 * reported + 1e-5
         checked += 1
     assert checked == 12

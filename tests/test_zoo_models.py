@@ -32,12 +32,6 @@ N_MODELS = 25
 
 _TABLE: list = []
 
-KNOWN_MISSES = {"zoo/wrist.osim": ("path length p95", 5.5e-3)}
-"""Goals a model misses today, with the bound it must stay within [m]: wrist's conditional
-path points (FPL, APL, FCU, EPB, FDPL) are fitted as fixed sites over the flexion that
-switches them, with deviation at its default, which leaves 5.2 mm at the 95th
-percentile."""
-
 
 def _models() -> list[str]:
     root = _shared_data()
@@ -83,13 +77,7 @@ def test_model_converts_and_meets_the_goals(data_dir, relpath):
     comparison = compare_to_oracle(m, oracle, name=relpath)
     _TABLE.append(comparison)
     print(f"\n{oracle_table([comparison])}")
-    missed = comparison.failures()
-    if relpath in KNOWN_MISSES:
-        what, bound = KNOWN_MISSES[relpath]
-        assert [f.split(" ")[:3] for f in missed] == [what.split(" ")], missed
-        assert comparison.path_p95 <= bound
-        return
-    assert missed == ()
+    assert comparison.failures() == ()
 
 
 def test_massless_bodies_get_the_least_mass(data_dir):
