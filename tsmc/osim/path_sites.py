@@ -61,11 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
-from tsmc.model.coupling import (
-    Coupling,
-    coordinate_scale,
-    driving_joint,
-)
+from tsmc.model.coupling import Coupling, coordinate_scale, driving_joint
 from tsmc.model.keys import body_id
 from tsmc.osim.frames import GROUND
 from tsmc.osim.joints import Coordinate
