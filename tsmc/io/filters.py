@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import lapack
 
 from tsmc.errors import InputError
 from tsmc.io.loads import UNIFORM_TOLERANCE
@@ -51,20 +52,25 @@ def _butter3(cutoff_hz: float, rate_hz: float) -> tuple[NDArray[np.float64], NDA
 
 def _one_pass(b: NDArray[np.float64], a: NDArray[np.float64],
               x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The recursion along axis 0 with y[0:3] = x[0:3], all columns at once.
+    """OpenSim's recursion along axis 0, all columns at once (a₀ = 1):
 
-    The initial state of the transposed direct form continues from those three samples:
-    zᵢ = Σ_{j>i} (b_j x[3+i−j] − a_j y[3+i−j]), i = 0, 1, 2 (``scipy.signal.lfiltic``).
+        y[n] + a₁ y[n−1] + a₂ y[n−2] + a₃ y[n−3] = Σⱼ bⱼ x[n−j],  n ≥ 3,  y[0:3] = x[0:3],
+
+    solved as the unit lower-triangular banded system it is for y[3:] (LAPACK's
+    ``dtbtrs``: forward substitution), the known y[0:3] moved to the right-hand side.
     """
-    from scipy import signal  # deferred: a heavy import, needed only to filter
-
     y = np.empty_like(x)
     y[:3] = x[:3]
-    zi = np.zeros((3, x.shape[1]))
-    for i in range(3):
-        for j in range(i + 1, 4):
-            zi[i] += b[j] * x[3 + i - j] - a[j] * y[3 + i - j]
-    y[3:] = signal.lfilter(b, a, x[3:], axis=0, zi=zi)[0]
+    rhs = b[0] * x[3:] + b[1] * x[2:-1] + b[2] * x[1:-2] + b[3] * x[:-3]
+    for n in range(3):  # the terms of y[0:3] in the equations of y[3], y[4], y[5]
+        for j in range(n + 1, 4):
+            rhs[n] -= a[j] * y[3 + n - j]
+    band = np.empty((4, rhs.shape[0]))
+    band[:] = a[:, None]  # band[k, m] = a_k: the coefficient of y[m] in equation m + k
+    solved, info = lapack.dtbtrs(band, rhs, uplo="L", diag="U")
+    if info != 0:
+        raise ArithmeticError(f"filter: banded forward substitution failed (info {info})")
+    y[3:] = solved
     return y
 
 
