@@ -19,7 +19,7 @@ from tsmc.control.levels import LevelRows
 from tsmc.io.goals import GoalSet, TaskGoals, TaskSpec, read_goals, write_goals
 from tsmc.io.storage import read_storage
 from tsmc.pipelines.cmc import prepare_cmc
-from tsmc.pipelines.cmc.loop import ReserveFeedback, midpoint_muscle_state
+from tsmc.pipelines.cmc.loop import ReserveFeedback, predicted_state
 from tsmc.plant import Plant
 from tsmc.plant.activation import ActivationDynamics
 from tsmc.plant.muscles import muscle_generalized_force, muscle_ids, muscle_state
@@ -238,20 +238,21 @@ def test_reserve_feedback_completes_the_plan_within_bounds() -> None:
                                        np.abs(beta) + 1e-3))
 
 
-def testmidpoint_muscle_state_is_half_an_interval_ahead() -> None:
-    """Tendon lengths and velocities at the predicted midpoint: L + L̇ Δ/2 + O(Δ²) and
-    L̇ + L̈ Δ/2 + O(Δ²), L̈ by finite differences of the tendon velocity along q̈."""
+def test_midpoint_muscle_state_is_half_an_interval_ahead() -> None:
+    """Tendon lengths and velocities at the state predicted for the midpoint:
+    L + L̇ Δ/2 + O(Δ²) and L̇ + L̈ Δ/2 + O(Δ²), L̈ by finite differences of the tendon
+    velocity along q̈."""
     plant = Plant.from_path(ARM)
     ids = muscle_ids(plant.model)
     q, v, qdd = np.array([0.4, 1.1]), np.array([1.5, -2.0]), np.array([20.0, -30.0])
     plant.set_state(q, v)
     length = plant.data.actuator_length[ids].copy()
     speed = plant.data.actuator_velocity[ids].copy()
+    expected = muscle_state(plant.model, plant.data, ids=ids)
     for interval in (1e-2, 5e-3):
-        state = midpoint_muscle_state(plant, ids, q, v, qdd, interval)
-        expected = muscle_state(plant.model, plant.data, ids=ids)  # back at (q, v)
-        np.testing.assert_allclose(plant.data.actuator_length[ids], length)
         half = interval / 2
+        plant.set_state(*predicted_state(plant, q, v, qdd, half))
+        state = muscle_state(plant.model, plant.data, ids=ids)
         eps = 1e-6
         plant.set_state(q + eps * v, v + eps * qdd)
         accel = (plant.data.actuator_velocity[ids] - speed) / eps

@@ -234,6 +234,20 @@ class Plant:
         self._build_constraints()
         self._ready = self._kinematic = True
 
+    def set_external_load(self, qfrc_external: ArrayLike) -> None:
+        """Replace the external load in f at the current state (after :meth:`set_state`,
+        :meth:`set_velocity` or :meth:`update`): f = qfrc_bias − qfrc_passive −
+        ``qfrc_external``, as :meth:`update` with that load builds it; M, its factor,
+        J_c, b and φ do not depend on the load and stay.
+
+        Raises:
+            InputError: ``qfrc_external`` is not ``(nv,)`` and finite, or no state is set.
+        """
+        self._need_state()
+        ext = checked_array(qfrc_external, (self.nv,), "qfrc")
+        self._f = self._d.qfrc_bias - self._d.qfrc_passive
+        self._f -= ext
+
     def update_kinematics(self) -> None:
         """Run MuJoCo's position and velocity stages (``mj_fwdPosition``,
         ``mj_fwdVelocity``) on ``data.qpos`` and ``data.qvel`` and nothing more.

@@ -28,7 +28,7 @@ Every control interval Δ (default 10 ms) starting at t_k, on a
    (:meth:`~tsmc.plant.activation.ActivationDynamics.reachable`: with [0, 1] instead the
    plan asks for activations that are not delivered and the model drifts from its goals),
    and the muscles' gains, biases and moment arms are taken at the state predicted for the
-   interval's midpoint (:func:`midpoint_muscle_state`) with the fibre state of t_k;
+   interval's midpoint (step 2's state) with the fibre state of t_k;
    *torque*: τ is applied as ideal generalized forces;
 4. the excitations that take the activations to a* by t_k + Δ are found by inverting
    MuJoCo's activation dynamics (:mod:`tsmc.plant.activation`);
@@ -96,7 +96,6 @@ from tsmc.plant import ConstraintModel, Plant
 from tsmc.plant.activation import ActivationDynamics
 from tsmc.plant.mujoco_compat import object_names
 from tsmc.plant.muscles import (
-    MuscleState,
     moment_arm_support,
     muscle_generalized_force,
     muscle_state,
@@ -113,7 +112,6 @@ __all__ = [
     "ReserveFeedback",
     "StageForces",
     "default_steps",
-    "midpoint_muscle_state",
     "simulate_cmc",
 ]
 
@@ -217,7 +215,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         # the state of t_k: its tracking errors, and q̈ to predict the state of t_k + Δ/2
         ext = None if loads is None else loads.generalized_force(plant, t)
         if ext is not None:
-            plant.update(qfrc_external=ext)
+            plant.set_external_load(ext)
         control = control_step(plant, level_rows, c_model, t, tau0=cfg.tau0)
         rec_q[k], rec_u[k] = q, v
         rec_err[k] = np.concatenate(control.errors)
@@ -238,18 +236,19 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         plant.set_state(q_mid, v_mid)
         ext = None if loads is None else loads.generalized_force(plant, t + dt / 2)
         if ext is not None:
-            plant.update(qfrc_external=ext)
+            plant.set_external_load(ext)
         result = control_step(plant, level_rows, c_model, t + dt / 2, tau0=cfg.tau0,
                               feedback=control.feedback).result
         tau = result.tau
         check_forces(model, t + dt, tau, "the planned generalized force")
+        if muscles_on:  # Eq. (43)'s gains, biases and moment arms of the midpoint
+            state = muscle_state(model, plant.data, ids=ids)
         plant.set_state(q, v)
         rec_tau[k + 1] = tau
         timing["controller"] += _time.perf_counter() - clock
 
         if muscles_on:
             clock = _time.perf_counter()
-            state = midpoint_muscle_state(plant, ids, q, v, control.result.qdd, dt)
             Z = null_basis(np.array(plant.J_c), dep, ind) if dep.size else None  # noqa: N806
             R_r = state.R_m[ind] if Z is None else Z.T @ state.R_m  # noqa: N806
 
@@ -469,26 +468,6 @@ class StageForces:
             self.applied.append(beta)
             self._first = False
         return force + self._feedback.S @ beta
-
-
-def midpoint_muscle_state(plant: Plant, ids: NDArray[np.int64], q: NDArray[np.float64],
-                          v: NDArray[np.float64], qdd: NDArray[np.float64],
-                          interval: float) -> MuscleState:
-    """Muscle state (:func:`~tsmc.plant.muscles.muscle_state`) at the interval's midpoint,
-    predicted from q̈.
-
-    (q, q̇) advanced by Δ/2 with the controller's q̈ held, q + q̇ Δ/2 + q̈ Δ²/8 and
-    q̇ + q̈ Δ/2: the gains, biases and moment arms of Eq. (43) are those the muscles meet on
-    average over the interval, which lowers the shortfall that :class:`ReserveFeedback`
-    makes up. The plant is left at (q, v).
-    """
-    half = 0.5 * interval
-    q_mid = np.array(q, dtype=np.float64)
-    mujoco.mj_integratePos(plant.model, q_mid, v + 0.5 * half * qdd, half)
-    plant.set_state(q_mid, v + half * qdd)
-    state = muscle_state(plant.model, plant.data, ids=ids)
-    plant.set_state(q, v)
-    return state
 
 
 _MAX_STEP = 5e-3  # [s] largest default integration step
