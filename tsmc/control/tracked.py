@@ -26,6 +26,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 
 from tsmc.control.goals import CachedSpline, SampledGoal, SampledGoals, SplineGoal
@@ -38,7 +39,12 @@ from tsmc.io.filters import lowpass_iir
 from tsmc.io.goals import GoalSet
 from tsmc.io.plausibility import check_coordinate_ranges, check_values
 from tsmc.io.setups import CmcJointTask
-from tsmc.io.storage import read_storage, storage_column_kind, storage_column_name
+from tsmc.io.storage import (
+    StorageHeader,
+    read_storage,
+    storage_column_kind,
+    storage_column_name,
+)
 from tsmc.model.coordinates import HINGE, SLIDE
 from tsmc.plant import Plant
 from tsmc.plant.mujoco_compat import object_names
@@ -47,6 +53,7 @@ __all__ = [
     "DEFAULT_JOINT_GAINS",
     "TrackedTask",
     "coordinate_levels",
+    "read_coordinate_goals",
     "task_levels",
 ]
 
@@ -124,9 +131,20 @@ def task_levels(plant: Plant, goals: GoalSet, where: str,
     return tuple(levels)
 
 
+def read_coordinate_goals(plant: Plant, path: Path) -> tuple[pd.DataFrame, StorageHeader]:
+    """``(table, header)`` of a coordinates file (``.mot``/``.sto``), the model's hinge
+    columns in radians (degrees converted as the header says), for
+    :func:`coordinate_levels`."""
+    model = plant.model
+    joints = object_names(model, mujoco.mjtObj.mjOBJ_JOINT)
+    hinges = {n for j, n in enumerate(joints) if int(model.jnt_type[j]) == HINGE}
+    return read_storage(path, rotational=lambda c: storage_column_name(c) in hinges)
+
+
 def coordinate_levels(
     plant: Plant,
     path: Path,
+    goals: tuple[pd.DataFrame, StorageHeader],
     tasks: Sequence[CmcJointTask] | None,
     gains: tuple[float | None, float | None],
     lowpass_hz: float | None,
@@ -135,8 +153,8 @@ def coordinate_levels(
 
     Args:
         plant: The model's plant.
-        path: Coordinates file (``.mot``/``.sto``; hinge columns in degrees or radians as
-            its header says).
+        path: Coordinates file (``.mot``/``.sto``), named in the messages.
+        goals: Its ``(table, header)`` from :func:`read_coordinate_goals`.
         tasks: CMC task set, or ``None``: every coordinate column with
             :data:`DEFAULT_JOINT_GAINS` and weight 1.
         gains: ``(kp, kd)`` replacing the gains of every task; ``None``: the task set's
@@ -158,8 +176,7 @@ def coordinate_levels(
     model = plant.model
     joints = object_names(model, mujoco.mjtObj.mjOBJ_JOINT)
     scalar = [n for j, n in enumerate(joints) if int(model.jnt_type[j]) in (HINGE, SLIDE)]
-    hinges = {n for j, n in enumerate(joints) if int(model.jnt_type[j]) == HINGE}
-    data, header = read_storage(path, rotational=lambda c: storage_column_name(c) in hinges)
+    data, header = goals
     columns: dict[str, int] = {}
     for i, label in enumerate(data.columns):
         if storage_column_kind(label) not in ("", "value"):

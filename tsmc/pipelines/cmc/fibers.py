@@ -79,12 +79,13 @@ class FiberMuscles:
         if missing:
             raise InputError(f"muscle actuator '{missing[0]}' has no OpenSim muscle record; "
                              "valid: " + ", ".join(muscles.names[:12]))
-        for i in ids:
-            if (int(model.actuator_trntype[i]) != int(mujoco.mjtTrn.mjTRN_TENDON)
-                    or not np.allclose(model.actuator_gear[i], [1, 0, 0, 0, 0, 0])):
-                raise InputError(f"muscle actuator '{names[i]}' must pull on a tendon with "
-                                 "gear 1 to use its OpenSim muscle model")
-        self.ids = np.asarray(ids, dtype=np.int64)
+        ids = np.asarray(ids, dtype=np.int64)
+        unit_gear = np.isclose(model.actuator_gear[ids], [1, 0, 0, 0, 0, 0]).all(axis=1)
+        bad = (model.actuator_trntype[ids] != int(mujoco.mjtTrn.mjTRN_TENDON)) | ~unit_gear
+        if bad.any():
+            raise InputError(f"muscle actuator '{names[ids[bad][0]]}' must pull on a tendon "
+                             "with gear 1 to use its OpenSim muscle model")
+        self.ids = ids
         self.columns = np.array([order[names[i]] for i in ids], dtype=np.int64)
         self.muscles = muscles
         self._l0 = muscles.parameter("optimal_fiber_length")[self.columns]

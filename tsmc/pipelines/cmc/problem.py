@@ -19,13 +19,17 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.control.tracked import TrackedTask, coordinate_levels, task_levels
+from tsmc.control.tracked import (
+    TrackedTask,
+    coordinate_levels,
+    read_coordinate_goals,
+    task_levels,
+)
 from tsmc.errors import InputError
 from tsmc.io.goals import is_goals_file, read_goals
 from tsmc.io.kinematics_filter import KinematicsFilter, cmc_filter
 from tsmc.io.loads import read_external_loads
 from tsmc.io.setups import read_actuator_set, read_cmc_tasks
-from tsmc.io.storage import read_storage
 from tsmc.model.coordinates import HINGE, SLIDE
 from tsmc.model.coupling import default_qpos
 from tsmc.muscles.muscle_set import MuscleSet
@@ -179,12 +183,12 @@ def prepare_cmc(
         mode, times = "task", goal_set.time
     else:
         cmc_tasks = None if tasks is None else read_cmc_tasks(tasks)
-        data, header = read_storage(goals, to_radians=False)
+        table = read_coordinate_goals(plant, goals)
         kinematics_filter = cmc_filter(goals, config.kinematics_lowpass_hz,
-                                       metadata=header.metadata,
-                                       times=data.index.to_numpy(dtype=np.float64))
-        levels, times = coordinate_levels(plant, goals, cmc_tasks, (config.kp, config.kd),
-                                          kinematics_filter.cutoff_hz)
+                                       metadata=table[1].metadata,
+                                       times=table[0].index.to_numpy(dtype=np.float64))
+        levels, times = coordinate_levels(plant, goals, table, cmc_tasks,
+                                          (config.kp, config.kd), kinematics_filter.cutoff_hz)
         mode = "joint"
     t0 = float(times[0]) if config.t0 is None else config.t0
     t1 = float(times[-1]) if config.t1 is None else config.t1
