@@ -97,7 +97,8 @@ class StagedForces(Protocol):
     """Forces re-evaluated at every RK4 stage, with a state of their own per step (e.g.
     muscle activations and fibre lengths): :meth:`begin` before each step with the plant
     at its start, ``forces(plant)`` at each stage, :meth:`end` after each step with the
-    plant at its (projected) end."""
+    plant at its (projected) end, where each must leave the plant (the next step starts
+    from that state without setting it again)."""
 
     def begin(self, plant: Plant) -> None: ...
 
@@ -218,7 +219,8 @@ class StepLoop:
             tick = _time.perf_counter()
             if staged is not None:
                 staged.begin(plant)
-            q, v = rk4_step(plant, q, v, forces, h, a0=a0 if i == 0 else None)
+            # after the first step, the projection has left the plant at (q, v)
+            q, v = rk4_step(plant, q, v, forces, h, a0=a0 if i == 0 else None, at_start=i > 0)
             tock = _time.perf_counter()
             end = float(self.times[k + 1]) if n == 1 else step.t + (i + 1) * h
             q, v, before, after = project_state(

@@ -65,6 +65,7 @@ def rk4_step(
     h: float,
     *,
     a0: NDArray[np.float64] | None = None,
+    at_start: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """One RK4 step of the hard-constrained dynamics.
 
@@ -75,6 +76,9 @@ def rk4_step(
         tau: Forces held over the step, or a callable evaluated at each stage.
         h: Step [s].
         a0: q̈ at (q0, v0) when already known (saves one evaluation).
+        at_start: The plant is already at (q0, v0) with no external load in f (as
+            :meth:`~tsmc.plant.Plant.set_state` ``(q0, v0)`` leaves it), so the first
+            stage does not set it again.
 
     Returns:
         ``(q1, v1)`` after the step (not yet projected onto the constraints).
@@ -85,9 +89,11 @@ def rk4_step(
     """
     model = plant.model
 
-    def accel(q: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    def accel(q: NDArray[np.float64], v: NDArray[np.float64], *, placed: bool = False
+              ) -> NDArray[np.float64]:
         _check_finite(q, v)
-        plant.set_state(q, v)
+        if not placed:
+            plant.set_state(q, v)
         forces = tau(plant) if callable(tau) else tau
         if not np.all(np.isfinite(forces)):
             raise DivergenceError("the generalized forces of an RK4 stage are not finite: "
@@ -95,7 +101,7 @@ def rk4_step(
         return hard_accelerations(plant, forces)
 
     if a0 is None:
-        a0 = accel(q0, v0)
+        a0 = accel(q0, v0, placed=at_start)
     v2 = v0 + 0.5 * h * a0
     a2 = accel(advance(model, q0, v0, 0.5 * h), v2)
     v3 = v0 + 0.5 * h * a2
