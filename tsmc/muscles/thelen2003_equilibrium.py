@@ -99,6 +99,51 @@ def _velocity(p, k, w) -> None:
     w.failed[k] |= np.isnan(w.fv[k])
 
 
+_HALVINGS = 0.5 ** np.arange(27)
+"""The step factors s = 1, 1/2, …, 2⁻²⁶ = √ε of one Newton step's halvings."""
+
+_TRIAL_FIELDS = ("lce", "phi", "cos", "tl", "fse", "fal", "fpe", "fm", "ferr")
+
+
+def _trials(p, k, slope, ferr_prev, lce_prev, factors):
+    """Trial lengths ``(k.size, factors.size)`` of the Newton step −s f / f′ from l_m for
+    each step factor s (a step below SignificantReal becomes a nudge of √ε against it,
+    with s = 0), at least l_min, and the factors s as used."""
+    f, lm = ferr_prev[k][:, None], lce_prev[k][:, None]
+    s = np.broadcast_to(factors, (k.size, factors.size))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        delta = -s * f / slope
+    large = np.abs(delta) > SIGNIFICANT
+    nudge = lm - np.sign(np.nan_to_num(delta, nan=0.0)) * SQRT_EPS
+    lengths = np.maximum(np.where(large, lm + delta, nudge), p.minimum_length[k][:, None])
+    return lengths, np.where(large, s, 0.0)
+
+
+def _accepted(steps, ferr, ferr_prev):
+    """A trial ends the halving: |f| no longer above the last accepted |f| (or NaN), or
+    its step factor at √ε or below."""
+    return (steps <= SQRT_EPS) | ~(np.abs(ferr) >= np.abs(ferr_prev))
+
+
+def _halved_steps(p, w, j, slope, ferr_prev, lce_prev) -> None:
+    """Set the muscles ``j``, whose full Newton step did not lower |f|, to the first of the
+    halved steps s = 1/2, 1/4, …, √ε that does (or to the last), every trial evaluated
+    at once."""
+    lengths, steps = _trials(p, j, slope[:, None], ferr_prev, lce_prev, _HALVINGS[1:])
+    rows = np.repeat(j, lengths.shape[1])
+    sub = SimpleNamespace(**{name: value[rows] for name, value in vars(p).items()})
+    trial = SimpleNamespace(**{name: np.zeros(rows.size) for name in _TRIAL_FIELDS})
+    trial.lce, trial.fv = lengths.reshape(-1), w.fv[rows]
+    every = np.arange(rows.size)
+    _position(sub, every, trial)
+    _force_error(sub, every, trial)
+    shape = lengths.shape
+    first = np.argmax(_accepted(steps, trial.ferr.reshape(shape), ferr_prev[j][:, None]), axis=1)
+    pick = (np.arange(j.size), first)
+    for name in _TRIAL_FIELDS:
+        getattr(w, name)[j] = getattr(trial, name).reshape(shape)[pick]
+
+
 def equilibrium_fiber_length(p: SimpleNamespace) -> NDArray[np.float64]:
     """The fibre length [m] at which tendon and fibre forces balance, (N,).
 
@@ -131,21 +176,13 @@ def equilibrium_fiber_length(p: SimpleNamespace) -> NDArray[np.float64]:
         if k.size == 0:
             break
         slope = w.dfm_at[k] - w.dft_dlce[k]
-        step = np.ones(k.size)
-        inner = np.ones(k.size, dtype=bool)
-        while inner.any():
-            j, s = k[inner], step[inner]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                delta = -s * ferr_prev[j] / slope[inner]
-            large = np.abs(delta) > SIGNIFICANT
-            nudge = lce_prev[j] - np.sign(np.nan_to_num(delta, nan=0.0)) * SQRT_EPS
-            w.lce[j] = np.maximum(np.where(large, lce_prev[j] + delta, nudge), p.minimum_length[j])
-            s = np.where(large, s, 0.0)
-            _position(p, j, w)
-            _force_error(p, j, w)
-            done = s <= SQRT_EPS
-            step[inner] = np.where(done, s, 0.5 * s)
-            inner[inner] = ~done & (np.abs(w.ferr[j]) >= np.abs(ferr_prev[j]))
+        lengths, steps = _trials(p, k, slope[:, None], ferr_prev, lce_prev, _HALVINGS[:1])
+        w.lce[k] = lengths[:, 0]
+        _position(p, k, w)
+        _force_error(p, k, w)
+        halve = ~_accepted(steps[:, 0], w.ferr[k], ferr_prev[k])
+        if halve.any():
+            _halved_steps(p, w, k[halve], slope[halve], ferr_prev, lce_prev)
         ferr_prev[k], lce_prev[k] = w.ferr[k], w.lce[k]
         _partials(p, k, w)
         _velocity(p, k, w)
