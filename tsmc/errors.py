@@ -100,6 +100,6 @@ def checked_array(value: ArrayLike, shape: tuple[int, ...], what: str) -> NDArra
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != shape:
         raise InputError(f"{what} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InputError(f"{what} contains NaN or infinite values")
     return arr

@@ -95,7 +95,7 @@ def rk4_step(
         if not placed:
             plant.set_state(q, v)
         forces = tau(plant) if callable(tau) else tau
-        if not np.all(np.isfinite(forces)):
+        if not np.isfinite(forces).all():
             raise DivergenceError("the generalized forces of an RK4 stage are not finite: "
                                   "gains too high (--kp/--kd) or a goal that jumps?")
         return hard_accelerations(plant, forces)
@@ -115,7 +115,7 @@ def rk4_step(
 
 
 def _check_finite(q: NDArray[np.float64], v: NDArray[np.float64]) -> None:
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+    if not (np.isfinite(q).all() and np.isfinite(v).all()):
         raise DivergenceError("the state of an RK4 stage is not finite: gains too high "
                               "for the time step (--kp/--kd) or a goal that jumps?")
 
