@@ -19,7 +19,7 @@ from itsc_models import (
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.plant import ConstraintModel, Plant, pinv, project
 from tsmc.plant.constraints import constraint_inertia, pivoted_cholesky_pinv
-from tsmc.plant.stepping import hard_accelerations
+from tsmc.plant.stepping import hard_accelerations, project_state, rk4_step
 
 MODELS = CONSTRAINED_MODELS
 
@@ -64,6 +64,20 @@ def test_hard_accelerations_solve_the_kkt_system(case):
         np.testing.assert_allclose(qdd, project(plant, "A").accelerations(tau), rtol=1e-10,
                                    atol=1e-10)
         np.testing.assert_allclose(plant.J_c @ qdd, plant.b, atol=1e-8)
+
+
+def test_rk4_step_from_the_projected_state_needs_no_second_set_state(case):
+    """A step that starts where :func:`project_state` left the plant (``at_start``) equals,
+    to the last digit, the step that sets that state again."""
+    name, plant = case
+    rng = np.random.default_rng(3)
+    for q, qd in _states(name, plant, 2, 9):
+        tau = rng.normal(size=plant.nv)
+        q0, v0, _, _ = project_state(plant, q, qd, tolerance=1e-12)
+        placed = rk4_step(plant, q0, v0, tau, 1e-3, at_start=True)
+        again = rk4_step(plant, q0, v0, tau, 1e-3)
+        for got, expected in zip(placed, again, strict=True):
+            np.testing.assert_array_equal(got, expected)
 
 
 def test_projectors_against_svd_null_space(case):

@@ -45,6 +45,29 @@ def test_mass_matrix_and_bias_forces_match_mj_inverse():
         np.testing.assert_allclose(plant.solve_M(plant.M @ x), x, rtol=1e-9, atol=1e-10)
 
 
+def test_set_external_load_replaces_the_load_of_set_state():
+    """set_external_load at a set state gives the f of set_state with that load (equal to
+    the last digit), replaces an earlier load instead of adding to it, and leaves M, J_c,
+    b and φ; without a state it raises."""
+    with_load, replaced = Plant.from_xml_string(CHAIN_POLY), Plant.from_xml_string(CHAIN_POLY)
+    m = with_load.model
+    with pytest.raises(InputError, match="no state"):
+        replaced.set_external_load(np.zeros(m.nv))
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        q, qd = random_state(m, rng)
+        ext = rng.normal(size=m.nv)
+        with_load.set_state(q, qd, qfrc_external=ext)
+        replaced.set_state(q, qd, qfrc_external=rng.normal(size=m.nv))
+        before = {k: np.array(getattr(replaced, k)) for k in ("M", "J_c", "b", "phi")}
+        replaced.set_external_load(ext)
+        np.testing.assert_array_equal(replaced.f, with_load.f)
+        for k, value in before.items():
+            np.testing.assert_array_equal(getattr(replaced, k), value)
+    with pytest.raises(InputError):
+        replaced.set_external_load(np.full(m.nv, np.nan))
+
+
 def test_inverse_dynamics_of_the_kinematics_stage_matches_the_full_state():
     """update_kinematics + inverse_dynamics give M q̈ + f of set_state (springs and dampers
     included) and the same frame Jacobians; M, f and J_c wait for update."""
