@@ -1,6 +1,7 @@
 """No transients at a window's ends: in windows that start and end mid-stance (walk1's
 right foot is on the ground from about 0.61 s to 1.35 s), the residuals and reserves of
-the first and last control intervals stay within twice their maxima over the rest.
+the first and last control intervals stay within twice their maxima over the rest (or
+within a few newtons).
 
 A transient there is what a plan that did not start in its own solution, or that met the
 window's end with loads of another instant, produces: a spike of hundreds of newtons at
@@ -19,6 +20,10 @@ from tsmc.io.storage import read_storage
 
 END_RATIO = 2.0
 """Largest allowed |first| or |last| over the max |value| of the rest of the window."""
+END_FLOOR = 5.0
+"""[N or N m] |first| or |last| values up to this are never a transient: the transients
+looked for are hundreds of newtons, and a reserve of about 1 N m that rises towards the
+window's end (hip rotation's, 0.9-1.1 s) may pass twice its small maximum elsewhere."""
 
 
 def _gait(data_dir: Path) -> Path:
@@ -38,7 +43,7 @@ def _end_excesses(path: Path) -> list[str]:
         assert x.size >= 10 and np.isfinite(x).all()
         inner = x[1:-1].max()
         for where, value in (("first", x[0]), ("last", x[-1])):
-            if value > END_RATIO * inner:
+            if value > max(END_RATIO * inner, END_FLOOR):
                 excesses.append(f"{column} {where} {value:.3g} (rest {inner:.3g})")
     return excesses
 

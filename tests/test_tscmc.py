@@ -451,7 +451,7 @@ def test_gait_joint_mode_muscles(data_dir: Path, tmp_path: Path) -> None:
     # activations stay within what the activation dynamics can reach in each interval
     dyn = ActivationDynamics.from_model(model, muscle_ids(model))
     for k in range(result.time.size - 1):
-        steps = int(result.metadata["steps_per_interval"])
+        steps = int(result.metadata["activation_steps_per_interval"])
         low, high = dyn.reachable(result.activation[k], h=0.01 / steps, steps=steps)
         assert np.all(result.activation[k + 1] >= low - 1e-12)
         assert np.all(result.activation[k + 1] <= high + 1e-12)

@@ -162,7 +162,7 @@ def add_cmc_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=None, metavar="N",
                         help="integration steps per control interval (default: the fewest "
                         "with steps of at most 5 ms and the shortest activation time "
-                        "constant)")
+                        "constant; with OpenSim's muscles steps of at most 10 ms)")
     parser.add_argument("--kp", type=float, default=None,
                         help="position gain of every goal [1/s^2] (default: the goals "
                         "file's or task set's; 100 for coordinates without a task set)")

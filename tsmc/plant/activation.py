@@ -22,6 +22,7 @@ computed muscle control.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -153,6 +154,15 @@ class ActivationDynamics:
         for _ in range(steps):
             a = self.step(a, excitation, h)
         return a
+
+    def euler_steps(self, h: float) -> int:
+        """Euler steps that split a step h [s] into pieces no longer than the shortest time
+        constant the dynamics reach, min(0.5 t_act, 0.5 t_deact) (τ_act at a = 0, τ_deact
+        at a = 1): a piece that long never carries an activation past its excitation."""
+        if not self.m:
+            return 1
+        shortest = 0.5 * float(min(np.min(self.t_act), np.min(self.t_deact)))
+        return max(1, math.ceil(h / shortest - 1e-9))
 
     def _rate_with_derivatives(
         self, u: NDArray[np.float64], a: NDArray[np.float64]

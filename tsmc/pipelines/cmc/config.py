@@ -34,9 +34,11 @@ class CmcConfig:
         t1: End [s] (default: last goal time); rounded down to whole intervals.
         control_interval: Δ [s] (> 0).
         steps_per_interval: Integration steps per interval (≥ 1); h = Δ / steps. ``None``
-            (default): the fewest steps with h ≤ 5 ms and, with muscles, h no longer than
-            the shortest activation time constant (t_act / 2 at zero activation), so that
-            MuJoCo's Euler step of the activation never overshoots its excitation
+            (default): the fewest steps with h ≤ 5 ms and, with MuJoCo's muscles, h no
+            longer than the shortest activation time constant (t_act / 2 at zero
+            activation), so that MuJoCo's Euler step of the activation never overshoots
+            its excitation; with OpenSim's muscles h ≤ 10 ms, the activation taking Euler
+            steps of at most t_act / 2 within each
             (:func:`tsmc.pipelines.cmc.loop.default_steps`).
         gamma: Reserve penalty γ of Eq. (43).
         reserve_max: Default βᵐᵃˣ of the reserves [N m or N].

@@ -39,7 +39,12 @@ Every control interval Δ (default 10 ms) starting at t_k, on a
    stage, what the muscles fall short of their plan (:class:`ReserveFeedback`;
    ``reserve_feedback=False`` holds β* instead); τ (torque actuation) and the generalized
    force of the external loads are held over the interval; the activation advances by
-   MuJoCo's Euler step after each step.
+   MuJoCo's Euler step after each step. OpenSim's muscles instead hold the tendon force
+   of each step's start over its stages (:mod:`tsmc.pipelines.cmc.fibers`) and take
+   steps of up to 10 ms (one per interval of 10 ms), within which the activation takes
+   Euler steps no longer than its shortest time constant, 0.5 t_act
+   (:meth:`~tsmc.plant.activation.ActivationDynamics.euler_steps`; 5 ms for Thelen's
+   t_act = 10 ms); the inversion of step 4 is of those Euler steps.
 
 Records. The state, tracking errors, activations and excitations are those of t_k. The
 forces (τ, reserves, residuals) of t_k are the mean of the two intervals around it (each
@@ -146,8 +151,14 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     m = int(ids.size)
     dyn = ActivationDynamics.from_model(model, ids) if muscles_on else None
     fibers = problem.fibers if muscles_on else None
-    n_steps = cfg.steps_per_interval or default_steps(cfg.control_interval, dyn)
+    n_steps = cfg.steps_per_interval or default_steps(cfg.control_interval, dyn,
+                                                      fibers=fibers is not None)
     h = cfg.control_interval / n_steps
+    # the activation's Euler steps: MuJoCo's muscles take one per integration step (their
+    # force uses the activation of the step's start); OpenSim's muscles hold the tendon
+    # force over a step, so their activation takes as many as its time constants need
+    substeps = dyn.euler_steps(h) if fibers is not None else 1
+    h_act, n_act = h / substeps, n_steps * substeps
     K = problem.intervals  # noqa: N806
     T = K + 1  # noqa: N806
     times = problem.t0 + cfg.control_interval * np.arange(T)
@@ -274,7 +285,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                     fibers.equilibrate(plant, guess)
                 act = guess.copy()
                 rec_beta[0] = rec_plan[0] = beta0
-            reachable = dyn.reachable(act, h=h, steps=n_steps)
+            reachable = dyn.reachable(act, h=h_act, steps=n_act)
             lower, upper = np.clip(reachable, 0.0, 1.0)
             qp.set_activation_bounds(np.maximum(lower, floor), np.maximum(upper, floor))
             if fibers is not None:
@@ -285,7 +296,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                 failures.append(t)
             timing["redundancy"] += _time.perf_counter() - clock
             clock = _time.perf_counter()
-            excitation = dyn.invert(act, target, h=h, steps=n_steps, tolerance=1e-10,
+            excitation = dyn.invert(act, target, h=h_act, steps=n_act, tolerance=1e-10,
                                     reachable=reachable).excitation
             timing["activation"] += _time.perf_counter() - clock
             rec_act[k], rec_exc[k] = act, excitation
@@ -306,7 +317,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                                             beta, bound, reserve_rows, S)
             held_forces = ext_force if shortfall is not None else S @ beta + ext_force
             stage = StageForces(ids, held_forces, activation=act, excitation=excitation,
-                                dynamics=dyn, feedback=shortfall, fibers=fibers)
+                                dynamics=dyn, feedback=shortfall, fibers=fibers,
+                                activation_substeps=substeps)
             step.drive(stage, substeps=n_steps)
         else:
             step.drive(tau + ext_force, substeps=n_steps)
@@ -324,6 +336,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         "constraint_model": c_model.value,
         "control_interval": repr(cfg.control_interval),
         "steps_per_interval": str(n_steps),
+        "activation_steps_per_interval": str(n_act),
         "gamma": repr(cfg.gamma),
         "reserve_feedback": str(bool(muscles_on and cfg.reserve_feedback)).lower(),
         "muscle_model": "none" if not muscles_on else (
@@ -429,13 +442,14 @@ class StageForces:
     def __init__(self, muscles: NDArray[np.int64], held: NDArray[np.float64], *,
                  activation: NDArray[np.float64], excitation: NDArray[np.float64],
                  dynamics: ActivationDynamics, feedback: ReserveFeedback | None = None,
-                 fibers: FiberMuscles | None = None) -> None:
+                 fibers: FiberMuscles | None = None, activation_substeps: int = 1) -> None:
         self._muscles = muscles
         self._held = held
         self._feedback = feedback
         self._excitation = excitation
         self._dynamics = dynamics
         self._fibers = fibers
+        self._substeps = activation_substeps
         self.activation = activation
         self._step_activation = activation
         self._tension = np.zeros(muscles.size)
@@ -451,7 +465,8 @@ class StageForces:
 
     def end(self, plant: Plant, h: float) -> None:
         """Advance the activation (and fibre lengths) over the step h [s] just taken."""
-        self.activation = self._dynamics.step(self.activation, self._excitation, h)
+        self.activation = self._dynamics.advance(self.activation, self._excitation,
+                                                 h / self._substeps, self._substeps)
         if self._fibers is not None:
             self._fibers.advance(plant, self.activation, self._excitation, h)
 
@@ -470,16 +485,21 @@ class StageForces:
         return force + self._feedback.S @ beta
 
 
-_MAX_STEP = 5e-3  # [s] largest default integration step
+_MAX_STEP = 5e-3  # [s] largest default integration step (torques, MuJoCo's muscles)
+_MAX_FIBER_STEP = 10e-3  # [s] largest default integration step with OpenSim's muscles
 START_ACTIVATION = 0.05
 """Activation at which OpenSim's muscles are first equilibrated, before the first solve."""
 START_PASSES = 2
 """Passes of equilibrium → plan → solve at the first control time."""
 
 
-def default_steps(interval: float, dyn: ActivationDynamics | None) -> int:
-    """Steps per control interval of :attr:`CmcConfig.steps_per_interval` ``None``."""
-    longest = _MAX_STEP
-    if dyn is not None and dyn.m:
-        longest = min(longest, 0.5 * float(np.min(dyn.t_act)))
-    return max(1, math.ceil(interval / longest - 1e-9))
+def default_steps(interval: float, dyn: ActivationDynamics | None, *, fibers: bool) -> int:
+    """Steps per control interval of :attr:`CmcConfig.steps_per_interval` ``None``: steps
+    of at most 5 ms, and with MuJoCo's muscles at most 0.5 t_act (their activation takes
+    one Euler step per integration step, :meth:`ActivationDynamics.euler_steps`); with
+    OpenSim's muscles (``fibers``) at most 10 ms, the activation taking its own Euler
+    steps within each."""
+    steps = max(1, math.ceil(interval / (_MAX_FIBER_STEP if fibers else _MAX_STEP) - 1e-9))
+    if dyn is not None and not fibers:
+        steps = max(steps, dyn.euler_steps(interval))
+    return steps
