@@ -91,6 +91,15 @@ def check_errors(t: float, errors: NDArray[np.float64],
     Raises:
         DivergenceError: The first part beyond :data:`ERROR_LIMITS`, with its error.
     """
+    by_unit: dict[str, list[int]] = {}
+    for _, unit, columns in parts:
+        if unit in ERROR_LIMITS:
+            by_unit.setdefault(unit, []).extend(columns)
+    with np.errstate(over="ignore", invalid="ignore"):
+        # every part of a unit is within the limit when all its columns together are
+        if all(float(np.sum(np.square(errors[columns]))) <= 0.99 * ERROR_LIMITS[unit] ** 2
+               for unit, columns in by_unit.items()):
+            return
     for name, unit, columns in parts:
         limit = ERROR_LIMITS.get(unit)
         if limit is None or not len(columns):

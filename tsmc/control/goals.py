@@ -216,16 +216,25 @@ class CachedSpline:
         self._spline = spline
         self._time: float | None = None
         self._value: tuple[NDArray[np.float64], ...] = ()
+        self._table: dict[float, tuple[NDArray[np.float64], ...]] = {}
 
     @property
     def spline(self) -> PositionSpline:
         """The spline of all coordinates (evaluate it at many times at once)."""
         return self._spline
 
+    def prefetch(self, times: NDArray[np.float64]) -> None:
+        """Evaluate the spline at all ``times`` [s] at once, for :meth:`arrays` at exactly
+        those times (the same values as one evaluation per time: the spline is evaluated
+        element by element)."""
+        x, v, a = self._spline(np.asarray(times, dtype=np.float64))
+        self._table = {float(t): (x[k], v[k], a[k]) for k, t in enumerate(times)}
+
     def arrays(self, t: float) -> tuple[NDArray[np.float64], ...]:
         """``(x, v, a)`` of all coordinates at time t [s] (read-only use)."""
         if t != self._time:
-            self._time, self._value = t, tuple(self._spline(t))
+            known = self._table.get(t)
+            self._time, self._value = t, known if known is not None else tuple(self._spline(t))
         return self._value
 
 

@@ -127,6 +127,7 @@ class LoopStep:
     _forces: NDArray[np.float64] | StagedForces | None = field(default=None, repr=False)
     _a0: NDArray[np.float64] | None = field(default=None, repr=False)
     _substeps: int = field(default=1, repr=False)
+    _placed: bool = field(default=False, repr=False)
 
     def drive(
         self,
@@ -134,6 +135,7 @@ class LoopStep:
         *,
         a0: NDArray[np.float64] | None = None,
         substeps: int = 1,
+        placed: bool = False,
     ) -> None:
         """Drive the plant to the next control time.
 
@@ -142,8 +144,12 @@ class LoopStep:
                 :class:`StagedForces`.
             a0: q̈ at (q, v) under ``forces`` when already known (one step only).
             substeps: Equal RK4 steps to the next control time.
+            placed: The plant is at this step's (q, v) with no external load in f, as
+                :meth:`~tsmc.plant.Plant.set_state` ``(q, v)`` leaves it: the first RK4
+                stage does not set it again.
         """
         self._forces, self._a0, self._substeps = forces, a0, substeps
+        self._placed = placed
 
 
 class StepLoop:
@@ -220,7 +226,8 @@ class StepLoop:
             if staged is not None:
                 staged.begin(plant)
             # after the first step, the projection has left the plant at (q, v)
-            q, v = rk4_step(plant, q, v, forces, h, a0=a0 if i == 0 else None, at_start=i > 0)
+            q, v = rk4_step(plant, q, v, forces, h, a0=a0 if i == 0 else None,
+                            at_start=i > 0 or step._placed)
             tock = _time.perf_counter()
             end = float(self.times[k + 1]) if n == 1 else step.t + (i + 1) * h
             q, v, before, after = project_state(

@@ -89,6 +89,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.control.divergence import check_errors, check_forces
+from tsmc.control.goals import CachedSpline
 from tsmc.control.levels import LevelRows, error_layout
 from tsmc.control.loop import StepLoop, control_step
 from tsmc.model.coordinates import qpos_labels
@@ -185,6 +186,14 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
 
     labels, parts = error_layout(problem.levels)
     level_rows = [LevelRows(plant, level) for level in problem.levels]
+    # the goals and loads of every control time and interval midpoint, evaluated at once
+    instants = np.array([*map(float, times), *(float(t) + cfg.control_interval / 2
+                                               for t in times[:-1])])
+    for rows in level_rows:
+        if isinstance(rows.source, CachedSpline):
+            rows.source.prefetch(instants)
+    sampled = {} if loads is None else dict(zip(instants.tolist(), loads.samples(instants),
+                                                strict=True))
     rec_q, rec_u = np.zeros((T, nq)), np.zeros((T, nv))
     rec_act, rec_exc, rec_fm = np.zeros((T, m)), np.zeros((T, m)), np.zeros((T, m))
     rec_beta, rec_tau = np.zeros((T, acts.dofs.size)), np.zeros((T, nv))
@@ -224,7 +233,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                 rec_beta[k] = np.mean(stage.applied, axis=0)
         clock = _time.perf_counter()
         # the state of t_k: its tracking errors, and q̈ to predict the state of t_k + Δ/2
-        ext = None if loads is None else loads.generalized_force(plant, t)
+        ext = None if loads is None else loads.generalized_force(plant, t, sampled=sampled[t])
         if ext is not None:
             plant.set_external_load(ext)
         control = control_step(plant, level_rows, c_model, t, tau0=cfg.tau0)
@@ -245,7 +254,8 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         clock = _time.perf_counter()
         q_mid, v_mid = predicted_state(plant, q, v, control.result.qdd, dt / 2)
         plant.set_state(q_mid, v_mid)
-        ext = None if loads is None else loads.generalized_force(plant, t + dt / 2)
+        ext = None if loads is None else loads.generalized_force(
+            plant, t + dt / 2, sampled=sampled[t + dt / 2])
         if ext is not None:
             plant.set_external_load(ext)
         result = control_step(plant, level_rows, c_model, t + dt / 2, tau0=cfg.tau0,
@@ -319,9 +329,9 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
             stage = StageForces(ids, held_forces, activation=act, excitation=excitation,
                                 dynamics=dyn, feedback=shortfall, fibers=fibers,
                                 activation_substeps=substeps)
-            step.drive(stage, substeps=n_steps)
+            step.drive(stage, substeps=n_steps, placed=True)
         else:
-            step.drive(tau + ext_force, substeps=n_steps)
+            step.drive(tau + ext_force, substeps=n_steps, placed=True)
     violation[1:] = loop.violation[1:]
     drift_max = float(np.max(loop.drift))
     timing["integration"] = loop.timings["integration"] + loop.timings["projection"]
