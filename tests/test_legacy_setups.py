@@ -205,7 +205,7 @@ def test_scale_setup_20302(gait: Path, opensim) -> None:
     assert mine.placer_time_range == tuple(float(v) for v in
                                            _text(placer, "time_range").split())
     limit = placer.getMaxMarkerMovement()
-    assert mine.max_marker_movement == (None if limit < 0 else limit)
+    assert mine.max_marker_movement == (None if limit <= 0 else limit)
     tasks = placer.getIKTaskSet()
     assert len(mine.marker_tasks) + len(mine.coordinate_tasks) == tasks.getSize()
     assert set(mine.ignored) == {"height", "age", "notes"}

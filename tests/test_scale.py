@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import shutil
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -184,3 +185,67 @@ def test_outputs_load_in_opensim(scaled, opensim):
         assert model.getMarkerSet().getSize() == 39
     storage = opensim.Storage(str(scaled / "tsmc" / "subject01_static_output.mot"))
     assert storage.getSize() == 1 and storage.getColumnLabels().getSize() == 24
+
+
+def _trc_spread_mm(path, t0, t1):
+    """Largest per-axis range [mm] of each marker over ``[t0, t1]``, read from the
+    text with numpy alone (the file is in mm)."""
+    lines = path.read_text().splitlines()
+    names = [n for n in lines[3].split("\t")[2:] if n.strip()]
+    rows = np.array([[float(v) for v in line.split("\t")[:2 + 3 * len(names)]]
+                     for line in lines[5:] if line.strip()])
+    window = rows[(rows[:, 1] >= t0 - 1e-9) & (rows[:, 1] <= t1 + 1e-9), 2:]
+    spread = (window.max(axis=0) - window.min(axis=0)).reshape(len(names), 3).max(axis=1)
+    return dict(zip(names, spread, strict=True))
+
+
+def test_max_marker_movement_notes_the_moving_markers(data_dir):
+    """``max_marker_movement`` is OpenSim's averaging check: a note for each marker whose
+    x, y or z range over the averaged frames exceeds it (trial units, mm here), the
+    average itself unchanged."""
+    setup = replace(read_scale_setup(data_dir / "gait2354" / "subject01_Setup_Scale.xml"),
+                    placer_time_range=(1.0, 2.0))
+    spread = _trc_spread_mm(data_dir / "gait2354" / "subject01_static.trc", 1.0, 2.0)
+    ordered = sorted(spread.values())  # a limit halfway between two markers' ranges
+    limit = float(ordered[len(ordered) // 2] + ordered[len(ordered) // 2 + 1]) / 2
+    notes: list[str] = []
+    frame = static_markers(replace(setup, max_marker_movement=limit), notes)
+    noted = {note.split()[3] for note in notes}
+    assert noted == {name for name, value in spread.items() if value > limit}
+    assert 0 < len(noted) < len(spread)
+    plain = static_markers(setup, [])
+    assert np.array_equal(frame.positions, plain.positions, equal_nan=True)
+
+
+def test_placer_moves_markers_fully_and_drops_unrecorded_ones(data_dir, tmp_path, opensim):
+    """A tiny ``max_marker_movement`` does not limit how far markers move, and a model
+    marker the static trial lacks is left out of the placed model (kept in the scaled
+    one), as OpenSim 4.6's ScaleTool does on the same copy."""
+    for name in _SETUP_FILES:
+        shutil.copy(data_dir / "gait2354" / name, tmp_path)
+    marker_set = tmp_path / "gait2354_Scale_MarkerSet.xml"
+    tree = ET.parse(marker_set)
+    objects = next(tree.getroot().iter("objects"))
+    extra = ET.fromstring(ET.tostring(objects.find("Marker")))
+    extra.set("name", "Unrecorded")
+    objects.append(extra)
+    tree.write(marker_set)
+    setup_path = tmp_path / "subject01_Setup_Scale.xml"
+    text = setup_path.read_text()
+    old = "<max_marker_movement>      -1.00000000 </max_marker_movement>"
+    assert old in text
+    setup_path.write_text(text.replace(old, "<max_marker_movement> 0.001 </max_marker_movement>"))
+    run = run_scale(setup_path)
+    assert max(run.moved.values()) > 0.05  # the old reading capped every move at 1 mm
+    ours = {m.get("name"): np.array(m.findtext("location").split(), dtype=float)
+            for m in ET.fromstring(run.placed_osim).iter("Marker")}
+    assert "Unrecorded" in {m.get("name") for m in ET.fromstring(run.scaled_osim).iter("Marker")}
+    assert any("Unrecorded" in note for note in run.notes)
+    assert opensim.ScaleTool(str(setup_path)).run()
+    theirs = _markers(tmp_path / "subject01_simbody.osim")
+    assert "Unrecorded" in _markers(tmp_path / "subject01_scaledOnly.osim")
+    assert set(ours) == set(theirs) and "Unrecorded" not in ours
+    for name, location in theirs.items():
+        bound = 0.012 if name in _TORSO_MARKERS else 0.002
+        assert np.linalg.norm(ours[name] - location) <= bound, name
+

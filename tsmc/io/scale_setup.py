@@ -69,7 +69,9 @@ class ScaleSetup:
         placer_marker_file: the static trial, resolved, or ``None``.
         placer_time_range: ``(t0, t1)`` [s] over which the static markers are averaged.
         output_motion_file, output_placed_model_file: the placer's outputs (raw or ``""``).
-        max_marker_movement: [m] largest marker move; ``None`` for no limit.
+        max_marker_movement: largest per-axis movement of a static-trial marker over
+            the placer's time range that passes without a note, in the trial file's
+            units; ``None`` (the setup's value is not positive) for no check.
         ignored: settings the file gives that tsmc does not read, as ``<tag>`` of the tool
             or ``<part>/<tag>`` of its ``GenericModelMaker``, ``ModelScaler`` and
             ``MarkerPlacer`` (:meth:`~tsmc.io.xml.XmlDocument.unread`).
@@ -204,7 +206,7 @@ def read_scale_setup(path: str | Path) -> ScaleSetup:
         placer_time_range=_time_range(doc, placer),
         output_motion_file=text(placer, "output_motion_file"),
         output_placed_model_file=text(placer, "output_model_file"),
-        max_marker_movement=movement if movement >= 0.0 else None,
+        max_marker_movement=movement if movement > 0.0 else None,
     )
     parts = ((maker, ()), (scaler, ("MeasurementSet", "ScaleSet")), (placer, ("IKTaskSet",)))
     ignored = doc.unread(tool, used=("GenericModelMaker", "ModelScaler", "MarkerPlacer"))

@@ -22,7 +22,7 @@ Muscle fibre and tendon slack lengths are scaled by :func:`scale_muscle_lengths`
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -244,6 +244,14 @@ def replace_markers(root: ET.Element, markers: tuple[MarkerSpec, ...]) -> None:
     model.insert(index, marker_set)
 
 
+def remove_markers(root: ET.Element, names: Iterable[str]) -> None:
+    """Remove the named markers from the model's ``MarkerSet``."""
+    gone = set(names)
+    for objects in _model(root).findall("MarkerSet/objects"):
+        for node in [n for n in objects.findall("Marker") if n.get("name") in gone]:
+            objects.remove(node)
+
+
 def set_marker_locations(root: ET.Element, locations: Mapping[str, NDArray[np.float64]]
                          ) -> None:
     """Set the ``location`` (3,) [m] of the named markers."""
@@ -281,6 +289,7 @@ __all__ = [
     "frame_body",
     "muscles",
     "read_marker_set",
+    "remove_markers",
     "replace_markers",
     "scale_geometry",
     "scale_inertia",

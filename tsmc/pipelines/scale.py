@@ -18,7 +18,9 @@
    range, are fitted by one frame of IK (:func:`tsmc.pipelines.ik.run_ik`, ``opt``) with
    the setup's marker weights and coordinate tasks; then every marker that is not
    ``fixed`` and was measured is moved, in its body's frame, onto the experimental
-   position (no further than ``max_marker_movement`` when one is set).
+   position. ``max_marker_movement`` only checks the averaged frames (a note names each
+   marker that moves more, as OpenSim warns); model markers the static trial does not
+   name are left out of the placed model, as OpenSim's MarkerPlacer deletes them.
 
 Nothing is written here; :func:`tsmc.pipelines.scale_outputs.write_scale` writes the run.
 """
@@ -39,7 +41,7 @@ from numpy.typing import NDArray
 
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.io.ignored import ignored_notes
-from tsmc.io.marker_trajectory import MarkerTrajectory
+from tsmc.io.marker_trajectory import METRES_PER_UNIT, MarkerTrajectory
 from tsmc.io.scale_setup import ScaleSetup, read_scale_setup
 from tsmc.io.setups import IkSetup
 from tsmc.io.trc import read_trc
@@ -50,6 +52,7 @@ from tsmc.osim.scale_model import (
     MarkerSpec,
     bodies,
     read_marker_set,
+    remove_markers,
     replace_markers,
     scale_geometry,
     scale_masses,
@@ -198,9 +201,15 @@ def body_scale_factors(setup: ScaleSetup, body_names: list[str], measured: dict[
     return factors
 
 
-def static_markers(setup: ScaleSetup) -> MarkerTrajectory:
+def static_markers(setup: ScaleSetup, notes: list[str] | None = None) -> MarkerTrajectory:
     """The placer's markers averaged over its time range, as a two-frame trajectory
-    (both frames the mean)."""
+    (both frames the mean).
+
+    With ``setup.max_marker_movement`` set, each marker whose largest per-axis range
+    (max − min of x, y or z over the averaged frames, in the trial file's units, as
+    OpenSim's ``MarkerData::averageFrames`` measures it) exceeds it gets a note appended
+    to ``notes``; the mean is used all the same.
+    """
     source = setup.placer_marker_file or setup.scaling_marker_file
     if source is None:
         raise InputError(f"{setup.source}: the MarkerPlacer names no marker_file")
@@ -209,8 +218,19 @@ def static_markers(setup: ScaleSetup) -> MarkerTrajectory:
     rows = (trial.time >= t0 - 1e-9) & (trial.time <= t1 + 1e-9)
     if not rows.any():
         raise InputError(f"{source}: no frame in the placer's time range [{t0}, {t1}] s")
+    window = trial.positions[rows]
+    limit = setup.max_marker_movement
+    if limit is not None and notes is not None:
+        missing = np.isnan(window)
+        spread = (np.where(missing, -np.inf, window).max(axis=0)
+                  - np.where(missing, np.inf, window).min(axis=0)).max(axis=1)
+        spread = spread / METRES_PER_UNIT[trial.header.units]  # (M,) in the file's units
+        notes.extend(f"static trial: marker {name} moves {spread[k]:.4g} "
+                     f"{trial.header.units} over [{t0}, {t1}] s (max_marker_movement "
+                     f"{limit:g}); averaged all the same"
+                     for k, name in enumerate(trial.labels) if spread[k] > limit)
     with np.errstate(invalid="ignore"):
-        mean = np.nanmean(trial.positions[rows], axis=0)
+        mean = np.nanmean(window, axis=0)
     t = float(trial.time[rows][0])
     step = 1.0 / trial.header.data_rate if trial.header.data_rate > 0 else 0.01
     # the IK solves frame ranges of two or more frames: the mean twice
@@ -262,7 +282,8 @@ def run_scale(setup_path: str | Path) -> ScaleRun:
                   bodies(root).items()}
         pose, rotational, errors, moved, placed = None, (), {}, {}, None
         if setup.placer_apply and markers:  # muscle lengths do not change the kinematics
-            pose, rotational, errors, moved = _place_markers(setup, scaled, markers, root)
+            pose, rotational, errors, moved = _place_markers(setup, scaled, markers, root,
+                                                             notes)
             placed = ET.tostring(root, encoding="unicode")
         mjcf, _ = _compile(root, Path(folder), "final.osim")
     return ScaleRun(setup, factors, measured, ratios, masses, scaled_text, placed, mjcf,
@@ -271,9 +292,10 @@ def run_scale(setup_path: str | Path) -> ScaleRun:
 
 
 def _place_markers(setup: ScaleSetup, model: mujoco.MjModel,
-                   markers: tuple[MarkerSpec, ...], root: ET.Element):
-    """Fit the static pose and move the unfixed markers (changes ``root``)."""
-    frame = static_markers(setup)
+                   markers: tuple[MarkerSpec, ...], root: ET.Element, notes: list[str]):
+    """Fit the static pose, move the unfixed markers and drop those the static trial
+    does not name (changes ``root``)."""
+    frame = static_markers(setup, notes)
     ik_setup = IkSetup(source=setup.source, name=setup.name, model_file=setup.model_file,
                        model_file_raw="", marker_file=frame.header.file_name and Path(
                            frame.header.file_name), marker_file_raw="",
@@ -298,15 +320,15 @@ def _place_markers(setup: ScaleSetup, model: mujoco.MjModel,
         if marker.fixed:
             continue
         target = R_ground_body.T @ (p_exp - p_body)
-        step = target - scaled_location
-        distance = float(np.linalg.norm(step))
-        limit = setup.max_marker_movement
-        if limit is not None and distance > limit:
-            target = scaled_location + step * (limit / distance)
-            distance = limit
         locations[marker.name] = target
-        moved[marker.name] = distance
+        moved[marker.name] = float(np.linalg.norm(target - scaled_location))
     set_marker_locations(root, locations)
+    absent = [m.name for m in markers if m.name not in frame.labels]
+    if absent:
+        remove_markers(root, absent)
+        source = setup.placer_marker_file or setup.scaling_marker_file
+        notes.append(f"markers not in the static trial {source}, left out of the placed "
+                     f"model: {', '.join(absent)}")
     return run.coordinates, run.rotational, errors, moved
 
 
