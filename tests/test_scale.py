@@ -249,3 +249,29 @@ def test_placer_moves_markers_fully_and_drops_unrecorded_ones(data_dir, tmp_path
         bound = 0.012 if name in _TORSO_MARKERS else 0.002
         assert np.linalg.norm(ours[name] - location) <= bound, name
 
+
+def test_without_marker_set_file_the_models_own_markers_are_used(scaled, data_dir, tmp_path,
+                                                                  opensim):
+    """A setup whose generic model already carries the markers (no marker set file)
+    scales and places as the original setup does (OpenSim 4.6 gives both the same)."""
+    for name in _SETUP_FILES:
+        shutil.copy(data_dir / "gait2354" / name, tmp_path)
+    model = opensim.Model(str(tmp_path / "gait2354_simbody.osim"))
+    model.updateMarkerSet(opensim.MarkerSet(str(tmp_path / "gait2354_Scale_MarkerSet.xml")))
+    model.printToXML(str(tmp_path / "generic_with_markers.osim"))
+    setup = tmp_path / "subject01_Setup_Scale.xml"
+    text = setup.read_text()
+    for old, new in (("<model_file> gait2354_simbody.osim </model_file>",
+                      "<model_file> generic_with_markers.osim </model_file>"),
+                     ("<marker_set_file> gait2354_Scale_MarkerSet.xml </marker_set_file>",
+                      "<marker_set_file> Unassigned </marker_set_file>")):
+        assert old in text
+        text = text.replace(old, new)
+    setup.write_text(text)
+    run = run_scale(setup)
+    ours = {m.get("name"): np.array(m.findtext("location").split(), dtype=float)
+            for m in ET.fromstring(run.placed_osim).iter("Marker")}
+    want = _markers(scaled / "tsmc" / "subject01_simbody.osim")
+    assert set(ours) == set(want) and len(ours) == 39
+    for name, location in want.items():  # same inputs, same solver: 1 µm
+        assert np.linalg.norm(ours[name] - location) <= 1e-6, name

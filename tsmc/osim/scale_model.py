@@ -203,14 +203,16 @@ class MarkerSpec:
 
 
 def read_marker_set(path: str | Path) -> tuple[MarkerSpec, ...]:
-    """The markers of an OpenSim ``MarkerSet`` file (OpenSim 3 ``<body>`` or OpenSim 4
-    ``<socket_parent_frame>``), in file order.
+    """The markers of an OpenSim ``MarkerSet`` file or of a model file's ``MarkerSet``
+    (OpenSim 3 ``<body>`` or OpenSim 4 ``<socket_parent_frame>``), in file order.
 
     Raises:
         FileFormatError: no ``MarkerSet``, a marker without a body or a malformed value.
     """
     doc = XmlDocument.load(path)
     marker_set = doc.root if doc.root.tag == "MarkerSet" else doc.root.find("MarkerSet")
+    if marker_set is None:
+        marker_set = doc.root.find("Model/MarkerSet")
     if marker_set is None:
         raise doc.error(doc.root, "has no <MarkerSet>")
     found = []

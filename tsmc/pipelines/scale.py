@@ -2,7 +2,8 @@
 
 :func:`run_scale` follows the steps of a ``ScaleTool`` setup (:mod:`tsmc.io.scale_setup`):
 
-1. The generic ``.osim`` gets the marker set file's markers (replacing its own).
+1. The generic ``.osim`` gets the marker set file's markers (replacing its own); without
+   a marker set file its own markers are used.
 2. **Measurements.** For each marker pair the experimental distance, averaged over the
    frames of the scaling time range where both markers are present, is divided by the
    distance of the model markers in the generic model's default pose; a measurement's
@@ -248,9 +249,13 @@ def run_scale(setup_path: str | Path) -> ScaleRun:
     setup = read_scale_setup(setup_path)
     notes: list[str] = list(ignored_notes(setup.source, setup.ignored))
     root = ET.parse(setup.model_file).getroot()
-    markers = read_marker_set(setup.marker_set_file) if setup.marker_set_file else ()
-    if markers:
-        replace_markers(root, markers)
+    if setup.marker_set_file:
+        markers = read_marker_set(setup.marker_set_file)
+        if markers:
+            replace_markers(root, markers)
+    else:  # the generic model's own markers
+        markers = read_marker_set(setup.model_file) if root.find(
+            "Model/MarkerSet") is not None else ()
     body_names = list(bodies(root))
     with tempfile.TemporaryDirectory(prefix="tsmc-scale-") as folder:
         _, generic = _compile(root, Path(folder), "generic.osim")
