@@ -22,7 +22,7 @@ Muscle fibre and tendon slack lengths are scaled by :func:`scale_muscle_lengths`
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -203,14 +203,16 @@ class MarkerSpec:
 
 
 def read_marker_set(path: str | Path) -> tuple[MarkerSpec, ...]:
-    """The markers of an OpenSim ``MarkerSet`` file (OpenSim 3 ``<body>`` or OpenSim 4
-    ``<socket_parent_frame>``), in file order.
+    """The markers of an OpenSim ``MarkerSet`` file or of a model file's ``MarkerSet``
+    (OpenSim 3 ``<body>`` or OpenSim 4 ``<socket_parent_frame>``), in file order.
 
     Raises:
         FileFormatError: no ``MarkerSet``, a marker without a body or a malformed value.
     """
     doc = XmlDocument.load(path)
     marker_set = doc.root if doc.root.tag == "MarkerSet" else doc.root.find("MarkerSet")
+    if marker_set is None:
+        marker_set = doc.root.find("Model/MarkerSet")
     if marker_set is None:
         raise doc.error(doc.root, "has no <MarkerSet>")
     found = []
@@ -242,6 +244,14 @@ def replace_markers(root: ET.Element, markers: tuple[MarkerSpec, ...]) -> None:
         ET.SubElement(node, "fixed").text = "true" if marker.fixed else "false"
     ET.SubElement(marker_set, "groups")
     model.insert(index, marker_set)
+
+
+def remove_markers(root: ET.Element, names: Iterable[str]) -> None:
+    """Remove the named markers from the model's ``MarkerSet``."""
+    gone = set(names)
+    for objects in _model(root).findall("MarkerSet/objects"):
+        for node in [n for n in objects.findall("Marker") if n.get("name") in gone]:
+            objects.remove(node)
 
 
 def set_marker_locations(root: ET.Element, locations: Mapping[str, NDArray[np.float64]]
@@ -281,6 +291,7 @@ __all__ = [
     "frame_body",
     "muscles",
     "read_marker_set",
+    "remove_markers",
     "replace_markers",
     "scale_geometry",
     "scale_inertia",
