@@ -121,6 +121,7 @@ def muscle_state(
     data: mujoco.MjData,
     *,
     ids: NDArray[np.int64] | None = None,
+    affine: bool = True,
 ) -> MuscleState:
     """Moment arms and affine force map of the muscles at the state held in ``data``.
 
@@ -133,6 +134,8 @@ def muscle_state(
         data: Data at the current state.
         ids: Muscle actuator ids (default: :func:`muscle_ids`); pass them to avoid the
             look-up at every control interval.
+        affine: ``False``: skip MuJoCo's force map (gain and bias NaN), for a caller that
+            has its own muscle models (:mod:`tsmc.pipelines.cmc.fibers`).
 
     Returns:
         The :class:`MuscleState`; with no muscles, arrays of length 0.
@@ -145,7 +148,10 @@ def muscle_state(
     velocity = np.array(data.actuator_velocity[ids], dtype=np.float64)
     gainprm = np.asarray(model.actuator_gainprm[ids, :_NPRM], dtype=np.float64)
     acc0 = np.asarray(model.actuator_acc0[ids], dtype=np.float64)
-    gain, bias = _affine_map(model, data, ids, length, velocity)
+    if affine:
+        gain, bias = _affine_map(model, data, ids, length, velocity)
+    else:
+        gain = bias = np.full(ids.size, np.nan)
     # force < 0 in gainprm means "scale / acc0", as MuJoCo resolves it.
     f0 = np.where(gainprm[:, 2] > 0, gainprm[:, 2], gainprm[:, 3] / acc0)
     actuators = mujoco_compat.object_names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)

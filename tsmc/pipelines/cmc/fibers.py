@@ -123,9 +123,8 @@ class FiberMuscles:
         lengths ``x`` (K, m), the other inputs ``(m,)``. When the muscles are one model
         class in the set's own order, that model is called directly."""
         k = x.shape[0]
-        if self._direct is not None:
-            shape = (k, self.m)
-            d = self._direct.derivatives(*(np.broadcast_to(v, shape) for v in (L, V, a, u)), x)
+        if self._direct is not None:  # the (m,) inputs broadcast against x
+            d = self._direct.derivatives(L, V, a, u, x)
             return d.fiber_length_derivative, d.tendon_force, d.state
         full = (k, self.muscles.m)
         d = self.muscles.derivatives(

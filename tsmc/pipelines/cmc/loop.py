@@ -263,7 +263,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         tau = result.tau
         check_forces(model, t + dt, tau, "the planned generalized force")
         if muscles_on:  # Eq. (43)'s gains, biases and moment arms of the midpoint
-            state = muscle_state(model, plant.data, ids=ids)
+            state = muscle_state(model, plant.data, ids=ids, affine=fibers is None)
         plant.set_state(q, v)
         rec_tau[k + 1] = tau
         timing["controller"] += _time.perf_counter() - clock
