@@ -234,7 +234,8 @@ def parse_rows(model: str, names: Sequence[str], rows: Sequence[ArrayLike],
 
 
 def sample_inputs(model: str, count: int, *arrays: ArrayLike) -> tuple[NDArray[np.float64], ...]:
-    """``arrays`` as floats broadcast to one ``(samples, count)`` shape (read-only views).
+    """``arrays`` as floats of one ``(samples, count)`` shape: those of that shape as
+    given, the others broadcast into new arrays (not to be written to).
 
     Raises:
         InputError: They do not broadcast to such a shape.
@@ -247,7 +248,15 @@ def sample_inputs(model: str, count: int, *arrays: ArrayLike) -> tuple[NDArray[n
     if len(shape) != 2 or shape[1] != count:
         raise InputError(f"{model}: inputs must be (samples, {count}), got shapes "
                          f"{', '.join(str(a.shape) for a in arrays)}")
-    return tuple(np.broadcast_to(a, shape) for a in arrays)
+    return tuple(a if a.shape == shape else _filled(shape, a) for a in arrays)
+
+
+def _filled(shape: tuple[int, ...], values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A new array of ``shape`` holding ``values`` broadcast (faster than
+    ``np.broadcast_to`` for the small arrays of a time-stepping loop)."""
+    out = np.empty(shape)
+    out[...] = values
+    return out
 
 
 def flat_entries(model: object, shape: tuple[int, int], **inputs: ArrayLike) -> SimpleNamespace:
