@@ -240,7 +240,9 @@ class ActivationDynamics:
         [u_min, u_max] narrowed to the side of a₀ the target lies on (there the map is
         smooth: the excitation stays above, or below, the activation over the whole
         interval), vectorised over the muscles. The first guess is the constant
-        excitation of the continuous dynamics with the time constant frozen at a₀. A
+        excitation whose Euler steps with the time constant frozen at a₀ reach the
+        target (a_N − u = (1 − h/τ)ᴺ (a₀ − u); the continuous dynamics' e^(−Nh/τ) where
+        |1 − h/τ| ≥ 1). A
         target beyond F(u_min) or F(u_max) gives that bound.
 
         Args:
@@ -273,7 +275,8 @@ class ActivationDynamics:
         hi = np.where(goal < a0, held, hi)
         scale = 0.5 + 1.5 * np.clip(a0, 0.0, 1.0)
         tau = np.where(goal > a0, self.t_act * scale, self.t_deact / scale)
-        decay = np.exp(-h * steps / tau)
+        ratio = 1.0 - h / tau  # per Euler step, a − u shrinks by this with τ frozen at a₀
+        decay = np.where(np.abs(ratio) < 1.0, ratio**steps, np.exp(-h * steps / tau))
         u = np.clip((goal - a0 * decay) / (1.0 - decay), lo, hi)
         u = np.where(below, lo, np.where(above, hi, u))
         active = ~(below | above)
