@@ -202,9 +202,10 @@ def prepare_cmc(
                          f"interval of {config.control_interval:g} s")
     loads = None
     if external_loads is not None:
-        loads = apply_external_loads(
-            model, read_external_loads(external_loads, lowpass_hz=config.loads_lowpass_hz))
-        loads.check_time_range(t0, t0 + intervals * config.control_interval)
+        end = t0 + intervals * config.control_interval
+        loads = apply_external_loads(model, read_external_loads(
+            external_loads, lowpass_hz=config.loads_lowpass_hz, window=(t0, end)))
+        loads.check_time_range(t0, end)
     muscles = muscle_ids(model)
     if config.actuation == "muscles" and muscles.size == 0:
         raise InputError("the model has no muscle actuators; valid: --actuation torque, or "
