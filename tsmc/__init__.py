@@ -49,9 +49,6 @@ error types of :mod:`tsmc.errors`. Names other than the errors are loaded on fir
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
 from tsmc.errors import (
     FileFormatError,
     InputError,
@@ -60,6 +57,7 @@ from tsmc.errors import (
     TsmcError,
     UnknownNameError,
 )
+from tsmc.lazy import lazy_getattr
 
 __version__ = "0.1.0"
 
@@ -126,16 +124,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    """Load the public name ``name`` from its module in ``_LAZY`` (once; then cached)."""
-    try:
-        target = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'tsmc' has no attribute '{name}'") from None
-    module_name, _, attribute = target.partition(":")
-    value = getattr(importlib.import_module(module_name), attribute)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(globals(), _LAZY)
 
 
 def __dir__() -> list[str]:

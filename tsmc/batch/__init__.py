@@ -8,9 +8,22 @@ parallel on local worker processes (:mod:`tsmc.batch.pool`) or on a Dask cluster
 (``client``), steps already up to date skipped (:mod:`tsmc.batch.manifest`), and writes
 the study table (:mod:`tsmc.batch.summary`). :func:`tsmc.batch.starter.write_starter`
 writes a starter study from a folder of ``.trc`` files.
+
+The public names are loaded on first access (PEP 562 ``__getattr__``), so that a local
+worker (``python -m tsmc.batch.worker``) loads neither the runner nor the study reader.
 """
 
-from tsmc.batch.runner import BatchResult, run
-from tsmc.batch.study import Study, read_study
+from __future__ import annotations
+
+from tsmc.lazy import lazy_getattr
+
+_LAZY = {
+    "BatchResult": "tsmc.batch.runner:BatchResult",
+    "run": "tsmc.batch.runner:run",
+    "Study": "tsmc.batch.study:Study",
+    "read_study": "tsmc.batch.study:read_study",
+}
 
 __all__ = ["BatchResult", "Study", "read_study", "run"]
+
+__getattr__ = lazy_getattr(globals(), _LAZY)
