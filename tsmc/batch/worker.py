@@ -15,7 +15,10 @@ every other trial go on. A subject's scale is a task of its own with the trial `
 ``python -m tsmc.batch.worker`` is a local worker: it reads one task a line (JSON) on
 stdin and writes each task's rows as one line on its original stdout (what the steps
 print goes to stderr). When stdin closes, because the batch finished or its process died,
-it ends as on SIGTERM: a step being written is rolled back.
+it ends as on SIGTERM: a step being written is rolled back. It then flushes its streams and
+leaves by ``os._exit``, as :mod:`multiprocessing`'s workers do: every output is written by
+then, and the interpreter's teardown of the modules the steps loaded (pandas, SciPy,
+MuJoCo: about half a second) would only delay the end of the batch.
 """
 
 from __future__ import annotations
@@ -185,12 +188,14 @@ def main() -> int:
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
     signal.signal(signal.SIGTERM, _terminate)
     tasks: queue.Queue = queue.Queue()
-    threading.Thread(target=_read_stdin, args=(tasks,), daemon=True).start()
     with contextlib.suppress(Terminated, KeyboardInterrupt, BrokenPipeError):
+        threading.Thread(target=_read_stdin, args=(tasks,), daemon=True).start()
         while True:
             rows = run_trial(json.loads(tasks.get()))
             protocol.write(json.dumps(rows) + "\n")
             protocol.flush()
+    with contextlib.suppress(BrokenPipeError):
+        protocol.close()
     return 0
 
 
@@ -198,4 +203,8 @@ if __name__ == "__main__":
     for variable in THREAD_VARIABLES:
         os.environ.setdefault(variable, "1")
     os.environ.setdefault("MUJOCO_GL", "disable")
-    sys.exit(main())
+    code = main()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)
