@@ -30,6 +30,7 @@ import shlex
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from tsmc.errors import InputError
@@ -112,16 +113,26 @@ class StepKind:
     source_option: str | None = None
 
     def parser(self) -> argparse.ArgumentParser:
-        """A parser of the subcommand's settings whose errors raise :class:`InputError`."""
-        parser = _StepParser(prog=f"tsmc batch: {self.name}", add_help=False,
-                             allow_abbrev=False)
-        self.add_options(parser)
-        return parser
+        """The parser of the subcommand's settings whose errors raise :class:`InputError`
+        (built once per step and shared: parsing leaves it unchanged)."""
+        return _parser(self)
 
-    def options(self) -> dict[str, argparse.Action]:
+    def options(self) -> Mapping[str, argparse.Action]:
         """Long option name (without ``--``) -> its argument."""
-        return {s[2:]: action for action in self.parser()._actions
-                for s in action.option_strings if s.startswith("--")}
+        return _options(self)
+
+
+@functools.cache
+def _parser(kind: StepKind) -> argparse.ArgumentParser:
+    parser = _StepParser(prog=f"tsmc batch: {kind.name}", add_help=False, allow_abbrev=False)
+    kind.add_options(parser)
+    return parser
+
+
+@functools.cache
+def _options(kind: StepKind) -> Mapping[str, argparse.Action]:
+    return MappingProxyType({s[2:]: action for action in _parser(kind)._actions
+                             for s in action.option_strings if s.startswith("--")})
 
 
 def _run_c3d(args: argparse.Namespace, source: Path, folder: Path) -> dict:
