@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from dataclasses import fields
 
@@ -356,3 +358,28 @@ def test_nan_inputs_do_not_give_a_finite_state(data_dir):
     assert np.isnan(d.tendon_force[0])
     # the other muscles are untouched by the NaN of the first
     assert np.isfinite(eq.tendon_force[1:]).all() and np.isfinite(d.tendon_force[1:]).all()
+
+
+def test_type_codes_name_their_model_classes():
+    """Each type code's OpenSim class is the one its model class reads."""
+    from tsmc.muscles.muscle_set import MUSCLE_TYPES, model_class
+
+    assert [model_class(code).TYPE for code in range(len(MUSCLE_TYPES))] == list(MUSCLE_TYPES)
+    assert [cls.TYPE for cls in MUSCLE_MODELS] == list(MUSCLE_TYPES)
+
+
+def test_a_set_imports_only_the_models_of_its_classes():
+    """The pipelines and a Thelen2003 model leave the other muscle models' modules
+    unimported (a fresh interpreter)."""
+    code = (
+        "import sys\n"
+        "import tsmc.pipelines.ik, tsmc.pipelines.cmc\n"
+        "from tsmc.muscles.muscle_set import MUSCLE_TYPES, model_class\n"
+        "model_class(MUSCLE_TYPES.index('Thelen2003Muscle'))\n"
+        "print(' '.join(sorted(m for m in sys.modules if m.startswith(\n"
+        "    tuple(f'tsmc.muscles.{k}' for k in ('thelen', 'millard', 'schutte', 'degroote'))))))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True)
+    assert result.stdout.split() == ["tsmc.muscles.thelen2003", "tsmc.muscles.thelen2003_curves",
+                                     "tsmc.muscles.thelen2003_equilibrium"]

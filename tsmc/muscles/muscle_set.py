@@ -1,12 +1,13 @@
 """Every muscle of a model with OpenSim's own curves and tendon, evaluated as one set.
 
 A :class:`MuscleSet` holds the muscles in ForceSet order, grouped by OpenSim class
-(:data:`MUSCLE_MODELS`, one module each), and scatters each group's results back into
+(:data:`MUSCLE_TYPES`, one module each, imported when a set first holds a muscle of that
+class: :func:`model_class`), and scatters each group's results back into
 ``(samples, muscles)`` arrays. It is built from a ``.osim`` file's properties (the
 converter does that) or from a converted MJCF model alone: the converter writes each
 muscle's exact parameters as the custom numeric ``tsmc_muscle_<name>`` =
 ``[type code, row…]`` (:data:`tsmc.model.keys.MUSCLE_PREFIX`; the code indexes
-:data:`MUSCLE_MODELS`, the row is the model's ``rows()`` entry), so the model is rebuilt
+:data:`MUSCLE_TYPES`, the row is the model's ``rows()`` entry), so the model is rebuilt
 bit for bit from the ``.xml``.
 """
 
@@ -25,19 +26,41 @@ from numpy.typing import ArrayLike, NDArray
 
 from tsmc.errors import InputError
 from tsmc.model.keys import MUSCLE_PREFIX
-from tsmc.muscles.degroote2016 import DeGroote2016
-from tsmc.muscles.millard2012 import Millard2012
-from tsmc.muscles.schutte1993 import Schutte1993
 from tsmc.muscles.state import Derivatives, Equilibrium, FiberState
-from tsmc.muscles.thelen2003 import Thelen2003
 
-__all__ = ["MUSCLE_MODELS", "MuscleSet"]
+__all__ = ["MUSCLE_TYPES", "MuscleSet", "model_class"]
 
-MUSCLE_MODELS = (Thelen2003, Millard2012, Schutte1993, DeGroote2016)
-"""The muscle model classes; a model's type code is its index here."""
-_BY_TYPE = {cls.TYPE: cls for cls in MUSCLE_MODELS}
+MUSCLE_TYPES = ("Thelen2003Muscle", "Millard2012EquilibriumMuscle",
+                "Schutte1993Muscle_Deprecated", "DeGrooteFregly2016Muscle")
+"""The OpenSim classes with a muscle model (:func:`model_class`); a model's type code is
+its index here. ``MUSCLE_MODELS`` (loaded on first access) is the tuple of their model
+classes in the same order."""
+_CODES = {name: code for code, name in enumerate(MUSCLE_TYPES)}
 _COMMON = ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length",
            "pennation_angle_at_optimal", "max_contraction_velocity", "minimum_activation")
+
+
+@functools.cache
+def model_class(code: int) -> type:
+    """The model class of type code ``code`` (:data:`MUSCLE_TYPES`), its module imported
+    on this first call (static imports: :func:`tsmc.model.loading.converter_sources` reads
+    them)."""
+    name = MUSCLE_TYPES[code]
+    if name == "Thelen2003Muscle":
+        from tsmc.muscles.thelen2003 import Thelen2003 as model
+    elif name == "Millard2012EquilibriumMuscle":
+        from tsmc.muscles.millard2012 import Millard2012 as model
+    elif name == "Schutte1993Muscle_Deprecated":
+        from tsmc.muscles.schutte1993 import Schutte1993 as model
+    else:
+        from tsmc.muscles.degroote2016 import DeGroote2016 as model
+    return model
+
+
+def __getattr__(name: str) -> Any:
+    if name == "MUSCLE_MODELS":
+        return tuple(model_class(code) for code in range(len(MUSCLE_TYPES)))
+    raise AttributeError(f"module '{__name__}' has no attribute '{name}'")
 
 
 class TypedMuscleItem(Protocol):
@@ -75,10 +98,10 @@ class MuscleSet:
             InputError: A muscle class without a model here.
         """
         items = list(items)
-        unknown = sorted({i.force_type for i in items} - set(_BY_TYPE))
+        unknown = sorted({i.force_type for i in items} - set(_CODES))
         if unknown:
             raise InputError(f"muscle class {unknown[0]} has no model; valid: "
-                             + ", ".join(_BY_TYPE))
+                             + ", ".join(_CODES))
         return cls._grouped([i.name for i in items], [i.force_type for i in items],
                             lambda model_cls, chosen: model_cls.from_properties(chosen), items)
 
@@ -94,11 +117,12 @@ class MuscleSet:
     @classmethod
     def _grouped(cls, names, types, build, items) -> MuscleSet:
         groups = []
-        for model_cls in MUSCLE_MODELS:
-            columns = np.array([i for i, t in enumerate(types) if t == model_cls.TYPE],
+        for code, type_name in enumerate(MUSCLE_TYPES):
+            columns = np.array([i for i, t in enumerate(types) if t == type_name],
                                dtype=np.int64)
             if columns.size:
-                groups.append((build(model_cls, [items[i] for i in columns]), columns))
+                groups.append((build(model_class(code), [items[i] for i in columns]),
+                               columns))
         return cls(tuple(names), tuple(types), tuple(groups))
 
     @classmethod
@@ -116,11 +140,11 @@ class MuscleSet:
             start, size = int(model.numeric_adr[i]), int(model.numeric_size[i])
             data = np.array(model.numeric_data[start : start + size], dtype=np.float64)
             code = int(data[0]) if size and data[0] == int(data[0]) else -1
-            if not 0 <= code < len(MUSCLE_MODELS):
+            if not 0 <= code < len(MUSCLE_TYPES):
                 raise InputError(f"custom numeric '{name}': type code {data[:1]} is not one "
-                                 f"of 0..{len(MUSCLE_MODELS) - 1}")
+                                 f"of 0..{len(MUSCLE_TYPES) - 1}")
             names.append(name[len(MUSCLE_PREFIX):])
-            types.append(MUSCLE_MODELS[code].TYPE)
+            types.append(MUSCLE_TYPES[code])
             rows.append(data[1:])
         return cls.from_rows(names, types, rows)
 
@@ -138,7 +162,7 @@ class MuscleSet:
         """``(type code, parameter row)`` per muscle, in :attr:`names` order."""
         out: list[tuple[int, NDArray[np.float64]]] = [(0, np.zeros(0))] * len(self.names)
         for model, columns in self.groups:
-            code = MUSCLE_MODELS.index(type(model))
+            code = _CODES[model.TYPE]
             for column, row in zip(columns, model.rows(), strict=True):
                 out[int(column)] = (code, np.asarray(row, dtype=np.float64))
         return tuple(out)

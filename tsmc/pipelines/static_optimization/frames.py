@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from tsmc.errors import InputError, UnknownNameError
 from tsmc.io.setups import ActuatorSpec
-from tsmc.muscles.muscle_set import MUSCLE_MODELS, MuscleSet
+from tsmc.muscles.muscle_set import MUSCLE_TYPES, MuscleSet, model_class
 from tsmc.pipelines.inverse_dynamics.motion import MotionDynamics
 from tsmc.plant import Plant, mujoco_compat
 from tsmc.plant.mujoco_compat import object_names
@@ -81,9 +81,9 @@ def rigid_tendon(muscles: MuscleSet) -> MuscleSet:
     """
     rows = []
     for name, (code, row) in zip(muscles.names, muscles.rows(), strict=True):
-        parameters = getattr(MUSCLE_MODELS[code], "PARAMETERS", None)
+        parameters = getattr(model_class(code), "PARAMETERS", None)
         if parameters is None or _RIGID_FLAG not in parameters:
-            raise InputError(f"muscle '{name}' ({MUSCLE_MODELS[code].TYPE}) has no "
+            raise InputError(f"muscle '{name}' ({MUSCLE_TYPES[code]}) has no "
                              "rigid-tendon form for the muscle physiology; valid: "
                              "--no-muscle-physiology, or Thelen2003, Millard2012 or "
                              "DeGrooteFregly2016 muscles")
