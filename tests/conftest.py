@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -48,6 +50,21 @@ def opensim():
     # beside the reference data.
     opensim.Logger.removeFileSink()
     return opensim
+
+
+@pytest.fixture(scope="session")
+def loaded_modules():
+    """``loaded_modules(code, prefixes)``: the names of the modules starting with one of
+    ``prefixes`` that a fresh interpreter has loaded after running ``code``, sorted."""
+
+    def run(code: str, prefixes: tuple[str, ...]) -> list[str]:
+        code += (f"\nimport sys\nprint(' '.join(sorted(m for m in sys.modules "
+                 f"if m.startswith({prefixes!r}))))\n")
+        result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                check=True)
+        return result.stdout.split()
+
+    return run
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -6,8 +6,6 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -233,11 +231,7 @@ def test_a_larger_model_costs_more_by_its_coordinates(tmp_path):
     assert longest_first(work) == [1, 0]
 
 
-def test_a_worker_imports_neither_the_runner_nor_the_study_reader():
+def test_a_worker_imports_neither_the_runner_nor_the_study_reader(loaded_modules):
     """``tsmc.batch`` loads its public names on first access (a fresh interpreter)."""
-    code = ("import sys, tsmc.batch.worker\n"
-            "print(sorted(m for m in ('tsmc.batch.runner', 'tsmc.batch.study') "
-            "if m in sys.modules))\n")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            check=True)
-    assert result.stdout.strip() == "[]"
+    assert loaded_modules("import tsmc.batch.worker",
+                          ("tsmc.batch.runner", "tsmc.batch.study")) == []

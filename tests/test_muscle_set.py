@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 from dataclasses import fields
 
@@ -368,18 +366,13 @@ def test_type_codes_name_their_model_classes():
     assert [cls.TYPE for cls in MUSCLE_MODELS] == list(MUSCLE_TYPES)
 
 
-def test_a_set_imports_only_the_models_of_its_classes():
+def test_a_set_imports_only_the_models_of_its_classes(loaded_modules):
     """The pipelines and a Thelen2003 model leave the other muscle models' modules
     unimported (a fresh interpreter)."""
-    code = (
-        "import sys\n"
-        "import tsmc.pipelines.ik, tsmc.pipelines.cmc\n"
-        "from tsmc.muscles.muscle_set import MUSCLE_TYPES, model_class\n"
-        "model_class(MUSCLE_TYPES.index('Thelen2003Muscle'))\n"
-        "print(' '.join(sorted(m for m in sys.modules if m.startswith(\n"
-        "    tuple(f'tsmc.muscles.{k}' for k in ('thelen', 'millard', 'schutte', 'degroote'))))))\n"
-    )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            check=True)
-    assert result.stdout.split() == ["tsmc.muscles.thelen2003", "tsmc.muscles.thelen2003_curves",
-                                     "tsmc.muscles.thelen2003_equilibrium"]
+    code = ("import tsmc.pipelines.ik, tsmc.pipelines.cmc\n"
+            "from tsmc.muscles.muscle_set import MUSCLE_TYPES, model_class\n"
+            "model_class(MUSCLE_TYPES.index('Thelen2003Muscle'))")
+    models = tuple(f"tsmc.muscles.{k}" for k in ("thelen", "millard", "schutte", "degroote"))
+    assert loaded_modules(code, models) == ["tsmc.muscles.thelen2003",
+                                            "tsmc.muscles.thelen2003_curves",
+                                            "tsmc.muscles.thelen2003_equilibrium"]
