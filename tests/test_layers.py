@@ -2,8 +2,9 @@
 
 Layers, from the top: the CLI; the public API (``tsmc/__init__``) and ``tsmc.batch``; the
 pipelines; the methods (control, solvers, markers, reports and the OpenSim converter); the model
-quantities (plant, geometry, model); file I/O; errors and the constants the CLI parser
-needs (``tsmc.defaults``, which imports nothing). A module may import its own layer
+quantities (plant, geometry, model); file I/O; errors, the constants the CLI parser
+needs (``tsmc.defaults``) and the lazy attribute loader (``tsmc.lazy``), which import
+nothing of tsmc. A module may import its own layer
 and the layers below it. Every import is read from the source (``ast``), at module level
 and inside functions alike, so a deferred import cannot hide an upward edge; the one
 upward edge allowed is listed in ``ALLOWED`` with its reason.
@@ -25,7 +26,7 @@ LAYERS = (
      "tsmc.plots"),
     ("tsmc.plant", "tsmc.geometry", "tsmc.model", "tsmc.muscles"),
     ("tsmc.io",),
-    ("tsmc.errors", "tsmc.defaults"),
+    ("tsmc.errors", "tsmc.defaults", "tsmc.lazy"),
 )
 ALLOWED = {
     # a model given as .osim is converted on demand, when it is loaded
