@@ -229,3 +229,9 @@ def test_a_larger_model_costs_more_by_its_coordinates(tmp_path):
     assert costs["missing.osim"] == pytest.approx(costs["full.osim"])  # unknown: full size
     work = [{"steps": steps[small]}, {"steps": steps[big]}]
     assert longest_first(work) == [1, 0]
+
+
+def test_a_worker_imports_neither_the_runner_nor_the_study_reader(loaded_modules):
+    """``tsmc.batch`` loads its public names on first access (a fresh interpreter)."""
+    assert loaded_modules("import tsmc.batch.worker",
+                          ("tsmc.batch.runner", "tsmc.batch.study")) == []
