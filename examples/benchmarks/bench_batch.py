@@ -11,8 +11,12 @@ The study, built in a temporary folder from the reference data:
   that IK's goals: 6 trial steps.
 
 Printed, each run into a fresh output folder (the converted models are cached by a first
-untimed load), the best of ``--repeat`` interleaved rounds (the host is shared: the best
-run is the one least disturbed; each round prints the host's load average):
+untimed load, and the workers' bytecode by an untimed ``jobs=2`` run of the study into a
+``PYTHONPYCACHEPREFIX`` of the temporary folder, so that the workers import tsmc as after a
+regular install rather than compiling every module, as an editable install does under
+``PYTHONDONTWRITEBYTECODE``), the best of ``--repeat`` interleaved rounds (the host is
+shared: the best run is the one least disturbed; each round prints the host's load
+average):
 
 * the wall time of ``tsmc.batch.run`` with ``jobs=1``, ``jobs=2`` and on a 2-worker
   ``LocalCluster`` (one thread per worker; the cluster's start-up is printed apart);
@@ -118,6 +122,11 @@ def main() -> None:
     for model in [*(args.data / "gait2354_batch").glob("*.osim"),
                   args.data / "gait2354" / "subject01_simbody.osim"]:
         load_model_any(model)  # fills the conversion cache
+    # the workers read bytecode compiled once, as after a regular install (an editable
+    # install under PYTHONDONTWRITEBYTECODE compiles every module in every worker)
+    os.environ["PYTHONPYCACHEPREFIX"] = str(folder / "pycache")
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+    _timed(gait, folder / "warm-up", jobs=2)
     print(f"study: 13 trials, 16 trial steps; tiny: {args.tiny} trial steps; "
           f"{os.cpu_count()} cores; outputs in {folder}")
 
