@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from tsmc.control.goals import GridGoals, SampledGoal, goal_columns
+from tsmc.control.goals import CachedSpline, GridGoals, SampledGoal, goal_columns
 from tsmc.control.priority import TaskTerm
 from tsmc.control.tasks import CoordinateTask, PositionTask
 from tsmc.control.tracked import TrackedTask
@@ -175,6 +175,14 @@ class LevelRows:
             fb[lo:hi] = scale * (np.asarray(tr.kp) * e + np.asarray(tr.kd) * (v_d - j @ qvel))
             error[lo:hi] = e
         return defined, jac, bias, ff, fb, error
+
+    def prefetch(self, times: NDArray[np.float64]) -> None:
+        """Evaluate the level's shared goals at all ``times`` [s] at once, for the
+        evaluations at exactly those times, where they come from one spline of the
+        coordinates (:meth:`~tsmc.control.goals.CachedSpline.prefetch`); other goal
+        sources are read per time as before."""
+        if isinstance(self.source, CachedSpline):
+            self.source.prefetch(times)
 
     def feedback(self, plant: Plant, t: float) -> NDArray[np.float64]:
         """``(n,)`` the feedback part of Eq. (35), √weight (k_p e + k_d ė), at the plant's

@@ -251,10 +251,10 @@ def sample_inputs(model: str, count: int, *arrays: ArrayLike) -> tuple[NDArray[n
     return tuple(a if a.shape == shape else _filled(shape, a) for a in arrays)
 
 
-def _filled(shape: tuple[int, ...], values: NDArray[np.float64]) -> NDArray[np.float64]:
+def _filled(shape: tuple[int, ...], values: NDArray) -> NDArray:
     """A new array of ``shape`` holding ``values`` broadcast (faster than
     ``np.broadcast_to`` for the small arrays of a time-stepping loop)."""
-    out = np.empty(shape)
+    out = np.empty(shape, dtype=values.dtype)
     out[...] = values
     return out
 
@@ -276,7 +276,7 @@ def flat_entries(model: object, shape: tuple[int, int], **inputs: ArrayLike) -> 
 def _flattened(values: ArrayLike, shape: tuple[int, int]) -> NDArray:
     """``values`` broadcast to ``shape`` and flattened in C order."""
     values = np.asarray(values)
-    return (values if values.shape == shape else np.broadcast_to(values, shape)).reshape(-1)
+    return (values if values.shape == shape else _filled(shape, values)).reshape(-1)
 
 
 TILE_CACHE_ROWS = 64

@@ -151,7 +151,7 @@ def muscle_state(
     if affine:
         gain, bias = _affine_map(model, data, ids, length, velocity)
     else:
-        gain = bias = np.full(ids.size, np.nan)
+        gain, bias = np.full(ids.size, np.nan), np.full(ids.size, np.nan)
     # force < 0 in gainprm means "scale / acc0", as MuJoCo resolves it.
     f0 = np.where(gainprm[:, 2] > 0, gainprm[:, 2], gainprm[:, 3] / acc0)
     actuators = mujoco_compat.object_names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)

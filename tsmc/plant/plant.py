@@ -201,7 +201,7 @@ class Plant:
         self._need_state()
         self._d.qvel[:] = checked_array(qd, (self.nv,), "qd")
         mujoco.mj_fwdVelocity(self._m, self._d)
-        self._f = self._d.qfrc_bias - self._d.qfrc_passive
+        self._set_f(None)
         self._build_constraints()
 
     def update(self, *, qfrc_external: ArrayLike | None = None) -> None:
@@ -228,9 +228,7 @@ class Plant:
                 "every moving body needs mass and inertia"
             )
         self._chol = chol
-        self._f = d.qfrc_bias - d.qfrc_passive
-        if ext is not None:
-            self._f -= ext
+        self._set_f(ext)
         self._build_constraints()
         self._ready = self._kinematic = True
 
@@ -244,9 +242,13 @@ class Plant:
             InputError: ``qfrc_external`` is not ``(nv,)`` and finite, or no state is set.
         """
         self._need_state()
-        ext = checked_array(qfrc_external, (self.nv,), "qfrc")
+        self._set_f(checked_array(qfrc_external, (self.nv,), "qfrc"))
+
+    def _set_f(self, ext: NDArray[np.float64] | None) -> None:
+        """f = qfrc_bias − qfrc_passive (− ``ext``) from ``data``'s velocity stage."""
         self._f = self._d.qfrc_bias - self._d.qfrc_passive
-        self._f -= ext
+        if ext is not None:
+            self._f -= ext
 
     def update_kinematics(self) -> None:
         """Run MuJoCo's position and velocity stages (``mj_fwdPosition``,

@@ -89,7 +89,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tsmc.control.divergence import check_errors, check_forces
-from tsmc.control.goals import CachedSpline
 from tsmc.control.levels import LevelRows, error_layout
 from tsmc.control.loop import StepLoop, control_step
 from tsmc.model.coordinates import qpos_labels
@@ -187,13 +186,11 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
     labels, parts = error_layout(problem.levels)
     level_rows = [LevelRows(plant, level) for level in problem.levels]
     # the goals and loads of every control time and interval midpoint, evaluated at once
-    instants = np.array([*map(float, times), *(float(t) + cfg.control_interval / 2
-                                               for t in times[:-1])])
+    midpoints = times[:-1] + cfg.control_interval / 2
     for rows in level_rows:
-        if isinstance(rows.source, CachedSpline):
-            rows.source.prefetch(instants)
-    sampled = {} if loads is None else dict(zip(instants.tolist(), loads.samples(instants),
-                                                strict=True))
+        rows.prefetch(np.concatenate([times, midpoints]))
+    if loads is not None:
+        sampled_at, sampled_mid = loads.samples(times), loads.samples(midpoints)
     rec_q, rec_u = np.zeros((T, nq)), np.zeros((T, nv))
     rec_act, rec_exc, rec_fm = np.zeros((T, m)), np.zeros((T, m)), np.zeros((T, m))
     rec_beta, rec_tau = np.zeros((T, acts.dofs.size)), np.zeros((T, nv))
@@ -233,7 +230,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
                 rec_beta[k] = np.mean(stage.applied, axis=0)
         clock = _time.perf_counter()
         # the state of t_k: its tracking errors, and q̈ to predict the state of t_k + Δ/2
-        ext = None if loads is None else loads.generalized_force(plant, t, sampled=sampled[t])
+        ext = None if loads is None else loads.generalized_force(plant, t, sampled=sampled_at[k])
         if ext is not None:
             plant.set_external_load(ext)
         control = control_step(plant, level_rows, c_model, t, tau0=cfg.tau0)
@@ -255,7 +252,7 @@ def simulate_cmc(problem: CmcProblem) -> CmcResult:
         q_mid, v_mid = predicted_state(plant, q, v, control.result.qdd, dt / 2)
         plant.set_state(q_mid, v_mid)
         ext = None if loads is None else loads.generalized_force(
-            plant, t + dt / 2, sampled=sampled[t + dt / 2])
+            plant, t + dt / 2, sampled=sampled_mid[k])
         if ext is not None:
             plant.set_external_load(ext)
         result = control_step(plant, level_rows, c_model, t + dt / 2, tau0=cfg.tau0,
