@@ -289,6 +289,63 @@ def test_a_dead_worker_fails_its_trial_and_the_rest_finish(tmp_path):
     assert sum(r["status"] == "ok" for r in rows) == 3
 
 
+def _gone(pid: int) -> bool:
+    """Whether process ``pid`` has ended (reaped or a zombie)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+@pytest.mark.skipif(not Path(f"/proc/{os.getpid()}/stat").exists(),
+                    reason="tells a worker's end by /proc/PID/stat (Linux)")
+def test_kept_workers_serve_run_after_run_and_write_what_fresh_workers_write(local_run,
+                                                                             tmp_path):
+    study, out, _ = local_run
+    with tsmc.batch.LocalWorkers(2) as workers:
+        with pytest.raises(ValueError, match="at most one"):
+            tsmc.batch.run(study, tmp_path / "no", jobs=2, workers=workers)
+        results = [tsmc.batch.run(study, tmp_path / "a", workers=workers)]
+        pids = workers.pids
+        assert len(pids) == 2
+        results.append(tsmc.batch.run(study, tmp_path / "b", workers=workers))
+        assert sorted(workers.pids) == sorted(pids)  # the same processes
+        os.kill(pids[0], signal.SIGKILL)  # a worker that dies between runs is replaced
+        _wait_for(lambda: _gone(pids[0]))
+        results.append(tsmc.batch.run(study, tmp_path / "c", workers=workers))
+        assert len(workers.pids) == 2 and pids[0] not in workers.pids
+    assert all(_gone(pid) for pid in pids)
+    for result, name in zip(results, "abc", strict=True):
+        assert result.failed == 2  # the broken trial only
+        assert _statuses(tmp_path / name) == _statuses(out)
+        _same_files(tmp_path / name, out)
+
+
+def test_a_run_interrupted_on_kept_workers_rolls_back_and_they_serve_the_next(tmp_path):
+    study = _study_folder(tmp_path / "study", KILL_STUDY)
+    out = tmp_path / "out"
+
+    def interrupt(done: int, total: int, elapsed: float) -> None:
+        if done:
+            raise KeyboardInterrupt
+
+    with tsmc.batch.LocalWorkers(2) as workers:
+        with pytest.raises(KeyboardInterrupt):
+            tsmc.batch.run(study, out, workers=workers, progress=interrupt)
+        assert not _staging_folders(out)  # the workers holding a step rolled it back
+        done = _entries(out)
+        assert 1 <= len(done) <= 3  # the fourth trial was never handed out
+        for subject, trial, step in done:
+            entry = json.loads((out / MANIFEST_FOLDER / subject / trial / f"{step}.json"
+                                ).read_text())
+            assert sorted(os.listdir(out / subject / trial / step)) == sorted(
+                entry["outputs"])
+        result = tsmc.batch.run(study, out, workers=workers)
+    statuses = {("arm", r["trial"], r["step"]): r["status"] for r in result.rows}
+    assert {k for k, s in statuses.items() if s == "skipped"} == done
+    assert {k for k, s in statuses.items() if s == "ok"} == set(statuses) - done
+
+
 def test_each_step_writes_what_its_single_command_writes(data_dir, tmp_path):
     gait = data_dir / "gait2354"
     study = tmp_path / "walk1.toml"

@@ -1,13 +1,16 @@
-"""A pool of local worker processes (``python -m tsmc.batch.worker``) that survives their
+"""Local worker processes (``python -m tsmc.batch.worker``) that run tasks and survive their
 deaths.
 
-:func:`run_local` starts up to ``jobs`` workers, each with one math-library thread
-(:data:`tsmc.batch.worker.THREAD_VARIABLES`), gives each one task at a time through its
-stdin and reads the task's rows from its stdout. A worker that dies (a crash, the
-out-of-memory killer) fails only the task it held, with the signal or exit code and the
-end of its stderr as the reason; a new worker takes its place. When the pool ends, by
-finishing or by an exception (``KeyboardInterrupt``, SIGTERM's), it closes the workers'
-stdin, so that each rolls back a step it is writing and exits, and waits for them.
+:class:`LocalWorkers` holds up to ``jobs`` workers, each with one math-library thread
+(:data:`tsmc.batch.worker.THREAD_VARIABLES`). :meth:`LocalWorkers.run` gives each worker
+one task at a time through its stdin and reads the task's rows from its stdout. A worker
+that dies (a crash, the out-of-memory killer) fails only the task it held, with the signal
+or exit code and the end of its stderr as the reason; a new worker takes its place. The
+workers stay up between runs, with what their steps imported (numpy, pandas, SciPy,
+MuJoCo: about a second of start-up each), until :meth:`LocalWorkers.close`. A run that
+ends by an exception (``KeyboardInterrupt``, SIGTERM's) closes the stdin of the workers
+that hold a task, so that each rolls back the step it is writing and exits, and waits for
+them.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from typing import IO, Any
 from tsmc.batch.worker import THREAD_VARIABLES
 
 Rows = list[dict[str, Any]]
+Failed = Callable[[int, str], Rows]
+"""``failed(index, reason)``: the rows of the task ``index`` whose worker died."""
 _STOP_WAIT_S = 30.0
 
 
@@ -79,55 +84,106 @@ class _Worker:
             self.process.stdout.close()
 
 
-def run_local(tasks: Sequence[dict], *, jobs: int, failed: Callable[[int, str], Rows],
-              order: Sequence[int] | None = None) -> Iterator[tuple[int, Rows]]:
-    """Run ``tasks`` on ``jobs`` local workers; yields ``(index, rows)`` as each ends.
+def _end(workers: Sequence[_Worker]) -> None:
+    """Close the stdin of each of ``workers``, then wait for each to exit."""
+    for worker in workers:
+        worker.stop()
+    for worker in workers:
+        worker.wait()
 
-    ``failed(index, reason)`` gives the rows of a task whose worker died; ``order`` is the
-    order in which the tasks are handed out (default: theirs).
+
+class LocalWorkers:
+    """Up to ``jobs`` local worker processes, kept between runs (see the module notes).
+
+    ``with LocalWorkers(2) as workers: tsmc.batch.run(study, out, workers=workers)``; a
+    second run on the same workers skips their start-up. Not for use by two runs at once.
     """
-    pending = list(range(len(tasks)) if order is None else order)[::-1]
-    workers: list[_Worker] = []
-    selector = selectors.DefaultSelector()
 
-    def start() -> None:
-        worker = _Worker()
-        workers.append(worker)
-        index = pending.pop()
-        worker.send(index, tasks[index])
-        selector.register(worker.process.stdout, selectors.EVENT_READ, worker)
+    def __init__(self, jobs: int) -> None:
+        if jobs < 1:
+            raise ValueError(f"jobs must be at least 1, not {jobs}")
+        self.jobs = jobs
+        self._idle: list[_Worker] = []
 
-    try:
-        for _ in range(min(jobs, len(tasks))):
-            start()
-        while selector.get_map():
-            for key, _ in selector.select():
-                worker = key.data
-                index = worker.task
-                line = worker.process.stdout.readline()
-                try:
-                    rows = json.loads(line) if line else None
-                except ValueError:
-                    rows = None
-                if rows is None:  # the worker died with its task
-                    selector.unregister(worker.process.stdout)
-                    reason = worker.death()
-                    worker.wait()
-                    workers.remove(worker)
-                    if pending:
-                        start()
-                    yield index, failed(index, reason)
-                    continue
-                if pending:
-                    following = pending.pop()
-                    worker.send(following, tasks[following])
-                else:
-                    selector.unregister(worker.process.stdout)
-                    worker.stop()
-                yield index, rows
-    finally:
-        selector.close()
-        for worker in workers:
-            worker.stop()
-        for worker in workers:
+    def __enter__(self) -> LocalWorkers:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def pids(self) -> tuple[int, ...]:
+        """The process ids of the workers up between runs."""
+        return tuple(worker.process.pid for worker in self._idle)
+
+    def start(self) -> None:
+        """Start every worker now rather than at the first run."""
+        while len(self._idle) < self.jobs:
+            self._idle.append(_Worker())
+
+    def close(self) -> None:
+        """End the workers (they exit when their stdin closes); a later run starts new ones."""
+        idle, self._idle = self._idle, []
+        _end(idle)
+
+    def _take(self) -> _Worker:
+        """An idle worker that is still alive, or a new one."""
+        while self._idle:
+            worker = self._idle.pop()
+            if worker.process.poll() is None:
+                return worker
             worker.wait()
+        return _Worker()
+
+    def run(self, tasks: Sequence[dict], *, failed: Failed,
+            order: Sequence[int] | None = None) -> Iterator[tuple[int, Rows]]:
+        """Run ``tasks``; yields ``(index, rows)`` as each ends.
+
+        ``failed(index, reason)`` gives the rows of a task whose worker died; ``order`` is
+        the order in which the tasks are handed out (default: theirs).
+        """
+        pending = list(range(len(tasks)) if order is None else order)[::-1]
+        busy: list[_Worker] = []
+        selector = selectors.DefaultSelector()
+
+        def hand(worker: _Worker) -> None:
+            index = pending.pop()
+            worker.send(index, tasks[index])
+            if worker not in busy:
+                busy.append(worker)
+                selector.register(worker.process.stdout, selectors.EVENT_READ, worker)
+
+        completed = False
+        try:
+            for _ in range(min(self.jobs, len(tasks))):
+                hand(self._take())
+            while busy:
+                for key, _ in selector.select():
+                    worker = key.data
+                    index = worker.task
+                    line = worker.process.stdout.readline()
+                    try:
+                        rows = json.loads(line) if line else None
+                    except ValueError:
+                        rows = None
+                    if rows is None or not pending:
+                        selector.unregister(worker.process.stdout)
+                        busy.remove(worker)
+                    if rows is None:  # the worker died with its task
+                        reason = worker.death()
+                        worker.wait()
+                        if pending:
+                            hand(_Worker())
+                        yield index, failed(index, reason)
+                        continue
+                    if pending:
+                        hand(worker)
+                    else:
+                        self._idle.append(worker)
+                    yield index, rows
+            completed = True
+        finally:
+            selector.close()
+            if not completed:  # each rolls back the step it is writing
+                _end(busy)
+

@@ -3,9 +3,9 @@
 :func:`run` reads the study (:func:`tsmc.batch.study.read_study`), keeps the trials of a
 shard when asked, makes one task per trial (:func:`tasks`), after one per subject that
 scales its model (:func:`subject_tasks`), and runs them, the costliest first
-(:func:`longest_first`): on ``jobs``
-local worker processes (:func:`tsmc.batch.pool.run_local`) or, given a
-``distributed.Client``, as tasks of its Dask cluster, the same function
+(:func:`longest_first`): on local worker processes (:class:`tsmc.batch.pool.LocalWorkers`:
+``jobs`` of them for the run, its scales and its trials, or given ones kept between runs)
+or, given a ``distributed.Client``, as tasks of its Dask cluster, the same function
 (:func:`tsmc.batch.worker.run_trial`) either way. A task that the cluster loses (its
 worker died more often than the scheduler's ``allowed-failures``) or that raises fails
 only its trial. At the end it writes the study table (:mod:`tsmc.batch.summary`).
@@ -13,6 +13,7 @@ only its trial. At the end it writes the study table (:mod:`tsmc.batch.summary`)
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable
@@ -21,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import tsmc
-from tsmc.batch.pool import run_local
+from tsmc.batch.pool import LocalWorkers
 from tsmc.batch.steps import estimated_cost, scaled_model
 from tsmc.batch.study import Study, TrialPlan, read_study
 from tsmc.batch.summary import write_tables
@@ -129,42 +130,12 @@ def connect(address: str) -> Any:
         raise InputError(f"--scheduler {address}: no Dask scheduler answers ({exc})") from None
 
 
-def run(study: str | Path | Study, out: str | Path, client: Any = None, *,
-        jobs: int | None = None, force: bool = False, shard: tuple[int, int] | None = None,
-        progress: Progress | None = None) -> BatchResult:
-    """Run every trial step of ``study`` into ``out`` and write the study table.
-
-    Args:
-        study: A study file (:mod:`tsmc.batch.study`) or a :class:`Study` read from one.
-        out: Output folder: ``<subject>/<trial>/<step>/`` each with the files of its
-            subcommand, ``<subject>/<trial>/<step>.log``, the manifest
-            (:mod:`tsmc.batch.manifest`) and the study table.
-        client: A ``distributed.Client``: run the trials on its cluster; ``None``: on
-            local worker processes.
-        jobs: Local worker processes (default: the number of cores); without ``client``.
-        force: Run every step, up to date or not.
-        shard: ``(i, N)``: only the trials ``i, i + N, i + 2N, …`` (1-based, in the
-            study's order); the table files are then ``study_summary.shard<i>of<N>.csv``
-            and so on.
-        progress: Called as each trial ends (:data:`Progress`).
-
-    Returns:
-        The rows, the table files and the wall time; ``failed`` counts the failed steps.
-
-    Raises:
-        TsmcError: A bad study file or an unusable output folder (before any step runs).
-    """
-    started = time.perf_counter()
-    study = study if isinstance(study, Study) else read_study(study)
-    out = Path(os.path.abspath(out))
-    check_output_folder(out, option="-o/--outdir")
-    trials = study.trials
-    suffix = ""
-    if shard is not None:
-        i, n = shard
-        trials = trials[i - 1::n]
-        suffix = f".shard{i}of{n}"
-    work, scales = tasks(trials, out, force=force), subject_tasks(trials, out, force=force)
+def _run_tasks(scales: list[dict], work: list[dict], out: Path, *, client: Any,
+               workers: LocalWorkers | None, progress: Progress | None,
+               started: float) -> tuple[dict[str, Any], ...]:
+    """Run every subject's scale (``scales``), then the trials (``work``) of the subjects
+    whose scale did not fail, on the cluster of ``client`` or on ``workers``; the rows,
+    scales first, each in its list's order."""
     total = sum(len(t["steps"]) for t in (*scales, *work))
     done = 0
 
@@ -173,9 +144,8 @@ def run(study: str | Path | Study, out: str | Path, client: Any = None, *,
         if client is not None:
             finished = _run_dask(client, batch)
         else:
-            finished = run_local(batch, jobs=jobs or os.cpu_count() or 1,
-                                 failed=lambda k, reason: _failed_rows(batch[k], reason),
-                                 order=longest_first(batch))
+            finished = workers.run(batch, order=longest_first(batch),
+                                   failed=lambda k, reason: _failed_rows(batch[k], reason))
         results = {}
         for k, rows in finished:
             results[k] = rows
@@ -206,8 +176,57 @@ def run(study: str | Path | Study, out: str | Path, client: Any = None, *,
             runnable.append(k)
     for j, found in execute([work[k] for k in runnable]).items():
         rows_of[runnable[j]] = found
-    rows = (*(r for k in range(len(scales)) for r in scaled[k]),
+    return (*(r for k in range(len(scales)) for r in scaled[k]),
             *(r for k in range(len(work)) for r in rows_of[k]))
+
+
+def run(study: str | Path | Study, out: str | Path, client: Any = None, *,
+        jobs: int | None = None, workers: LocalWorkers | None = None, force: bool = False,
+        shard: tuple[int, int] | None = None, progress: Progress | None = None) -> BatchResult:
+    """Run every trial step of ``study`` into ``out`` and write the study table.
+
+    Args:
+        study: A study file (:mod:`tsmc.batch.study`) or a :class:`Study` read from one.
+        out: Output folder: ``<subject>/<trial>/<step>/`` each with the files of its
+            subcommand, ``<subject>/<trial>/<step>.log``, the manifest
+            (:mod:`tsmc.batch.manifest`) and the study table.
+        client: A ``distributed.Client``: run the trials on its cluster; ``None``: on
+            local worker processes.
+        jobs: Local worker processes, started for this run and ended after it (default:
+            the number of cores); without ``client`` or ``workers``.
+        workers: Local worker processes kept between runs (a run on them skips their
+            start-up); without ``client`` or ``jobs``.
+        force: Run every step, up to date or not.
+        shard: ``(i, N)``: only the trials ``i, i + N, i + 2N, …`` (1-based, in the
+            study's order); the table files are then ``study_summary.shard<i>of<N>.csv``
+            and so on.
+        progress: Called as each trial ends (:data:`Progress`).
+
+    Returns:
+        The rows, the table files and the wall time; ``failed`` counts the failed steps.
+
+    Raises:
+        TsmcError: A bad study file or an unusable output folder (before any step runs).
+        ValueError: More than one of ``client``, ``jobs`` and ``workers``.
+    """
+    started = time.perf_counter()
+    if sum(x is not None for x in (client, jobs, workers)) > 1:
+        raise ValueError("give at most one of client, jobs and workers")
+    study = study if isinstance(study, Study) else read_study(study)
+    out = Path(os.path.abspath(out))
+    check_output_folder(out, option="-o/--outdir")
+    trials = study.trials
+    suffix = ""
+    if shard is not None:
+        i, n = shard
+        trials = trials[i - 1::n]
+        suffix = f".shard{i}of{n}"
+    work, scales = tasks(trials, out, force=force), subject_tasks(trials, out, force=force)
+    with contextlib.ExitStack() as stack:
+        if client is None and workers is None:  # the same workers for scales and trials
+            workers = stack.enter_context(LocalWorkers(jobs or os.cpu_count() or 1))
+        rows = _run_tasks(scales, work, out, client=client, workers=workers,
+                          progress=progress, started=started)
     tables = write_tables(out, rows, study=study.path, tsmc_version=tsmc.__version__,
                           suffix=suffix)
     return BatchResult(rows, tables, time.perf_counter() - started)
