@@ -264,6 +264,29 @@ def test_a_killed_run_resumes_with_only_the_unfinished_steps(tmp_path, sig):
     assert {k for k, s in statuses.items() if s == "ok"} == set(statuses) - done
 
 
+def test_a_step_stopped_before_its_entry_is_written_leaves_no_outputs(tmp_path,
+                                                                      monkeypatch):
+    """SIGTERM between publishing a step's outputs and writing its manifest entry: the
+    published outputs go, as they would not be recorded as finished."""
+    import tsmc.batch.worker as worker
+    from tsmc.batch.runner import tasks
+
+    study = tsmc.batch.read_study(_study_folder(tmp_path / "study", KILL_STUDY))
+    task = tasks(study.trials[:1], tmp_path / "out", force=False)[0]
+
+    def stopped(*args, **kwargs):
+        raise worker.Terminated
+
+    monkeypatch.setattr(worker, "write_entry", stopped)
+    with pytest.raises(worker.Terminated):
+        worker.run_trial(task)
+    trial = tmp_path / "out" / "arm" / "t0"
+    assert not (trial / "ik").exists() and not _entries(tmp_path / "out")
+    monkeypatch.undo()
+    assert [r["status"] for r in worker.run_trial(task)] == ["ok"]
+    assert os.listdir(trial / "ik") and _entries(tmp_path / "out") == {("arm", "t0", "ik")}
+
+
 def _children(pid: int) -> list[int]:
     path = Path(f"/proc/{pid}/task/{pid}/children")
     try:

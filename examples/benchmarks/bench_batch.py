@@ -33,7 +33,8 @@ round prints the host's load average):
   ``RUSAGE_CHILDREN`` of those ended, the cluster workers' ``os.times``), which waiting
   for a core does not inflate as it does wall times (a core that the host shares with
   other work still runs slower), and the ratio of the steps' wall times on 2 kept workers
-  to those on 1: above 1, the host's two cores ran the same steps slower side by side;
+  to those on 1, and of the larger study's on 2 workers started for it to those on 1: above
+  1, the host's two cores ran the same steps slower side by side;
 * the peak resident memory of a worker: the largest of the local workers
   (``RUSAGE_CHILDREN``, once all have ended) and of the cluster's workers.
 
@@ -199,6 +200,9 @@ def main() -> None:
                 best(f"jobs{jobs}", *_timed(gait, folder / f"{k}_jobs{jobs}", jobs=jobs))
             for jobs in (1, 2):
                 best(f"large{jobs}", *_timed(large, folder / f"{k}_large{jobs}", jobs=jobs))
+            side = rounds["large2_steps"][-1] / rounds["large1_steps"][-1]
+            print(f"  side by side: the larger study's steps took {side:.2f}x as long on 2 "
+                  "workers as on 1 (the second worker's imports included)")
             best("tiny_local", *_timed(tiny, folder / f"{k}_tiny_local", workers=two))
             best("tiny_dask", *_timed(tiny, folder / f"{k}_tiny_dask", client=client))
         peaks = client.run(lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)

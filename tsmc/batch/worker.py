@@ -5,7 +5,9 @@ the output folder, the subject, the trial, ``force``, each step's name, argument
 input, and the subject's ``scaled_model`` when it has one) and returns one study-table
 row per step. Each step runs in ``OUT/<subject>/<trial>/<step>/`` unless it is up to date
 (:func:`tsmc.batch.manifest.is_up_to_date`, status ``skipped``); its outputs appear all or
-none (:func:`tsmc.io.atomic.output_set`), then its manifest entry. A step that raises is
+none (:func:`tsmc.io.atomic.output_set`), then its manifest entry (a step stopped between
+the two, by SIGTERM say, removes its outputs: only a recorded step leaves files). A step
+that raises is
 ``failed`` with a one-line reason and the traceback in ``OUT/<subject>/<trial>/<step>.log``
 (every step writes that log: the equivalent command, the status, warnings); the steps
 after it are ``failed`` with the reason that it failed, and the trial's other work and
@@ -133,11 +135,17 @@ def _run_step(task: dict, step: dict, folders: dict[str, Path],
                 for stale in (folder, folder.parent, entry_file.parent):
                     _remove_stale_staging(stale)
                 summary = kind.run(args, source, folder)
-                values = {"wall_s": time.perf_counter() - started, **summary_metrics(summary)}
-                write_entry(entry_file, key=key, version=tsmc.__version__,
-                            options=argv, inputs=inputs,
-                            outputs=output_hashes(folder),
-                            row=row(subject, trial, kind.name, "ok", **values, log=str(log)))
+                try:
+                    values = {"wall_s": time.perf_counter() - started,
+                              **summary_metrics(summary)}
+                    write_entry(entry_file, key=key, version=tsmc.__version__,
+                                options=argv, inputs=inputs,
+                                outputs=output_hashes(folder),
+                                row=row(subject, trial, kind.name, "ok", **values,
+                                        log=str(log)))
+                except BaseException:  # outputs without an entry would look finished
+                    shutil.rmtree(folder, ignore_errors=True)
+                    raise
             produced[kind.name] = products(kind.name, args, source, folder)
         except Exception as exc:
             status, values = "failed", {"reason": one_line(exc),
