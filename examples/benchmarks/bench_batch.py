@@ -17,7 +17,7 @@ round prints the host's load average):
 * the wall time of ``tsmc.batch.run`` on 1 and 2 local workers kept between runs
   (``workers=LocalWorkers(n)``, as an API user running several studies has them), and on a
   2-worker ``LocalCluster`` (one thread per worker). Both kinds are started and warmed by
-  one untimed run of the study before the rounds, and their start-up is printed apart: a
+  one untimed run of the study before the rounds, whose walls are printed apart: a
   kept worker or a cluster's worker has imported numpy, pandas, SciPy and MuJoCo before a
   timed run begins;
 * the same on 1 and 2 workers started for the run and ended after it (``jobs=n``, as
@@ -175,17 +175,13 @@ def main() -> None:
                       dashboard_address=None) as cluster, Client(cluster) as client, \
             LocalWorkers(1) as one, LocalWorkers(2) as two:
         results["cluster_start_s"] = time.perf_counter() - started
-        started = time.perf_counter()
-        one.start()
-        two.start()
-        results["local_start_s"] = time.perf_counter() - started
         for name, kwargs in (("one", {"workers": one}), ("two", {"workers": two}),
                              ("dask", {"client": client})):
             started = time.perf_counter()
             _timed(gait, folder / f"warm-up_{name}", **kwargs)
             results[f"warm-up_{name}_s"] = time.perf_counter() - started
-        print(f"start-up, untimed below: cluster {results['cluster_start_s']:.2f} s; local "
-              f"workers {results['local_start_s']:.2f} s; warm-up runs "
+        print(f"start-up, untimed below: cluster {results['cluster_start_s']:.2f} s; warm-up "
+              "runs (the workers' start and imports included) "
               + ", ".join(f"{n} {results[f'warm-up_{n}_s']:.2f} s"
                           for n in ("one", "two", "dask")))
         for k in range(args.repeat):  # interleaved rounds: a change of load biases none

@@ -116,11 +116,6 @@ class LocalWorkers:
         """The process ids of the workers up between runs."""
         return tuple(worker.process.pid for worker in self._idle)
 
-    def start(self) -> None:
-        """Start every worker now rather than at the first run."""
-        while len(self._idle) < self.jobs:
-            self._idle.append(_Worker())
-
     def close(self) -> None:
         """End the workers (they exit when their stdin closes); a later run starts new ones."""
         idle, self._idle = self._idle, []
